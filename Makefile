@@ -1,0 +1,37 @@
+# kanoa: `make sweep` runs the bundled example sweep, `make test` the test suite.
+# Both create .venv and install the pinned dependencies when they are missing.
+
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed-stamp
+SWEEP ?= scaling.yaml
+
+.PHONY: install test sweep bench lint clean
+
+$(STAMP): pyproject.toml constraints.txt
+	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check -c constraints.txt -e '.[dev]'
+	@touch $(STAMP)
+
+install: $(STAMP)
+
+test: $(STAMP)
+	$(BIN)/ruff check kanoa runner tests
+	$(BIN)/python -m pytest -q
+
+lint: $(STAMP)
+	$(BIN)/ruff check kanoa runner tests
+	$(BIN)/ruff format --check kanoa runner tests
+
+sweep: $(STAMP)
+	@echo "The sweep runner arrives with issue 6; until then 'make sweep' checks the bundled problems."
+	$(BIN)/kanoa check sweeps/problems/hospital.mydsl
+	$(BIN)/kanoa check sweeps/problems/warehouse.mydsl
+
+bench: $(STAMP)
+	$(BIN)/python -m runner.bench
+
+clean:
+	rm -rf $(VENV) results .pytest_cache .ruff_cache .hypothesis *.egg-info
+	find . -name __pycache__ -type d -prune -exec rm -rf {} +

@@ -1,0 +1,1 @@
+"""The kanoa command line and experiment runner (sweeps, workers, MCAP recording)."""

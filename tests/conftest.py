@@ -1,0 +1,24 @@
+"""Shared fixtures: the project's example problems and the read-only reference data."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+PROBLEMS = ROOT / "sweeps" / "problems"
+REFERENCE = ROOT.parent / "shared" / "reference" / "kanoa"
+
+
+def reference(*parts: str) -> Path:
+    """A file of ../shared/reference/kanoa; skips the test when the folder is absent."""
+    path = REFERENCE.joinpath(*parts)
+    if not path.exists():
+        pytest.skip(f"reference data {path} is absent (it lives in ../shared, next to the clone)")
+    return path
+
+
+@pytest.fixture
+def hospital_file() -> Path:
+    return PROBLEMS / "hospital.mydsl"
