@@ -47,7 +47,7 @@ def parse_file(path: str | FilePath) -> Problem:
     """Read, parse and validate a problem file."""
     path = FilePath(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        text = path.read_text(encoding="utf-8-sig")  # tolerate a byte-order mark
     except (OSError, UnicodeDecodeError) as e:
         reason = e.strerror if isinstance(e, OSError) and e.strerror else str(e)
         raise ProblemError(f"cannot read problem file: {reason}", str(path)) from None
@@ -70,6 +70,8 @@ def parse_tree(text: str, file: str = "<problem>") -> Tree:
     except lark.exceptions.UnexpectedCharacters as e:
         char = text[e.pos_in_stream] if e.pos_in_stream < len(text) else ""
         pos = Pos(e.line, e.column, char)
+        if char and char in "\"'":
+            raise ProblemError(f"unterminated string {char}...", file, pos) from None
         raise ProblemError(f"unexpected character {char!r}", file, pos) from None
     except lark.exceptions.UnexpectedToken as e:
         tok = e.token
@@ -81,10 +83,18 @@ def parse_tree(text: str, file: str = "<problem>") -> Tree:
             pos = Pos(tok.line, tok.column, str(tok))
             found = f"unexpected {str(tok)!r}"
         raise ProblemError(
-            f"{found}; expected {_expected(parser, e.expected)}", file, pos
+            f"{found}; expected {_expected(parser, _acceptable(e))}", file, pos
         ) from None
     except lark.exceptions.LarkError as e:  # any other parser failure stays one line
         raise ProblemError(f"syntax error: {str(e).splitlines()[0]}", file) from None
+
+
+def _acceptable(e: lark.exceptions.UnexpectedToken) -> set[str]:
+    # LALR merges states, so the error's lookahead set can be wider than what is acceptable
+    # here; the interactive parser knows exactly.
+    if e.interactive_parser is not None:
+        return set(e.interactive_parser.accepts())
+    return set(e.expected)
 
 
 def _end_position(text: str) -> tuple[int, int]:
@@ -107,9 +117,10 @@ def _expected(parser: Lark, names: set[str]) -> str:
             shown.add(repr(pattern.value))
         else:
             shown.add(n.lower().replace("_", " "))
-    items = sorted(shown)
-    if len(items) > 8:
-        items = [*items[:8], "..."]
+    # Punctuation first: a missing ':' or '}' is the likeliest slip.
+    items = sorted(shown, key=lambda x: (not x.startswith("'") or x[1:-1].isalpha(), x))
+    if len(items) > 12:
+        items = [*items[:12], "..."]
     return items[0] if len(items) == 1 else "one of " + ", ".join(items)
 
 
@@ -270,11 +281,12 @@ class _Builder:
         if form in ("atomic_at", "compound_at", "compound_at_but"):
             location, pos["location"] = self.name(names[1])
         if form == "compound_at_list":
+            listed = form_tree.children[-1]
+            pos["locations"] = Pos(listed.meta.line, listed.meta.column, "[")
             locations = []
-            for i, child in enumerate(names[1:]):
+            for i, child in enumerate(listed.children):
                 loc, pos[f"locations[{i}]"] = self.name(child)
                 locations.append(loc)
-            pos["locations"] = pos["locations[0]"]
         if form in ("compound_at_but", "compound_as_specified_but"):
             but = form_tree.children[-1]
             locations = []

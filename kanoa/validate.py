@@ -144,33 +144,53 @@ def _compound_shape(problem: Problem) -> Iterator[ProblemError]:
             )
 
 
+MAX_NESTING = 64  # compound tasks deeper than this are a mistake, and recursion has limits
+
+
 def _cycles(problem: Problem) -> Iterator[ProblemError]:
+    """Cycles among compound tasks, and nesting too deep; iterative, so any input is safe."""
     state: dict[str, int] = {}  # 1 = on the current path, 2 = done
-    path: list[str] = []
+    depth: dict[str, int] = {}  # levels of compound tasks from here down (atomic: 0)
     reported: set[frozenset[str]] = set()
+    for root in problem.tasks:
+        if root.name in state:
+            continue
+        path = [root.name]
+        state[root.name] = 1
+        pending = [iter(enumerate(_subtasks(problem, root.name)))]
+        while pending:
+            task = problem.task[path[-1]]
+            step = next(pending[-1], None)
+            if step is None:
+                name = path.pop()
+                pending.pop()
+                state[name] = 2
+                subs = _subtasks(problem, name)
+                depth[name] = 1 + max((depth.get(x, 0) for x in subs), default=-1)
+                if depth[name] == MAX_NESTING + 1:
+                    yield problem.error(
+                        f"compound task {name!r} nests more than {MAX_NESTING} levels deep",
+                        task.pos.get("name"),
+                    )
+                continue
+            i, sub = step
+            if state.get(sub) == 1:
+                cycle = [*path[path.index(sub) :], sub]
+                if frozenset(cycle) not in reported:
+                    reported.add(frozenset(cycle))
+                    yield problem.error(
+                        f"compound task {sub!r} contains itself: {' -> '.join(cycle)}",
+                        task.pos.get(f"subtasks[{i}]"),
+                    )
+            elif sub not in state:
+                state[sub] = 1
+                path.append(sub)
+                pending.append(iter(enumerate(_subtasks(problem, sub))))
 
-    def visit(name: str) -> Iterator[ProblemError]:
-        state[name] = 1
-        path.append(name)
-        task = problem.task[name]
-        if isinstance(task, CompoundTask):
-            for i, sub in enumerate(task.subtasks):
-                if state.get(sub) == 1:
-                    cycle = [*path[path.index(sub) :], sub]
-                    if frozenset(cycle) not in reported:
-                        reported.add(frozenset(cycle))
-                        yield problem.error(
-                            f"compound task {sub!r} contains itself: {' -> '.join(cycle)}",
-                            task.pos.get(f"subtasks[{i}]"),
-                        )
-                elif sub not in state:
-                    yield from visit(sub)
-        path.pop()
-        state[name] = 2
 
-    for t in problem.tasks:
-        if t.name not in state:
-            yield from visit(t.name)
+def _subtasks(problem: Problem, name: str) -> tuple[str, ...]:
+    task = problem.task[name]
+    return task.subtasks if isinstance(task, CompoundTask) else ()
 
 
 def _mission_locations(problem: Problem) -> Iterator[ProblemError]:

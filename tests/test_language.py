@@ -8,7 +8,7 @@ import pytest
 from conftest import reference
 
 from kanoa.language import parse, parse_file
-from kanoa.problem import AtomicTask, CompoundTask
+from kanoa.problem import AtomicTask, CompoundTask, ProblemError
 
 ALL_CONSTRUCTS = """\
 /* A block comment
@@ -167,3 +167,23 @@ def test_project_hospital_matches_the_paper(hospital_file) -> None:
     assert len([x for x in p.locations if x.name.startswith("room")]) == 6
     assert len(p.robots) == 5 and len(p.mission) == 6
     assert p.constraints.time_available == 100
+
+
+def test_deep_nesting_and_cycles_are_errors_not_crashes(hospital_file) -> None:
+    base = hospital_file.read_text()
+    chain = "".join(f"    c{i} : subtasks [c{i + 1}, floor]\n" for i in range(300))
+    text = base.replace(
+        "TasksModel:\n", "TasksModel:\n" + chain + "    c300 : subtasks [floor, notify]\n"
+    )
+    text = text.replace(
+        "m6: compound task patient at room5",
+        "m6: compound task patient at room5\n    m7: compound task c0 at room1",
+    )
+    with pytest.raises(ProblemError, match="nests more than 64 levels"):
+        parse(text, "deep.mydsl")
+
+
+def test_byte_order_mark_is_tolerated(tmp_path, hospital_file) -> None:
+    path = tmp_path / "bom.mydsl"
+    path.write_bytes(b"\xef\xbb\xbf" + hospital_file.read_bytes())
+    assert parse_file(path).constraints.time_available == 100
