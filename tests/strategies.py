@@ -1,0 +1,134 @@
+"""Hypothesis strategies: random small, valid problems built directly as model objects."""
+
+from __future__ import annotations
+
+from hypothesis import strategies as st
+
+from kanoa.problem import (
+    Area,
+    Assignment,
+    AtomicTask,
+    Capability,
+    CompoundTask,
+    Constraints,
+    Location,
+    MissionTask,
+    Problem,
+    Robot,
+    TaskLimit,
+)
+from kanoa.validate import validate
+
+
+@st.composite
+def small_problems(
+    draw: st.DrawFn,
+    max_robots: int = 4,
+    max_mission: int = 4,
+    global_rules: bool = True,
+    areas: bool = True,
+) -> Problem:
+    """A valid problem with 1..max_robots robots, joint, ordered and consecutive tasks."""
+    n_loc = draw(st.integers(2, 4))
+    locations = tuple(
+        Location(f"l{i}", float(draw(st.integers(0, 9))), float(draw(st.integers(0, 9))))
+        for i in range(n_loc)
+    )
+    n_robots = draw(st.integers(1, max_robots))
+    atomic = []
+    for i in range(draw(st.integers(1, 3))):
+        needed = draw(st.integers(1, min(2, n_robots)))
+        atomic.append(AtomicTask(f"a{i}", needed, f"l{draw(st.integers(0, n_loc - 1))}"))
+    names = [t.name for t in atomic]
+    compound = []
+    for i in range(draw(st.integers(0, 2))):
+        subs = tuple(draw(st.lists(st.sampled_from(names), min_size=2, max_size=3)))
+        ordered, consecutive = draw(st.booleans()), draw(st.booleans())
+        compound.append(CompoundTask(f"c{i}", subs, ordered=ordered, consecutive=consecutive))
+    if len(compound) == 2 and draw(st.booleans()):
+        # nest the first compound task into the second
+        c0, c1 = compound
+        compound[1] = CompoundTask(
+            "c1", (c0.name, *c1.subtasks[:2]), ordered=c1.ordered, consecutive=c1.consecutive
+        )
+    robots = []
+    for r in range(n_robots):
+        skills = draw(st.lists(st.sampled_from(names), min_size=1, unique=True))
+        caps = tuple(
+            Capability(t, float(draw(st.integers(0, 6))), draw(st.sampled_from([0.8, 0.9, 1.0])))
+            for t in skills
+        )
+        robots.append(
+            Robot(
+                f"r{r}",
+                f"l{draw(st.integers(0, n_loc - 1))}",
+                draw(st.sampled_from([1.0, 2.0])),
+                caps,
+            )
+        )
+    # every type must be doable by enough robots: give missing skills to the first robots
+    for t in atomic:
+        capable = [r for r in robots if r.can_do(t.name)]
+        for k in range(len(robots)):
+            if len(capable) >= t.robots_needed:
+                break
+            rb = robots[k]
+            if not rb.can_do(t.name):
+                robots[k] = Robot(
+                    rb.name, rb.start, rb.velocity, (*rb.capabilities, Capability(t.name, 2.0, 0.9))
+                )
+                capable.append(robots[k])
+    mission = []
+    for i in range(draw(st.integers(1, max_mission))):
+        task = draw(st.sampled_from(names + [c.name for c in compound]))
+        if task.startswith("c"):
+            mission.append(
+                MissionTask(
+                    f"m{i}", task, "compound_at", location=f"l{draw(st.integers(0, n_loc - 1))}"
+                )
+            )
+        else:
+            mission.append(MissionTask(f"m{i}", task, "atomic"))
+    constraints = Constraints(time_available=draw(st.integers(5, 60)))
+    if global_rules:
+        limits = ()
+        if draw(st.booleans()):
+            limits = (TaskLimit(f"r{draw(st.integers(0, n_robots - 1))}", draw(st.integers(1, 4))),)
+        assignments = ()
+        if draw(st.booleans()):
+            m = draw(st.sampled_from(mission))
+            assignments = (Assignment(m.name, f"r{draw(st.integers(0, n_robots - 1))}"),)
+        constraints = Constraints(
+            time_available=constraints.time_available,
+            all_deployed=draw(st.booleans()),
+            task_limits=limits,
+            assignments=assignments,
+            areas=(
+                (
+                    Area(
+                        f"r{draw(st.integers(0, n_robots - 1))}",
+                        "x",
+                        high=float(draw(st.integers(0, 9))),
+                    ),
+                )
+                if areas and draw(st.booleans())
+                else ()
+            ),
+        )
+    problem = Problem(
+        "random",
+        locations,
+        (),
+        (),
+        (*atomic, *compound),
+        tuple(robots),
+        tuple(mission),
+        constraints,
+    )
+    try:
+        validate(problem)
+    except Exception:  # e.g. an assignment to a robot that cannot do the task
+        from hypothesis import reject
+
+        reject()
+    return problem

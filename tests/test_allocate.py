@@ -1,0 +1,160 @@
+"""Allocations: exact counts, uniform distinct samples, validity with reasons."""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import time
+
+import pytest
+from hypothesis import given, settings
+from strategies import small_problems
+
+from kanoa.allocate import (
+    Allocation,
+    allocation_rules,
+    allocations,
+    count_allocations,
+    is_valid_allocation,
+)
+from kanoa.instances import expand_mission
+from kanoa.language import parse, parse_file
+from kanoa.problem import Problem, ProblemError
+
+
+def hospital(hospital_file) -> Problem:
+    return parse_file(hospital_file)
+
+
+def test_hospital_count(hospital_file) -> None:
+    # The moves need both r1 and r2; each of 12 cleaning instances goes to r3, r4 or r5.
+    assert count_allocations(parse_file(hospital_file)) == 3**12 == 531441
+
+
+def test_hospital_samples_are_valid_distinct_and_reproducible(hospital_file) -> None:
+    p = parse_file(hospital_file)
+    start = time.perf_counter()
+    first = allocations(p, 1000, seed=7)
+    assert time.perf_counter() - start < 1.0
+    assert len(first) == len(set(first)) == 1000
+    assert all(is_valid_allocation(p, a) for a in first)
+    assert allocations(p, 1000, seed=7) == first
+    assert allocations(p, 1000, seed=8) != first
+    # spread: every cleaner gets each room's notify task in some sample
+    assert {a.of["m4/0"] for a in first} == {("r3",), ("r4",), ("r5",)}
+    assert all(a.of["m1"] == ("r1", "r2") for a in first)
+
+
+def test_global_rules_are_counted_exactly(hospital_file) -> None:
+    p = parse_file(hospital_file)
+    rules = allocation_rules(p)
+    deployed = dataclasses.replace(rules, all_deployed=True)
+    # inclusion-exclusion over the three cleaners
+    assert count_allocations(p, deployed) == 3**12 - 3 * 2**12 + 3
+    limited = dataclasses.replace(rules, limits={"r3": 2, "r4": 2})
+    expected = sum(
+        __import__("math").comb(12, a) * __import__("math").comb(12 - a, b)
+        for a in range(3)
+        for b in range(3)
+    )
+    assert count_allocations(p, limited) == expected == 4579
+    sample = allocations(p, 500, seed=1, rules=limited)
+    assert len(set(sample)) == 500
+    assert all(is_valid_allocation(p, a, limited) for a in sample)
+
+
+def _with_constraints(path, extra: str) -> Problem:
+    text = path.read_text().replace("time available: 100", f"time available: 100\n{extra}")
+    return parse(text, "hospital.mydsl")
+
+
+def test_constraint_lines_shape_the_space(hospital_file) -> None:
+    p = _with_constraints(hospital_file, "allocate task m3 to robot r5")
+    assert count_allocations(p) == 3**9
+    assert all("r5" in a.of["m3/1/0"] for a in allocations(p, 50, seed=1))
+    p = _with_constraints(
+        hospital_file, "allocate task at4_notify to robot r3".replace("at4_notify", "notify")
+    )
+    assert count_allocations(p) == 3**8
+    # r5 works only right of x = 14.5: rooms 3 and 4 (x 15) but not rooms 2 and 5 (x 14)
+    p = _with_constraints(hospital_file, "robot r5 work in x greater than 14.5")
+    assert count_allocations(p) == 3**6 * 2**6
+    p = _with_constraints(hospital_file, "limit max number of tasks per robot to 4")
+    assert count_allocations(p) == 34650  # 12! / (4! 4! 4!)
+
+
+def test_small_space_is_returned_whole(hospital_file) -> None:
+    p = _with_constraints(hospital_file, "all robots work in y greater than 6.0")
+    # rooms 4, 5 and 6 are now out of reach: the move in room6 has no robot
+    with pytest.raises(ProblemError, match=r"no allocation satisfies .* m2 needs 2 robot"):
+        allocations(p, 10)
+    text = hospital_file.read_text()
+    for room in ("m4", "m5", "m6"):
+        text = "\n".join(x for x in text.splitlines() if not x.strip().startswith(f"{room}:"))
+    p = parse(text, "small.mydsl")
+    assert count_allocations(p) == 27
+    got = allocations(p, 100, seed=3)
+    assert len(set(got)) == 27
+
+
+def test_over_constrained_problems_name_the_rule(hospital_file) -> None:
+    p = _with_constraints(hospital_file, "limit max number of tasks per robot to 3")
+    with pytest.raises(ProblemError, match="task limits"):
+        allocations(p, 5)
+    p = _with_constraints(
+        hospital_file,
+        "allocate task m1 to robot r1\nall robot deployed\n"
+        "limit max number of tasks in robot r3 to 0",
+    )
+    with pytest.raises(ProblemError, match="all robot deployed"):
+        allocations(p, 5)
+
+
+def test_is_valid_allocation_explains(hospital_file) -> None:
+    p = parse_file(hospital_file)
+    good = allocations(p, 1, seed=0)[0]
+    pairs = dict(good.robots)
+    cases = {
+        "robots needed": {**pairs, "m1": ("r1",)},
+        "capability": {**pairs, "m3/0": ("r1",)},
+        "instances": {k: v for k, v in pairs.items() if k != "m2"},
+    }
+    for rule, of in cases.items():
+        verdict = is_valid_allocation(p, Allocation(tuple(of.items())))
+        assert not verdict and verdict.rule == rule, verdict
+        assert verdict.reason
+    limited = _with_constraints(hospital_file, "limit max number of tasks in robot r5 to 1")
+    all_r5 = Allocation(tuple((k, v if k in ("m1", "m2") else ("r5",)) for k, v in pairs.items()))
+    verdict = is_valid_allocation(limited, all_r5)
+    assert verdict.rule == "task limit" and "r5 has 12" in verdict.reason
+
+
+def brute_force(problem: Problem) -> list[Allocation]:
+    mission = expand_mission(problem)
+    robots = [r.name for r in problem.robots]
+    per_instance = [
+        list(itertools.combinations(robots, i.robots_needed)) for i in mission.instances
+    ]
+    rules = allocation_rules(problem, mission)
+    out = []
+    for choice in itertools.product(*per_instance):
+        a = Allocation(tuple(zip([i.id for i in mission.instances], choice, strict=True)))
+        if is_valid_allocation(problem, a, rules):
+            out.append(a)
+    return out
+
+
+@settings(max_examples=60, deadline=None)
+@given(small_problems(max_robots=3, max_mission=3))
+def test_count_agrees_with_brute_force(problem: Problem) -> None:
+    everything = brute_force(problem)
+    assert count_allocations(problem) == len(everything)
+    if everything:
+        got = allocations(problem, 5, seed=11)
+        assert len(got) == len(set(got)) == min(5, len(everything))
+        assert set(got) <= set(everything)
+        assert allocations(problem, 5, seed=11) == got
+        assert set(allocations(problem, len(everything) + 1)) == set(everything)
+    else:
+        with pytest.raises(ProblemError, match="no allocation satisfies"):
+            allocations(problem, 5)

@@ -1,0 +1,157 @@
+"""Robot task orders: generation, canonical order, validity with reasons."""
+
+from __future__ import annotations
+
+import collections
+import itertools
+import math
+import random
+import time
+
+import reference_data as ref
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from strategies import small_problems
+
+from kanoa.allocate import Allocation, allocations
+from kanoa.instances import Mission, expand_mission
+from kanoa.language import parse_file
+from kanoa.orders import Orders, canonical_orders, check_orders, random_orders
+from kanoa.problem import Problem
+
+
+def test_reference_permutations_are_valid_except_for_consecutive() -> None:
+    _, mission = ref.hospital()
+    allocs = ref.allocations(mission)
+    verdicts = collections.Counter()
+    for (alloc, _), orders in ref.permutations(mission).items():
+        verdict = check_orders(mission, allocs[alloc], orders)
+        verdicts[verdict.rule] += 1
+        if not verdict:
+            assert verdict.rule == "consecutive", verdict
+            assert "consecutive group" in verdict.reason
+    assert sum(verdicts.values()) == 290
+    # The original tool did not enforce consecutive tasks: most of its orders break them.
+    assert verdicts[None] == 95 and verdicts["consecutive"] == 195
+
+
+def test_hospital_generation_speed_and_validity(hospital_file) -> None:
+    p = parse_file(hospital_file)
+    mission = expand_mission(p)
+    start = time.perf_counter()
+    allocs = allocations(p, 1000, seed=5)
+    generated = [random_orders(mission, a, 20, seed=k) for k, a in enumerate(allocs)]
+    elapsed = time.perf_counter() - start
+    assert elapsed < 1.0, f"1000 allocations x 20 orders took {elapsed:.2f} s"
+    assert sum(map(len, generated)) == 20000
+    for a, orders in zip(allocs[:100], generated[:100], strict=True):
+        assert len(set(orders)) == 20
+        for o in [*orders, canonical_orders(mission, a)]:
+            assert check_orders(mission, a, o), check_orders(mission, a, o)
+    assert random_orders(mission, allocs[0], 20, seed=0) == generated[0]
+
+
+def test_canonical_follows_mission_order(hospital_file) -> None:
+    p = parse_file(hospital_file)
+    mission = expand_mission(p)
+    a = Allocation(tuple((i.id, ("r1", "r2") if i.joint else ("r3",)) for i in mission.instances))
+    o = canonical_orders(mission, a)
+    assert o.of["r1"] == ("m1", "m2")
+    assert o.of["r3"] == tuple(i.id for i in mission.instances if not i.joint)
+
+
+def test_reasons_name_the_rule(hospital_file) -> None:
+    p = parse_file(hospital_file)
+    mission = expand_mission(p)
+    a = Allocation(
+        tuple(
+            (
+                i.id,
+                ("r1", "r2") if i.joint else ("r3",) if i.mission_task in ("m3", "m4") else ("r4",),
+            )
+            for i in mission.instances
+        )
+    )
+    r3 = ("m3/0", "m3/1/0", "m3/1/1", "m4/0", "m4/1/0", "m4/1/1")
+    r4 = ("m5/0", "m5/1/0", "m5/1/1", "m6/0", "m6/1/0", "m6/1/1")
+    good = {"r1": ("m1", "m2"), "r2": ("m1", "m2"), "r3": r3, "r4": r4}
+    assert check_orders(mission, a, Orders.of_mapping(good))
+    cases = {
+        "deadlock": {**good, "r2": ("m2", "m1")},
+        "ordered": {**good, "r3": ("m3/1/0", "m3/1/1", "m3/0", *r3[3:])},
+        "consecutive": {**good, "r3": ("m3/0", "m3/1/0", "m4/0", "m3/1/1", "m4/1/0", "m4/1/1")},
+        "allocation": {**good, "r3": r3[:-1]},
+    }
+    for rule, orders in cases.items():
+        verdict = check_orders(mission, a, Orders.of_mapping(orders))
+        assert verdict.rule == rule, (rule, verdict)
+    assert "m1" in check_orders(mission, a, Orders.of_mapping(cases["deadlock"])).reason
+
+
+def oracle_valid(mission: Mission, allocation: Allocation, orders: Orders) -> bool:
+    """Independent check: simulate the robots; consecutive adjacency checked directly."""
+    if {r: sorted(s) for r, s in orders.sequences} != {
+        r: sorted(s) for r, s in allocation.tasks.items()
+    }:
+        return False
+    for seq in orders.of.values():
+        for group in mission.consecutive_groups:
+            mine = [k for k, x in enumerate(seq) if x in group]
+            if mine and mine != list(range(mine[0], mine[0] + len(mine))):
+                return False
+    head = {r: 0 for r in orders.of}
+    done: set[str] = set()
+    progress = True
+    while progress:
+        progress = False
+        for inst, robots in allocation.robots:
+            if inst in done:
+                continue
+            at_head = all(
+                head[r] < len(orders.of[r]) and orders.of[r][head[r]] == inst for r in robots
+            )
+            if at_head and mission.predecessors[inst] <= done:
+                done.add(inst)
+                for r in robots:
+                    head[r] += 1
+                progress = True
+    return len(done) == len(allocation.robots)
+
+
+@settings(max_examples=80, deadline=None)
+@given(small_problems(global_rules=False), st.integers(0, 1000))
+def test_generated_orders_are_valid_and_checks_match_oracle(problem: Problem, seed: int) -> None:
+    mission = expand_mission(problem)
+    rng = random.Random(seed)
+    for a in allocations(problem, 3, seed=seed):
+        generated = random_orders(mission, a, 10, seed=seed)
+        assert generated, "some order always exists for a valid allocation"
+        assert random_orders(mission, a, 10, seed=seed) == generated
+        assert len(set(generated)) == len(generated)
+        for o in [*generated, canonical_orders(mission, a)]:
+            assert check_orders(mission, a, o)
+            assert oracle_valid(mission, a, o)
+        # random permutations per robot: the check agrees with the simulation oracle
+        for _ in range(20):
+            shuffled = {r: tuple(rng.sample(seq, len(seq))) for r, seq in a.tasks.items()}
+            o = Orders.of_mapping(shuffled)
+            assert bool(check_orders(mission, a, o)) == oracle_valid(mission, a, o)
+
+
+@settings(max_examples=40, deadline=None)
+@given(small_problems(max_robots=3, max_mission=3, global_rules=False))
+def test_generation_reaches_every_valid_order(problem: Problem) -> None:
+    mission = expand_mission(problem)
+    a = allocations(problem, 1, seed=0)[0]
+    if math.prod(math.factorial(len(seq)) for seq in a.tasks.values()) > 5000:
+        return  # too many to enumerate
+    per_robot = [itertools.permutations(seq) for seq in a.tasks.values()]
+    everything = set()
+    for combo in itertools.product(*per_robot):
+        o = Orders(tuple(zip(a.tasks, combo, strict=True)))
+        if check_orders(mission, a, o):
+            everything.add(o)
+    if len(everything) > 40:
+        return  # too many to reach reliably by sampling
+    generated = set(random_orders(mission, a, len(everything) + 1, seed=1, attempts=3000))
+    assert generated == everything
