@@ -1,0 +1,225 @@
+"""Model checking one cluster MDP with Storm (stormpy): feasibility, success, idle, travel.
+
+Every model follows one convention: labels "done" (every robot finished its order) and
+"failed" (some task failed), reward structures "idle" and "travel". The four properties:
+
+    feasible  Pmax=? [F "done"]
+    success   Pmax=? [!"failed" U ("done" & !"failed")]   (a failing last step is no success)
+    idle      R{"idle"}min=? [F "done"]
+    travel    R{"travel"}min=? [F "done"]
+
+Limits: a model whose builder cannot bound its states under `max_states` is built in a child
+process with a memory limit; every build runs under a time limit. A model over a limit gives a
+result with status "limit", never a dead or hung process.
+"""
+
+from __future__ import annotations
+
+import math
+import multiprocessing
+import os
+import resource
+import tempfile
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import stormpy
+from stormpy import developer
+
+developer.set_log_level(developer.LogLevel.OFF)
+
+PROPERTIES = {
+    "feasible": 'Pmax=? [F "done"]',
+    "success": 'Pmax=? [!"failed" U ("done" & !"failed")]',
+    "idle": 'R{"idle"}min=? [F "done"]',
+    "travel": 'R{"travel"}min=? [F "done"]',
+}
+PROPERTIES_TEXT = "".join(f"// {k}\n{v};\n" for k, v in PROPERTIES.items())
+
+DEFAULT_MAX_STATES = 2_000_000
+DEFAULT_TIME_LIMIT = 60.0
+# Memory allowed per state when a model is built in a child process (Storm used ~450 bytes per
+# state plus its transitions on these models), on top of a fixed allowance.
+_BYTES_PER_STATE = 2_000
+_BASE_BYTES = 1 << 30
+
+
+@dataclass(frozen=True)
+class CheckResult:
+    status: str  # "ok", "limit" (state cap or time limit hit) or "error"
+    feasible: float = 0.0  # max probability of finishing every order in time
+    success: float = 0.0  # max probability of finishing with no task failed
+    idle: float | None = None  # min total idle time (None when not feasible)
+    travel: float | None = None  # min total travel (None when not feasible)
+    states: int = 0
+    transitions: int = 0
+    choices: int = 0
+    build_time: float = 0.0
+    check_time: float = 0.0
+    message: str = ""
+    path: tuple[tuple[str | None, dict[str, Any]], ...] = field(default=(), repr=False)
+
+    @property
+    def is_feasible(self) -> bool:
+        return self.status == "ok" and math.isclose(self.feasible, 1.0, abs_tol=1e-9)
+
+
+def check_cluster(
+    model: str,
+    *,
+    state_bound: int | None = None,
+    max_states: int = DEFAULT_MAX_STATES,
+    time_limit: float = DEFAULT_TIME_LIMIT,
+    scheduler: bool = False,
+) -> CheckResult:
+    """Check a PRISM model text. `state_bound` is the builder's upper bound on its states;
+    without one (or above `max_states`) the model is built in a child process with a memory
+    limit. `scheduler` also extracts the min-idle policy's path (for plans)."""
+    if state_bound is not None and state_bound <= max_states:
+        return _check_here(model, max_states, time_limit, scheduler)
+    return _check_in_child(model, max_states, time_limit, scheduler)
+
+
+def _check_here(model: str, max_states: int, time_limit: float, scheduler: bool) -> CheckResult:
+    # Storm's own alarm aborts a long build; reset it at once, or Storm kills the process.
+    developer.install_signal_handler(1)
+    developer.set_timeout_alarm(max(1, math.ceil(time_limit)))
+    try:
+        return _check(model, max_states, scheduler)
+    except RuntimeError as e:
+        if "Abort" in str(e):
+            return CheckResult("limit", message=f"time limit of {time_limit:g} s reached")
+        return CheckResult("error", message=str(e).splitlines()[0] if str(e) else "Storm error")
+    finally:
+        developer.reset_timeout_alarm()
+
+
+def _check(model: str, max_states: int, scheduler: bool) -> CheckResult:
+    start = time.perf_counter()
+    with tempfile.NamedTemporaryFile("w", suffix=".prism", dir=_scratch(), delete=False) as f:
+        f.write(model)
+    try:
+        program = stormpy.parse_prism_program(f.name)
+    finally:
+        os.unlink(f.name)
+    props = stormpy.parse_properties(";".join(PROPERTIES.values()), program)
+    options = stormpy.BuilderOptions(props)
+    if scheduler:
+        options.set_build_choice_labels(True)
+        options.set_build_state_valuations(True)
+    mdp = stormpy.build_model(program, options=options)
+    built = time.perf_counter()
+    size = {
+        "states": mdp.nr_states,
+        "transitions": mdp.nr_transitions,
+        "choices": mdp.nr_choices,
+        "build_time": built - start,
+    }
+    if mdp.nr_states > max_states:
+        return CheckResult("limit", message=f"{mdp.nr_states} states > {max_states}", **size)
+    init = mdp.initial_states[0]
+
+    def value(prop: Any, extract: bool = False) -> tuple[float, Any]:
+        res = stormpy.model_checking(mdp, prop, extract_scheduler=extract)
+        return float(res.get_value(init)), res
+
+    feasible, _ = value(props[0])
+    success, _ = value(props[1])
+    idle = travel = None
+    path: tuple[tuple[str | None, dict[str, Any]], ...] = ()
+    if feasible >= 1.0 - 1e-9:
+        idle, res = value(props[2], extract=scheduler)
+        travel, _ = value(props[3])
+        if scheduler:
+            path = _follow(mdp, res.get_scheduler())
+    return CheckResult(
+        "ok",
+        feasible,
+        success,
+        idle,
+        travel,
+        check_time=time.perf_counter() - built,
+        path=path,
+        **size,
+    )
+
+
+def _follow(mdp: Any, sched: Any) -> tuple[tuple[str | None, dict[str, Any]], ...]:
+    """The path of the policy: (action label, state valuation) from the initial state to
+    "done", preferring successors where no task failed (failure changes no time)."""
+    import json
+
+    dtmc = mdp.apply_scheduler(sched)
+    sv = dtmc.state_valuations
+
+    def val(s: int) -> dict[str, Any]:
+        return json.loads(str(sv.to_json(s)))
+
+    s = dtmc.initial_states[0]
+    steps: list[tuple[str | None, dict[str, Any]]] = [(None, val(s))]
+    for _ in range(dtmc.nr_states):
+        if "done" in dtmc.labeling.get_labels_of_state(s):
+            break
+        labels = dtmc.choice_labeling.get_labels_of_choice(s)
+        succ = list(dtmc.states[s].actions[0].transitions)
+        best = max(
+            succ,
+            key=lambda e: ("failed" not in dtmc.labeling.get_labels_of_state(e.column), e.value),
+        )
+        s = best.column
+        steps.append((next(iter(labels), None), val(s)))
+    return tuple(steps)
+
+
+def _scratch() -> str:
+    return (
+        "/dev/shm"
+        if os.path.isdir("/dev/shm") and os.access("/dev/shm", os.W_OK)
+        else (tempfile.gettempdir())
+    )
+
+
+def _child(conn: Any, model: str, max_states: int, time_limit: float, scheduler: bool) -> None:
+    limit = _BASE_BYTES + _BYTES_PER_STATE * max_states
+    resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+    try:
+        result = _check_here(model, max_states, time_limit, scheduler)
+    except MemoryError:
+        result = CheckResult("limit", message="memory limit reached")
+    except Exception as e:  # report, do not die: the parent must learn what happened
+        result = CheckResult("error", message=f"{type(e).__name__}: {e}".splitlines()[0])
+    conn.send(result)
+    conn.close()
+
+
+def _check_in_child(model: str, max_states: int, time_limit: float, scheduler: bool) -> CheckResult:
+    ctx = multiprocessing.get_context("fork")
+    parent, child = ctx.Pipe(duplex=False)
+    start = time.perf_counter()
+    proc = ctx.Process(target=_child, args=(child, model, max_states, time_limit, scheduler))
+    proc.start()
+    child.close()
+    result: CheckResult | None = None
+    if parent.poll(time_limit + 5):
+        try:
+            result = parent.recv()
+        except EOFError:
+            result = None
+    proc.join(timeout=1)
+    if proc.is_alive():
+        proc.kill()
+        proc.join()
+    if result is None:
+        elapsed = time.perf_counter() - start
+        if elapsed >= time_limit:
+            return CheckResult(
+                "limit", message=f"time limit of {time_limit:g} s reached", build_time=elapsed
+            )
+        # Storm aborts (std::bad_alloc) or is killed when it hits the memory limit.
+        return CheckResult(
+            "limit",
+            message=f"the model checker stopped at the memory limit (exit {proc.exitcode})",
+            build_time=elapsed,
+        )
+    return result

@@ -1,0 +1,177 @@
+"""Scheduling semantics and the scheduling job of one cluster.
+
+`kanoa` is the semantics of ../shared/spec/semantics.md §3-5. `kanoa-2022` reproduces the
+original tool's published numbers: velocity ignored (travel time = integer part of the
+distance), task times truncated, travel cost = 1 + the sum of rounded-up hop distances, the
+ordered guard on the predecessor robot's current clock, max idle fixed at 30, consecutive
+groups not enforced in orders.
+
+A `Job` is everything a scheduler needs for one cluster: each robot's steps in order with
+travel and task times already in integer time units, the ordering constraints among the
+cluster's instances, and the time limits. The MDP builder and any independent check read the
+same job, so they cannot disagree about times.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from functools import cached_property
+
+from kanoa.allocate import Allocation
+from kanoa.cluster import Cluster
+from kanoa.instances import Mission
+from kanoa.orders import Orders
+from kanoa.problem import Problem
+from kanoa.world import Distances, travel_time
+
+
+@dataclass(frozen=True)
+class Semantics:
+    name: str
+    velocity: bool  # travel time uses the robot's velocity (else: integer part of distance)
+    round_up_times: bool  # task durations rounded up (else truncated)
+    travel_offset: int  # added once to the total travel of an evaluation
+    fixed_max_idle: int | None  # max idle per robot regardless of the problem
+    predecessor_clock: bool  # ordered guard on the predecessor robot's current clock
+    consecutive: bool  # consecutive groups enforced in robot orders
+
+    def travel_time(self, distance: float, velocity: float) -> int:
+        if self.velocity:
+            return travel_time(distance, velocity)
+        return int(distance)
+
+    def duration(self, time: float) -> int:
+        return math.ceil(round(time, 9)) if self.round_up_times else int(time)
+
+    def hop_cost(self, distance: float) -> float:
+        """What one hop adds to the travel objective."""
+        return distance if self.velocity else float(math.ceil(distance))
+
+    def max_idle(self, problem: Problem) -> int | None:
+        if self.fixed_max_idle is not None:
+            return self.fixed_max_idle
+        return problem.constraints.max_idle
+
+
+KANOA = Semantics("kanoa", True, True, 0, None, False, True)
+KANOA_2022 = Semantics("kanoa-2022", False, False, 1, 30, True, False)
+SEMANTICS: Mapping[str, Semantics] = {s.name: s for s in (KANOA, KANOA_2022)}
+
+
+def semantics_named(name: str) -> Semantics:
+    try:
+        return SEMANTICS[name]
+    except KeyError:
+        raise ValueError(
+            f"unknown semantics {name!r}; choose one of {', '.join(SEMANTICS)}"
+        ) from None
+
+
+@dataclass(frozen=True)
+class Step:
+    """One instance in a robot's order, with the times this robot needs for it."""
+
+    instance: str
+    type: str
+    location: str
+    previous: str  # where the robot comes from
+    distance: float  # hop distance previous -> location
+    travel: int  # travel time
+    duration: int  # task time
+    success: float  # probability that this robot's part succeeds
+
+
+@dataclass(frozen=True)
+class RobotSteps:
+    robot: str
+    start: str
+    steps: tuple[Step, ...]
+
+    @property
+    def travel_cost(self) -> float:
+        return sum(s.distance for s in self.steps)
+
+
+@dataclass(frozen=True)
+class Job:
+    """One cluster to schedule under one semantics."""
+
+    semantics: Semantics
+    robots: tuple[RobotSteps, ...]
+    predecessors: Mapping[str, frozenset[str]]  # per instance of the job (within the job)
+    partners: Mapping[str, tuple[str, ...]]  # per instance, its robots in job robot order
+    time_available: int
+    max_idle: int | None
+
+    @cached_property
+    def instances(self) -> tuple[str, ...]:
+        """The job's instances, in the order they first appear in robot orders."""
+        return tuple(dict.fromkeys(s.instance for r in self.robots for s in r.steps))
+
+    @cached_property
+    def step_of(self) -> dict[tuple[str, str], tuple[int, Step]]:
+        """(robot, instance) -> (index in the robot's order, step)."""
+        return {(r.robot, s.instance): (k, s) for r in self.robots for k, s in enumerate(r.steps)}
+
+    @cached_property
+    def awaited(self) -> tuple[str, ...]:
+        """Instances that some other instance must wait for, in job order."""
+        needed = {p for ps in self.predecessors.values() for p in ps}
+        return tuple(i for i in self.instances if i in needed)
+
+    @property
+    def travel_cost(self) -> float:
+        return sum(r.travel_cost for r in self.robots)
+
+
+def make_job(
+    problem: Problem,
+    mission: Mission,
+    distances: Distances,
+    allocation: Allocation,
+    cluster: Cluster,
+    orders: Orders,
+    semantics: Semantics,
+) -> Job:
+    """The scheduling job of one cluster for the given robot orders."""
+    robots = []
+    for name in cluster.robots:
+        robot = problem.robot[name]
+        here = robot.start
+        steps = []
+        for inst_id in orders.of.get(name, ()):
+            inst = mission.instance[inst_id]
+            distance = distances(here, inst.location)
+            cap = robot.skills[inst.type]
+            steps.append(
+                Step(
+                    inst_id,
+                    inst.type,
+                    inst.location,
+                    here,
+                    semantics.hop_cost(distance),
+                    semantics.travel_time(distance, robot.velocity),
+                    semantics.duration(cap.time),
+                    cap.success,
+                )
+            )
+            here = inst.location
+        robots.append(RobotSteps(name, robot.start, tuple(steps)))
+    inside = {i for r in robots for i in (s.instance for s in r.steps)}
+    order = {r: k for k, r in enumerate(cluster.robots)}
+    partners = {i: tuple(sorted(allocation.of[i], key=order.__getitem__)) for i in sorted(inside)}
+    predecessors = {i: frozenset(p for p in mission.predecessors[i] if p in inside) for i in inside}
+    time_available = problem.constraints.time_available
+    if time_available is None:
+        # No limit given: every schedule without deadlock ends by the serial sum of all work.
+        time_available = sum(s.travel + s.duration for r in robots for s in r.steps)
+    return Job(
+        semantics,
+        tuple(robots),
+        predecessors,
+        partners,
+        time_available,
+        semantics.max_idle(problem),
+    )
