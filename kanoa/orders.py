@@ -165,8 +165,11 @@ def random_orders(
     return list(seen.values())
 
 
-def check_orders(mission: Mission, allocation: Allocation, orders: Orders) -> Verdict:
-    """Check every order rule; explain the first one broken."""
+def check_orders(
+    mission: Mission, allocation: Allocation, orders: Orders, *, consecutive: bool = True
+) -> Verdict:
+    """Check every order rule; explain the first one broken. `consecutive=False` skips the
+    consecutive rule (the original tool's semantics did not enforce it)."""
     for r, seq in orders.sequences:
         mine = allocation.tasks.get(r, ())
         if sorted(seq) != sorted(mine):
@@ -183,9 +186,10 @@ def check_orders(mission: Mission, allocation: Allocation, orders: Orders) -> Ve
     for r in allocation.tasks:
         if r not in orders.of:
             return Verdict.broken("allocation", f"{r} has instances but no order")
-    for verdict in (_consecutive(mission, orders), _ordered(mission, orders)):
-        if not verdict:
-            return verdict
+    if consecutive and not (verdict := _consecutive(mission, orders)):
+        return verdict
+    if not (verdict := _ordered(mission, orders)):
+        return verdict
     return _deadlock(mission, orders)
 
 

@@ -38,19 +38,46 @@ def build_parser() -> argparse.ArgumentParser:
     )
     check.add_argument("problem", help="problem file (.mydsl)")
     check.add_argument("--seed", type=int, default=1, help="roadmap seed (worlds with obstacles)")
+    ev = sub.add_parser(
+        "evaluate",
+        help="evaluate robot orders you wrote: feasibility, objectives, plan and models",
+        description="Evaluate one plan: ORDERS.yaml maps each deployed robot to its ordered "
+        "list of instance ids (e.g. 'r3: [m3/0, m3/1/0, m3/1/1]'). Prints feasibility and the "
+        "three objectives; writes plan.json and cluster-K.prism/.props into DIR.",
+    )
+    ev.add_argument("problem", help="problem file (.mydsl)")
+    ev.add_argument("orders", help="orders file (.yaml)")
+    ev.add_argument("--semantics", default="kanoa", choices=["kanoa", "kanoa-2022"])
+    ev.add_argument("--out", metavar="DIR", help="output folder (default results/evaluate/...)")
+    ev.add_argument(
+        "--unreduced", action="store_true", help="use the unreduced, paper-style models"
+    )
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     console = Console()
+    errors = Console(stderr=True, highlight=False, soft_wrap=True)
     try:
         if args.command == "check":
             from runner.summary import check_summary
 
             check_summary(args.problem, console, seed=args.seed)
+        elif args.command == "evaluate":
+            from runner.evaluate import evaluate_command
+
+            return evaluate_command(
+                args.problem,
+                args.orders,
+                semantics=args.semantics,
+                out=args.out,
+                reduced=not args.unreduced,
+                console=console,
+                errors=errors,
+            )
     except ProblemError as e:
-        Console(stderr=True, highlight=False, soft_wrap=True).print(f"error: {e}", markup=False)
+        errors.print(f"error: {e}", markup=False)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         sys.stderr.write("kanoa: interrupted\n")

@@ -1,0 +1,124 @@
+"""Plans: the timed schedule Storm's optimal policy follows, and the plan file of spec §6."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from kanoa.mdp import ident
+from kanoa.semantics import Job
+
+PLAN_FORMAT = "kanoa-plan/1"
+
+
+@dataclass(frozen=True)
+class PlanStep:
+    instance: str
+    type: str
+    location: str
+    depart: int
+    arrive: int
+    start: int
+    end: int
+
+
+@dataclass(frozen=True)
+class Objectives:
+    failure_probability: float
+    idle: float
+    travel: float
+
+    def close_to(self, other: Objectives, tol: float = 1e-9) -> bool:
+        return (
+            math.isclose(self.failure_probability, other.failure_probability, abs_tol=tol)
+            and math.isclose(self.idle, other.idle, abs_tol=1e-6)
+            and math.isclose(self.travel, other.travel, abs_tol=1e-6)
+        )
+
+
+@dataclass(frozen=True)
+class Plan:
+    problem: str
+    semantics: str
+    objectives: Objectives
+    robots: tuple[tuple[str, tuple[PlanStep, ...]], ...]
+
+    def to_json(self) -> dict[str, Any]:
+        o = self.objectives
+        return {
+            "format": PLAN_FORMAT,
+            "problem": self.problem,
+            "semantics": self.semantics,
+            "feasible": True,
+            "objectives": {
+                "failure_probability": o.failure_probability,
+                "idle": _number(o.idle),
+                "travel": _number(o.travel),
+            },
+            "robots": {
+                robot: [
+                    {
+                        "instance": s.instance,
+                        "type": s.type,
+                        "location": s.location,
+                        "depart": s.depart,
+                        "arrive": s.arrive,
+                        "start": s.start,
+                        "end": s.end,
+                    }
+                    for s in steps
+                ]
+                for robot, steps in self.robots
+            },
+        }
+
+
+def _number(x: float) -> int | float:
+    return round(x) if math.isclose(x, round(x), abs_tol=1e-9) else x
+
+
+def steps_from_path(
+    job: Job, path: Iterable[tuple[str | None, Mapping[str, Any]]]
+) -> dict[str, tuple[PlanStep, ...]]:
+    """Read each robot's step times off the policy's path: when a robot's order index moves
+    on, its clock holds the end of that step (both encodings keep the clock that way)."""
+    ends: dict[str, list[int]] = {r.robot: [] for r in job.robots}
+    last: dict[str, int] = {r.robot: 0 for r in job.robots}
+    for _, values in path:
+        for r in job.robots:
+            rid = ident(r.robot)
+            k = int(values[f"{rid}_order"])
+            while last[r.robot] < k:
+                ends[r.robot].append(int(values[f"{rid}_t"]))
+                last[r.robot] += 1
+    out = {}
+    for r in job.robots:
+        if len(ends[r.robot]) != len(r.steps):
+            raise ValueError(f"the policy's path does not finish the order of {r.robot}")
+        steps, depart = [], 0
+        for step, end in zip(r.steps, ends[r.robot], strict=True):
+            arrive = depart + step.travel
+            start = end - step.duration
+            steps.append(
+                PlanStep(step.instance, step.type, step.location, depart, arrive, start, end)
+            )
+            depart = end
+        out[r.robot] = tuple(steps)
+    return out
+
+
+def objectives_of(jobs: Iterable[Job], steps: Mapping[str, tuple[PlanStep, ...]]) -> Objectives:
+    """Spec §5 computed from the steps: every (robot, step) contributes its success factor,
+    idle is start - arrive, travel the hop distances."""
+    success, idle, travel = 1.0, 0.0, 0.0
+    offset = 0
+    for job in jobs:
+        offset = job.semantics.travel_offset
+        for r in job.robots:
+            for step, planned in zip(r.steps, steps[r.robot], strict=True):
+                success *= step.success
+                idle += planned.start - planned.arrive
+                travel += step.distance
+    return Objectives(1.0 - success, idle, travel + offset)

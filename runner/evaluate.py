@@ -1,0 +1,108 @@
+"""`kanoa evaluate PROBLEM ORDERS.yaml`: check one plan a user wrote, write its plan and models."""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+
+from rich.console import Console
+from rich.table import Table
+
+from kanoa.check import PROPERTIES_TEXT
+from kanoa.evaluate import Evaluation, evaluate
+from kanoa.instances import expand_mission
+from kanoa.language import parse_file
+from kanoa.semantics import semantics_named
+from kanoa.world import distances, needed_pairs
+from runner.orders_file import read_orders
+
+EXIT_INFEASIBLE = 3
+
+
+def evaluate_command(
+    problem_path: str,
+    orders_path: str,
+    *,
+    semantics: str,
+    out: str | None,
+    reduced: bool,
+    console: Console,
+    errors: Console,
+) -> int:
+    problem = parse_file(problem_path)
+    mission = expand_mission(problem)
+    sem = semantics_named(semantics)
+    allocation, orders = read_orders(orders_path, problem, mission, sem)
+    table = distances(problem, needed_pairs(problem, mission.sites))
+    result = evaluate(problem, mission, table, allocation, orders, sem, reduced=reduced, plan=True)
+    folder = (
+        Path(out)
+        if out
+        else Path("results") / "evaluate" / f"{problem.name}-{Path(orders_path).stem}"
+    )
+    _write(folder, result)
+    console.print(_table(result))
+    if result.status != "ok":
+        errors.print(f"error: the model checker stopped: {result.reason}", markup=False)
+        return EXIT_INFEASIBLE
+    if not result.feasible:
+        errors.print(f"infeasible: {result.reason}", markup=False)
+        console.print(f"cluster models written to {folder}", markup=False)
+        return EXIT_INFEASIBLE
+    o = result.objectives
+    assert o is not None
+    console.print(
+        f"feasible: failure probability {o.failure_probability:.9f}, idle {o.idle:g}, "
+        f"travel {o.travel:g}",
+        markup=False,
+    )
+    console.print(f"plan and cluster models written to {folder}", markup=False)
+    return 0
+
+
+def _table(result: Evaluation) -> Table:
+    t = Table(title="Clusters", title_justify="left")
+    for col in (
+        "cluster",
+        "robots",
+        "states",
+        "transitions",
+        "build+check ms",
+        "feasible",
+        "success",
+        "idle",
+        "travel",
+    ):
+        t.add_column(col, justify="left" if col == "robots" else "right")
+    for k, c in enumerate(result.clusters, 1):
+        r = c.result
+        t.add_row(
+            str(k),
+            ", ".join(c.cluster.robots),
+            str(r.states),
+            str(r.transitions),
+            f"{(r.build_time + r.check_time) * 1e3:.1f}",
+            "yes" if r.is_feasible else ("limit" if r.status != "ok" else "no"),
+            f"{r.success:.9f}",
+            "" if r.idle is None else f"{r.idle:g}",
+            "" if r.travel is None else f"{r.travel:g}",
+        )
+    return t
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+    with os.fdopen(fd, "w") as f:
+        f.write(text)
+    os.replace(tmp, path)
+
+
+def _write(folder: Path, result: Evaluation) -> None:
+    folder.mkdir(parents=True, exist_ok=True)
+    for k, c in enumerate(result.clusters, 1):
+        _write_atomic(folder / f"cluster-{k}.prism", c.model.text)
+        _write_atomic(folder / f"cluster-{k}.props", PROPERTIES_TEXT)
+    if result.plan is not None:
+        _write_atomic(folder / "plan.json", json.dumps(result.plan.to_json(), indent=2) + "\n")

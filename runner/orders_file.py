@@ -1,0 +1,100 @@
+"""Reading a user's ORDERS.yaml: robot -> ordered list of instance ids.
+
+The allocation follows from it (an instance belongs to every robot that lists it). Every defect
+is a ProblemError naming the file, line and column of the offending key or item.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import yaml
+
+from kanoa.allocate import Allocation, allocation_rules, is_valid_allocation
+from kanoa.instances import Mission
+from kanoa.orders import Orders, check_orders
+from kanoa.problem import Pos, Problem, ProblemError
+from kanoa.semantics import Semantics
+
+
+def _pos(node: yaml.Node) -> Pos:
+    return Pos(node.start_mark.line + 1, node.start_mark.column + 1, str(node.value)[:40])
+
+
+def read_orders(
+    path: str | Path, problem: Problem, mission: Mission, semantics: Semantics
+) -> tuple[Allocation, Orders]:
+    file = str(path)
+    try:
+        text = Path(path).read_text(encoding="utf-8-sig")
+    except (OSError, UnicodeDecodeError) as e:
+        reason = e.strerror if isinstance(e, OSError) and e.strerror else str(e)
+        raise ProblemError(f"cannot read orders file: {reason}", file) from None
+    try:
+        root = yaml.compose(text, Loader=yaml.SafeLoader)
+    except yaml.MarkedYAMLError as e:
+        mark = e.problem_mark or e.context_mark
+        pos = Pos(mark.line + 1, mark.column + 1, "") if mark else None
+        raise ProblemError(f"YAML syntax error: {e.problem or e.context}", file, pos) from None
+    except yaml.YAMLError as e:
+        raise ProblemError(f"YAML error: {e}", file) from None
+
+    def fail(message: str, node: yaml.Node | None = None) -> ProblemError:
+        return ProblemError(message, file, _pos(node) if node is not None else None)
+
+    if not isinstance(root, yaml.MappingNode) or not root.value:
+        raise fail("expected a mapping of robot names to lists of instance ids", root)
+    orders: dict[str, tuple[str, ...]] = {}
+    where: dict[tuple[str, str], yaml.Node] = {}
+    for key, value in root.value:
+        robot = str(key.value)
+        if not isinstance(key, yaml.ScalarNode) or robot not in problem.robot:
+            raise fail(f"unknown robot {robot!r}", key)
+        if robot in orders:
+            raise fail(f"robot {robot!r} is listed twice", key)
+        if not isinstance(value, yaml.SequenceNode):
+            raise fail(f"the order of {robot} must be a list of instance ids", value)
+        seq = []
+        for item in value.value:
+            inst = str(item.value) if isinstance(item, yaml.ScalarNode) else None
+            if inst is None or inst not in mission.instance:
+                raise fail(f"unknown instance {inst or item.tag!r} in the order of {robot}", item)
+            if inst in seq:
+                raise fail(f"{robot} lists {inst} twice", item)
+            kind = mission.instance[inst].type
+            if not problem.robot[robot].can_do(kind):
+                raise fail(f"robot {robot} cannot do {inst} ({kind})", item)
+            seq.append(inst)
+            where[robot, inst] = item
+        orders[robot] = tuple(seq)
+    robots_of: dict[str, list[str]] = {i.id: [] for i in mission.instances}
+    for robot, seq in orders.items():
+        for inst in seq:
+            robots_of[inst].append(robot)
+    for i in mission.instances:
+        listed = robots_of[i.id]
+        if not listed:
+            raise fail(f"instance {i.id} ({i.type}) is in no robot's order", root)
+        if len(listed) != i.robots_needed:
+            node = where[listed[0], i.id]
+            raise fail(
+                f"{i.id} needs {i.robots_needed} robot(s), {len(listed)} list it "
+                f"({', '.join(listed)})",
+                node,
+            )
+    rank = {r.name: k for k, r in enumerate(problem.robots)}
+    allocation = Allocation(
+        tuple(
+            (i.id, tuple(sorted(robots_of[i.id], key=rank.__getitem__))) for i in mission.instances
+        )
+    )
+    verdict = is_valid_allocation(problem, allocation, allocation_rules(problem, mission))
+    if not verdict:
+        raise fail(f"the allocation breaks the {verdict.rule} rule: {verdict.reason}", root)
+    robot_orders = Orders(
+        tuple((r.name, orders[r.name]) for r in problem.robots if orders.get(r.name))
+    )
+    verdict = check_orders(mission, allocation, robot_orders, consecutive=semantics.consecutive)
+    if not verdict:
+        raise fail(f"the orders break the {verdict.rule} rule: {verdict.reason}", root)
+    return allocation, robot_orders
