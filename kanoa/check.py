@@ -121,7 +121,14 @@ def _check(model: str, max_states: int, scheduler: bool) -> CheckResult:
     init = mdp.initial_states[0]
 
     def value(prop: Any, extract: bool = False) -> tuple[float, Any]:
-        res = stormpy.model_checking(mdp, prop, extract_scheduler=extract)
+        try:
+            res = stormpy.model_checking(mdp, prop, extract_scheduler=extract)
+        except RuntimeError as e:
+            # Storm drops a reward structure whose rewards are all zero (a robot that never
+            # waits or moves) and then refuses the property: its minimum is 0.
+            if "Reward model for formula is empty" in str(e):
+                return 0.0, None
+            raise
         return float(res.get_value(init)), res
 
     feasible, _ = value(props[0])
@@ -132,6 +139,8 @@ def _check(model: str, max_states: int, scheduler: bool) -> CheckResult:
         idle, res = value(props[2], extract=scheduler)
         travel, _ = value(props[3])
         if scheduler:
+            if res is None:  # no idle rewards: any policy that finishes is optimal
+                res = stormpy.model_checking(mdp, props[0], extract_scheduler=True)
             path = _follow(mdp, res.get_scheduler())
     return CheckResult(
         "ok",

@@ -127,7 +127,7 @@ class _Builder:
         out = []
         for q in self.job.partners[inst]:
             step = self.job.step_of[q, inst][1]
-            out.append(f"{start} + {self.const(q, step, 'time')} <= T")
+            out.append(f"{start} + {self.const(q, step, 'time')} <= time_available")
             if self.job.max_idle is not None and self.compact:
                 out.append(
                     f"{self.idle_var(q)} + ({start}) - ({self.arrival(q, step)}) <= max_idle"
@@ -152,7 +152,7 @@ class _Builder:
             f"// kanoa cluster model, semantics {job.semantics.name}, encoding {self.variant}",
             f"// robots: {', '.join(r.robot for r in job.robots)}",
             "",
-            f"const int T = {job.time_available}; // time available",
+            f"const int time_available = {job.time_available}; // time available",
         ]
         if job.max_idle is not None:
             lines.append(f"const int max_idle = {job.max_idle}; // per robot")
@@ -241,7 +241,9 @@ class _Builder:
             extra = f" [{'; '.join(flags)}]" if flags else ""
             out.append(f"  //   {k}: {s.instance} ({s.type} at {s.location}){extra}")
         out.append(f"  {self.order(r)} : [0..{n}] init 0; // next step")
-        out.append(f"  {self.clock(r)} : [0..T] init 0; // time free at its current location")
+        out.append(
+            f"  {self.clock(r)} : [0..time_available] init 0; // free at its current location"
+        )
         if not self.compact:
             out.append(f"  {rid}_fail : bool init false; // its last task failed")
         if job.max_idle is not None:
@@ -249,8 +251,8 @@ class _Builder:
         for s in steps:
             if s.instance in self.awaited and self.lead(s.instance) == r:
                 out.append(
-                    f"  {self.end(s.instance)} : [-1..T] init -1; // end of {s.instance}"
-                    " (-1: not yet)"
+                    f"  {self.end(s.instance)} : [-1..time_available] init -1; "
+                    f"// end of {s.instance} (-1: not yet)"
                 )
         out.append("")
         for k, s in enumerate(steps):
@@ -259,7 +261,11 @@ class _Builder:
             if r == job.robots[0].robot:
                 out.append("  [finish] done -> true; // stay once every order is done")
             out.append(f"  [{rid}_recover] {rid}_fail -> ({rid}_fail'=false);")
-            idle_guard = [f"{self.order(r)}<{n}", f"!{rid}_fail", f"{self.clock(r)} < T"]
+            idle_guard = [
+                f"{self.order(r)}<{n}",
+                f"!{rid}_fail",
+                f"{self.clock(r)} < time_available",
+            ]
             if job.max_idle is not None:
                 idle_guard.append(f"{self.idle_var(r)} < max_idle")
             if self.variant == "blocked":
@@ -295,7 +301,7 @@ class _Builder:
                     kq, sq = job.step_of[q, inst]
                     guard.append(f"{self.order(q)}={kq}")
                     guard.append(f"{self.arrival(q, sq)} = {start}")
-            guard.append(f"{start} + {self.const(r, s, 'time')} <= T")
+            guard.append(f"{start} + {self.const(r, s, 'time')} <= time_available")
         end = f"{start} + {self.const(r, s, 'time')}"
         upd = [f"({self.order(r)}'={k + 1})", f"({self.clock(r)}'={end})"]
         if job.max_idle is not None and self.compact:
@@ -383,7 +389,6 @@ class _Builder:
                     continue
                 seen.add(label)
                 hops = sum(job.step_of[q, s.instance][1].distance for q in job.partners[s.instance])
-                if hops:
-                    out.append(f"  [{label}] true : {hops!r};")
+                out.append(f"  [{label}] true : {hops!r};")
         out += ["endrewards", ""]
         return out
