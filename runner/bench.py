@@ -15,11 +15,24 @@ from pathlib import Path
 from rich.console import Console
 from rich.table import Table
 
-from kanoa.allocate import allocation_rules, allocations, count_allocations
-from kanoa.cluster import cluster_robots
+from kanoa.allocate import Allocation, allocation_rules, allocations, count_allocations
+from kanoa.check import check_cluster
+from kanoa.cluster import Cluster, cluster_robots
 from kanoa.instances import expand_mission
 from kanoa.language import parse_file
-from kanoa.orders import random_orders
+from kanoa.mdp import build_mdp
+from kanoa.orders import canonical_orders, random_orders
+from kanoa.problem import (
+    AtomicTask,
+    Capability,
+    CompoundTask,
+    Constraints,
+    Location,
+    MissionTask,
+    Problem,
+    Robot,
+)
+from kanoa.semantics import KANOA, Job, make_job
 from kanoa.world import distances, needed_pairs
 
 PROBLEMS = Path(__file__).resolve().parent.parent / "sweeps" / "problems"
@@ -74,6 +87,7 @@ def main() -> int:
 
     p = parse_file(hospital)
     m = expand_mission(p)
+    d = distances(p, needed_pairs(p, m.sites))
     rules = allocation_rules(p, m)
     rows.append(("hospital count_allocations", f"{count_allocations(p, rules):,}"))
     rows.append(
@@ -98,13 +112,98 @@ def main() -> int:
         )
     )
 
+    jobs = []
+    for k, a in enumerate(allocs[:40]):
+        o = random_orders(m, a, 1, seed=k)[0]
+        for c in cluster_robots(m, a, tuple(r.name for r in p.robots)):
+            jobs.append(make_job(p, m, d, a, c, o.restrict(c.robots), KANOA))
+    models = [build_mdp(j) for j in jobs]
+    check_cluster(models[0].text, state_bound=models[0].state_bound)  # warm up
+    per_model = [check_cluster(x.text, state_bound=x.state_bound) for x in models]
+    mean_ms = statistics.mean(r.build_time + r.check_time for r in per_model) * 1e3
+    rows.append(
+        (f"hospital cluster models, mean build+check ({len(models)} models)", f"{mean_ms:.1f} ms")
+    )
+
     table = Table(title="kanoa bench", title_justify="left")
     table.add_column("measure")
     table.add_column("value", justify="right")
     for row in rows:
         table.add_row(*row)
-    Console().print(table)
+    console = Console()
+    console.print(table)
+    console.print(_cluster_scaling())
     return 0
+
+
+def synthetic_cluster(n_robots: int, n_instances: int) -> Job:
+    """One cluster of `n_robots` chained by joint tasks: instance k needs robots k and k+1
+    (mod n) when k is even, one robot otherwise; every third mission task is an ordered pair."""
+    locations = tuple(Location(f"l{i}", float(i % 7) * 3, float(i // 7) * 3) for i in range(12))
+    robots = tuple(
+        Robot(
+            f"r{i}",
+            f"l{i % 12}",
+            1.0 + (i % 3) * 0.5,
+            (Capability("carry", 4.0 + i % 3, 0.97), Capability("scan", 2.0, 0.99)),
+        )
+        for i in range(n_robots)
+    )
+    tasks = (
+        AtomicTask("carry", 2),
+        AtomicTask("scan", 1),
+        CompoundTask("inspect", ("scan", "scan"), ordered=True),
+    )
+    mission = []
+    k = 0
+    while sum(2 if t.task == "inspect" else 1 for t in mission) < n_instances:
+        if k % 3 == 2 and sum(2 if t.task == "inspect" else 1 for t in mission) <= n_instances - 2:
+            mission.append(MissionTask(f"m{k}", "inspect", "compound_at", location=f"l{k % 12}"))
+        else:
+            kind = "carry" if k % 2 == 0 else "scan"
+            mission.append(MissionTask(f"m{k}", kind, "atomic_at", location=f"l{k % 12}"))
+        k += 1
+    problem = Problem(
+        "synthetic",
+        locations,
+        (),
+        (),
+        tasks,
+        robots,
+        tuple(mission),
+        Constraints(time_available=1000),
+    )
+    mission_x = expand_mission(problem)
+    of = []
+    for j, inst in enumerate(mission_x.instances):
+        first = j % n_robots
+        pick = (first, (first + 1) % n_robots) if inst.joint else (first,)
+        of.append((inst.id, tuple(f"r{x}" for x in sorted(set(pick)))))
+    allocation = Allocation(tuple(of))
+    orders = canonical_orders(mission_x, allocation)
+    table = distances(problem, needed_pairs(problem, mission_x.sites))
+    cluster = Cluster(tuple(r.name for r in robots), tuple(i.id for i in mission_x.instances))
+    return make_job(problem, mission_x, table, allocation, cluster, orders, KANOA)
+
+
+def _cluster_scaling() -> Table:
+    t = Table(title="Compact cluster models: robots sharing joint tasks", title_justify="left")
+    for col in ("robots", "instances", "states", "transitions", "build+check"):
+        t.add_column(col, justify="right")
+    for n_robots in (2, 4, 8):
+        for n_instances in (8, 16, 32):
+            job = synthetic_cluster(n_robots, n_instances)
+            model = build_mdp(job)
+            r = check_cluster(model.text, state_bound=model.state_bound)
+            assert r.status == "ok", r.message
+            t.add_row(
+                str(n_robots),
+                str(len(job.instances)),
+                f"{r.states:,}",
+                f"{r.transitions:,}",
+                f"{(r.build_time + r.check_time) * 1e3:.0f} ms",
+            )
+    return t
 
 
 if __name__ == "__main__":
