@@ -59,6 +59,26 @@ class Evaluation:
 Cache = MutableMapping[tuple[str, bool], CheckResult]
 
 
+def cluster_jobs(
+    problem: Problem,
+    mission: Mission,
+    distances: Distances,
+    allocation: Allocation,
+    orders: Orders,
+    semantics: Semantics,
+) -> list[Job]:
+    """The scheduling job of every cluster of an allocation, for the given orders."""
+    robot_order = tuple(r.name for r in problem.robots)
+    return [
+        make_job(problem, mission, distances, allocation, c, orders.restrict(c.robots), semantics)
+        for c in cluster_robots(mission, allocation, robot_order)
+    ]
+
+
+def cache_key(model: PrismModel, plan: bool = False) -> tuple[str, bool]:
+    return (hashlib.sha256(model.text.encode()).hexdigest(), plan)
+
+
 def evaluate(
     problem: Problem,
     mission: Mission,
@@ -73,19 +93,10 @@ def evaluate(
     cache: Cache | None = None,
 ) -> Evaluation:
     """Check every cluster of the orders; with `plan`, also follow the min-idle policy."""
-    robot_order = tuple(r.name for r in problem.robots)
-    results = []
-    for cluster in cluster_robots(mission, allocation, robot_order):
-        job = make_job(
-            problem,
-            mission,
-            distances,
-            allocation,
-            cluster,
-            orders.restrict(cluster.robots),
-            semantics,
-        )
-        results.append(check_job(job, reduced=reduced, plan=plan, limits=limits, cache=cache))
+    results = [
+        check_job(job, reduced=reduced, plan=plan, limits=limits, cache=cache)
+        for job in cluster_jobs(problem, mission, distances, allocation, orders, semantics)
+    ]
     return combine(problem, tuple(results), semantics, plan=plan, reduced=reduced, limits=limits)
 
 
@@ -98,7 +109,7 @@ def check_job(
     cache: Cache | None = None,
 ) -> ClusterResult:
     model = build_mdp(job, reduced=reduced)
-    key = (hashlib.sha256(model.text.encode()).hexdigest(), plan)
+    key = cache_key(model, plan)
     if cache is not None and key in cache:
         return ClusterResult(_cluster_of(job), job, model, cache[key], cached=True)
     result = check_cluster(

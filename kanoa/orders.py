@@ -146,6 +146,19 @@ def canonical_orders(mission: Mission, allocation: Allocation) -> Orders:
     return c.orders(lists)
 
 
+def orders_by_priority(
+    mission: Mission, allocation: Allocation, priority: Mapping[str, float]
+) -> Orders:
+    """The orders that place, at every point, the placeable instance of least priority value:
+    any priorities decode to valid orders (used by the search's genes)."""
+    c = _compile(mission, allocation)
+    keys = [priority[x] for x in c.ids]
+    lists = _place(c, lambda candidates: min(candidates, key=keys.__getitem__))
+    if lists is None:  # a dead end inside a consecutive group: the canonical order has none
+        return canonical_orders(mission, allocation)
+    return c.orders(lists)
+
+
 def random_orders(
     mission: Mission, allocation: Allocation, n: int, seed: int = 0, *, attempts: int = 0
 ) -> list[Orders]:

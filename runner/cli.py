@@ -52,7 +52,39 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument(
         "--unreduced", action="store_true", help="use the unreduced, paper-style models"
     )
+    sv = sub.add_parser(
+        "solve",
+        help="search the Pareto front of a problem (NSGA-II over allocations and orders)",
+        description="Search Pareto-optimal plans; write pareto.csv, plans/*.json, pareto.png, "
+        "gantt.png and summary.json into DIR.",
+    )
+    sv.add_argument("problem", help="problem file (.mydsl)")
+    sv.add_argument("--strategy", default="direct", choices=["direct", "pool"])
+    sv.add_argument("--population", type=_positive, help="population size (default 40)")
+    sv.add_argument(
+        "--generations",
+        type=_positive,
+        default=100,
+        help="most generations (the search stops earlier once the front is stable)",
+    )
+    sv.add_argument("--seed", type=int, default=1)
+    sv.add_argument("--time-limit", type=float, metavar="SECONDS", help="stop after this long")
+    sv.add_argument("--semantics", default="kanoa", choices=["kanoa", "kanoa-2022"])
+    sv.add_argument("--allocations", type=_positive, help="pool: allocations drawn (default 30)")
+    sv.add_argument("--orders", type=_positive, default=10, help="pool: orders per allocation")
+    sv.add_argument("--jobs", type=_positive, default=2, help="processes checking models")
+    sv.add_argument("--out", metavar="DIR", help="output folder (default results/solve/NAME)")
     return parser
+
+
+def _positive(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return value
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -73,6 +105,24 @@ def main(argv: Sequence[str] | None = None) -> int:
                 semantics=args.semantics,
                 out=args.out,
                 reduced=not args.unreduced,
+                console=console,
+                errors=errors,
+            )
+        elif args.command == "solve":
+            from runner.solve import solve_command
+
+            return solve_command(
+                args.problem,
+                strategy=args.strategy,
+                population=args.population,
+                generations=args.generations,
+                seed=args.seed,
+                time_limit=args.time_limit,
+                semantics=args.semantics,
+                out=args.out,
+                allocations=args.allocations,
+                orders=args.orders,
+                jobs=args.jobs,
                 console=console,
                 errors=errors,
             )

@@ -1,0 +1,110 @@
+"""Figures: the Pareto front's pairwise projections and a plan's Gantt chart (matplotlib)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")  # files only, no screen
+
+import matplotlib.pyplot as plt
+
+from kanoa.plan import Plan
+
+_NAMES = ("failure probability", "idle", "travel")
+
+
+def pareto_figure(
+    front: Sequence[tuple[float, float, float]],
+    feasible: Sequence[tuple[float, float, float]],
+    path: Path,
+    title: str = "",
+) -> None:
+    """The three pairwise projections: the front in colour over every feasible point in grey."""
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4.2), constrained_layout=True)
+    for ax, (a, b) in zip(axes, ((0, 1), (0, 2), (1, 2)), strict=True):
+        if feasible:
+            ax.scatter(
+                [p[a] for p in feasible],
+                [p[b] for p in feasible],
+                s=10,
+                c="0.75",
+                label="feasible",
+                zorder=1,
+            )
+        if front:
+            ax.scatter(
+                [p[a] for p in front],
+                [p[b] for p in front],
+                s=40,
+                c="tab:red",
+                edgecolors="black",
+                label="Pareto front",
+                zorder=2,
+            )
+        ax.set_xlabel(_NAMES[a])
+        ax.set_ylabel(_NAMES[b])
+        ax.grid(alpha=0.3)
+    axes[0].legend(loc="best", fontsize=8)
+    if title:
+        fig.suptitle(title)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def gantt_figure(plan: Plan, path: Path, joint: set[str], title: str = "") -> None:
+    """Per robot: travel, idle and task bars labelled by instance; joint tasks highlighted."""
+    robots = [r for r, steps in plan.robots if steps]
+    fig, ax = plt.subplots(figsize=(11, 0.7 * len(robots) + 1.6), constrained_layout=True)
+    for y, (_, steps) in enumerate(reversed(plan.robots)):
+        for s in steps:
+            if s.arrive > s.depart:
+                ax.barh(
+                    y, s.arrive - s.depart, left=s.depart, height=0.25, color="tab:gray", alpha=0.6
+                )
+            if s.start > s.arrive:
+                ax.barh(y, s.start - s.arrive, left=s.arrive, height=0.25, color="gold")
+            colour = "tab:orange" if s.instance in joint else "tab:blue"
+            ax.barh(
+                y,
+                max(s.end - s.start, 0.15),
+                left=s.start,
+                height=0.6,
+                color=colour,
+                edgecolor="black",
+                linewidth=0.5,
+            )
+            ax.text(
+                s.start + (s.end - s.start) / 2,
+                y,
+                s.instance,
+                ha="center",
+                va="center",
+                fontsize=7,
+                color="white" if s.end - s.start >= 2 else "black",
+            )
+    ax.set_yticks(range(len(plan.robots)), [r for r, _ in reversed(plan.robots)])
+    ax.set_xlabel("time")
+    o = plan.objectives
+    ax.set_title(
+        title
+        or f"{plan.problem}: failure {o.failure_probability:.4f}, idle "
+        f"{o.idle:g}, travel {o.travel:g}"
+    )
+    handles = [
+        plt.Rectangle((0, 0), 1, 1, color=c, alpha=a)
+        for c, a in (("tab:gray", 0.6), ("gold", 1), ("tab:blue", 1), ("tab:orange", 1))
+    ]
+    ax.legend(
+        handles,
+        ["travel", "idle", "task", "joint task"],
+        loc="upper center",
+        bbox_to_anchor=(0.5, -0.12 - 0.05 / max(len(robots), 1)),
+        ncol=4,
+        fontsize=8,
+    )
+    ax.grid(axis="x", alpha=0.3)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

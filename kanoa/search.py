@@ -1,0 +1,691 @@
+"""Pareto search over allocations and robot orders with NSGA-II (pymoo).
+
+The problem (what a candidate is and what it scores), the encodings and the operators are kept
+apart, as pymoo does:
+
+- ``PlanSearch`` is the pymoo problem: decode genes to (allocation, orders), evaluate every
+  cluster with Storm (through a cache keyed by the cluster model), return the three objectives,
+  and one constraint: <= 0 when the plan is feasible and obeys the global allocation rules.
+- ``direct`` encoding (default): per instance one gene choosing its robot set among the valid
+  ones, and one priority key; orders are decoded by placing, at every point, the placeable
+  instance of least key, so every gene vector decodes to a valid allocation per instance and
+  valid orders. Crossover and mutation work per instance; repair clips genes into range.
+- ``pool`` encoding (the paper's): N allocations drawn, P orders each, one integer gene
+  indexing the pairs.
+
+Every evaluation is kept in an archive; the result is the exact non-dominated subset of the
+feasible candidates evaluated.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from pymoo.algorithms.moo.nsga2 import NSGA2
+from pymoo.core.crossover import Crossover
+from pymoo.core.duplicate import ElementwiseDuplicateElimination
+from pymoo.core.mutation import Mutation
+from pymoo.core.problem import Problem as PymooProblem
+from pymoo.core.repair import Repair
+from pymoo.core.sampling import Sampling
+from pymoo.indicators.hv import HV
+from pymoo.operators.crossover.sbx import SBX
+from pymoo.operators.mutation.pm import PM
+from pymoo.operators.repair.rounding import RoundingRepair
+from pymoo.operators.sampling.rnd import IntegerRandomSampling
+
+from kanoa.allocate import Allocation, Rules, allocation_rules, allocations, is_valid_allocation
+from kanoa.check import CheckResult, check_cluster
+from kanoa.evaluate import Cache, Evaluation, Limits, cache_key, cluster_jobs, evaluate
+from kanoa.instances import Mission
+from kanoa.mdp import build_mdp
+from kanoa.orders import Orders, orders_by_priority, random_orders
+from kanoa.plan import Objectives
+from kanoa.problem import Problem
+from kanoa.semantics import Semantics
+from kanoa.world import Distances
+
+STRATEGIES = ("direct", "pool")
+_TOP = 1.0 - 1e-9  # genes live in [0, 1)
+
+
+@dataclass(frozen=True)
+class Settings:
+    strategy: str = "direct"
+    population: int = 40
+    generations: int = 40
+    seed: int = 1
+    time_limit: float | None = None  # seconds of search, then stop with the best found
+    allocations: int = 30  # pool: allocations drawn
+    orders: int = 10  # pool: orders per allocation
+    limits: Limits = field(default_factory=Limits)
+    jobs: int = 2  # processes checking cluster models in parallel (1: in this process)
+    stall: int = 10  # stop once the front has not changed for this many generations
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """One evaluated candidate."""
+
+    index: int
+    generation: int
+    genes: tuple[float, ...]
+    allocation: Allocation
+    orders: Orders
+    feasible: bool
+    objectives: Objectives | None
+    reason: str | None
+    cached_clusters: int
+    clusters: int
+    seconds: float
+    evaluation: Evaluation | None = field(default=None, repr=False, compare=False)
+
+    @property
+    def vector(self) -> tuple[float, float, float] | None:
+        o = self.objectives
+        return None if o is None else (o.failure_probability, o.idle, o.travel)
+
+
+@dataclass(frozen=True)
+class GenerationStats:
+    generation: int
+    evaluations: int
+    feasible: int
+    front_size: int
+    hypervolume: float
+    best: tuple[float, float, float] | None  # least failure, then idle, then travel
+    cache_hits: int
+    cache_lookups: int
+    seconds: float
+
+
+@dataclass(frozen=True)
+class SearchResult:
+    front: tuple[Candidate, ...]  # one candidate per distinct objective vector
+    archive: tuple[Candidate, ...]
+    generations: tuple[GenerationStats, ...]
+    hypervolume: float
+    reference_point: tuple[float, float, float]
+    cache_hits: int
+    cache_lookups: int
+    seconds: float
+    interrupted: bool
+
+    @property
+    def cache_hit_rate(self) -> float:
+        return self.cache_hits / self.cache_lookups if self.cache_lookups else 0.0
+
+
+def reference_point(
+    problem: Problem, mission: Mission, distances: Distances
+) -> tuple[float, float, float]:
+    """The fixed hypervolume reference point of a problem: failure 1; idle: every robot idle
+    for the whole time available; travel: every robot of every instance crossing the longest
+    distance of the table. Objectives are divided by it, so the hypervolume lies in [0, 1]."""
+    horizon = problem.constraints.time_available or 1
+    longest = max(distances.table.values(), default=1.0) or 1.0
+    hops = sum(i.robots_needed for i in mission.instances)
+    return (1.0, float(len(problem.robots) * horizon), float(hops * longest))
+
+
+def non_dominated(points: Sequence[tuple[float, ...]]) -> list[int]:
+    """Indices of the points no other point dominates (all objectives minimised)."""
+    keep = []
+    for i, p in enumerate(points):
+        if not any(
+            all(a <= b for a, b in zip(q, p, strict=True)) and q != p
+            for j, q in enumerate(points)
+            if j != i
+        ):
+            keep.append(i)
+    return keep
+
+
+def _rounded(v: tuple[float, float, float]) -> tuple[float, float, float]:
+    return (round(v[0], 9), round(v[1], 6), round(v[2], 6))
+
+
+def pareto_front(candidates: Sequence[Candidate]) -> tuple[Candidate, ...]:
+    """The non-dominated feasible candidates, one per distinct objective vector, by failure."""
+    best: dict[tuple[float, float, float], Candidate] = {}
+    for c in candidates:
+        if c.feasible and c.vector is not None:
+            best.setdefault(_rounded(c.vector), c)
+    keys = list(best)
+    front = [best[keys[i]] for i in non_dominated(keys)]
+    return tuple(sorted(front, key=lambda c: _rounded(c.vector)))  # type: ignore[arg-type]
+
+
+def hypervolume(front: Sequence[Candidate], ref: tuple[float, float, float]) -> float:
+    if not front:
+        return 0.0
+    points = np.array([[v / r for v, r in zip(c.vector, ref, strict=True)] for c in front])
+    points = points[np.all(points < 1.0, axis=1)]
+    return float(HV(ref_point=np.ones(3))(points)) if len(points) else 0.0
+
+
+# ---- encodings
+
+
+class DirectEncoding:
+    """Genes: per instance an option gene (which robot set) and a priority key (order)."""
+
+    def __init__(self, mission: Mission, rules: Rules) -> None:
+        self.mission = mission
+        self.rules = rules
+        self.ids = rules.instances
+        self.options = rules.options
+        self.n = len(self.ids)
+        self.n_var = 2 * self.n
+        self._memo: dict[bytes, tuple[Allocation, Orders]] = {}
+
+    def decode(self, x: np.ndarray) -> tuple[Allocation, Orders]:
+        key = np.asarray(x, dtype=float).tobytes()
+        found = self._memo.get(key)
+        if found is None:
+            choice = []
+            for k, opts in enumerate(self.options):
+                choice.append(opts[min(int(x[k] * len(opts)), len(opts) - 1)])
+            allocation = Allocation(tuple(zip(self.ids, choice, strict=True)))
+            priority = {i: float(x[self.n + k]) for k, i in enumerate(self.ids)}
+            found = (allocation, orders_by_priority(self.mission, allocation, priority))
+            self._memo[key] = found
+        return found
+
+    def encode(
+        self, allocation: Allocation, order_rank: dict[str, float] | None = None
+    ) -> np.ndarray:
+        x = np.empty(self.n_var)
+        for k, (i, opts) in enumerate(zip(self.ids, self.options, strict=True)):
+            x[k] = (opts.index(allocation.of[i]) + 0.5) / len(opts)
+            x[self.n + k] = (order_rank or {}).get(i, (k + 0.5) / self.n)
+        return x
+
+
+class PoolEncoding:
+    """One integer gene indexing N allocations x P orders (the paper's scheme)."""
+
+    def __init__(self, pairs: list[tuple[Allocation, Orders]]) -> None:
+        self.pairs = pairs
+        self.n_var = 1
+
+    def decode(self, x: np.ndarray) -> tuple[Allocation, Orders]:
+        return self.pairs[min(max(round(float(x[0])), 0), len(self.pairs) - 1)]
+
+
+# ---- the pymoo problem
+
+
+class PlanSearch(PymooProblem):
+    def __init__(
+        self,
+        problem: Problem,
+        mission: Mission,
+        distances: Distances,
+        semantics: Semantics,
+        encoding: DirectEncoding | PoolEncoding,
+        rules: Rules,
+        limits: Limits,
+        on_candidate: Callable[[Candidate], None] | None = None,
+    ) -> None:
+        self.kanoa = problem
+        self.mission = mission
+        self.distances = distances
+        self.semantics = semantics
+        self.encoding = encoding
+        self.rules = rules
+        self.limits = limits
+        self.on_candidate = on_candidate
+        self.cache: Cache = {}
+        self.cache_hits = 0
+        self.cache_lookups = 0
+        self.archive: list[Candidate] = []
+        self.generation = 0
+        self.seen: dict[tuple[Allocation, Orders], Candidate] = {}
+        self.pool: Any = None  # a joblib.Parallel, set by search() when jobs > 1
+        pool = isinstance(encoding, PoolEncoding)
+        super().__init__(
+            n_var=encoding.n_var,
+            n_obj=3,
+            n_ieq_constr=1,
+            xl=0.0,
+            xu=(len(encoding.pairs) - 1) if pool else _TOP,  # type: ignore[union-attr]
+            vtype=int if pool else float,
+        )
+
+    def prefill(self, X: np.ndarray) -> None:
+        """Check, in one batch (in parallel when a pool is set), every cluster model of the
+        new candidates that the cache does not hold yet."""
+        pending: dict[tuple[str, bool], Any] = {}
+        for x in X:
+            allocation, orders = self.encoding.decode(x)
+            if (allocation, orders) in self.seen:
+                continue
+            if not is_valid_allocation(self.kanoa, allocation, self.rules):
+                continue
+            for job in cluster_jobs(
+                self.kanoa, self.mission, self.distances, allocation, orders, self.semantics
+            ):
+                model = build_mdp(job)
+                key = cache_key(model)
+                self.cache_lookups += 1
+                if key in self.cache or key in pending:
+                    self.cache_hits += 1
+                else:
+                    pending[key] = model
+        if not pending:
+            return
+        keys = list(pending)
+        models = [pending[k] for k in keys]
+        results = self.check_many(models)
+        for key, result in zip(keys, results, strict=True):
+            if result.status == "ok":
+                self.cache[key] = result
+
+    def check_many(self, models: list[Any]) -> list[CheckResult]:
+        limits = self.limits
+        if self.pool is None or len(models) < 4:
+            return [_check_model(m.text, m.state_bound, limits) for m in models]
+        from joblib import delayed
+
+        return list(self.pool(delayed(_check_model)(m.text, m.state_bound, limits) for m in models))
+
+    def _evaluate(self, X: np.ndarray, out: dict[str, Any], *args: Any, **kwargs: Any) -> None:
+        self.prefill(X)
+        F = np.empty((len(X), 3))
+        G = np.empty((len(X), 1))
+        for row, x in enumerate(X):
+            c = self.candidate(x)
+            if c.feasible and c.vector is not None:
+                F[row] = c.vector
+                G[row] = -1.0
+            else:
+                # Infeasible: a constraint violation, with objectives that rank last.
+                F[row] = (1.0, 1e9, 1e9)
+                G[row] = 1.0
+        out["F"] = F
+        out["G"] = G
+
+    def candidate(self, x: np.ndarray) -> Candidate:
+        allocation, orders = self.encoding.decode(x)
+        key = (allocation, orders)
+        if key in self.seen:  # the same plan again: its values are known
+            return self.seen[key]
+        start = time.perf_counter()
+        verdict = is_valid_allocation(self.kanoa, allocation, self.rules)
+        if not verdict:
+            c = self._record(x, allocation, orders, None, verdict.reason, 0, 0, start)
+        else:
+            ev = evaluate(
+                self.kanoa,
+                self.mission,
+                self.distances,
+                allocation,
+                orders,
+                self.semantics,
+                limits=self.limits,
+                cache=self.cache,
+            )
+            hits = sum(cl.cached for cl in ev.clusters)
+            c = self._record(x, allocation, orders, ev, ev.reason, hits, len(ev.clusters), start)
+        self.seen[key] = c
+        return c
+
+    def _record(
+        self,
+        x: np.ndarray,
+        allocation: Allocation,
+        orders: Orders,
+        ev: Evaluation | None,
+        reason: str | None,
+        hits: int,
+        clusters: int,
+        start: float,
+    ) -> Candidate:
+        feasible = ev is not None and ev.feasible
+        min_success = self.kanoa.constraints.min_success
+        objectives = ev.objectives if ev is not None else None
+        if (
+            feasible
+            and objectives is not None
+            and min_success is not None
+            and 1.0 - objectives.failure_probability < min_success - 1e-12
+        ):
+            feasible = False
+            reason = f"success probability below the minimum {min_success:g}"
+        c = Candidate(
+            len(self.archive),
+            self.generation,
+            tuple(float(v) for v in x),
+            allocation,
+            orders,
+            feasible,
+            ev.objectives if ev is not None and feasible else None,
+            reason,
+            hits,
+            clusters,
+            time.perf_counter() - start,
+            ev,
+        )
+        self.archive.append(c)
+        if self.on_candidate:
+            self.on_candidate(c)
+        return c
+
+
+# ---- operators of the direct encoding
+
+
+def _check_model(text: str, state_bound: int | None, limits: Limits) -> CheckResult:
+    return check_cluster(
+        text, state_bound=state_bound, max_states=limits.max_states, time_limit=limits.time_limit
+    )
+
+
+class _Seeded(Sampling):
+    """Random genes, with the greedy constructions in the first rows."""
+
+    def __init__(self, seeds: list[np.ndarray]) -> None:
+        super().__init__()
+        self.seeds = seeds
+
+    def _do(
+        self, problem: Any, n_samples: int, *args: Any, random_state: Any = None, **kwargs: Any
+    ) -> np.ndarray:
+        X = random_state.random((n_samples, problem.n_var)) * _TOP
+        for k, s in enumerate(self.seeds[:n_samples]):
+            X[k] = s
+        return X
+
+
+class _InstanceCrossover(Crossover):
+    """Uniform crossover per instance: a child takes both genes of an instance (robots and
+    priority) from the same parent, so good sub-assignments travel together."""
+
+    def __init__(self, n: int) -> None:
+        super().__init__(n_parents=2, n_offsprings=2)
+        self.n = n
+
+    def _do(
+        self, problem: Any, X: np.ndarray, *args: Any, random_state: Any = None, **kwargs: Any
+    ) -> np.ndarray:
+        _, n_matings, _ = X.shape
+        out = X.copy()
+        for m in range(n_matings):
+            swap = random_state.random(self.n) < 0.5
+            idx = np.concatenate([swap, swap])
+            out[0, m, idx], out[1, m, idx] = X[1, m, idx], X[0, m, idx]
+        return out
+
+
+class _InstanceMutation(Mutation):
+    """Per instance, with probability 1/n: new robots; with probability 0.3, one mission task
+    moves as a whole to one robot (single moves rarely pay off alone: a robot's route changes
+    only when a whole room changes hands); with probability 1/2, the priorities of two
+    instances swap (a change of order); keys also drift a little."""
+
+    def __init__(self, encoding: DirectEncoding) -> None:
+        super().__init__()
+        self.n = encoding.n
+        self.encoding = encoding
+        self.index = {i: k for k, i in enumerate(encoding.ids)}
+        # mission task -> [(gene index, {robot: option index with that robot alone})]
+        groups: dict[str, list[tuple[int, dict[str, int]]]] = {}
+        for k, (i, opts) in enumerate(zip(encoding.ids, encoding.options, strict=True)):
+            solo = {o[0]: j for j, o in enumerate(opts) if len(o) == 1}
+            if solo:
+                groups.setdefault(encoding.mission.instance[i].mission_task, []).append((k, solo))
+        self.groups = [g for g in groups.values() if len(g) > 1]
+        self.sizes = [len(o) for o in encoding.options]
+
+    def _pair(self, row: np.ndarray, random_state: Any) -> tuple[int, int]:
+        """Two instances of one robot (swapping their priorities changes its order)."""
+        allocation, _ = self.encoding.decode(np.clip(row, 0.0, _TOP))
+        lists = [t for t in allocation.tasks.values() if len(t) > 1]
+        if not lists:
+            a, b = random_state.integers(0, self.n, 2)
+            return int(a), int(b)
+        mine = lists[random_state.integers(0, len(lists))]
+        a, b = random_state.choice(len(mine), 2, replace=False)
+        return self.index[mine[a]], self.index[mine[b]]
+
+    def _move_group(self, row: np.ndarray, random_state: Any) -> None:
+        group = self.groups[random_state.integers(0, len(self.groups))]
+        robots = sorted(set.intersection(*(set(solo) for _, solo in group)) or set(group[0][1]))
+        robot = robots[random_state.integers(0, len(robots))]
+        for k, solo in group:
+            if robot in solo:
+                row[k] = (solo[robot] + 0.5) / self.sizes[k]
+
+    def _do(
+        self, problem: Any, X: np.ndarray, *args: Any, random_state: Any = None, **kwargs: Any
+    ) -> np.ndarray:
+        X = X.copy()
+        n = self.n
+        for row in X:
+            redraw = random_state.random(n) < 1.0 / n
+            row[:n][redraw] = random_state.random(int(redraw.sum())) * _TOP
+            if self.groups and random_state.random() < 0.3:
+                self._move_group(row, random_state)
+            if random_state.random() < 0.5:
+                a, b = self._pair(row, random_state)
+                row[n + a], row[n + b] = row[n + b], row[n + a]
+            drift = random_state.random(n) < 1.0 / n
+            row[n:][drift] += random_state.normal(0, 0.1, int(drift.sum()))
+        return X
+
+
+class _Clip(Repair):
+    def _do(self, problem: Any, X: np.ndarray, **kwargs: Any) -> np.ndarray:
+        return np.clip(X, 0.0, _TOP)
+
+
+class _SamePlan(ElementwiseDuplicateElimination):
+    """Two gene vectors are duplicates when they decode to the same plan."""
+
+    def __init__(self, encoding: DirectEncoding) -> None:
+        super().__init__()
+        self.encoding = encoding
+
+    def is_equal(self, a: Any, b: Any) -> bool:
+        return self.encoding.decode(a.X) == self.encoding.decode(b.X)
+
+
+def greedy_seeds(
+    problem: Problem, mission: Mission, distances: Distances, encoding: DirectEncoding
+) -> list[np.ndarray]:
+    """Constructions a person would try first, each in mission order: the nearest capable
+    robots (each instance to the robots whose routes it extends least, so a robot keeps to
+    its neighbourhood), and the most reliable robots (nearest among equals)."""
+    seeds = []
+    for rank in ("nearest", "reliable"):
+        here = {r.name: r.start for r in problem.robots}
+        choice = []
+        for i, opts in zip(encoding.ids, encoding.options, strict=True):
+            inst = mission.instance[i]
+
+            def score(
+                option: tuple[str, ...], inst: Any = inst, here: Any = here, rank: str = rank
+            ) -> tuple[float, float]:
+                near = sum(distances(here[r], inst.location) for r in option)
+                fail = -math.prod(problem.robot[r].skills[inst.type].success for r in option)
+                return (near, fail) if rank == "nearest" else (fail, near)
+
+            best = min(opts, key=score)
+            for r in best:
+                here[r] = inst.location
+            choice.append(best)
+        allocation = Allocation(tuple(zip(encoding.ids, choice, strict=True)))
+        seeds.append(encoding.encode(allocation))
+        seeds.append(
+            encoding.encode(allocation, route_priorities(problem, mission, distances, allocation))
+        )
+    return seeds
+
+
+def route_priorities(
+    problem: Problem, mission: Mission, distances: Distances, allocation: Allocation
+) -> dict[str, float]:
+    """Priorities that make each robot visit its mission tasks nearest first (from where it
+    stands), keeping each mission task's instances together in mission order."""
+    rank: dict[str, float] = {}
+    n = len(mission.instances)
+    for robot, mine in allocation.tasks.items():
+        groups: dict[str, list[str]] = {}
+        for i in mine:
+            groups.setdefault(mission.instance[i].mission_task, []).append(i)
+        here = problem.robot[robot].start
+        step = 0
+        while groups:
+            task = min(
+                groups, key=lambda t: distances(here, mission.instance[groups[t][0]].location)
+            )
+            for i in groups.pop(task):
+                rank[i] = min(rank.get(i, n), step)
+                step += 1
+                here = mission.instance[i].location
+    order = sorted(rank, key=lambda i: (rank[i], mission.instances.index(mission.instance[i])))
+    return {i: (k + 0.5) / n for k, i in enumerate(order)}
+
+
+def search(
+    problem: Problem,
+    mission: Mission,
+    distances: Distances,
+    semantics: Semantics,
+    settings: Settings = Settings(),
+    *,
+    on_generation: Callable[[GenerationStats], None] | None = None,
+    on_candidate: Callable[[Candidate], None] | None = None,
+    should_stop: Callable[[], bool] | None = None,
+) -> SearchResult:
+    """Run NSGA-II; Ctrl-C (KeyboardInterrupt) or `should_stop` ends it with the best front
+    found so far."""
+    if settings.strategy not in STRATEGIES:
+        raise ValueError(f"unknown strategy {settings.strategy!r}; choose one of {STRATEGIES}")
+    start = time.perf_counter()
+    rules = allocation_rules(problem, mission)
+    if settings.strategy == "pool":
+        pairs = [
+            (a, o)
+            for k, a in enumerate(allocations(problem, settings.allocations, settings.seed, rules))
+            for o in random_orders(mission, a, settings.orders, seed=settings.seed + k)
+        ]
+        encoding: DirectEncoding | PoolEncoding = PoolEncoding(pairs)
+        algorithm = NSGA2(
+            pop_size=settings.population,
+            sampling=IntegerRandomSampling(),
+            crossover=SBX(prob=0.9, eta=15, vtype=float, repair=RoundingRepair()),
+            mutation=PM(eta=20, vtype=float, repair=RoundingRepair()),
+            eliminate_duplicates=True,
+        )
+    else:
+        allocations(problem, 1, settings.seed, rules)  # raises, naming the rule, if none exists
+        direct = DirectEncoding(mission, rules)
+        encoding = direct
+        algorithm = NSGA2(
+            pop_size=settings.population,
+            sampling=_Seeded(greedy_seeds(problem, mission, distances, direct)),
+            crossover=_InstanceCrossover(direct.n),
+            mutation=_InstanceMutation(direct),
+            repair=_Clip(),
+            eliminate_duplicates=_SamePlan(direct),
+        )
+    target = PlanSearch(
+        problem, mission, distances, semantics, encoding, rules, settings.limits, on_candidate
+    )
+    if settings.jobs > 1:
+        from joblib import Parallel
+
+        target.pool = Parallel(n_jobs=settings.jobs, backend="loky")
+        target.pool.__enter__()
+    try:
+        return _run(
+            algorithm,
+            target,
+            problem,
+            mission,
+            distances,
+            settings,
+            start,
+            on_generation,
+            should_stop,
+        )
+    finally:
+        if target.pool is not None:
+            target.pool.__exit__(None, None, None)
+
+
+def _run(
+    algorithm: Any,
+    target: PlanSearch,
+    problem: Problem,
+    mission: Mission,
+    distances: Distances,
+    settings: Settings,
+    start: float,
+    on_generation: Callable[[GenerationStats], None] | None,
+    should_stop: Callable[[], bool] | None,
+) -> SearchResult:
+    ref = reference_point(problem, mission, distances)
+    algorithm.setup(
+        target, termination=("n_gen", settings.generations), seed=settings.seed, verbose=False
+    )
+    stats: list[GenerationStats] = []
+    interrupted = False
+    last_front: list[tuple[float, float, float]] = []
+    unchanged = 0
+    try:
+        while algorithm.has_next():
+            target.generation = algorithm.n_gen or 0
+            algorithm.next()
+            front = pareto_front(target.archive)
+            best = front[0].vector if front else None
+            stats.append(
+                GenerationStats(
+                    len(stats) + 1,
+                    len(target.archive),
+                    sum(c.feasible for c in target.archive),
+                    len(front),
+                    hypervolume(front, ref),
+                    best,
+                    target.cache_hits,
+                    target.cache_lookups,
+                    time.perf_counter() - start,
+                )
+            )
+            if on_generation:
+                on_generation(stats[-1])
+            if (
+                settings.time_limit is not None
+                and time.perf_counter() - start > settings.time_limit
+            ):
+                break
+            if should_stop is not None and should_stop():
+                break
+            vectors = [_rounded(c.vector) for c in front]  # type: ignore[arg-type]
+            if vectors != last_front:
+                last_front, unchanged = vectors, 0
+            else:
+                unchanged += 1
+                if settings.stall and unchanged >= settings.stall:
+                    break
+    except KeyboardInterrupt:
+        interrupted = True
+    front = pareto_front(target.archive)
+    return SearchResult(
+        front,
+        tuple(target.archive),
+        tuple(stats),
+        hypervolume(front, ref),
+        ref,
+        target.cache_hits,
+        target.cache_lookups,
+        time.perf_counter() - start,
+        interrupted,
+    )
