@@ -82,7 +82,19 @@ def check_cluster(
 
 
 def _check_here(model: str, max_states: int, time_limit: float, scheduler: bool) -> CheckResult:
-    # Storm's own alarm aborts a long build; reset it at once, or Storm kills the process.
+    """In this process, for models the builder bounds: small, so they need no alarm. Storm's
+    own signal handler is kept out of this process, because it would take over Ctrl-C."""
+    try:
+        return _check(model, max_states, scheduler)
+    except RuntimeError as e:
+        return CheckResult("error", message=str(e).splitlines()[0] if str(e) else "Storm error")
+
+
+def _check_with_alarm(
+    model: str, max_states: int, time_limit: float, scheduler: bool
+) -> CheckResult:
+    """In a child process: Storm's alarm aborts a build that runs over the time limit (reset
+    at once after, or Storm kills the process)."""
     developer.install_signal_handler(1)
     developer.set_timeout_alarm(max(1, math.ceil(time_limit)))
     try:
@@ -193,7 +205,7 @@ def _child(conn: Any, model: str, max_states: int, time_limit: float, scheduler:
     limit = _BASE_BYTES + _BYTES_PER_STATE * max_states
     resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
     try:
-        result = _check_here(model, max_states, time_limit, scheduler)
+        result = _check_with_alarm(model, max_states, time_limit, scheduler)
     except MemoryError:
         result = CheckResult("limit", message="memory limit reached")
     except Exception as e:  # report, do not die: the parent must learn what happened
@@ -210,15 +222,17 @@ def _check_in_child(model: str, max_states: int, time_limit: float, scheduler: b
     proc.start()
     child.close()
     result: CheckResult | None = None
-    if parent.poll(time_limit + 5):
-        try:
-            result = parent.recv()
-        except EOFError:
-            result = None
-    proc.join(timeout=1)
-    if proc.is_alive():
-        proc.kill()
-        proc.join()
+    try:
+        if parent.poll(time_limit + 5):
+            try:
+                result = parent.recv()
+            except EOFError:
+                result = None
+        proc.join(timeout=1)
+    finally:  # also on Ctrl-C: never leave a model checker behind
+        if proc.is_alive():
+            proc.kill()
+            proc.join()
     if result is None:
         elapsed = time.perf_counter() - start
         if elapsed >= time_limit:
