@@ -7,7 +7,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-stamp
 SWEEP ?= scaling.yaml
 
-.PHONY: install test sweep bench lint clean
+.PHONY: install test sweep bench reference lint clean
 
 $(STAMP): pyproject.toml constraints.txt
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -25,12 +25,18 @@ lint: $(STAMP)
 	$(BIN)/ruff format --check kanoa runner tests
 
 sweep: $(STAMP)
-	@echo "The sweep runner arrives with issue 6; until then 'make sweep' checks the bundled problems."
+	@echo "The sweep runner arrives with issue 6; until then 'make sweep' checks the bundled"
+	@echo "problems and solves the hospital mission."
 	$(BIN)/kanoa check sweeps/problems/hospital.mydsl
 	$(BIN)/kanoa check sweeps/problems/warehouse.mydsl
+	$(BIN)/kanoa solve sweeps/problems/hospital.mydsl --out results/solve/hospital
 
 bench: $(STAMP)
 	$(BIN)/python -m runner.bench
+
+# All 290 (allocation, permutation) pairs of the original tool, under its semantics.
+reference: $(STAMP)
+	$(BIN)/python -m runner.reference
 
 clean:
 	rm -rf $(VENV) results .pytest_cache .ruff_cache .hypothesis *.egg-info

@@ -11,6 +11,7 @@ import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from rich.console import Console
 from rich.table import Table
@@ -32,6 +33,7 @@ from kanoa.problem import (
     Problem,
     Robot,
 )
+from kanoa.search import Settings, search
 from kanoa.semantics import KANOA, Job, make_job
 from kanoa.world import distances, needed_pairs
 
@@ -133,7 +135,31 @@ def main() -> int:
     console = Console()
     console.print(table)
     console.print(_cluster_scaling())
+    console.print(_hospital_search(p, m, d))
     return 0
+
+
+def _hospital_search(p: Problem, m: Any, d: Any) -> Table:
+    """The issue's figure: the exact front for 5 of 5 seeds, each run under 10 s wall."""
+    expected = [(0.418442886, 1.0, 57.0), (0.418442886, 2.0, 56.0)]
+    t = Table(title="Hospital search, default settings (kanoa semantics)", title_justify="left")
+    for col in ("seed", "front", "exact", "candidates", "generations", "cache hits", "wall"):
+        t.add_column(col, justify="right")
+    for seed in range(1, 6):
+        start = time.perf_counter()
+        r = search(p, m, d, KANOA, Settings(seed=seed))
+        wall = time.perf_counter() - start
+        front = [(round(c.vector[0], 9), c.vector[1], c.vector[2]) for c in r.front]
+        t.add_row(
+            str(seed),
+            "; ".join(f"{f:.9f}/{i:g}/{tr:g}" for f, i, tr in front),
+            "yes" if front == expected else "NO",
+            str(len(r.archive)),
+            str(len(r.generations)),
+            f"{r.cache_hit_rate:.0%}",
+            f"{wall:.1f} s",
+        )
+    return t
 
 
 def synthetic_cluster(n_robots: int, n_instances: int) -> Job:
