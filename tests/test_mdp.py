@@ -191,9 +191,9 @@ def test_models_parse_without_warnings_and_reload_from_disk(
         paths.append(str(path))
     script = (
         "import sys, stormpy\n"
+        "from kanoa.check import PROPERTIES\n"  # before WARN: importing it turns logs off
         "from stormpy import developer\n"
         "developer.set_log_level(developer.LogLevel.WARN)\n"
-        "from kanoa.check import PROPERTIES\n"
         "for path in sys.argv[1:]:\n"
         "    prog = stormpy.parse_prism_program(path)\n"
         "    props = stormpy.parse_properties(';'.join(PROPERTIES.values()), prog)\n"

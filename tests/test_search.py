@@ -61,7 +61,8 @@ def test_pool_strategy_front_and_direct_dominates_it(hospital_file) -> None:
     feasible = [c for c in pool.archive if c.feasible]
     vectors = sorted({(round(c.vector[0], 9), c.vector[1], c.vector[2]) for c in feasible})
     assert sorted(rounded(pool.front)) == sorted(vectors[i] for i in non_dominated(vectors))
-    direct = search(p, m, d, KANOA_2022, Settings(seed=1))
+    direct = search(p, m, d, KANOA_2022, Settings(seed=1, population=20, generations=15,
+                                                  stall=5))
     for q in pool.front:
         assert any(all(a <= b + 1e-9 for a, b in zip(c.vector, q.vector, strict=True))
                    for c in direct.front), q.vector

@@ -1,0 +1,331 @@
+"""Cluster MDPs under kanoa-2022: the original tool's models, the reductions, Storm warnings."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import reference_data as ref
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
+from jobs import jobs_of
+from strategies import small_problems
+
+from kanoa.check import check_cluster
+from kanoa.cluster import cluster_robots
+from kanoa.mdp import build_mdp
+from kanoa.mdp_2022 import build_mdp_2022
+from kanoa.problem import Problem
+from kanoa.semantics import KANOA_2022, Job, RobotSteps, Step, make_job
+from kanoa.world import distances, needed_pairs
+
+Values = tuple[float, float, float | None, float | None]
+
+
+def reference_jobs(allocation: str, permutation: int) -> list[Job]:
+    problem, mission = ref.hospital()
+    alloc = ref.allocations(mission)[allocation]
+    orders = ref.permutations(mission)[allocation, permutation]
+    table = distances(problem, needed_pairs(problem, mission.sites))
+    return [
+        make_job(problem, mission, table, alloc, c, orders.restrict(c.robots), KANOA_2022)
+        for c in cluster_robots(mission, alloc, tuple(r.name for r in problem.robots))
+    ]
+
+
+def check(text: str, bound: int | None = None) -> tuple[Values, int]:
+    """(feasible, success, idle, travel), idle and travel rounded off Storm's float noise on
+    whole numbers, and the states."""
+    r = check_cluster(text, state_bound=bound, max_states=5_000_000, time_limit=120)
+    assert r.status == "ok", r.message
+    idle = None if r.idle is None else round(r.idle, 6)
+    travel = None if r.travel is None else round(r.travel, 6)
+    return (round(r.feasible, 9), r.success, idle, travel), r.states
+
+
+def same(*values: Values) -> bool:
+    """Equal values: success to 1e-9 (Storm sums in another order), the rest exactly."""
+    first = values[0]
+    return all(
+        (v[0], v[2], v[3]) == (first[0], first[2], first[3])
+        and math.isclose(v[1], first[1], abs_tol=1e-9)
+        for v in values
+    )
+
+
+def both(job: Job) -> tuple[tuple[Values, int], tuple[Values, int]]:
+    """Reduced and unreduced: values and states; each state bound holds."""
+    out = []
+    for reduced in (True, False):
+        model = build_mdp_2022(job, reduced=reduced)
+        got = check(model.text, model.state_bound)
+        assert model.state_bound is None or got[1] <= model.state_bound
+        out.append(got)
+    return out[0], out[1]
+
+
+PARETO = ("hospital", "pareto-models")
+
+
+@pytest.mark.parametrize("k", [0, 1, 2])
+def test_generated_models_give_the_reference_models_values(k: int) -> None:
+    """Allocation17, permutation 9 (Table 1 row 1): each of the original's three models, with
+    the two labels of our convention, against our reduced and unreduced models of the cluster
+    with the same robots."""
+    text = ref.reference(*PARETO, f"Allocation17_9_{k}.prism").read_text()
+    robots = set(re.findall(r"^module (\w+)", text, re.M))
+    (job,) = [j for j in reference_jobs("Allocation17", 9) if {r.robot for r in j.robots} == robots]
+    original, original_states = check(text + '\nlabel "done" = done;\nlabel "failed" = !success;\n')
+    (reduced, reduced_states), (unreduced, unreduced_states) = both(job)
+    assert same(reduced, unreduced, original)
+    # Same shape as the original: the very same reachable states (23496 / 45834 / 434).
+    assert unreduced_states == original_states
+    assert reduced_states <= 30 and reduced_states * 30 < original_states
+
+
+def test_table_1_row_1_is_reproduced() -> None:
+    results = [check(build_mdp_2022(j).text)[0] for j in reference_jobs("Allocation17", 9)]
+    assert all(v[0] == 1.0 for v in results)
+    assert math.isclose(1 - math.prod(v[1] for v in results), 0.6342381093023137, abs_tol=1e-9)
+    assert sum(v[2] or 0 for v in results) == 6
+    assert sum(v[3] or 0 for v in results) + KANOA_2022.travel_offset == 80
+
+
+def test_build_mdp_dispatches_on_the_semantics() -> None:
+    for job in reference_jobs("Allocation17", 9):
+        for reduced in (True, False):
+            assert build_mdp(job, reduced=reduced) == build_mdp_2022(job, reduced=reduced)
+
+
+def test_models_name_things_readably() -> None:
+    job = next(j for j in reference_jobs("Allocation17", 9) if j.robots[0].robot == "r3")
+    text = build_mdp_2022(job).text
+    assert "module r3" in text and "//   0: m4/0 (at4_notify at room3)" in text
+    assert "[r3_m3_1_0]" in text and "m3_1_0_start" in text  # m3/1/0 as an identifier
+    movers = build_mdp_2022(reference_jobs("Allocation17", 9)[0], reduced=False).text
+    assert "[m2_joint]" in movers and "r1_t=r2_t" in movers
+
+
+# --- reduced == unreduced: the reference pairs whose unreduced models are small, and variants
+
+
+def _small_reference_jobs(limit: int = 16, max_bound: int = 200_000) -> list[tuple[str, Job]]:
+    problem, mission = ref.hospital()
+    table = distances(problem, needed_pairs(problem, mission.sites))
+    allocs, perms = ref.allocations(mission), ref.permutations(mission)
+    robot_order = tuple(r.name for r in problem.robots)
+    seen: dict[str, tuple[str, Job]] = {}
+    for (a, p), orders in sorted(perms.items()):
+        for c in cluster_robots(mission, allocs[a], robot_order):
+            job = make_job(
+                problem, mission, table, allocs[a], c, orders.restrict(c.robots), KANOA_2022
+            )
+            bound = build_mdp_2022(job, reduced=False).state_bound
+            key = build_mdp_2022(job).text
+            if len(job.robots) > 1 and bound is not None and bound <= max_bound:
+                seen.setdefault(key, (f"{a}_{p}_{'_'.join(c.robots)}", job))
+    found = list(seen.values())
+    return found[:: max(1, len(found) // limit)][:limit]  # spread over the allocations
+
+
+def _variants(job: Job) -> list[Job]:
+    """The job as given, with less time, and with a small idle budget."""
+    work = max(sum(s.travel + s.duration for s in r.steps) for r in job.robots)
+    return [
+        job,
+        dataclasses.replace(job, time_available=work + 3),
+        dataclasses.replace(job, time_available=work + 1),
+        dataclasses.replace(job, max_idle=2),
+        dataclasses.replace(job, max_idle=0, time_available=work + 8),
+    ]
+
+
+@pytest.fixture(scope="module")
+def small_jobs() -> list[tuple[str, Job]]:
+    return _small_reference_jobs()
+
+
+def test_reduced_equals_unreduced_on_reference_clusters(small_jobs) -> None:
+    assert len(small_jobs) == 16
+    outcomes = set()
+    for name, job in small_jobs:
+        for k, variant in enumerate(_variants(job)):
+            (red, red_states), (unred, unred_states) = both(variant)
+            assert same(red, unred), (name, k, build_mdp_2022(variant).text)
+            assert red_states < unred_states
+            outcomes.add((red[0], red[2] is not None and red[2] > 0))
+    # the variants reach feasible schedules with idle, and infeasible ones
+    assert outcomes >= {(1.0, True), (0.0, False)}
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    small_problems(max_robots=3, max_mission=3, global_rules=False, areas=False),
+    st.integers(0, 100),
+    st.integers(0, 4),
+    st.integers(8, 40),
+)
+def test_reduced_equals_unreduced_on_random_problems(
+    problem: Problem, seed: int, max_idle: int, time_available: int
+) -> None:
+    """Random problems have joint instances with predecessors, predecessors of other robots,
+    fractional distances (travel time truncated, travel cost rounded up)."""
+    for job in jobs_of(problem, seed, KANOA_2022):
+        job = dataclasses.replace(job, max_idle=max_idle, time_available=time_available)
+        bound = build_mdp_2022(job, reduced=False).state_bound
+        if bound is not None and bound > 300_000:
+            continue  # too slow for the unreduced model
+        (red, _), (unred, _) = both(job)
+        assert same(red, unred), build_mdp_2022(job).text
+
+
+@st.composite
+def ordered_jobs(draw: st.DrawFn) -> Job:
+    """Random jobs of 2-3 robots rich in what makes kanoa-2022 order-sensitive: predecessors
+    of other robots (the guard on their current clock), joint steps, joint predecessors, tight
+    time and idle limits. Instances are placed in one global order and each robot's order is
+    that order restricted to it; predecessors come from earlier instances."""
+    robots = [f"r{k}" for k in range(draw(st.integers(2, 3)))]
+    n = draw(st.integers(3, 7))
+    orders: dict[str, list[tuple[str, int, int]]] = {r: [] for r in robots}
+    preds: dict[str, set[str]] = {}
+    for i in range(n):
+        inst = f"i{i}"
+        first = draw(st.sampled_from(robots))
+        mine = [first]
+        if draw(st.integers(0, 3)) == 0:  # joint, one instance in four
+            mine.append(draw(st.sampled_from([r for r in robots if r != first])))
+        for r in mine:
+            orders[r].append((inst, draw(st.integers(0, 4)), draw(st.integers(1, 4))))
+        if i:
+            preds[inst] = set(
+                draw(st.lists(st.sampled_from([f"i{k}" for k in range(i)]), max_size=2))
+            )
+    work = max(sum(t + d for _, t, d in v) for v in orders.values())
+    return _job(
+        {r: v for r, v in orders.items() if v},
+        preds,
+        time_available=work + draw(st.integers(0, 20)),
+        max_idle=draw(st.sampled_from([1, 3, 6, 10, 30])),
+        success=draw(st.sampled_from([0.8, 0.95, 1.0])),
+    )
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(ordered_jobs())
+def test_reduced_equals_unreduced_on_random_ordered_jobs(job: Job) -> None:
+    bound = build_mdp_2022(job, reduced=False).state_bound
+    assume(bound is not None and bound <= 400_000)
+    (red, _), (unred, _) = both(job)
+    assert same(red, unred), build_mdp_2022(job).text
+
+
+# --- hand-made jobs where the firing order decides
+
+
+def _job(
+    orders: dict[str, list[tuple[str, int, int]]],
+    preds: dict[str, set[str]],
+    time_available: int = 100,
+    max_idle: int = 30,
+    success: float = 0.9,
+) -> Job:
+    """Robot -> [(instance, travel, duration)]; an instance listed by two robots is joint."""
+    robots, partners = [], {}
+    for r, steps in orders.items():
+        out = []
+        for inst, travel, duration in steps:
+            out.append(Step(inst, "t", "l", "l", float(travel), travel, duration, success))
+            partners.setdefault(inst, []).append(r)
+        robots.append(RobotSteps(r, "l", tuple(out)))
+    return Job(
+        KANOA_2022,
+        tuple(robots),
+        {i: frozenset(preds.get(i, ())) for i in partners},
+        {i: tuple(v) for i, v in partners.items()},
+        time_available,
+        max_idle,
+    )
+
+
+def test_ordered_guard_reads_the_current_clock_of_the_predecessor_robot() -> None:
+    # b's u waits for a's p and for a's clock: right after p (clock 2) no idle is needed; after
+    # a's long q (clock 52) b would idle 41 > 30. Only the right firing order is feasible.
+    job = _job({"a": [("p", 1, 1), ("q", 0, 50)], "b": [("x", 10, 1), ("u", 0, 1)]}, {"u": {"p"}})
+    (red, _), (unred, _) = both(job)
+    assert same(red, unred, (1.0, 0.9**4, 0.0, 11.0))
+    # the same with b slower than a: b must idle up to a's clock, 5 - 4 = 1
+    job = _job({"a": [("p", 4, 1), ("q", 0, 50)], "b": [("x", 3, 1), ("u", 0, 1)]}, {"u": {"p"}})
+    (red, _), (unred, _) = both(job)
+    assert same(red, unred) and red[2] == 1.0
+
+
+def test_mutually_ordered_robots_and_joint_steps() -> None:
+    # each robot waits for the other's first step: neither step after the first is safe
+    job = _job(
+        {
+            "a": [("p", 3, 2), ("u", 1, 1), ("j", 2, 3)],
+            "b": [("q", 1, 1), ("v", 2, 2), ("j", 0, 3)],
+        },
+        {"u": {"q"}, "v": {"p"}, "j": {"u"}},
+    )
+    for variant in _variants(job):
+        (red, _), (unred, _) = both(variant)
+        assert same(red, unred)
+
+
+def test_edge_cases_no_idle_limit_a_robot_without_steps_and_name_clashes() -> None:
+    job = _job({"a": [("p", 1, 1), ("q", 0, 50)], "b": [("x", 10, 1), ("u", 0, 1)]}, {"u": {"p"}})
+    (red, _), (unred, _) = both(dataclasses.replace(job, max_idle=None, time_available=60))
+    assert same(red, unred, (1.0, 0.9**4, 0.0, 11.0))
+    one = _job({"a": [("p", 1, 1)]}, {})
+    lazy = dataclasses.replace(one, robots=(*one.robots, RobotSteps("z", "l", ())))
+    (red, _), (unred, _) = both(lazy)
+    assert same(red, unred, (1.0, 0.9, 0.0, 1.0))
+    with pytest.raises(ValueError, match="collide"):
+        build_mdp_2022(_job({"a": [("m/1", 1, 1)], "b": [("m_1", 1, 1)]}, {}))
+
+
+def test_models_parse_without_storm_warnings(tmp_path: Path) -> None:
+    texts = []
+    for job in reference_jobs("Allocation17", 9):
+        texts.append(build_mdp_2022(job).text)
+        if len(job.robots) < 3:
+            texts.append(build_mdp_2022(job, reduced=False).text)
+    mixed = _job(
+        {
+            "a": [("p", 3, 2), ("u", 1, 1), ("j", 2, 3)],
+            "b": [("q", 1, 1), ("v", 2, 2), ("j", 0, 3)],
+        },
+        {"u": {"q"}, "v": {"p"}, "j": {"u"}},
+    )
+    texts += [build_mdp_2022(mixed).text, build_mdp_2022(mixed, reduced=False).text]
+    paths = []
+    for k, text in enumerate(texts):
+        path = tmp_path / f"model-{k}.prism"
+        path.write_text(text)
+        paths.append(str(path))
+    # kanoa.check turns Storm's log off when imported: import it first, then turn it on.
+    script = (
+        "import sys, stormpy\n"
+        "from kanoa.check import PROPERTIES\n"
+        "from stormpy import developer\n"
+        "developer.set_log_level(developer.LogLevel.WARN)\n"
+        "for path in sys.argv[1:]:\n"
+        "    prog = stormpy.parse_prism_program(path)\n"
+        "    props = stormpy.parse_properties(';'.join(PROPERTIES.values()), prog)\n"
+        "    m = stormpy.build_model(prog, options=stormpy.BuilderOptions(props))\n"
+        "    for p in props: stormpy.model_checking(m, p)\n"
+        "    print(path, m.nr_states)\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", script, *paths], capture_output=True, text=True, timeout=120
+    )
+    assert out.returncode == 0, out.stderr
+    assert "WARN" not in out.stdout + out.stderr and "ERROR" not in out.stdout + out.stderr
+    assert len(out.stdout.splitlines()) == len(paths)
