@@ -24,12 +24,9 @@ lint: $(STAMP)
 	$(BIN)/ruff check kanoa runner tests
 	$(BIN)/ruff format --check kanoa runner tests
 
+# The main job: `make sweep` runs sweeps/scaling.yaml; `make sweep SWEEP=smoke.yaml` another.
 sweep: $(STAMP)
-	@echo "The sweep runner arrives with issue 6; until then 'make sweep' checks the bundled"
-	@echo "problems and solves the hospital mission."
-	$(BIN)/kanoa check sweeps/problems/hospital.mydsl
-	$(BIN)/kanoa check sweeps/problems/warehouse.mydsl
-	$(BIN)/kanoa solve sweeps/problems/hospital.mydsl --out results/solve/hospital
+	$(BIN)/kanoa sweep sweeps/$(SWEEP)
 
 bench: $(STAMP)
 	$(BIN)/python -m runner.bench

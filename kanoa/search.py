@@ -57,15 +57,18 @@ _TOP = 1.0 - 1e-9  # genes live in [0, 1)
 @dataclass(frozen=True)
 class Settings:
     strategy: str = "direct"
-    population: int = 40
-    generations: int = 40
+    population: int = 32
+    generations: int = 100
     seed: int = 1
     time_limit: float | None = None  # seconds of search, then stop with the best found
     allocations: int = 30  # pool: allocations drawn
     orders: int = 10  # pool: orders per allocation
     limits: Limits = field(default_factory=Limits)
-    jobs: int = 2  # processes checking cluster models in parallel (1: in this process)
-    stall: int = 10  # stop once the front has not changed for this many generations
+    # Processes checking cluster models in parallel (1: in this process). Measured on this
+    # 2-core machine, two CPU-bound processes run only 1.2x faster than one, less than loky's
+    # overhead wins back: one process is the default.
+    jobs: int = 1
+    stall: int = 8  # stop once the front has not changed for this many generations
 
 
 @dataclass(frozen=True)
@@ -424,10 +427,10 @@ class _InstanceCrossover(Crossover):
 
 
 class _InstanceMutation(Mutation):
-    """Per instance, with probability 1/n: new robots; with probability 0.3, one mission task
+    """One change per child, chosen at random: new robots for one instance; two instances of
+    one robot swap priorities (a change of its order); priorities drift; or one mission task
     moves as a whole to one robot (single moves rarely pay off alone: a robot's route changes
-    only when a whole room changes hands); with probability 1/2, the priorities of two
-    instances swap (a change of order); keys also drift a little."""
+    only when a whole room changes hands)."""
 
     def __init__(self, encoding: DirectEncoding) -> None:
         super().__init__()
@@ -468,15 +471,20 @@ class _InstanceMutation(Mutation):
         X = X.copy()
         n = self.n
         for row in X:
-            redraw = random_state.random(n) < 1.0 / n
-            row[:n][redraw] = random_state.random(int(redraw.sum())) * _TOP
-            if self.groups and random_state.random() < 0.3:
-                self._move_group(row, random_state)
-            if random_state.random() < 0.5:
+            # One kind of change per child: small steps, so a good parent's neighbours are
+            # tried one at a time.
+            kind = random_state.integers(0, 4 if self.groups else 3)
+            if kind == 0:  # new robots for one instance
+                k = random_state.integers(0, n)
+                row[k] = random_state.random() * _TOP
+            elif kind == 1:  # two instances of one robot change places in its order
                 a, b = self._pair(row, random_state)
                 row[n + a], row[n + b] = row[n + b], row[n + a]
-            drift = random_state.random(n) < 1.0 / n
-            row[n:][drift] += random_state.normal(0, 0.1, int(drift.sum()))
+            elif kind == 2:  # priorities drift: small changes of order
+                drift = random_state.random(n) < 2.0 / n
+                row[n:][drift] += random_state.normal(0, 0.1, int(drift.sum()))
+            else:  # one mission task moves as a whole to one robot
+                self._move_group(row, random_state)
         return X
 
 

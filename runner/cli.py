@@ -60,7 +60,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sv.add_argument("problem", help="problem file (.mydsl)")
     sv.add_argument("--strategy", default="direct", choices=["direct", "pool"])
-    sv.add_argument("--population", type=_positive, help="population size (default 40)")
+    sv.add_argument("--population", type=_positive, help="population size (default 32)")
     sv.add_argument(
         "--generations",
         type=_positive,
@@ -72,8 +72,32 @@ def build_parser() -> argparse.ArgumentParser:
     sv.add_argument("--semantics", default="kanoa", choices=["kanoa", "kanoa-2022"])
     sv.add_argument("--allocations", type=_positive, help="pool: allocations drawn (default 30)")
     sv.add_argument("--orders", type=_positive, default=10, help="pool: orders per allocation")
-    sv.add_argument("--jobs", type=_positive, default=2, help="processes checking models")
+    sv.add_argument("--jobs", type=_positive, default=1, help="processes checking models")
     sv.add_argument("--out", metavar="DIR", help="output folder (default results/solve/NAME)")
+    sw = sub.add_parser(
+        "sweep",
+        help="run a sweep of scenario variants, recording each into an MCAP file",
+        description="Expand a sweep file into variants and run the full pipeline of each on "
+        "worker processes; one MCAP file per variant under results/<sweep>/<timestamp>/.",
+    )
+    sw.add_argument("sweep", help="sweep file (.yaml)")
+    sw.add_argument("--dry-run", action="store_true", help="list the variants, run nothing")
+    sw.add_argument("--jobs", type=_positive, default=2, help="worker processes (default 2)")
+    sw.add_argument("--out", metavar="DIR", help="output folder; an existing one is resumed")
+    sw.add_argument(
+        "--resume", action="store_true", help="continue the sweep's latest output folder"
+    )
+    sw.add_argument("--force", action="store_true", help="redo variants recorded before")
+    sw.add_argument("--backend", default="loky", choices=["loky", "dask"])
+    sw.add_argument("--scheduler", metavar="ADDRESS", help="dask scheduler address")
+    rc = sub.add_parser(
+        "recover",
+        help="rewrite a truncated MCAP file keeping every complete chunk",
+        description="Rewrite a truncated or interrupted MCAP file, keeping every complete "
+        "chunk; writes NAME.recovered.mcap unless DST is given.",
+    )
+    rc.add_argument("src", help="the damaged .mcap (or .mcap.partial) file")
+    rc.add_argument("dst", nargs="?", help="where to write the recovered file")
     return parser
 
 
@@ -126,6 +150,14 @@ def main(argv: Sequence[str] | None = None) -> int:
                 console=console,
                 errors=errors,
             )
+        elif args.command == "sweep":
+            from runner.sweep_command import sweep_command
+
+            return sweep_command(args, console, errors)
+        elif args.command == "recover":
+            from runner.record import recover_command
+
+            return recover_command(args.src, args.dst)
     except ProblemError as e:
         errors.print(f"error: {e}", markup=False)
         return EXIT_BAD_INPUT

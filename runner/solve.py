@@ -51,7 +51,7 @@ def solve_command(
     c = problem.constraints
     settings = Settings(
         strategy=strategy,
-        population=population or c.population or 40,
+        population=population or c.population or 32,
         generations=generations,
         seed=seed,
         time_limit=time_limit,

@@ -1,0 +1,441 @@
+"""Running a sweep: every variant's full pipeline on worker processes, recorded into MCAP.
+
+Each variant runs in a child process of its worker (so a crash, a Storm limit, a timeout or
+running out of memory fails that variant only). The child streams its messages (problem,
+distances, allocations, models, evaluations, generations, front, timings) through a queue to
+the parent process, which writes one MCAP file per variant as they arrive; a file is complete
+only once finished and renamed into place. A rerun into the same folder skips variants whose
+finished file has the same parameters and code version, and salvages interrupted files.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import multiprocessing
+import os
+import platform
+import queue
+import resource
+import socket
+import subprocess
+import threading
+import time
+import traceback
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, replace
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+from runner.record import (
+    Recorder,
+    allocation_message,
+    distances_message,
+    evaluation_message,
+    front_message,
+    generation_message,
+    model_message,
+    problem_message,
+    resume_info,
+    salvage,
+)
+from runner.sweep import Variant
+
+ROOT = Path(__file__).resolve().parent.parent
+PACKAGES = ("kanoa", "stormpy", "ompl", "pymoo", "mcap", "joblib", "numpy", "lark")
+
+Emit = Callable[[str, dict[str, Any]], None]
+
+
+def code_version() -> str:
+    """A hash of the pipeline's source: a rerun redoes variants once the code changed."""
+    h = hashlib.sha256()
+    for folder in ("kanoa", "runner"):
+        for path in sorted((ROOT / folder).glob("*.py")) + sorted((ROOT / folder).glob("*.lark")):
+            h.update(path.name.encode())
+            h.update(path.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def git_commit() -> str | None:
+    try:
+        out = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True, timeout=5
+        )
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return out.stdout.strip() or None if out.returncode == 0 else None
+
+
+def versions() -> dict[str, str]:
+    out = {"python": platform.python_version()}
+    for name in PACKAGES:
+        with contextlib.suppress(metadata.PackageNotFoundError):
+            out[name] = metadata.version(name)
+    return out
+
+
+def run_message(sweep: str, variant: Variant, version: str) -> dict[str, Any]:
+    return {
+        "sweep": sweep,
+        "variant": variant.name,
+        "params": dict(variant.params),
+        "seed": variant.seed,
+        "versions": versions(),
+        "git_commit": git_commit(),
+        "host": socket.gethostname(),
+        "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        "code_version": version,
+    }
+
+
+# ---- the pipeline of one variant (in the child process)
+
+
+def pipeline(variant: Variant, emit: Emit) -> None:
+    """Distances, search, plans of the front; every step reported through `emit`."""
+    from kanoa.evaluate import evaluate
+    from kanoa.instances import expand_mission
+    from kanoa.search import search
+    from kanoa.semantics import semantics_named
+    from kanoa.world import distances, needed_pairs
+
+    problem = variant.problem
+    semantics = semantics_named(variant.semantics)
+    start = time.perf_counter()
+    mission = expand_mission(problem)
+    table = distances(problem, needed_pairs(problem, mission.sites))
+    emit("/distances", distances_message(table))
+    emit("/timing", {"stage": "distances", "seconds": time.perf_counter() - start})
+    models: set[str] = set()
+    allocations: dict[Any, int] = {}
+
+    def on_candidate(c: Any) -> None:
+        if c.allocation not in allocations:
+            allocations[c.allocation] = len(allocations)
+            clusters = [cl.cluster for cl in c.evaluation.clusters] if c.evaluation else []
+            emit(
+                "/allocation", allocation_message(allocations[c.allocation], c.allocation, clusters)
+            )
+        if c.evaluation is not None:
+            for cl in c.evaluation.clusters:
+                if cl.model_hash not in models:
+                    models.add(cl.model_hash)
+                    emit("/model", model_message(cl))
+        emit("/evaluation", evaluation_message(c))
+
+    def on_generation(stats: Any) -> None:
+        emit("/generation", generation_message(stats))
+
+    t = time.perf_counter()
+    settings = replace(variant.settings, jobs=1)  # the sweep's workers are the parallelism
+    result = search(
+        problem,
+        mission,
+        table,
+        semantics,
+        settings,
+        on_candidate=on_candidate,
+        on_generation=on_generation,
+    )
+    emit("/timing", {"stage": "search", "seconds": time.perf_counter() - t})
+    t = time.perf_counter()
+    plans = [
+        evaluate(problem, mission, table, c.allocation, c.orders, semantics, plan=True).plan
+        for c in result.front
+    ]
+    emit(
+        "/front",
+        front_message(
+            result.front,
+            plans,
+            result.hypervolume,
+            result.reference_point,
+            evaluations=len(result.archive),
+            interrupted=result.interrupted,
+        ),
+    )
+    emit("/timing", {"stage": "plans", "seconds": time.perf_counter() - t})
+    emit("/timing", {"stage": "total", "seconds": time.perf_counter() - start})
+
+
+def _child(variant: Variant, conn: Any) -> None:
+    if variant.memory_limit_mb:
+        limit = variant.memory_limit_mb * 1024 * 1024
+        resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+    batch: list[tuple[str, dict[str, Any]]] = []
+    last = time.monotonic()
+
+    def emit(topic: str, message: dict[str, Any]) -> None:
+        nonlocal last
+        batch.append((topic, message))
+        if len(batch) >= 200 or time.monotonic() - last > 0.5 or topic == "/front":
+            conn.send(("messages", list(batch)))
+            batch.clear()
+            last = time.monotonic()
+
+    try:
+        pipeline(variant, emit)
+        conn.send(("messages", batch))
+        conn.send(("done", None))
+    except MemoryError:
+        conn.send(("messages", batch))
+        conn.send(("failed", "out of memory (memory limit reached)"))
+    except BaseException as e:  # report any crash of the pipeline as this variant's failure
+        conn.send(("messages", batch))
+        detail = traceback.format_exc(limit=3).strip().splitlines()[-1]
+        conn.send(("failed", f"{type(e).__name__}: {e}".splitlines()[0] or detail))
+    finally:
+        conn.close()
+
+
+@dataclass(frozen=True)
+class Outcome:
+    variant: str
+    status: str  # "ok", "failed" or "skipped"
+    reason: str | None = None
+    seconds: float = 0.0
+    messages: tuple[tuple[str, dict[str, Any]], ...] = ()  # when not streamed
+
+
+def run_isolated(variant: Variant, sink: Any = None) -> Outcome:
+    """Run one variant in a child process with its memory and time limits. Messages go to
+    `sink` (a queue shared with the parent) as they come, or back in the outcome."""
+    start = time.perf_counter()
+    ctx = multiprocessing.get_context("fork")
+    parent, child = ctx.Pipe(duplex=False)
+    proc = ctx.Process(target=_child, args=(variant, child), daemon=True)
+    # dask's worker processes are daemonic, and multiprocessing refuses children of daemons;
+    # the variant's process is killed and reaped below, so lift that guard for the start.
+    current = multiprocessing.current_process()
+    was_daemon = current._config.get("daemon")  # type: ignore[attr-defined]
+    current._config["daemon"] = False  # type: ignore[attr-defined]
+    try:
+        proc.start()
+    finally:
+        current._config["daemon"] = was_daemon  # type: ignore[attr-defined]
+    child.close()
+    kept: list[tuple[str, dict[str, Any]]] = []
+    status, reason = "failed", None
+    deadline = None if variant.time_limit is None else start + variant.time_limit
+    try:
+        while True:
+            wait = None if deadline is None else max(deadline - time.perf_counter(), 0)
+            if not parent.poll(wait):
+                reason = f"time limit of {variant.time_limit:g} s reached"
+                break
+            try:
+                kind, payload = parent.recv()
+            except EOFError:
+                reason = f"the variant's process died (exit {proc.exitcode})"
+                proc.join(timeout=1)
+                if proc.exitcode is not None and proc.exitcode < 0:
+                    reason = f"the variant's process was killed (signal {-proc.exitcode})"
+                break
+            if kind == "messages":
+                if sink is not None:
+                    sink.put((variant.name, payload))
+                else:
+                    kept.extend(payload)
+            elif kind == "done":
+                status = "ok"
+                break
+            else:
+                reason = payload
+                break
+    finally:
+        if proc.is_alive():
+            proc.kill()
+        proc.join()
+    return Outcome(variant.name, status, reason, time.perf_counter() - start, tuple(kept))
+
+
+# ---- the parent: recording, resume, scheduling
+
+
+@dataclass
+class _Open:
+    recorder: Recorder
+    evaluations: int = 0
+    feasible: int = 0
+    best: tuple[float, float, float] | None = None
+
+
+class SweepRecorder:
+    """Owns one MCAP recorder per running variant (only the parent process writes)."""
+
+    def __init__(
+        self,
+        folder: Path,
+        sweep: str,
+        version: str,
+        on_progress: Callable[[str, _Open], None] | None = None,
+    ) -> None:
+        self.folder = folder
+        self.sweep = sweep
+        self.version = version
+        self.open: dict[str, _Open] = {}
+        self.lock = threading.Lock()
+        self.on_progress = on_progress
+
+    def path(self, variant: Variant) -> Path:
+        return self.folder / f"{variant.name}.mcap"
+
+    def done_before(self, variant: Variant) -> bool:
+        info = resume_info(self.path(variant))
+        return (
+            info is not None
+            and info.get("params") == dict(variant.params)
+            and info.get("code_version") == self.version
+        )
+
+    def start(self, variant: Variant) -> None:
+        path = self.path(variant)
+        salvage(path)  # an interrupted earlier run: keep what it recorded, clear the way
+        if path.exists():
+            path.unlink()  # finished by other parameters or code: redone (old params differ)
+        rec = Recorder.create(path)
+        rec.write("/run", run_message(self.sweep, variant, self.version))
+        text = Path(variant.problem_file).read_bytes()
+        rec.attach(Path(variant.problem_file).name, text, "text/plain")
+        rec.write("/problem", problem_message(variant.problem, text))
+        with self.lock:
+            self.open[variant.name] = _Open(rec)
+
+    def write(self, name: str, messages: Iterable[tuple[str, dict[str, Any]]]) -> None:
+        with self.lock:
+            state = self.open[name]
+            for topic, message in messages:
+                state.recorder.write(topic, message)
+                if topic == "/evaluation":
+                    state.evaluations += 1
+                    if message["feasible"]:
+                        state.feasible += 1
+                        o = message["objectives"]
+                        v = (o["failure_probability"], o["idle"], o["travel"])
+                        state.best = v if state.best is None else min(state.best, v)
+        if self.on_progress:
+            self.on_progress(name, state)
+
+    def finish(self, outcome: Outcome) -> Path:
+        with self.lock:
+            state = self.open.pop(outcome.variant)
+        if outcome.status == "ok":
+            return state.recorder.finish()
+        return state.recorder.abort(outcome.reason or "failed", stage="run", kind="variant failed")
+
+
+def environment_ready() -> None:
+    """Workers inherit this: no nested BLAS threads fighting for the two cores."""
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
+
+
+@dataclass(frozen=True)
+class SweepSummary:
+    folder: Path
+    outcomes: tuple[Outcome, ...]
+    skipped: tuple[str, ...]
+    seconds: float
+
+
+def run_sweep(
+    variants: list[Variant],
+    sweep_name: str,
+    folder: Path,
+    *,
+    jobs: int = 2,
+    force: bool = False,
+    backend: str = "loky",
+    scheduler: str | None = None,
+    console: Any = None,
+) -> SweepSummary:
+    """Run every variant not already done; record each into FOLDER/<variant>.mcap."""
+    from joblib import Parallel, delayed, parallel_config
+
+    from runner.progress import SweepProgress
+
+    environment_ready()
+    start = time.perf_counter()
+    folder.mkdir(parents=True, exist_ok=True)
+    version = code_version()
+    progress = SweepProgress(console, total=len(variants))
+    recorder = SweepRecorder(folder, sweep_name, version, on_progress=progress.variant_update)
+    by_name = {v.name: v for v in variants}
+    todo = [v for v in variants if force or not recorder.done_before(v)]
+    skipped = tuple(v.name for v in variants if v not in todo)
+    progress.skipped(skipped)
+    outcomes: list[Outcome] = []
+    streamed = backend == "loky"
+    manager = multiprocessing.Manager() if streamed else None
+    sink = manager.Queue() if manager is not None else None
+    finished: dict[str, threading.Event] = {v.name: threading.Event() for v in todo}
+    stop = threading.Event()
+
+    def consume() -> None:
+        while not stop.is_set():
+            try:
+                name, messages = sink.get(timeout=0.1)  # type: ignore[union-attr]
+            except queue.Empty:
+                continue
+            except (EOFError, OSError, BrokenPipeError):
+                return
+            if name not in recorder.open:
+                recorder.start(by_name[name])
+                progress.variant_started(name)
+            if messages is None:
+                finished[name].set()
+            else:
+                recorder.write(name, messages)
+
+    thread = threading.Thread(target=consume, daemon=True) if streamed else None
+    client = None
+    try:
+        if thread:
+            thread.start()
+        config: dict[str, Any] = {"backend": backend}
+        if backend == "dask":
+            from dask.distributed import Client
+
+            client = (
+                Client(scheduler)
+                if scheduler
+                else Client(processes=True, n_workers=jobs, threads_per_worker=1)
+            )
+        else:
+            config["n_jobs"] = jobs
+        with parallel_config(**config):
+            run = Parallel(return_as="generator_unordered")(
+                delayed(_run_one)(v, sink) for v in todo
+            )
+            for outcome in run:
+                if streamed:
+                    finished[outcome.variant].wait(timeout=60)
+                if outcome.variant not in recorder.open:
+                    recorder.start(by_name[outcome.variant])
+                    progress.variant_started(outcome.variant)
+                if outcome.messages:
+                    recorder.write(outcome.variant, outcome.messages)
+                recorder.finish(outcome)
+                outcomes.append(outcome)
+                progress.variant_done(outcome)
+    finally:
+        stop.set()
+        if thread:
+            thread.join(timeout=5)
+        for name in list(recorder.open):  # interrupted: leave partial files to be salvaged
+            recorder.open.pop(name).recorder.flush()
+        if manager is not None:
+            manager.shutdown()
+        if client is not None:
+            client.close()
+        progress.close()
+    return SweepSummary(folder, tuple(outcomes), skipped, time.perf_counter() - start)
+
+
+def _run_one(variant: Variant, sink: Any) -> Outcome:
+    outcome = run_isolated(variant, sink)
+    if sink is not None:
+        sink.put((variant.name, None))  # all of this variant's messages are in the queue
+    return outcome

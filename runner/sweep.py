@@ -1,0 +1,1376 @@
+"""Sweep files: one base problem, named variants and scaling axes, expanded into validated runs.
+
+A sweep file (``sweeps/*.yaml``) is read with ``yaml.safe_load``; every defect is one line
+``file:line:column: message`` naming the key or item, raised before any work starts
+(``load_sweep`` expands and validates every variant). Example::
+
+    name: scaling                          # default: the file name without .yaml
+    description: free text                 # optional, ignored
+    problem: problems/hospital.mydsl       # base problem, relative to the sweep file
+    search:                                # search settings (every key optional)
+      strategy: direct                     # direct | pool
+      population: 24                       # default: the problem's `system: evochecker
+      generations: 20                      #   population`, else 40; generations: 100
+      semantics: kanoa                     # kanoa | kanoa-2022
+      allocations: 30                      # pool: allocations drawn (default: the
+      orders: 10                           #   problem's `system:` line, else 30); orders: 10
+      stall: 10                            # stop once the front is unchanged this long
+      time_limit: 60                       # seconds: stop the search with the best front
+      jobs: 1                              # processes checking models (not part of the key)
+    seeds: [1, 2]                          # or `repeats: 3` (seeds 1, 2, 3); default [1]
+    limits: {time: 120, memory: 2048}      # per variant run: wall seconds, MiB (optional)
+    axes:                                  # default axes of every variant (see below)
+      time_available: [60, 100]
+    variants:                              # default: one variant named after the problem
+      - name: movers-2-rooms               # letters, digits, '.', '_', '-'; unique
+        description: free text             # optional, kept in Variant.description
+        problem: problems/other.mydsl      # optional: another base problem
+        mission: [m1, m2]                  # keep only these mission tasks
+        robots: [r1, r2]                   # keep only these robots
+        constraints:                       # edits of the problem's constraints
+          time_available: 60               # >= 1
+          max_idle: 20                     # >= 0, or null: no max idle
+          robots_needed: {move: 2}         # per atomic task type, >= 1
+          all_deployed: true
+          min_success: 0.5                 # in [0, 1], or null
+        search: {generations: 10}          # overrides the sweep's search keys one by one
+        seeds: [3]                         # or repeats: replaces the sweep's seeds
+        limits: {time: 30}                 # overrides the sweep's limits key by key
+        axes: {}                           # replaces the sweep's axes ({}: none)
+
+Axes: each axis is a list of values; a variant expands into one problem per combination.
+
+``tasks: {replicate: [1, 2, 4], at: existing | generated, mission: [m3, m4]}``
+    Every listed mission task (default: all of the variant's) appears k times: the original and
+    copies ``m3_2`` .. ``m3_k``, appended after the originals by copy number. ``at: existing``
+    (default) keeps the copy's locations; ``at: generated`` puts copy j in wing j: each
+    instance at the twin of its original's location (a subtask whose instances lie at several
+    locations cannot be moved: an error).
+``robots: {clone: [r3, r4], times: [1, 2, 4], at: existing | generated | [dock1, dock2]}``
+    Every listed robot (default: all of the variant's) appears k times: the original and clones
+    ``r3_2`` .. ``r3_k`` with the same velocity, capabilities and per-robot task limits (and
+    work areas), appended after the robots by clone number. Clones start at the template's start
+    (``existing``, default), at the twin of that start in wing j (``generated``), or at the
+    listed locations in turn (clone j at item (j - 2) mod n).
+``time_available: [60, 100]``, ``max_idle: [10, 20]``
+    set that constraint.
+``robots_needed: [2, 3]`` or ``{tasks: [move], values: [2, 3]}``
+    set ``robots needed`` of these atomic task types (default: every joint type, needing more
+    than one robot, of the variant's mission); more than the robots able to do it is an error.
+``chain_depth: [1, 2, 3]`` or ``{mission: [m3], values: [1, 2, 3]}``
+    depth d turns mission task m of task T (default: every mission task of the variant) into
+    ``T_chain<d>``: T done d times, one after the other, as nested ordered compound tasks
+    ``T_chain<k> = subtasks [T, T_chain<k-1>] ordered: true`` (``T_chain1`` = T). Instances
+    become ``m/0/...`` (first T), ``m/1/0/...`` (second), ...; d = 1 leaves m alone. Mission
+    tasks with per-subtask locations (``at [..]``, ``but [..]``) cannot be chained.
+``combine: product | zip | [[tasks, robots], time_available]``
+    product (default) of all axes; zip: all axes advance together (same length); a list of
+    groups: the axes of a group are zipped, the groups (and any axis not listed) multiplied.
+
+Within a variant, edits apply in this order: mission and robots subsets, the constraint edits,
+then the axes chain_depth, tasks, robots, robots_needed, time_available, max_idle. Constraints of
+the problem that name a removed mission task or robot are dropped; copies and clones get no
+``allocate`` lines. Each combination is validated (``kanoa.validate``); a defect of the edited
+problem is reported at the sweep key that made it (``robots``, the axis value, ...) with the
+problem's own message. Each combination is then repeated per seed, in order: variants,
+combinations (first axis or group slowest), seeds.
+
+Generated locations (wings): copy j lives in wing j, a translated copy of the base world on a
+grid four wings wide (wing 1 is the world itself). The twin of location L in wing j is ``L_j``,
+offset by ((j-1) mod 4 * P_x, (j-1) div 4 * P_y): with W x H the extent of the world's
+locations and obstacles and g = max(1, ceil(max(W, H) / 2)), P_x = ceil(W) + g and
+P_y = ceil(H) + g (16 and 17 for the hospital). Every distance a twin needs is given as a
+path: the base distance of the original locations (given path, else the reverse path; 0 between
+a location and its twin) plus the rounded-up distance between the wing offsets. Pairs whose
+originals have no given path keep the geometric distance (Euclidean, or roadmap around
+obstacles). Generated locations cannot be combined with work areas.
+
+Variant names: ``<variant>-<tag>...-s<seed>``, one tag per axis in file order: ``tasks<k>``,
+``robots<k>``, ``t<time available>``, ``idle<max idle>``, ``need<robots needed>``,
+``depth<d>``; e.g. ``hospital-tasks2-robots4-t100-s1``. ``Variant.params`` is a JSON-ready
+description of everything that determines a run (base problem file and its SHA-256, edits, axis
+values, search settings, seed, limits); ``Variant.key`` hashes it, so the same parameters give
+the same key across runs (for resuming). YAML anchors and ``<<`` merges work as usual; a key
+given twice in one mapping is an error.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import math
+import re
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from functools import cached_property
+from pathlib import Path
+from typing import Any
+
+import yaml
+from rich.table import Table
+
+from kanoa.instances import expand_mission
+from kanoa.language import parse_file
+from kanoa.problem import (
+    AtomicTask,
+    CompoundTask,
+    Location,
+    MissionTask,
+    Pos,
+    Problem,
+    ProblemError,
+    Robot,
+    TaskLimit,
+)
+from kanoa.problem import Path as Edge
+from kanoa.search import STRATEGIES, Settings
+from kanoa.semantics import SEMANTICS
+from kanoa.validate import validate
+
+YamlPath = tuple[str | int, ...]
+
+TOP_KEYS = (
+    "name",
+    "description",
+    "problem",
+    "search",
+    "seeds",
+    "repeats",
+    "limits",
+    "axes",
+    "variants",
+)
+VARIANT_KEYS = (
+    "name",
+    "description",
+    "problem",
+    "mission",
+    "robots",
+    "constraints",
+    "search",
+    "seeds",
+    "repeats",
+    "limits",
+    "axes",
+)
+SEARCH_KEYS = (
+    "strategy",
+    "population",
+    "generations",
+    "semantics",
+    "allocations",
+    "orders",
+    "stall",
+    "time_limit",
+    "jobs",
+)
+LIMIT_KEYS = ("time", "memory")
+CONSTRAINT_KEYS = ("time_available", "max_idle", "robots_needed", "all_deployed", "min_success")
+AXES = ("tasks", "robots", "time_available", "max_idle", "robots_needed", "chain_depth")
+AXIS_KEYS = ("combine", *AXES)
+# Axes apply in this order whatever their order in the file: chains before copies (copies carry
+# the chain), clones before robots_needed (the count of capable robots includes clones).
+_APPLY_ORDER = ("chain_depth", "tasks", "robots", "robots_needed", "time_available", "max_idle")
+_TAG = {
+    "tasks": "tasks",
+    "robots": "robots",
+    "time_available": "t",
+    "max_idle": "idle",
+    "robots_needed": "need",
+    "chain_depth": "depth",
+}
+_SAFE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]*\Z")
+_WING_COLUMNS = 4
+_DEFAULT_GENERATIONS = 100  # as `kanoa solve`
+_DEFAULT_POPULATION = 40
+_DEFAULT_ALLOCATIONS = 30
+
+
+# ---- the public model
+
+
+@dataclass(frozen=True)
+class Variant:
+    """One run of a sweep: a validated problem, its search settings, seed and limits."""
+
+    name: str
+    problem: Problem
+    params: Mapping[str, Any] = field(hash=False)
+    seed: int
+    settings: Settings = field(hash=False)
+    semantics: str
+    time_limit: float | None
+    memory_limit_mb: int | None
+    problem_file: str  # the base problem file as opened
+    description: str | None = field(default=None, compare=False)
+
+    @cached_property
+    def key(self) -> str:
+        """A stable hash of the params: same parameters, same key (16 hex digits)."""
+        text = json.dumps(self.params, sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+    @cached_property
+    def instance_count(self) -> int:
+        return len(expand_mission(self.problem).instances)
+
+    @property
+    def robot_count(self) -> int:
+        return len(self.problem.robots)
+
+
+@dataclass(frozen=True)
+class Axis:
+    """One scaling axis: its kind, its values and the options that hold for every value."""
+
+    kind: str
+    values: tuple[Any, ...]
+    options: Mapping[str, Any] = field(hash=False)
+    path: YamlPath  # where the axis stands in the file (for errors)
+    value_paths: tuple[YamlPath, ...]
+
+
+@dataclass(frozen=True)
+class Axes:
+    axes: tuple[Axis, ...] = ()
+    groups: tuple[tuple[int, ...], ...] = ()  # indices into axes; zipped within, product across
+
+
+@dataclass(frozen=True)
+class VariantSpec:
+    """A `variants` entry as read (sweep-level defaults merged in), before expansion."""
+
+    name: str
+    problem_file: str  # as written, relative to the sweep file
+    problem_path: str  # as opened
+    mission: tuple[str, ...] | None
+    robots: tuple[str, ...] | None
+    constraints: Mapping[str, Any] = field(hash=False)
+    search: Mapping[str, Any] = field(hash=False)
+    seeds: tuple[int, ...]
+    limits: Mapping[str, Any] = field(hash=False)
+    axes: Axes
+    path: YamlPath  # the entry in the file
+    description: str | None = None
+
+
+@dataclass(frozen=True)
+class Sweep:
+    name: str
+    file: str
+    description: str | None
+    specs: tuple[VariantSpec, ...]
+    problems: Mapping[str, Problem] = field(hash=False, repr=False)  # by problem_path
+    problem_sha256: Mapping[str, str] = field(hash=False, repr=False)
+    positions: Mapping[YamlPath, tuple[Pos | None, Pos]] = field(
+        hash=False, repr=False, compare=False
+    )
+
+
+def load_sweep(path: str | Path) -> Sweep:
+    """Read a sweep file and its problems; raise the first defect as one ProblemError.
+
+    Every variant is expanded and validated here, so a bad sweep fails before any work starts.
+    """
+    file = str(path)
+    try:
+        text = Path(path).read_text(encoding="utf-8-sig")
+    except (OSError, UnicodeDecodeError) as e:
+        reason = e.strerror if isinstance(e, OSError) and e.strerror else str(e)
+        raise ProblemError(f"cannot read sweep file: {reason}", file) from None
+    try:
+        data = yaml.safe_load(text)
+        root = yaml.compose(text, Loader=yaml.SafeLoader)
+    except yaml.MarkedYAMLError as e:
+        mark = e.problem_mark or e.context_mark
+        pos = Pos(mark.line + 1, mark.column + 1, "") if mark else None
+        raise ProblemError(f"YAML syntax error: {e.problem or e.context}", file, pos) from None
+    except yaml.YAMLError as e:
+        raise ProblemError(f"YAML error: {e}", file) from None
+    doc = _Doc(file, _positions(root, file) if root is not None else {(): (None, Pos(1, 1, ""))})
+    sweep = _read_sweep(doc, data, Path(path))
+    expand(sweep)
+    return sweep
+
+
+def expand(sweep: Sweep) -> list[Variant]:
+    """Every run of the sweep, in order: variants, axis combinations, seeds."""
+    doc = _Doc(sweep.file, sweep.positions)
+    variants: list[Variant] = []
+    seen: dict[str, YamlPath] = {}
+    for spec in sweep.specs:
+        for v in _expand_spec(doc, sweep, spec):
+            if v.name in seen:
+                raise doc.error(
+                    f"variant name {v.name!r} is not unique "
+                    f"(also made by {_label(seen[v.name]) if seen[v.name] else 'the sweep'})",
+                    (*spec.path, "name"),
+                )
+            seen[v.name] = spec.path
+            variants.append(v)
+    return variants
+
+
+def dry_run_table(variants: Sequence[Variant]) -> Table:
+    """The expanded variants, one row each, as `kanoa sweep FILE --dry-run` shows them."""
+    table = Table(title=f"{len(variants)} variants")
+    for column, justify in (
+        ("variant", "left"),
+        ("instances", "right"),
+        ("robots", "right"),
+        ("time available", "right"),
+        ("max idle", "right"),
+        ("strategy", "left"),
+        ("population", "right"),
+        ("generations", "right"),
+        ("semantics", "left"),
+        ("seed", "right"),
+        ("time limit", "right"),
+        ("memory", "right"),
+    ):
+        table.add_column(column, justify=justify)  # type: ignore[arg-type]
+    for v in variants:
+        c = v.problem.constraints
+        s = v.settings
+        table.add_row(
+            v.name,
+            str(v.instance_count),
+            str(v.robot_count),
+            _show(c.time_available),
+            _show(c.max_idle),
+            s.strategy,
+            str(s.population),
+            str(s.generations),
+            v.semantics,
+            str(v.seed),
+            "-" if v.time_limit is None else f"{v.time_limit:g} s",
+            "-" if v.memory_limit_mb is None else f"{v.memory_limit_mb} MiB",
+        )
+    return table
+
+
+def _show(value: int | None) -> str:
+    return "-" if value is None else str(value)
+
+
+# ---- positions and typed reading
+
+
+def _node_pos(node: yaml.Node) -> Pos:
+    token = str(node.value)[:40] if isinstance(node, yaml.ScalarNode) else ""
+    return Pos(node.start_mark.line + 1, node.start_mark.column + 1, token)
+
+
+def _positions(root: yaml.Node, file: str) -> dict[YamlPath, tuple[Pos | None, Pos]]:
+    """(key position, value position) of every mapping value and list item, by path."""
+    positions: dict[YamlPath, tuple[Pos | None, Pos]] = {(): (None, _node_pos(root))}
+    constructor = yaml.constructor.SafeConstructor()
+
+    def walk(node: yaml.Node, path: YamlPath) -> None:
+        if len(path) > 50:  # recursive aliases: positions this deep are never asked for
+            return
+        if isinstance(node, yaml.MappingNode):
+            seen: set[Any] = set()
+            for key_node, _ in node.value:  # the mapping's own keys; merged ones may repeat
+                if key_node.tag == "tag:yaml.org,2002:merge":
+                    continue
+                key = constructor.construct_object(key_node, deep=True)
+                if isinstance(key, str | int | float | bool):
+                    if key in seen:
+                        where = f" in {_label(path)}" if path else ""
+                        raise ProblemError(
+                            f"duplicate key {key!r}{where}", file, _node_pos(key_node)
+                        )
+                    seen.add(key)
+            # Resolve `<<` merges as safe_load does: merged pairs first, so own keys win.
+            constructor.flatten_mapping(node)
+            for key_node, value_node in node.value:
+                key = constructor.construct_object(key_node, deep=True)
+                here = (*path, key)
+                positions[here] = (_node_pos(key_node), _node_pos(value_node))
+                walk(value_node, here)
+        elif isinstance(node, yaml.SequenceNode):
+            for i, item in enumerate(node.value):
+                positions[(*path, i)] = (None, _node_pos(item))
+                walk(item, (*path, i))
+
+    walk(root, ())
+    return positions
+
+
+def _label(path: YamlPath) -> str:
+    out = ""
+    for p in path:
+        out += f"[{p}]" if isinstance(p, int) else (f".{p}" if out else str(p))
+    return out or "top level"
+
+
+def _name(path: YamlPath) -> str:
+    """How a message names the value at `path`: 'population' in variants[2].search."""
+    if path and isinstance(path[-1], str):
+        return f"{path[-1]!r}" + (f" in {_label(path[:-1])}" if len(path) > 1 else "")
+    return _label(path)
+
+
+def _kind(value: Any) -> str:
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return f"a boolean ({str(value).lower()})"
+    if isinstance(value, int):
+        return f"an integer ({value})"
+    if isinstance(value, float):
+        return f"a number ({value:g})"
+    if isinstance(value, str):
+        return f"a string ({value!r})"
+    if isinstance(value, list):
+        return "a list"
+    if isinstance(value, dict):
+        return "a mapping"
+    return type(value).__name__
+
+
+class _Doc:
+    """The sweep file's positions and typed accessors that fail with file:line:column."""
+
+    def __init__(self, file: str, positions: Mapping[YamlPath, tuple[Pos | None, Pos]]) -> None:
+        self.file = file
+        self.positions = positions
+
+    def pos(self, path: YamlPath, key: bool = False) -> Pos | None:
+        while path not in self.positions and path:
+            path, key = path[:-1], False  # a merged or defaulted value: point at its parent
+        found = self.positions.get(path)
+        if found is None:
+            return None
+        return found[0] if key and found[0] is not None else found[1]
+
+    def error(self, message: str, path: YamlPath, key: bool = False) -> ProblemError:
+        return ProblemError(message, self.file, self.pos(path, key))
+
+    def wrong(self, path: YamlPath, value: Any, expected: str) -> ProblemError:
+        return self.error(
+            f"wrong type for {_name(path)}: expected {expected}, got {_kind(value)}", path
+        )
+
+    def mapping(
+        self,
+        value: Any,
+        path: YamlPath,
+        allowed: Sequence[str],
+        required: Sequence[str] = (),
+    ) -> dict[str, Any]:
+        if not isinstance(value, dict):
+            raise self.wrong(path, value, "a mapping")
+        for key in value:
+            if key not in allowed:
+                where = f" in {_label(path)}" if path else ""
+                raise self.error(
+                    f"unknown key {key!r}{where} (expected one of: {', '.join(allowed)})",
+                    (*path, key),
+                    key=True,
+                )
+        for key in required:
+            if key not in value:
+                where = f" in {_label(path)}" if path else ""
+                raise self.error(f"missing key {key!r}{where}", path)
+        return value
+
+    def integer(self, value: Any, path: YamlPath, minimum: int | None = None, why: str = "") -> int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.wrong(path, value, "an integer")
+        if minimum is not None and value < minimum:
+            raise self.error(f"{_name(path)} must be at least {minimum}, not {value}{why}", path)
+        return value
+
+    def number(
+        self, value: Any, path: YamlPath, *, positive: bool = False, at_most: float | None = None
+    ) -> float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise self.wrong(path, value, "a number")
+        if not math.isfinite(value) or (positive and value <= 0):
+            raise self.error(f"{_name(path)} must be a positive number, not {value:g}", path)
+        if at_most is not None and not 0 <= value <= at_most:
+            raise self.error(f"{_name(path)} must be in [0, {at_most:g}], not {value:g}", path)
+        return float(value)
+
+    def string(self, value: Any, path: YamlPath, choices: Sequence[str] | None = None) -> str:
+        if not isinstance(value, str):
+            raise self.wrong(path, value, "a string")
+        if choices is not None and value not in choices:
+            raise self.error(
+                f"unknown value {value!r} for {_name(path)} "
+                f"(expected one of: {', '.join(choices)})",
+                path,
+            )
+        return value
+
+    def boolean(self, value: Any, path: YamlPath) -> bool:
+        if not isinstance(value, bool):
+            raise self.wrong(path, value, "true or false")
+        return value
+
+    def safe_name(self, value: Any, path: YamlPath) -> str:
+        name = self.string(value, path)
+        if not _SAFE_NAME.match(name):
+            raise self.error(
+                f"{name!r} is not a filesystem-safe name for {_name(path)} "
+                "(letters, digits, '.', '_' and '-', starting with a letter or digit)",
+                path,
+            )
+        return name
+
+    def items(self, value: Any, path: YamlPath, what: str) -> list[Any]:
+        """A non-empty list without repeated items."""
+        if not isinstance(value, list):
+            raise self.wrong(path, value, f"a list of {what}")
+        if not value:
+            raise self.error(f"{_name(path)} is an empty list", path)
+        for i, item in enumerate(value):
+            if isinstance(item, str | int | float) and item in value[:i]:
+                raise self.error(f"{item!r} is listed twice in {_label(path)}", (*path, i))
+        return value
+
+    def names(self, value: Any, path: YamlPath, what: str) -> tuple[str, ...]:
+        items = self.items(value, path, what)
+        return tuple(self.string(x, (*path, i)) for i, x in enumerate(items))
+
+    def integers(self, value: Any, path: YamlPath, minimum: int, why: str = "") -> tuple[int, ...]:
+        items = self.items(value, path, "integers")
+        return tuple(self.integer(x, (*path, i), minimum, why) for i, x in enumerate(items))
+
+
+# ---- reading the file
+
+
+def _read_sweep(doc: _Doc, data: Any, path: Path) -> Sweep:
+    if data is None:
+        raise doc.error("empty sweep file: expected a mapping with at least 'problem'", ())
+    top = doc.mapping(data, (), TOP_KEYS)
+    name = doc.safe_name(top["name"], ("name",)) if "name" in top else path.stem
+    if not _SAFE_NAME.match(name):
+        raise doc.error(f"sweep name {name!r} (from the file name) is not filesystem-safe", ())
+    description = doc.string(top["description"], ("description",)) if "description" in top else None
+    search = _search(doc, top.get("search", {}), ("search",)) if "search" in top else {}
+    seeds = _seeds(doc, top, ()) or (1,)
+    limits = _limits(doc, top["limits"], ("limits",)) if "limits" in top else {}
+    axes = _axes(doc, top["axes"], ("axes",)) if "axes" in top else Axes()
+    problems: dict[str, Problem] = {}
+    digests: dict[str, str] = {}
+    folder = path.parent
+
+    def problem_at(value: Any, where: YamlPath) -> tuple[str, str]:
+        written = doc.string(value, where)
+        target = folder / written
+        if not target.is_file():
+            raise doc.error(f"problem file {written!r} not found (looked for {target})", where)
+        opened = str(target)
+        if opened not in problems:
+            try:
+                problems[opened] = parse_file(target)
+            except ProblemError as e:
+                if e.pos is None:  # unreadable: say which sweep key named it
+                    raise doc.error(f"problem {written!r}: {e}", where) from None
+                raise  # the problem file's own file:line:column
+            digests[opened] = hashlib.sha256(target.read_bytes()).hexdigest()
+        return written, opened
+
+    default_problem = problem_at(top["problem"], ("problem",)) if "problem" in top else None
+    specs: list[VariantSpec] = []
+    if "variants" in top:
+        entries = doc.items(top["variants"], ("variants",), "variants")
+        for i, entry in enumerate(entries):
+            where: YamlPath = ("variants", i)
+            spec = doc.mapping(entry, where, VARIANT_KEYS, required=("name",))
+            if "problem" in spec:
+                written, opened = problem_at(spec["problem"], (*where, "problem"))
+            elif default_problem is not None:
+                written, opened = default_problem
+            else:
+                raise doc.error(
+                    f"missing key 'problem' in {_label(where)} (and no sweep-level 'problem')",
+                    where,
+                )
+            specs.append(
+                _variant_spec(
+                    doc, spec, where, written, opened, problems[opened], search, seeds, limits, axes
+                )
+            )
+    else:
+        if default_problem is None:
+            raise doc.error("missing key 'problem' (the base problem file)", ())
+        written, opened = default_problem
+        problem = problems[opened]
+        if not _SAFE_NAME.match(problem.name):
+            raise doc.error(f"problem name {problem.name!r} is not filesystem-safe", ("problem",))
+        specs.append(
+            VariantSpec(
+                problem.name, written, opened, None, None, {}, search, seeds, limits, axes, ()
+            )
+        )
+    names: dict[str, int] = {}
+    for k, spec_ in enumerate(specs):
+        if spec_.name in names:
+            raise doc.error(
+                f"variant name {spec_.name!r} is used twice "
+                f"(first in variants[{names[spec_.name]}])",
+                (*spec_.path, "name"),
+            )
+        names[spec_.name] = k
+    return Sweep(name, str(path), description, tuple(specs), problems, digests, doc.positions)
+
+
+def _variant_spec(
+    doc: _Doc,
+    spec: dict[str, Any],
+    where: YamlPath,
+    written: str,
+    opened: str,
+    problem: Problem,
+    search: Mapping[str, Any],
+    seeds: tuple[int, ...],
+    limits: Mapping[str, Any],
+    axes: Axes,
+) -> VariantSpec:
+    name = doc.safe_name(spec["name"], (*where, "name"))
+    description = (
+        doc.string(spec["description"], (*where, "description")) if "description" in spec else None
+    )
+    mission = robots = None
+    if "mission" in spec:
+        mission = _subset_names(
+            doc,
+            spec["mission"],
+            (*where, "mission"),
+            [m.name for m in problem.mission],
+            "mission task",
+            problem,
+            "empties the mission",
+        )
+    if "robots" in spec:
+        robots = _subset_names(
+            doc,
+            spec["robots"],
+            (*where, "robots"),
+            [r.name for r in problem.robots],
+            "robot",
+            problem,
+            "leaves no robot",
+        )
+    constraints = (
+        _constraints(doc, spec["constraints"], (*where, "constraints"), problem)
+        if "constraints" in spec
+        else {}
+    )
+    own_search = _search(doc, spec["search"], (*where, "search")) if "search" in spec else {}
+    own_limits = _limits(doc, spec["limits"], (*where, "limits")) if "limits" in spec else {}
+    own_seeds = _seeds(doc, spec, where)
+    own_axes = _axes(doc, spec["axes"], (*where, "axes")) if "axes" in spec else axes
+    return VariantSpec(
+        name,
+        written,
+        opened,
+        mission,
+        robots,
+        constraints,
+        {**search, **own_search},
+        own_seeds or seeds,
+        {**limits, **own_limits},
+        own_axes,
+        where,
+        description,
+    )
+
+
+def _subset_names(
+    doc: _Doc,
+    value: Any,
+    path: YamlPath,
+    known: Sequence[str],
+    kind: str,
+    problem: Problem,
+    empty: str,
+) -> tuple[str, ...]:
+    if isinstance(value, list) and not value:
+        raise doc.error(f"{_name(path)}: an empty list {empty}", path)
+    names = doc.names(value, path, f"{kind} names")
+    for i, n in enumerate(names):
+        if n not in known:
+            raise doc.error(
+                f"unknown {kind} {n!r} in {_label(path)} "
+                f"({kind}s of {Path(problem.file).name}: {', '.join(known)})",
+                (*path, i),
+            )
+    return names
+
+
+def _search(doc: _Doc, value: Any, path: YamlPath) -> dict[str, Any]:
+    spec = doc.mapping(value, path, SEARCH_KEYS)
+    out: dict[str, Any] = {}
+    for key, v in spec.items():
+        here = (*path, key)
+        if key == "strategy":
+            out[key] = doc.string(v, here, STRATEGIES)
+        elif key == "semantics":
+            out[key] = doc.string(v, here, tuple(SEMANTICS))
+        elif key == "time_limit":
+            out[key] = doc.number(v, here, positive=True)
+        elif key == "population":
+            out[key] = doc.integer(v, here, 2)  # NSGA-II needs two parents
+        elif key == "stall":
+            out[key] = doc.integer(v, here, 0)
+        else:
+            out[key] = doc.integer(v, here, 1)
+    return out
+
+
+def _limits(doc: _Doc, value: Any, path: YamlPath) -> dict[str, Any]:
+    spec = doc.mapping(value, path, LIMIT_KEYS)
+    out: dict[str, Any] = {}
+    if "time" in spec:
+        out["time"] = doc.number(spec["time"], (*path, "time"), positive=True)
+    if "memory" in spec:
+        out["memory"] = doc.integer(spec["memory"], (*path, "memory"), 1)
+    return out
+
+
+def _seeds(doc: _Doc, spec: Mapping[str, Any], where: YamlPath) -> tuple[int, ...]:
+    if "seeds" in spec and "repeats" in spec:
+        raise doc.error(
+            f"give either 'seeds' or 'repeats' {'in ' if where else 'at '}{_label(where)}, "
+            "not both",
+            (*where, "repeats"),
+            key=True,
+        )
+    if "seeds" in spec:
+        return doc.integers(spec["seeds"], (*where, "seeds"), 1)
+    if "repeats" in spec:
+        return tuple(range(1, doc.integer(spec["repeats"], (*where, "repeats"), 1) + 1))
+    return ()
+
+
+def _constraints(doc: _Doc, value: Any, path: YamlPath, problem: Problem) -> dict[str, Any]:
+    spec = doc.mapping(value, path, CONSTRAINT_KEYS)
+    out: dict[str, Any] = {}
+    for key, v in spec.items():
+        here = (*path, key)
+        if key == "time_available":
+            out[key] = doc.integer(v, here, 1)
+        elif key == "max_idle":
+            out[key] = None if v is None else doc.integer(v, here, 0)
+        elif key == "min_success":
+            out[key] = None if v is None else doc.number(v, here, at_most=1.0)
+        elif key == "all_deployed":
+            out[key] = doc.boolean(v, here)
+        else:
+            needed = doc.mapping(v, here, [t.name for t in problem.tasks])
+            for task, n in needed.items():
+                if not isinstance(problem.task[task], AtomicTask):
+                    raise doc.error(
+                        f"{task!r} is a compound task; robots_needed takes atomic task types",
+                        (*here, task),
+                        key=True,
+                    )
+                doc.integer(n, (*here, task), 1)
+            out[key] = dict(needed)
+    return out
+
+
+def _axes(doc: _Doc, value: Any, path: YamlPath) -> Axes:
+    spec = doc.mapping(value, path, AXIS_KEYS)
+    axes: list[Axis] = []
+    for kind in spec:
+        if kind != "combine":
+            axes.append(_axis(doc, kind, spec[kind], (*path, kind)))
+    index = {a.kind: i for i, a in enumerate(axes)}
+    combine = spec.get("combine", "product")
+    here = (*path, "combine")
+    if combine == "product":
+        groups = [(i,) for i in range(len(axes))]
+    elif combine == "zip":
+        groups = [tuple(range(len(axes)))] if axes else []
+    elif isinstance(combine, list):
+        groups, listed = [], set()
+        for g, group in enumerate(combine):
+            members = group if isinstance(group, list) else [group]
+            at: YamlPath = (*here, g)
+            ids = []
+            for m, member in enumerate(members):
+                item = (*at, m) if isinstance(group, list) else at
+                doc.string(member, item)
+                if member not in index:
+                    raise doc.error(
+                        f"combine names {member!r}, which is not an axis here "
+                        f"(axes: {', '.join(index) or 'none'})",
+                        item,
+                    )
+                if member in listed:
+                    raise doc.error(f"axis {member!r} is listed twice in combine", item)
+                listed.add(member)
+                ids.append(index[member])
+            groups.append(tuple(ids))
+        groups += [(i,) for i in range(len(axes)) if axes[i].kind not in listed]
+    else:
+        raise doc.wrong(here, combine, "'product', 'zip' or a list of axis groups")
+    for group in groups:
+        lengths = {axes[i].kind: len(axes[i].values) for i in group}
+        if len(set(lengths.values())) > 1:
+            shown = ", ".join(f"{k} has {n}" for k, n in lengths.items())
+            raise doc.error(f"zipped axes need the same number of values: {shown}", here)
+    return Axes(tuple(axes), tuple(groups))
+
+
+def _axis(doc: _Doc, kind: str, value: Any, path: YamlPath) -> Axis:
+    options: dict[str, Any] = {}
+    if kind == "tasks":
+        spec = doc.mapping(value, path, ("replicate", "at", "mission"), required=("replicate",))
+        key = "replicate"
+        values = doc.integers(
+            spec[key], (*path, key), 1, " (0 would empty the mission; 1 keeps it as it is)"
+        )
+        options["at"] = doc.string(spec.get("at", "existing"), (*path, "at"), _TASK_AT)
+        if "mission" in spec:
+            options["mission"] = doc.names(spec["mission"], (*path, "mission"), "mission tasks")
+    elif kind == "robots":
+        spec = doc.mapping(value, path, ("clone", "times", "at"), required=("times",))
+        key = "times"
+        values = doc.integers(
+            spec[key], (*path, key), 1, " (0 would leave no robot; 1 keeps the robots as they are)"
+        )
+        if "clone" in spec:
+            options["clone"] = doc.names(spec["clone"], (*path, "clone"), "robot names")
+        at = spec.get("at", "existing")
+        if isinstance(at, list):
+            options["at"] = doc.names(at, (*path, "at"), "location names")
+        else:
+            options["at"] = doc.string(at, (*path, "at"), _TASK_AT)
+    elif kind in ("time_available", "max_idle"):
+        key = ""
+        values = doc.integers(value, path, 1 if kind == "time_available" else 0)
+    else:  # robots_needed, chain_depth: a list of values, or a mapping naming what they apply to
+        target = "tasks" if kind == "robots_needed" else "mission"
+        if isinstance(value, dict):
+            spec = doc.mapping(value, path, (target, "values"), required=("values",))
+            key = "values"
+            values = doc.integers(spec[key], (*path, key), 1)
+            if target in spec:
+                options[target] = doc.names(spec[target], (*path, target), f"{target} names")
+        else:
+            key = ""
+            values = doc.integers(value, path, 1)
+    at_values: YamlPath = (*path, key) if key else path
+    return Axis(kind, values, options, path, tuple((*at_values, i) for i in range(len(values))))
+
+
+_TASK_AT = ("existing", "generated")
+
+
+# ---- expansion
+
+
+@dataclass
+class _Work:
+    """A problem being edited, and the twin locations made so far (name -> original, wing)."""
+
+    problem: Problem
+    layout: _Layout
+    twins: dict[str, tuple[str, int]] = field(default_factory=dict)
+
+
+def _expand_spec(doc: _Doc, sweep: Sweep, spec: VariantSpec) -> list[Variant]:
+    base = sweep.problems[spec.problem_path]
+    start = _subset(doc, base, spec)
+    start = _edit_constraints(doc, start, spec)
+    search = _resolved_search(base, spec.search)
+    limits = dict(spec.limits)
+    layout = _layout(base)
+    out: list[Variant] = []
+    for combo in _combinations(spec.axes):
+        work = _Work(start, layout)
+        chosen = {axis.kind: (axis, k) for axis, k in combo}
+        axis_params: dict[str, Any] = {}
+        for kind in _APPLY_ORDER:
+            if kind in chosen:
+                axis, k = chosen[kind]
+                axis_params[kind] = _apply_axis(doc, base, spec, work, axis, k)
+        tags = [f"{_TAG[a.kind]}{a.values[k]}" for a, k in sorted(combo, key=_file_order(spec))]
+        name = "-".join([spec.name, *tags])
+        problem = _finish(doc, base, spec, work, name, combo)
+        edits: dict[str, Any] = {}
+        if spec.mission is not None:
+            edits["mission"] = list(spec.mission)
+        if spec.robots is not None:
+            edits["robots"] = list(spec.robots)
+        if spec.constraints:
+            edits["constraints"] = dict(spec.constraints)
+        for seed in spec.seeds:
+            params = {
+                "variant": spec.name,
+                "problem": spec.problem_file,
+                "problem_sha256": sweep.problem_sha256[spec.problem_path],
+                "edits": edits,
+                "axes": {k: axis_params[k] for k in axis_params},
+                "search": {k: v for k, v in search.items() if k != "jobs"},
+                "seed": seed,
+                "limits": limits,
+            }
+            settings = Settings(
+                strategy=search["strategy"],
+                population=search["population"],
+                generations=search["generations"],
+                seed=seed,
+                time_limit=search["time_limit"],
+                allocations=search["allocations"],
+                orders=search["orders"],
+                jobs=search["jobs"],
+                stall=search["stall"],
+            )
+            out.append(
+                Variant(
+                    name=f"{name}-s{seed}",
+                    problem=problem,
+                    params=json.loads(json.dumps(params)),  # plain JSON types, a private copy
+                    seed=seed,
+                    settings=settings,
+                    semantics=search["semantics"],
+                    time_limit=limits.get("time"),
+                    memory_limit_mb=limits.get("memory"),
+                    problem_file=spec.problem_path,
+                    description=spec.description,
+                )
+            )
+    return out
+
+
+def _file_order(spec: VariantSpec) -> Any:
+    order = {a.kind: i for i, a in enumerate(spec.axes.axes)}
+    return lambda pair: order[pair[0].kind]
+
+
+def _combinations(axes: Axes) -> list[tuple[tuple[Axis, int], ...]]:
+    steps = [
+        [tuple((axes.axes[i], k) for i in group) for k in range(len(axes.axes[group[0]].values))]
+        for group in axes.groups
+    ]
+    return [sum(choice, ()) for choice in itertools.product(*steps)]
+
+
+def _resolved_search(base: Problem, search: Mapping[str, Any]) -> dict[str, Any]:
+    c = base.constraints
+    return {
+        "strategy": search.get("strategy", "direct"),
+        "population": search.get("population", c.population or _DEFAULT_POPULATION),
+        "generations": search.get("generations", _DEFAULT_GENERATIONS),
+        "semantics": search.get("semantics", "kanoa"),
+        "allocations": search.get("allocations", c.allocations or _DEFAULT_ALLOCATIONS),
+        "orders": search.get("orders", 10),
+        "stall": search.get("stall", 10),
+        "time_limit": search.get("time_limit"),
+        "jobs": search.get("jobs", 1),  # sweeps run variants side by side
+    }
+
+
+def _subset(doc: _Doc, base: Problem, spec: VariantSpec) -> Problem:
+    if spec.mission is None and spec.robots is None:
+        return base
+    keep_m = set(spec.mission) if spec.mission is not None else {m.name for m in base.mission}
+    keep_r = set(spec.robots) if spec.robots is not None else set(base.robot)
+    mission_names = {m.name for m in base.mission}
+    c = base.constraints
+    constraints = replace(
+        c,
+        assignments=tuple(
+            a
+            for a in c.assignments
+            if a.robot in keep_r and (a.task in keep_m or a.task not in mission_names)
+        ),
+        areas=tuple(a for a in c.areas if a.robot is None or a.robot in keep_r),
+        task_limits=tuple(t for t in c.task_limits if t.robot is None or t.robot in keep_r),
+    )
+    return replace(
+        base,
+        mission=tuple(m for m in base.mission if m.name in keep_m),
+        robots=tuple(r for r in base.robots if r.name in keep_r),
+        constraints=constraints,
+    )
+
+
+def _edit_constraints(doc: _Doc, problem: Problem, spec: VariantSpec) -> Problem:
+    edits = spec.constraints
+    if not edits:
+        return problem
+    c = problem.constraints
+    changes = {k: v for k, v in edits.items() if k != "robots_needed"}
+    if changes:
+        problem = replace(problem, constraints=replace(c, **changes))
+    if "robots_needed" in edits:
+        problem = _set_needed(problem, edits["robots_needed"])
+    return problem
+
+
+def _set_needed(problem: Problem, needed: Mapping[str, int]) -> Problem:
+    tasks = tuple(
+        replace(t, robots_needed=needed[t.name])
+        if isinstance(t, AtomicTask) and t.name in needed
+        else t
+        for t in problem.tasks
+    )
+    return replace(problem, tasks=tasks)
+
+
+def _known(
+    doc: _Doc,
+    names: Sequence[str],
+    known: Sequence[str],
+    path: YamlPath,
+    kind: str,
+    spec: VariantSpec,
+) -> None:
+    for i, n in enumerate(names):
+        if n not in known:
+            raise doc.error(
+                f"unknown {kind} {n!r} in {_label(path)} for variant {spec.name!r} "
+                f"(its {kind}s: {', '.join(known)})",
+                (*path, i),
+            )
+
+
+def _apply_axis(
+    doc: _Doc, base: Problem, spec: VariantSpec, work: _Work, axis: Axis, k: int
+) -> Any:
+    """Apply value k of the axis to `work`; return the value as it goes into the params."""
+    value = axis.values[k]
+    p = work.problem
+    if axis.kind == "time_available":
+        work.problem = replace(p, constraints=replace(p.constraints, time_available=value))
+        return value
+    if axis.kind == "max_idle":
+        work.problem = replace(p, constraints=replace(p.constraints, max_idle=value))
+        return value
+    if axis.kind == "chain_depth":
+        names = axis.options.get("mission") or tuple(m.name for m in p.mission)
+        _known(
+            doc, names, [m.name for m in p.mission], (*axis.path, "mission"), "mission task", spec
+        )
+        work.problem = _chain(doc, p, set(names), value, axis.value_paths[k])
+        return {"mission": list(names), "depth": value}
+    if axis.kind == "robots_needed":
+        types = axis.options.get("tasks")
+        if types is None:
+            used = dict.fromkeys(leaf for m in p.mission for leaf in p.leaf_types(m.task))
+            types = tuple(t for t in used if p.task[t].robots_needed > 1)  # type: ignore[union-attr]
+            if not types:
+                raise doc.error(
+                    f"robots_needed: the mission of variant {spec.name!r} has no joint task "
+                    "type; name the types with {tasks: [...], values: [...]}",
+                    axis.path,
+                )
+        else:
+            atomic = [t.name for t in p.tasks if isinstance(t, AtomicTask)]
+            _known(doc, types, atomic, (*axis.path, "tasks"), "atomic task type", spec)
+        for t in types:
+            capable = p.capable_robots(t)
+            if value > len(capable):
+                raise doc.error(
+                    f"robots_needed {value} for {t!r} in variant {spec.name!r} is more than "
+                    f"the {len(capable)} robots that can do it ({', '.join(capable)})",
+                    axis.value_paths[k],
+                )
+        work.problem = _set_needed(p, dict.fromkeys(types, value))
+        return {"tasks": list(types), "value": value}
+    at = axis.options["at"]
+    if at == "generated" and p.constraints.areas:
+        raise doc.error(
+            "at: generated cannot be combined with work areas (the problem has "
+            f"{len(p.constraints.areas)}); use at: existing",
+            (*axis.path, "at"),
+        )
+    if axis.kind == "tasks":
+        names = axis.options.get("mission") or tuple(m.name for m in p.mission)
+        _known(
+            doc, names, [m.name for m in p.mission], (*axis.path, "mission"), "mission task", spec
+        )
+        _replicate(doc, base, work, set(names), value, at, axis.value_paths[k])
+        return {"mission": list(names), "replicate": value, "at": at}
+    templates = axis.options.get("clone") or tuple(r.name for r in p.robots)
+    _known(doc, templates, [r.name for r in p.robots], (*axis.path, "clone"), "robot", spec)
+    if isinstance(at, tuple):
+        _known(doc, at, [x.name for x in p.locations], (*axis.path, "at"), "location", spec)
+    _clone(doc, base, work, set(templates), value, at, axis.value_paths[k])
+    return {
+        "clone": list(templates),
+        "times": value,
+        "at": list(at) if isinstance(at, tuple) else at,
+    }
+
+
+def _chain(doc: _Doc, p: Problem, names: set[str], depth: int, where: YamlPath) -> Problem:
+    if depth == 1:
+        return p
+    tasks = list(p.tasks)
+    made: set[str] = set()
+    mission = []
+    for m in p.mission:
+        if m.name not in names:
+            mission.append(m)
+            continue
+        if m.locations is not None:
+            raise doc.error(
+                f"chain_depth cannot chain mission task {m.name!r}: its per-subtask locations "
+                "(at [...] or but [...]) do not carry over; list other mission tasks with "
+                "{mission: [...], values: [...]}",
+                where,
+            )
+        previous = m.task
+        for k in range(2, depth + 1):
+            name = f"{m.task}_chain{k}"
+            if name not in made:
+                if name in p.task:
+                    raise doc.error(f"chain task name {name!r} is already a task type", where)
+                tasks.append(CompoundTask(name, (m.task, previous), ordered=True))
+                made.add(name)
+            previous = name
+        form = "compound_at" if m.location is not None else "compound"
+        mission.append(replace(m, task=previous, form=form))
+    return replace(p, tasks=tuple(tasks), mission=tuple(mission))
+
+
+@dataclass(frozen=True)
+class _Layout:
+    pitch_x: float
+    pitch_y: float
+
+    def offset(self, wing: int) -> tuple[float, float]:
+        return (
+            (wing - 1) % _WING_COLUMNS * self.pitch_x,
+            (wing - 1) // _WING_COLUMNS * self.pitch_y,
+        )
+
+
+def _layout(base: Problem) -> _Layout:
+    xs = [loc.x for loc in base.locations] + [v for o in base.obstacles for v in (o.x0, o.x1)]
+    ys = [loc.y for loc in base.locations] + [v for o in base.obstacles for v in (o.y0, o.y1)]
+    width, height = max(xs) - min(xs), max(ys) - min(ys)
+    gap = max(1.0, math.ceil(max(width, height) / 2))  # wings apart, not touching
+    return _Layout(math.ceil(width) + gap, math.ceil(height) + gap)
+
+
+def _twin(doc: _Doc, base: Problem, work: _Work, location: str, wing: int, where: YamlPath) -> str:
+    name = f"{location}_{wing}"
+    if name in work.twins:
+        return name
+    if name in work.problem.location:
+        raise doc.error(f"generated location name {name!r} is already a location", where)
+    original = base.location[location]
+    dx, dy = work.layout.offset(wing)
+    twin = Location(
+        name,
+        original.x + dx,
+        original.y + dy,
+        f"{original.description or location} (wing {wing})",
+    )
+    work.twins[name] = (location, wing)
+    work.problem = replace(work.problem, locations=(*work.problem.locations, twin))
+    return name
+
+
+def _replicate(
+    doc: _Doc, base: Problem, work: _Work, names: set[str], k: int, at: str, where: YamlPath
+) -> None:
+    p = work.problem
+    originals = [m for m in p.mission if m.name in names]
+    taken = {m.name for m in p.mission}
+    copies: list[MissionTask] = []
+    for j in range(2, k + 1):
+        for m in originals:
+            name = f"{m.name}_{j}"
+            if name in taken:
+                raise doc.error(f"copy name {name!r} is already a mission task", where)
+            taken.add(name)
+            if at == "existing":
+                copies.append(replace(m, name=name))
+            else:
+                copies.append(_relocated(doc, base, work, p, m, name, j, where))
+    work.problem = replace(work.problem, mission=(*work.problem.mission, *copies))
+
+
+def _relocated(
+    doc: _Doc,
+    base: Problem,
+    work: _Work,
+    p: Problem,
+    m: MissionTask,
+    name: str,
+    wing: int,
+    where: YamlPath,
+) -> MissionTask:
+    """Copy `name` of mission task m with every instance at the twin of its location."""
+    instances = expand_mission(replace(p, mission=(m,))).instances
+    task = p.task[m.task]
+    if isinstance(task, AtomicTask):
+        twin = _twin(doc, base, work, instances[0].location, wing, where)
+        return replace(m, name=name, form="atomic_at", location=twin, locations=None)
+    if m.form == "compound_at":  # one location for every instance: keep the form
+        twin = _twin(doc, base, work, instances[0].location, wing, where)
+        return replace(m, name=name, location=twin)
+    per_child: list[set[str]] = [set() for _ in task.subtasks]
+    for inst in instances:
+        per_child[int(inst.id.split("/")[1])].add(inst.location)
+    locations = []
+    for i, found in enumerate(per_child):
+        if len(found) != 1:
+            raise doc.error(
+                f"cannot generate locations for copies of {m.name!r}: its subtask {i} has "
+                f"instances at {len(found)} locations ({', '.join(sorted(found))}); "
+                "use at: existing",
+                where,
+            )
+        locations.append(_twin(doc, base, work, found.pop(), wing, where))
+    return replace(m, name=name, form="compound_at_list", location=None, locations=tuple(locations))
+
+
+def _clone(
+    doc: _Doc,
+    base: Problem,
+    work: _Work,
+    templates: set[str],
+    k: int,
+    at: str | tuple[str, ...],
+    where: YamlPath,
+) -> None:
+    p = work.problem
+    taken = set(p.robot)
+    clones: list[Robot] = []
+    limits: list[TaskLimit] = []
+    areas = []
+    for j in range(2, k + 1):
+        for r in p.robots:
+            if r.name not in templates:
+                continue
+            name = f"{r.name}_{j}"
+            if name in taken:
+                raise doc.error(f"clone name {name!r} is already a robot", where)
+            taken.add(name)
+            if at == "existing":
+                start = r.start
+            elif at == "generated":
+                start = _twin(doc, base, work, r.start, j, where)
+            else:
+                start = at[(j - 2) % len(at)]
+            clones.append(replace(r, name=name, start=start))
+            c = p.constraints
+            limits += [replace(t, robot=name) for t in c.task_limits if t.robot == r.name]
+            areas += [replace(a, robot=name) for a in c.areas if a.robot == r.name]
+    c = work.problem.constraints
+    work.problem = replace(
+        work.problem,
+        robots=(*work.problem.robots, *clones),
+        constraints=replace(c, task_limits=(*c.task_limits, *limits), areas=(*c.areas, *areas)),
+    )
+
+
+def _twin_paths(base: Problem, work: _Work) -> tuple[Edge, ...]:
+    """Given paths for every pair with a twin whose originals have a given distance."""
+    if not work.twins:
+        return ()
+    p = work.problem
+    layout = work.layout
+    used = {r.start for r in p.robots}
+    used |= {m.location for m in p.mission if m.location}
+    used |= {x for m in p.mission for x in m.locations or () if x}
+    used |= {t.location for t in p.tasks if t.location}
+    names = sorted(used, key=[x.name for x in p.locations].index)
+
+    def origin(name: str) -> tuple[str, int]:
+        return work.twins.get(name, (name, 1))
+
+    paths = []
+    for a in names:
+        for b in names:
+            if a == b or (a not in work.twins and b not in work.twins):
+                continue
+            (oa, wa), (ob, wb) = origin(a), origin(b)
+            if oa == ob:
+                distance = 0.0
+            elif (oa, ob) in base.path:
+                distance = base.path[(oa, ob)]
+            elif (ob, oa) in base.path:
+                distance = base.path[(ob, oa)]
+            else:
+                continue  # no given distance: the geometry of the twin coordinates decides
+            shift = math.dist(layout.offset(wa), layout.offset(wb))
+            paths.append(Edge(a, b, distance + math.ceil(round(shift, 6))))
+    return tuple(paths)
+
+
+def _finish(
+    doc: _Doc,
+    base: Problem,
+    spec: VariantSpec,
+    work: _Work,
+    name: str,
+    combo: Iterable[tuple[Axis, int]],
+) -> Problem:
+    p = work.problem
+    problem = replace(p, name=name, paths=(*p.paths, *_twin_paths(base, work)))
+    blame = _blame(spec, combo)
+    for leaf, needed, capable in _capacity(problem):
+        if not capable:
+            raise doc.error(
+                f"variant {name!r}: no robot can do {leaf!r} (robots: "
+                f"{', '.join(r.name for r in problem.robots)})",
+                blame["robots"],
+            )
+        if needed > len(capable):
+            raise doc.error(
+                f"variant {name!r}: {leaf!r} needs {needed} robots but only {len(capable)} can "
+                f"do it ({', '.join(capable)})",
+                blame["needed"],
+            )
+    try:
+        validate(problem)
+    except ProblemError as e:
+        raise doc.error(f"variant {name!r}: {e}", blame["other"]) from None
+    return problem
+
+
+def _capacity(problem: Problem) -> list[tuple[str, int, tuple[str, ...]]]:
+    leaves = dict.fromkeys(leaf for m in problem.mission for leaf in problem.leaf_types(m.task))
+    out = []
+    for leaf in leaves:
+        task = problem.task[leaf]
+        assert isinstance(task, AtomicTask)
+        out.append((leaf, task.robots_needed, problem.capable_robots(leaf)))
+    return out
+
+
+def _blame(spec: VariantSpec, combo: Iterable[tuple[Axis, int]]) -> dict[str, YamlPath]:
+    """The file position an error of the edited problem is reported at: the likeliest cause."""
+    chosen = {axis.kind: (axis, k) for axis, k in combo}
+    entry = (*spec.path, "name") if spec.path else ("problem",)
+    robots = (*spec.path, "robots") if spec.robots is not None else entry
+    needed: YamlPath = robots
+    if "robots_needed" in spec.constraints:
+        needed = (*spec.path, "constraints", "robots_needed")
+    if "robots_needed" in chosen:
+        axis, k = chosen["robots_needed"]
+        needed = axis.value_paths[k]
+    other = entry
+    for kind in ("tasks", "robots", "chain_depth"):
+        if kind in chosen:
+            axis, k = chosen[kind]
+            other = axis.value_paths[k]
+    return {"robots": robots, "needed": needed, "other": other}
+
+
+__all__ = [
+    "Axes",
+    "Axis",
+    "Sweep",
+    "Variant",
+    "VariantSpec",
+    "dry_run_table",
+    "expand",
+    "load_sweep",
+]

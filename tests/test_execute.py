@@ -1,0 +1,172 @@
+"""Running sweeps: MCAP files, resume, crashes, determinism, the dask backend."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import psutil
+import pytest
+
+from runner.record import read_run, validate_run
+
+ROOT = Path(__file__).resolve().parent.parent
+SMOKE = ROOT / "sweeps" / "smoke.yaml"
+
+
+def sweep(*args: str, timeout: float = 300) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "runner.cli", "sweep", *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        cwd=ROOT,
+    )
+
+
+def vectors(folder: Path) -> dict[str, tuple]:
+    """Per variant: every objective vector in order, and the model hashes."""
+    out = {}
+    for path in sorted(folder.glob("*.mcap")):
+        if path.name.endswith((".failed.mcap", ".recovered.mcap")):
+            continue
+        run = read_run(path)
+        evals = tuple(
+            None if e["objectives"] is None else tuple(e["objectives"].values())
+            for e in run["/evaluation"]
+        )
+        hashes = tuple(sorted(m["hash"] for m in run["/model"]))
+        out[path.stem] = (evals, hashes)
+    return out
+
+
+def test_smoke_sweep_records_valid_files_and_resumes(tmp_path) -> None:
+    start = time.perf_counter()
+    done = sweep(str(SMOKE), "--out", str(tmp_path))
+    elapsed = time.perf_counter() - start
+    assert done.returncode == 0, done.stderr
+    assert elapsed < 60, f"smoke sweep took {elapsed:.1f} s"
+    files = sorted(tmp_path.glob("*.mcap"))
+    assert len(files) == 4
+    for path in files:
+        assert validate_run(path) == [], path
+        run = read_run(path)
+        assert run.status == "finished"
+        counts = run.counts()
+        for topic in (
+            "/run",
+            "/problem",
+            "/distances",
+            "/evaluation",
+            "/model",
+            "/generation",
+            "/front",
+            "/timing",
+        ):
+            assert counts.get(topic, 0) >= 1, (path.name, topic)
+        assert run.attachments  # the problem file
+    assert not list(tmp_path.glob("*.partial"))
+    again = sweep(str(SMOKE), "--out", str(tmp_path))
+    assert again.returncode == 0 and "0 run, 4 skipped" in again.stdout
+
+
+def test_same_seeds_same_vectors_and_models(tmp_path) -> None:
+    a, b = tmp_path / "a", tmp_path / "b"
+    assert sweep(str(SMOKE), "--out", str(a)).returncode == 0
+    assert sweep(str(SMOKE), "--out", str(b), "--jobs", "1").returncode == 0
+    assert vectors(a) == vectors(b)
+
+
+def test_dask_backend_gives_the_same_vectors(tmp_path) -> None:
+    pytest.importorskip("dask.distributed")
+    a, b = tmp_path / "loky", tmp_path / "dask"
+    assert sweep(str(SMOKE), "--out", str(a)).returncode == 0
+    done = sweep(str(SMOKE), "--out", str(b), "--backend", "dask")
+    assert done.returncode == 0, done.stderr
+    assert vectors(a) == vectors(b)
+
+
+def _variant_children(proc: psutil.Process) -> list[psutil.Process]:
+    """The variant processes: children of the sweep's worker processes."""
+    out = []
+    for child in proc.children(recursive=True):
+        try:
+            if (
+                child.parent() is not None
+                and child.parent().pid != proc.pid
+                and child.parent().parent() is not None
+                and child.parent().parent().pid == proc.pid
+            ):
+                out.append(child)
+        except psutil.NoSuchProcess:
+            continue
+    return out
+
+
+def _start(folder: Path, *extra: str) -> subprocess.Popen[str]:
+    return subprocess.Popen(
+        [sys.executable, "-m", "runner.cli", "sweep", str(SMOKE), "--out", str(folder), *extra],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=ROOT,
+    )
+
+
+def _wait_for(predicate, timeout: float = 60) -> bool:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if predicate():
+            return True
+        time.sleep(0.05)
+    return False
+
+
+def test_a_killed_variant_is_marked_and_the_rest_complete(tmp_path) -> None:
+    proc = _start(tmp_path)
+    parent = psutil.Process(proc.pid)
+    assert _wait_for(lambda: bool(_variant_children(parent)))
+    victim = _variant_children(parent)[0]
+    victim.send_signal(signal.SIGKILL)
+    stdout, stderr = proc.communicate(timeout=300)
+    assert proc.returncode == 0, stderr
+    assert "failed" in stdout and "killed (signal 9)" in stdout
+    failed = list(tmp_path.glob("*.failed.mcap"))
+    assert len(failed) == 1
+    assert read_run(failed[0])["/error"]
+    finished = [p for p in tmp_path.glob("*.mcap") if not p.name.endswith(".failed.mcap")]
+    assert len(finished) == 3 and all(validate_run(p) == [] for p in finished)
+    rerun = sweep(str(SMOKE), "--out", str(tmp_path))
+    assert rerun.returncode == 0 and "1 run, 3 skipped" in rerun.stdout
+
+
+def test_a_killed_sweep_resumes_with_only_what_is_missing(tmp_path) -> None:
+    proc = _start(tmp_path, "--jobs", "1")
+    assert _wait_for(lambda: any(tmp_path.glob("*.mcap")) and any(tmp_path.glob("*.partial")))
+    parent = psutil.Process(proc.pid)
+    for child in parent.children(recursive=True):
+        child.kill()
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.communicate(timeout=60)
+    complete = {p.name for p in tmp_path.glob("*.mcap")}
+    assert complete and len(complete) < 4
+    rerun = sweep(str(SMOKE), "--out", str(tmp_path))
+    assert rerun.returncode == 0, rerun.stderr
+    assert f"{4 - len(complete)} run, {len(complete)} skipped" in rerun.stdout
+    assert len([p for p in tmp_path.glob("*.mcap") if p.name.count(".") == 1]) == 4
+    for recovered in tmp_path.glob("*.recovered.mcap"):
+        assert validate_run(recovered) == []
+
+
+def test_bad_sweep_file_fails_before_any_work(tmp_path) -> None:
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(SMOKE.read_text().replace("population: 8", "populaton: 8"))
+    done = sweep(str(bad), "--out", str(tmp_path / "out"))
+    assert done.returncode == 2
+    lines = [x for x in done.stderr.splitlines() if x.strip()]
+    assert len(lines) == 1 and "populaton" in lines[0] and f"{bad}:" in lines[0]
+    assert not (tmp_path / "out").exists()

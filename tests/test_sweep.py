@@ -1,0 +1,486 @@
+"""Sweep files: the shipped sweeps, what each axis makes, and bad files as one-line errors.
+
+No search runs here: a sweep is only loaded, expanded and checked.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from conftest import PROBLEMS, ROOT
+from rich.console import Console
+
+from kanoa.instances import expand_mission
+from kanoa.problem import ProblemError
+from kanoa.validate import validate
+from kanoa.world import distances, needed_pairs
+from runner.sweep import Variant, dry_run_table, expand, load_sweep
+
+SWEEPS = ROOT / "sweeps"
+HOSPITAL = PROBLEMS / "hospital.mydsl"
+WAREHOUSE = PROBLEMS / "warehouse.mydsl"
+
+
+def by_name(variants: list[Variant]) -> dict[str, Variant]:
+    return {v.name: v for v in variants}
+
+
+def sweep_of(tmp_path: Path, text: str, name: str = "s.yaml") -> list[Variant]:
+    path = tmp_path / name
+    path.write_text(text)
+    return expand(load_sweep(path))
+
+
+# ---- shipped sweeps
+
+
+@pytest.mark.parametrize(
+    ("file", "count"), [("smoke.yaml", 4), ("paper.yaml", 18), ("scaling.yaml", 32)]
+)
+def test_shipped_sweeps_expand_to_valid_uniquely_named_variants(file: str, count: int) -> None:
+    variants = expand(load_sweep(SWEEPS / file))
+    assert len(variants) == count
+    assert len({v.name for v in variants}) == count
+    assert len({v.key for v in variants}) == count
+    for v in variants:
+        validate(v.problem)
+        json.dumps(v.params)  # JSON-ready
+        assert v.settings.seed == v.seed and v.name.endswith(f"-s{v.seed}")
+
+
+def test_paper_variants_have_the_papers_sizes() -> None:
+    v = by_name(expand(load_sweep(SWEEPS / "paper.yaml")))
+    sizes = {
+        name: (v[f"{name}-s1"].instance_count, v[f"{name}-s1"].robot_count)
+        for name in ("v1", "v2", "v3", "v4", "v5", "hospital")
+    }
+    assert sizes == {
+        "v1": (2, 2),
+        "v2": (6, 2),
+        "v3": (12, 1),
+        "v4": (12, 2),
+        "v5": (12, 3),
+        "hospital": (14, 5),
+    }
+    v2 = v["v2-s1"].problem
+    assert {i.location for i in expand_mission(v2).instances} == {f"room{k}" for k in range(1, 7)}
+    assert all(i.joint for i in expand_mission(v2).instances)
+    assert [r.name for r in v["v5-s3"].problem.robots] == ["r3", "r4", "r5"]
+    assert v["v5-s3"].seed == 3
+
+
+def test_scaling_covers_6_to_48_instances_and_2_to_12_robots() -> None:
+    variants = expand(load_sweep(SWEEPS / "scaling.yaml"))
+    v = by_name(variants)
+    assert min(x.instance_count for x in variants) == 6
+    assert max(x.instance_count for x in variants) >= 48
+    assert min(x.robot_count for x in variants) == 2
+    assert max(x.robot_count for x in variants) >= 12
+    assert (
+        v["wings-tasks8-robots8-t40-s1"].instance_count,
+        v["wings-tasks8-robots8-t40-s1"].robot_count,
+    ) == (48, 16)
+    assert (
+        v["fleet-robots12-t100-s1"].instance_count,
+        v["fleet-robots12-t100-s1"].robot_count,
+    ) == (12, 12)
+    assert v["load-tasks8-t240-s1"].instance_count == 48
+    assert v["chains-depth8-t120-s1"].instance_count == 48
+    times = {x.problem.constraints.time_available for x in variants if x.name.startswith("wings")}
+    assert times == {40, 100}
+
+
+def test_smoke_sweep_is_small() -> None:
+    variants = expand(load_sweep(SWEEPS / "smoke.yaml"))
+    assert all(v.instance_count <= 6 and v.settings.generations <= 5 for v in variants)
+    assert {v.problem_file for v in variants} == {
+        str(SWEEPS / "problems" / "hospital.mydsl"),
+        str(SWEEPS / "problems" / "warehouse.mydsl"),
+    }
+
+
+def test_dry_run_table_renders() -> None:
+    variants = expand(load_sweep(SWEEPS / "paper.yaml"))
+    console = Console(record=True, width=200)
+    console.print(dry_run_table(variants))
+    text = console.export_text()
+    assert "hospital-s2" in text and "generations" in text and "kanoa" in text
+    row = next(line for line in text.splitlines() if "v3-s1" in line)
+    assert row.split("│")[2].strip() == "12" and row.split("│")[3].strip() == "1"
+
+
+# ---- what the axes make
+
+
+def test_defaults_one_variant_named_after_the_problem(tmp_path: Path) -> None:
+    [v] = sweep_of(tmp_path, f"problem: {HOSPITAL}\n")
+    assert v.name == "hospital-s1" and v.instance_count == 14 and v.robot_count == 5
+    s = v.settings
+    assert (s.strategy, s.population, s.generations, s.jobs, v.semantics) == (
+        "direct",
+        40,
+        100,
+        1,
+        "kanoa",
+    )
+    assert v.time_limit is None and v.memory_limit_mb is None
+    assert v.params["problem"] == str(HOSPITAL) and len(v.params["problem_sha256"]) == 64
+
+
+def test_replicate_at_existing_copies_mission_tasks_in_place(tmp_path: Path) -> None:
+    [v] = sweep_of(
+        tmp_path,
+        f"""
+problem: {HOSPITAL}
+variants: [{{name: c, mission: [m1, m3], axes: {{tasks: {{replicate: [3]}}}}}}]
+""",
+    )
+    assert v.name == "c-tasks3-s1"
+    assert [m.name for m in v.problem.mission] == ["m1", "m3", "m1_2", "m3_2", "m1_3", "m3_3"]
+    mission = expand_mission(v.problem)
+    assert len(mission.instances) == 3 * (1 + 3)
+    assert mission.instance["m3_3/1/0"].location == "room2"
+    assert mission.instance["m1_2"].joint
+    assert v.params["axes"]["tasks"] == {"mission": ["m1", "m3"], "replicate": 3, "at": "existing"}
+
+
+def test_replicate_at_generated_builds_wings_with_given_distances(tmp_path: Path) -> None:
+    [v] = sweep_of(
+        tmp_path,
+        f"""
+problem: {HOSPITAL}
+axes:
+  tasks: {{replicate: [2], at: generated, mission: [m3, m4]}}
+  robots: {{clone: [r3], times: [6], at: generated}}
+""",
+    )
+    p = v.problem
+    loc = p.location
+    assert (loc["room2_2"].x - loc["room2"].x, loc["room2_2"].y - loc["room2"].y) == (16, 0)
+    assert (loc["dock3_5"].x - loc["dock3"].x, loc["dock3_5"].y - loc["dock3"].y) == (0, 17)
+    m = expand_mission(p)
+    assert m.instance["m4_2/1/1"].location == "room3_2"
+    assert p.robot["r3_6"].start == "dock3_6" and len(p.robots) == 5 + 5
+    table = distances(p, needed_pairs(p, m.sites))
+    assert set(table.source.values()) <= {"given", "same"}
+    assert table("room2", "room3_2") == p.path[("room2", "room3")] + 16
+    assert table("room2_2", "room3_2") == p.path[("room2", "room3")]
+    assert table("dock3_6", "room2_2") == p.path[("dock3", "room2")] + 17  # wing 6 below wing 2
+
+
+def test_clone_copies_capabilities_at_given_starts(tmp_path: Path) -> None:
+    [v] = sweep_of(
+        tmp_path,
+        f"""
+problem: {HOSPITAL}
+axes: {{robots: {{clone: [r1, r5], times: [3], at: [room1, room6]}}}}
+""",
+    )
+    p = v.problem
+    assert [r.name for r in p.robots] == [
+        "r1",
+        "r2",
+        "r3",
+        "r4",
+        "r5",
+        "r1_2",
+        "r5_2",
+        "r1_3",
+        "r5_3",
+    ]
+    assert p.robot["r5_3"].capabilities == p.robot["r5"].capabilities
+    assert p.robot["r5_3"].velocity == 2.0
+    assert (p.robot["r1_2"].start, p.robot["r1_3"].start) == ("room1", "room6")
+    assert p.capable_robots("move") == ("r1", "r2", "r1_2", "r1_3")
+
+
+def test_constraint_axes_and_edits(tmp_path: Path) -> None:
+    variants = sweep_of(
+        tmp_path,
+        f"""
+problem: {HOSPITAL}
+variants:
+  - name: m
+    mission: [m1, m2, m3]
+    constraints: {{max_idle: 20, all_deployed: false, min_success: 0.1}}
+    axes:
+      robots: {{clone: [r1], times: [3]}}
+      robots_needed: [2, 3, 4]
+      max_idle: [5, 50]
+""",
+    )
+    assert [v.name for v in variants] == [
+        f"m-robots3-need{n}-idle{i}-s1" for n in (2, 3, 4) for i in (5, 50)
+    ]
+    v = by_name(variants)["m-robots3-need4-idle50-s1"]
+    assert v.problem.task["move"].robots_needed == 4
+    assert v.problem.task["notify"].robots_needed == 1
+    assert v.problem.constraints.max_idle == 50 and v.problem.constraints.min_success == 0.1
+    assert v.params["axes"]["robots_needed"] == {"tasks": ["move"], "value": 4}
+    assert v.params["edits"]["constraints"]["max_idle"] == 20
+
+
+def test_chain_depth_nests_ordered_copies(tmp_path: Path) -> None:
+    [v1, v3] = sweep_of(
+        tmp_path,
+        f"""
+problem: {HOSPITAL}
+variants: [{{name: c, axes: {{chain_depth: {{mission: [m1, m3], values: [1, 3]}}}}}}]
+""",
+    )
+    assert v1.problem.mission == load_sweep_problem()
+    m = expand_mission(v3.problem)
+    assert len(m.instances) == 14 + 2 * 1 + 2 * 3
+    assert v3.problem.task["move_chain3"].subtasks == ("move", "move_chain2")
+    assert m.instance["m1/1/1"].location == "room1" and m.instance["m1/1/1"].joint
+    assert m.predecessors["m1/1/0"] == {"m1/0"}
+    assert m.predecessors["m3/1/1/1/0"] >= {"m3/1/1/0", "m3/1/0/0", "m3/0/0"}  # third job
+    assert m.predecessors["m3/1/0/0"] == {"m3/0/0", "m3/0/1/0", "m3/0/1/1"}
+
+
+def load_sweep_problem() -> tuple:
+    from kanoa.language import parse_file
+
+    return parse_file(HOSPITAL).mission
+
+
+def test_product_zip_and_groups(tmp_path: Path) -> None:
+    axes = """
+  tasks: {replicate: [1, 2]}
+  robots: {clone: [r3], times: [1, 2]}
+  time_available: [50, 60, 70]"""
+    product = sweep_of(tmp_path, f"problem: {HOSPITAL}\naxes:{axes}\n", "p.yaml")
+    assert [v.name for v in product][:4] == [
+        "hospital-tasks1-robots1-t50-s1",
+        "hospital-tasks1-robots1-t60-s1",
+        "hospital-tasks1-robots1-t70-s1",
+        "hospital-tasks1-robots2-t50-s1",
+    ]
+    assert len(product) == 12
+    grouped = sweep_of(
+        tmp_path, f"problem: {HOSPITAL}\naxes:\n  combine: [[tasks, robots]]{axes}\n", "g.yaml"
+    )
+    assert [v.name for v in grouped] == [
+        f"hospital-tasks{k}-robots{k}-t{t}-s1" for k in (1, 2) for t in (50, 60, 70)
+    ]
+    zipped = sweep_of(
+        tmp_path,
+        f"""
+problem: {HOSPITAL}
+axes:
+  combine: zip
+  max_idle: [5, 6]
+  time_available: [50, 60]
+""",
+        "z.yaml",
+    )
+    assert [v.name for v in zipped] == ["hospital-idle5-t50-s1", "hospital-idle6-t60-s1"]
+    assert zipped[1].problem.constraints.max_idle == 6
+
+
+def test_seeds_repeats_and_overrides(tmp_path: Path) -> None:
+    variants = sweep_of(
+        tmp_path,
+        f"""
+problem: {HOSPITAL}
+repeats: 2
+search: {{population: 10, generations: 5, semantics: kanoa-2022}}
+limits: {{time: 30, memory: 512}}
+variants:
+  - {{name: a}}
+  - {{name: b, seeds: [7], search: {{generations: 9, strategy: pool}}, limits: {{time: 5}}}}
+""",
+    )
+    assert [v.name for v in variants] == ["a-s1", "a-s2", "b-s7"]
+    b = variants[2]
+    assert (b.settings.strategy, b.settings.population, b.settings.generations) == ("pool", 10, 9)
+    assert (b.semantics, b.seed, b.settings.seed) == ("kanoa-2022", 7, 7)
+    assert (b.time_limit, b.memory_limit_mb) == (5.0, 512)
+    assert variants[0].key != variants[1].key
+
+
+def test_anchors_and_merges(tmp_path: Path) -> None:
+    text = f"""
+problem: {HOSPITAL}
+variants:
+  - &base {{name: a, mission: [m3], robots: [r3]}}
+  - <<: *base
+    name: b
+    search: {{population: 6}}
+"""
+    a, b = sweep_of(tmp_path, text)
+    assert (b.name, b.robot_count, b.instance_count, b.settings.population) == ("b-s1", 1, 3, 6)
+    assert a.settings.population == 40
+    clean, line, column = at(text.replace("population", "«populaton»"))
+    (tmp_path / "bad.yaml").write_text(clean)
+    with pytest.raises(ProblemError, match=f"bad.yaml:{line}:{column}: unknown key 'populaton'"):
+        load_sweep(tmp_path / "bad.yaml")
+
+
+def test_key_is_stable_across_loads(tmp_path: Path) -> None:
+    first = expand(load_sweep(SWEEPS / "smoke.yaml"))
+    again = expand(load_sweep(SWEEPS / "smoke.yaml"))
+    assert [v.key for v in first] == [v.key for v in again]
+    assert [v.name for v in first] == [v.name for v in again]
+
+
+# ---- bad sweep files: one line naming file, line, column and key
+
+
+def at(text: str) -> tuple[str, int, int]:
+    """Text without the «» markers, and the 1-based line and column of the marked token."""
+    before = text[: text.index("«")]
+    line = before.count("\n") + 1
+    column = len(before) - (before.rfind("\n") + 1) + 1
+    return text.replace("«", "").replace("»", ""), line, column
+
+
+H = str(HOSPITAL)
+W = str(WAREHOUSE)
+BAD = [
+    (f"problem: {H}\n«populaton»: 3\n", "unknown key 'populaton' (expected one of: name,"),
+    (
+        f"problem: {H}\nvariants:\n  - name: a\n    search: {{«populaton»: 10}}\n",
+        "unknown key 'populaton' in variants[0].search (expected one of: strategy,",
+    ),
+    (
+        f"problem: {H}\nsearch:\n  population: «ten»\n",
+        "wrong type for 'population' in search: expected an integer, got a string ('ten')",
+    ),
+    (f"problem: {H}\nseeds: «3»\n", "wrong type for 'seeds': expected a list of integers"),
+    (
+        f"problem: {H}\nvariants:\n  - name: a\n    constraints: {{all_deployed: «yes please»}}\n",
+        "wrong type for 'all_deployed' in variants[0].constraints: expected true or false",
+    ),
+    ("problem: «nope.mydsl»\n", "problem file 'nope.mydsl' not found"),
+    (
+        "search: {population: 4}\nvariants:\n  - «name»: a\n",
+        "missing key 'problem' in variants[0] (and no sweep-level 'problem')",
+    ),
+    (
+        f"problem: {H}\nvariants:\n  - {{name: a, mission: [m1, «m9»]}}\n",
+        "unknown mission task 'm9' in variants[0].mission (mission tasks of hospital.mydsl: m1,",
+    ),
+    (
+        f"problem: {H}\nvariants:\n  - {{name: a, robots: [r1, «r9»]}}\n",
+        "unknown robot 'r9' in variants[0].robots",
+    ),
+    (
+        f"problem: {H}\nvariants:\n  - {{name: a, mission: «[]»}}\n",
+        "'mission' in variants[0]: an empty list empties the mission",
+    ),
+    (
+        f"problem: {H}\nvariants:\n  - {{name: a, robots: «[]»}}\n",
+        "'robots' in variants[0]: an empty list leaves no robot",
+    ),
+    (
+        f"problem: {H}\naxes:\n  tasks: {{replicate: [«0», 2]}}\n",
+        "axes.tasks.replicate[0] must be at least 1, not 0 (0 would empty the mission",
+    ),
+    (
+        f"problem: {H}\naxes:\n  robots: {{times: [1, «-2»]}}\n",
+        "axes.robots.times[1] must be at least 1, not -2 (0 would leave no robot",
+    ),
+    (f"problem: {H}\nrepeats: «0»\n", "'repeats' must be at least 1, not 0"),
+    (
+        f"problem: {H}\nsearch: {{generations: «-5»}}\n",
+        "'generations' in search must be at least 1, not -5",
+    ),
+    (f"problem: {H}\nlimits: {{time: «0»}}\n", "'time' in limits must be a positive number, not 0"),
+    (
+        f"problem: {H}\nvariants:\n  - name: a\n    limits: {{memory: «-512»}}\n",
+        "'memory' in variants[0].limits must be at least 1, not -512",
+    ),
+    (
+        f"problem: {H}\naxes:\n  robots_needed: [2, «3»]\n",
+        "robots_needed 3 for 'move' in variant 'hospital' is more than the 2 robots that can do it "
+        "(r1, r2)",
+    ),
+    (
+        f"problem: {H}\nvariants:\n  - name: a\n"
+        "    constraints: {robots_needed: «{move: 3}»}\n",
+        "variant 'a': 'move' needs 3 robots but only 2 can do it (r1, r2)",
+    ),
+    (
+        f"problem: {H}\nvariants:\n  - name: a\n    mission: [m1, m3]\n    robots: «[r3, r4]»\n",
+        "variant 'a': no robot can do 'move' (robots: r3, r4)",
+    ),
+    (
+        f"problem: {H}\naxes:\n  combine: «zip»\n  max_idle: [1, 2]\n  time_available: [9]\n",
+        "zipped axes need the same number of values: max_idle has 2, time_available has 1",
+    ),
+    (
+        f"problem: {H}\nsearch: {{strategy: «random»}}\n",
+        "unknown value 'random' for 'strategy' in search (expected one of: direct, pool)",
+    ),
+    (f"problem: {H}\nseeds: [1]\n«repeats»: 2\n", "give either 'seeds' or 'repeats'"),
+    (
+        f"problem: {H}\nvariants:\n  - name: a\n  - name: «a»\n",
+        "variant name 'a' is used twice (first in variants[0])",
+    ),
+    (
+        f"problem: {H}\nvariants:\n  - name: «a/b»\n",
+        "'a/b' is not a filesystem-safe name for 'name' in variants[0]",
+    ),
+    (
+        f"problem: {H}\naxes: {{combine: [«time»], time_available: [5]}}\n",
+        "combine names 'time', which is not an axis here (axes: time_available)",
+    ),
+    (
+        f"problem: {H}\naxes: {{robots: {{clone: [r1, «r7»], times: [2]}}}}\n",
+        "unknown robot 'r7' in axes.robots.clone for variant 'hospital'",
+    ),
+    (
+        f"problem: {W}\naxes: {{chain_depth: [1, «2»]}}\n",
+        "chain_depth cannot chain mission task 'm2': its per-subtask locations",
+    ),
+    (
+        f"problem: {H}\nvariants:\n  - name: a\n    «name»: b\n",
+        "duplicate key 'name' in variants[0]",
+    ),
+    (f"problem: {H}\nvariants: [{{name: a}}\n«»", "YAML syntax error: expected ',' or ']'"),
+]
+
+
+@pytest.mark.parametrize(("text", "message"), BAD, ids=[str(i) for i in range(len(BAD))])
+def test_bad_sweep_is_one_line_at_the_key(tmp_path: Path, text: str, message: str) -> None:
+    clean, line, column = at(text)
+    path = tmp_path / "bad.yaml"
+    path.write_text(clean)
+    with pytest.raises(ProblemError) as caught:
+        load_sweep(path)
+    error = caught.value
+    assert "\n" not in str(error)
+    assert str(error).startswith(f"{path}:{line}:{column}: "), str(error)
+    assert message in error.message, error.message
+
+
+def test_bad_problem_file_reports_its_own_position(tmp_path: Path) -> None:
+    problem = tmp_path / "bad.mydsl"
+    problem.write_text(
+        HOSPITAL.read_text().replace(
+            "m4: compound task patient at room3", "m4: compound task patient at room9"
+        )
+    )
+    path = tmp_path / "s.yaml"
+    path.write_text("problem: bad.mydsl\n")
+    with pytest.raises(ProblemError) as caught:
+        load_sweep(path)
+    line = next(i for i, x in enumerate(problem.read_text().splitlines(), 1) if "room9" in x)
+    column = problem.read_text().splitlines()[line - 1].index("room9") + 1
+    assert str(caught.value) == f"{problem}:{line}:{column}: unknown location 'room9'"
+
+
+def test_unreadable_problem_and_empty_sweep(tmp_path: Path) -> None:
+    (tmp_path / "dir.mydsl").mkdir()
+    path = tmp_path / "s.yaml"
+    path.write_text("name: x\nproblem: dir.mydsl\n")
+    with pytest.raises(ProblemError, match=r"s\.yaml:2:10: problem file 'dir.mydsl' not found"):
+        load_sweep(path)
+    path.write_text("# nothing\n")
+    with pytest.raises(ProblemError, match=r"s\.yaml:1:1: empty sweep file"):
+        load_sweep(path)
+    with pytest.raises(ProblemError, match="cannot read sweep file"):
+        load_sweep(tmp_path / "missing.yaml")
