@@ -10,11 +10,11 @@ A sweep file (``sweeps/*.yaml``) is read with ``yaml.safe_load``; every defect i
     search:                                # search settings (every key optional)
       strategy: direct                     # direct | pool
       population: 24                       # default: the problem's `system: evochecker
-      generations: 20                      #   population`, else 40; generations: 100
+      generations: 20                      #   population`, else 32; generations: 100
       semantics: kanoa                     # kanoa | kanoa-2022
       allocations: 30                      # pool: allocations drawn (default: the
       orders: 10                           #   problem's `system:` line, else 30); orders: 10
-      stall: 10                            # stop once the front is unchanged this long
+      stall: 8                             # stop once the front is unchanged this long
       time_limit: 60                       # seconds: stop the search with the best front
       jobs: 1                              # processes checking models (not part of the key)
     seeds: [1, 2]                          # or `repeats: 3` (seeds 1, 2, 3); default [1]
@@ -182,8 +182,8 @@ _TAG = {
 }
 _SAFE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]*\Z")
 _WING_COLUMNS = 4
-_DEFAULT_GENERATIONS = 100  # as `kanoa solve`
-_DEFAULT_POPULATION = 40
+_DEFAULT_GENERATIONS = Settings().generations  # as `kanoa solve`
+_DEFAULT_POPULATION = Settings().population
 _DEFAULT_ALLOCATIONS = 30
 
 
@@ -965,7 +965,7 @@ def _resolved_search(base: Problem, search: Mapping[str, Any]) -> dict[str, Any]
         "semantics": search.get("semantics", "kanoa"),
         "allocations": search.get("allocations", c.allocations or _DEFAULT_ALLOCATIONS),
         "orders": search.get("orders", 10),
-        "stall": search.get("stall", 10),
+        "stall": search.get("stall", Settings().stall),
         "time_limit": search.get("time_limit"),
         "jobs": search.get("jobs", 1),  # sweeps run variants side by side
     }

@@ -55,27 +55,35 @@ def test_front_is_the_exact_non_dominated_subset_of_the_archive(hospital_file) -
 def test_pool_strategy_front_and_direct_dominates_it(hospital_file) -> None:
     pytest.importorskip("kanoa.mdp_2022")
     p, m, d = setup(hospital_file)
-    pool = search(p, m, d, KANOA_2022, Settings(strategy="pool", allocations=30, orders=10,
-                                               population=20, generations=5, stall=0))
+    pool = search(
+        p,
+        m,
+        d,
+        KANOA_2022,
+        Settings(strategy="pool", allocations=30, orders=10, population=20, generations=5, stall=0),
+    )
     assert len(pool.archive) <= 300
     feasible = [c for c in pool.archive if c.feasible]
     vectors = sorted({(round(c.vector[0], 9), c.vector[1], c.vector[2]) for c in feasible})
     assert sorted(rounded(pool.front)) == sorted(vectors[i] for i in non_dominated(vectors))
-    direct = search(p, m, d, KANOA_2022, Settings(seed=1, population=20, generations=15,
-                                                  stall=5))
+    direct = search(p, m, d, KANOA_2022, Settings(seed=1, population=20, generations=15, stall=5))
     for q in pool.front:
-        assert any(all(a <= b + 1e-9 for a, b in zip(c.vector, q.vector, strict=True))
-                   for c in direct.front), q.vector
+        assert any(
+            all(a <= b + 1e-9 for a, b in zip(c.vector, q.vector, strict=True))
+            for c in direct.front
+        ), q.vector
 
 
 @settings(max_examples=100, deadline=None)
-@given(st.lists(st.tuples(st.integers(0, 5), st.integers(0, 5), st.integers(0, 5)),
-                min_size=1, max_size=12))
+@given(
+    st.lists(
+        st.tuples(st.integers(0, 5), st.integers(0, 5), st.integers(0, 5)), min_size=1, max_size=12
+    )
+)
 def test_non_dominated_filter(points) -> None:
     keep = set(non_dominated(points))
     for i, p in enumerate(points):
-        dominated = any(all(a <= b for a, b in zip(q, p, strict=True)) and q != p
-                        for q in points)
+        dominated = any(all(a <= b for a, b in zip(q, p, strict=True)) and q != p for q in points)
         assert (i in keep) == (not dominated)
 
 

@@ -16,8 +16,9 @@ from kanoa.language import parse_file
 
 
 def run(*args: str, timeout: float = 300) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-m", "runner.cli", *args], capture_output=True,
-                          text=True, timeout=timeout)
+    return subprocess.run(
+        [sys.executable, "-m", "runner.cli", *args], capture_output=True, text=True, timeout=timeout
+    )
 
 
 def test_solve_hospital_writes_front_plans_and_figures(tmp_path, hospital_file) -> None:
@@ -33,7 +34,9 @@ def test_solve_hospital_writes_front_plans_and_figures(tmp_path, hospital_file) 
         plan = json.loads((out / r["plan"]).read_text())
         assert plan_violations(problem, plan) == []
         assert (plan["objectives"]["idle"], plan["objectives"]["travel"]) == (
-            int(r["idle"]), int(r["travel"]))
+            int(r["idle"]),
+            int(r["travel"]),
+        )
     for name, min_w, min_h in (("pareto.png", 1000, 300), ("gantt.png", 800, 250)):
         image = mpimg.imread(out / name)
         h, w = image.shape[:2]
@@ -46,16 +49,17 @@ def test_solve_hospital_writes_front_plans_and_figures(tmp_path, hospital_file) 
 
 def test_no_feasible_plan_exits_3_with_an_empty_valid_csv(tmp_path, hospital_file) -> None:
     problem = tmp_path / "rush.mydsl"
-    problem.write_text(hospital_file.read_text().replace("time available: 100",
-                                                         "time available: 25"))
+    problem.write_text(
+        hospital_file.read_text().replace("time available: 100", "time available: 25")
+    )
     out = tmp_path / "solve"
-    done = run("solve", str(problem), "--out", str(out), "--population", "8",
-               "--generations", "3")
+    done = run("solve", str(problem), "--out", str(out), "--population", "8", "--generations", "3")
     assert done.returncode == 3, done.stdout + done.stderr
     assert "no feasible plan: " in done.stderr and "time available 25 is too short" in done.stderr
     rows = list(csv.reader((out / "pareto.csv").open()))
-    assert rows == [["point", "failure_probability", "idle", "travel", "allocation", "orders",
-                     "plan"]]
+    assert rows == [
+        ["point", "failure_probability", "idle", "travel", "allocation", "orders", "plan"]
+    ]
 
 
 def test_bad_arguments_are_one_line(tmp_path, hospital_file) -> None:
@@ -69,9 +73,22 @@ def test_bad_arguments_are_one_line(tmp_path, hospital_file) -> None:
 def test_ctrl_c_still_writes_the_best_front(tmp_path, hospital_file) -> None:
     out = tmp_path / "solve"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "runner.cli", "solve", str(hospital_file), "--out", str(out),
-         "--generations", "1000", "--jobs", "1"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        [
+            sys.executable,
+            "-m",
+            "runner.cli",
+            "solve",
+            str(hospital_file),
+            "--out",
+            str(out),
+            "--generations",
+            "1000",
+            "--jobs",
+            "1",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
     )
     time.sleep(6)
     proc.send_signal(signal.SIGINT)
