@@ -14,6 +14,7 @@ from rich.console import Console
 
 from kanoa.instances import expand_mission
 from kanoa.problem import ProblemError
+from kanoa.search import Settings
 from kanoa.validate import validate
 from kanoa.world import distances, needed_pairs
 from runner.sweep import Variant, dry_run_table, expand, load_sweep
@@ -120,7 +121,7 @@ def test_defaults_one_variant_named_after_the_problem(tmp_path: Path) -> None:
     s = v.settings
     assert (s.strategy, s.population, s.generations, s.jobs, v.semantics) == (
         "direct",
-        40,
+        Settings().population,
         100,
         1,
         "kanoa",
@@ -312,7 +313,7 @@ variants:
 """
     a, b = sweep_of(tmp_path, text)
     assert (b.name, b.robot_count, b.instance_count, b.settings.population) == ("b-s1", 1, 3, 6)
-    assert a.settings.population == 40
+    assert a.settings.population == Settings().population
     clean, line, column = at(text.replace("population", "«populaton»"))
     (tmp_path / "bad.yaml").write_text(clean)
     with pytest.raises(ProblemError, match=f"bad.yaml:{line}:{column}: unknown key 'populaton'"):
