@@ -15,6 +15,7 @@ from kanoa.instances import Mission
 from kanoa.orders import Orders, check_orders
 from kanoa.problem import Pos, Problem, ProblemError
 from kanoa.semantics import Semantics
+from runner.yaml_file import read_yaml
 
 
 def _pos(node: yaml.Node) -> Pos:
@@ -25,19 +26,7 @@ def read_orders(
     path: str | Path, problem: Problem, mission: Mission, semantics: Semantics
 ) -> tuple[Allocation, Orders]:
     file = str(path)
-    try:
-        text = Path(path).read_text(encoding="utf-8-sig")
-    except (OSError, UnicodeDecodeError) as e:
-        reason = e.strerror if isinstance(e, OSError) and e.strerror else str(e)
-        raise ProblemError(f"cannot read orders file: {reason}", file) from None
-    try:
-        root = yaml.compose(text, Loader=yaml.SafeLoader)
-    except yaml.MarkedYAMLError as e:
-        mark = e.problem_mark or e.context_mark
-        pos = Pos(mark.line + 1, mark.column + 1, "") if mark else None
-        raise ProblemError(f"YAML syntax error: {e.problem or e.context}", file, pos) from None
-    except yaml.YAMLError as e:
-        raise ProblemError(f"YAML error: {e}", file) from None
+    _, root = read_yaml(path, "orders file")
 
     def fail(message: str, node: yaml.Node | None = None) -> ProblemError:
         return ProblemError(message, file, _pos(node) if node is not None else None)

@@ -127,6 +127,7 @@ from kanoa.problem import Path as Edge
 from kanoa.search import STRATEGIES, Settings
 from kanoa.semantics import SEMANTICS
 from kanoa.validate import validate
+from runner.yaml_file import read_yaml
 
 YamlPath = tuple[str | int, ...]
 
@@ -274,20 +275,7 @@ def load_sweep(path: str | Path) -> Sweep:
     Every variant is expanded and validated here, so a bad sweep fails before any work starts.
     """
     file = str(path)
-    try:
-        text = Path(path).read_text(encoding="utf-8-sig")
-    except (OSError, UnicodeDecodeError) as e:
-        reason = e.strerror if isinstance(e, OSError) and e.strerror else str(e)
-        raise ProblemError(f"cannot read sweep file: {reason}", file) from None
-    try:
-        data = yaml.safe_load(text)
-        root = yaml.compose(text, Loader=yaml.SafeLoader)
-    except yaml.MarkedYAMLError as e:
-        mark = e.problem_mark or e.context_mark
-        pos = Pos(mark.line + 1, mark.column + 1, "") if mark else None
-        raise ProblemError(f"YAML syntax error: {e.problem or e.context}", file, pos) from None
-    except yaml.YAMLError as e:
-        raise ProblemError(f"YAML error: {e}", file) from None
+    data, root = read_yaml(path, "sweep file")
     doc = _Doc(file, _positions(root, file) if root is not None else {(): (None, Pos(1, 1, ""))})
     sweep = _read_sweep(doc, data, Path(path))
     expand(sweep)
