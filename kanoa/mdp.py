@@ -323,6 +323,14 @@ class _Builder:
             f"({self.rid[r]}_fail'=true);"
         )
 
+    def actions(self) -> list[tuple[str, Step]]:
+        """Every step action once (a joint step is one action of all its partners)."""
+        seen: dict[str, Step] = {}
+        for rs in self.job.robots:
+            for s in rs.steps:
+                seen.setdefault(self.action(rs.robot, s), s)
+        return list(seen.items())
+
     def outcome_module(self) -> list[str]:
         """Compact encoding: success or failure of every step in one place."""
         job = self.job
@@ -332,18 +340,11 @@ class _Builder:
             "module outcome",
             "  failed : bool init false;",
         ]
-        seen: set[str] = set()
-        for rs in job.robots:
-            for s in rs.steps:
-                label = self.action(rs.robot, s)
-                if label in seen:
-                    continue
-                seen.add(label)
-                p = " * ".join(
-                    self.const(q, job.step_of[q, s.instance][1], "p")
-                    for q in job.partners[s.instance]
-                )
-                out.append(f"  [{label}] true -> {p}: true + (1 - {p}): (failed'=true);")
+        for label, s in self.actions():
+            p = " * ".join(
+                self.const(q, job.step_of[q, s.instance][1], "p") for q in job.partners[s.instance]
+            )
+            out.append(f"  [{label}] true -> {p}: true + (1 - {p}): (failed'=true);")
         out.append("  [finish] done -> true; // stay once every order is done")
         out += ["endmodule", ""]
         return out
@@ -363,32 +364,20 @@ class _Builder:
             "",
             'rewards "idle"',
         ]
-        seen: set[str] = set()
         if self.compact:
-            for rs in job.robots:
-                for s in rs.steps:
-                    label = self.action(rs.robot, s)
-                    if label in seen:
-                        continue
-                    seen.add(label)
-                    start = self.start(s.instance)
-                    waits = " + ".join(
-                        f"({start} - ({self.arrival(q, job.step_of[q, s.instance][1])}))"
-                        for q in job.partners[s.instance]
-                    )
-                    out.append(f"  [{label}] true : {waits};")
+            for label, s in self.actions():
+                start = self.start(s.instance)
+                waits = " + ".join(
+                    f"({start} - ({self.arrival(q, job.step_of[q, s.instance][1])}))"
+                    for q in job.partners[s.instance]
+                )
+                out.append(f"  [{label}] true : {waits};")
         else:
             for rs in job.robots:
                 out.append(f"  [{self.rid[rs.robot]}_wait] true : 1;")
         out += ["endrewards", "", 'rewards "travel"']
-        seen = set()
-        for rs in job.robots:
-            for s in rs.steps:
-                label = self.action(rs.robot, s)
-                if label in seen:
-                    continue
-                seen.add(label)
-                hops = sum(job.step_of[q, s.instance][1].distance for q in job.partners[s.instance])
-                out.append(f"  [{label}] true : {hops!r};")
+        for label, s in self.actions():
+            hops = sum(job.step_of[q, s.instance][1].distance for q in job.partners[s.instance])
+            out.append(f"  [{label}] true : {hops!r};")
         out += ["endrewards", ""]
         return out
