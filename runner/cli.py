@@ -90,6 +90,11 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--force", action="store_true", help="redo variants recorded before")
     sw.add_argument("--backend", default="loky", choices=["loky", "dask"])
     sw.add_argument("--scheduler", metavar="ADDRESS", help="dask scheduler address")
+    sw.add_argument(
+        "--no-record",
+        action="store_true",
+        help="run without writing MCAP files (to measure recording's cost)",
+    )
     rc = sub.add_parser(
         "recover",
         help="rewrite a truncated MCAP file keeping every complete chunk",

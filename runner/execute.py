@@ -254,6 +254,22 @@ def run_isolated(variant: Variant, sink: Any = None) -> Outcome:
 # ---- the parent: recording, resume, scheduling
 
 
+class _NullRecorder:
+    """Stands in for a Recorder when recording is off."""
+
+    def write(self, topic: str, message: dict[str, Any]) -> None:
+        pass
+
+    def flush(self) -> None:
+        pass
+
+    def finish(self) -> None:
+        return None
+
+    def abort(self, reason: str, **kwargs: Any) -> None:
+        return None
+
+
 @dataclass
 class _Open:
     recorder: Recorder
@@ -271,7 +287,9 @@ class SweepRecorder:
         sweep: str,
         version: str,
         on_progress: Callable[[str, _Open], None] | None = None,
+        record: bool = True,
     ) -> None:
+        self.record = record  # False: run everything, write nothing (to measure the overhead)
         self.folder = folder
         self.sweep = sweep
         self.version = version
@@ -283,6 +301,8 @@ class SweepRecorder:
         return self.folder / f"{variant.name}.mcap"
 
     def done_before(self, variant: Variant) -> bool:
+        if not self.record:
+            return False
         info = resume_info(self.path(variant))
         return (
             info is not None
@@ -291,6 +311,10 @@ class SweepRecorder:
         )
 
     def start(self, variant: Variant) -> None:
+        if not self.record:
+            with self.lock:
+                self.open[variant.name] = _Open(_NullRecorder())  # type: ignore[arg-type]
+            return
         path = self.path(variant)
         salvage(path)  # an interrupted earlier run: keep what it recorded, clear the way
         if path.exists():
@@ -350,6 +374,7 @@ def run_sweep(
     backend: str = "loky",
     scheduler: str | None = None,
     console: Any = None,
+    record: bool = True,
 ) -> SweepSummary:
     """Run every variant not already done; record each into FOLDER/<variant>.mcap."""
     from joblib import Parallel, delayed, parallel_config
@@ -358,10 +383,13 @@ def run_sweep(
 
     environment_ready()
     start = time.perf_counter()
-    folder.mkdir(parents=True, exist_ok=True)
+    if record:
+        folder.mkdir(parents=True, exist_ok=True)
     version = code_version()
     progress = SweepProgress(console, total=len(variants))
-    recorder = SweepRecorder(folder, sweep_name, version, on_progress=progress.variant_update)
+    recorder = SweepRecorder(
+        folder, sweep_name, version, on_progress=progress.variant_update, record=record
+    )
     by_name = {v.name: v for v in variants}
     todo = [v for v in variants if force or not recorder.done_before(v)]
     skipped = tuple(v.name for v in variants if v not in todo)

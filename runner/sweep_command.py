@@ -36,12 +36,14 @@ def sweep_command(args: argparse.Namespace, console: Console, errors: Console) -
         backend=args.backend,
         scheduler=args.scheduler,
         console=console,
+        record=not args.no_record,
     )
     console.print(_summary(summary))
     failed = [o for o in summary.outcomes if o.status != "ok"]
     console.print(
         f"{len(summary.outcomes)} run, {len(summary.skipped)} skipped, {len(failed)} failed "
-        f"in {summary.seconds:.1f} s; recordings in {summary.folder}",
+        f"in {summary.seconds:.1f} s; "
+        + ("not recorded" if args.no_record else f"recordings in {summary.folder}"),
         markup=False,
     )
     return 0
