@@ -187,8 +187,10 @@ class _Builder:
 
     def turn_formulas(self) -> list[str]:
         """`<robot>_can`: the robot's next step could fire (for the turn rule)."""
+        if len(self.job.robots) < 2:
+            return []
         out = ["// whether each robot's next step could fire; only the first such robot acts"]
-        for rs in self.job.robots:
+        for rs in self.job.robots[:-1]:  # the last robot's is never asked
             cases = [f"({self.enabled(s.instance)})" for s in rs.steps]
             out.append(f"formula {self.rid[rs.robot]}_can = {' | '.join(cases) or 'false'};")
         out.append("")
