@@ -4,14 +4,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import subprocess
-import sys
 
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from jobs import jobs_of
 from oracle import earliest_schedule
+from storm_warnings import assert_storm_reads_cleanly
 from strategies import small_problems
 
 from kanoa.allocate import Allocation
@@ -182,28 +181,9 @@ def test_models_parse_without_warnings_and_reload_from_disk(
     jobs = hospital_jobs(
         hospital_file, {"r1": ("m1", "m2"), "r2": ("m1", "m2"), "r3": R3, "r4": R4}
     )
-    paths = []
-    for k, job in enumerate(jobs):
-        if variant == "full" and k > 0:
-            continue  # the unreduced cleaner models take seconds each
-        path = tmp_path / f"cluster-{k}.prism"
-        path.write_text(build_mdp(job, variant=variant).text)
-        paths.append(str(path))
-    script = (
-        "import sys, stormpy\n"
-        "from kanoa.check import PROPERTIES\n"  # before WARN: importing it turns logs off
-        "from stormpy import developer\n"
-        "developer.set_log_level(developer.LogLevel.WARN)\n"
-        "for path in sys.argv[1:]:\n"
-        "    prog = stormpy.parse_prism_program(path)\n"
-        "    props = stormpy.parse_properties(';'.join(PROPERTIES.values()), prog)\n"
-        "    m = stormpy.build_model(prog, options=stormpy.BuilderOptions(props))\n"
-        "    for p in props: stormpy.model_checking(m, p)\n"
-        "    print(path, m.nr_states)\n"
-    )
-    out = subprocess.run(
-        [sys.executable, "-c", script, *paths], capture_output=True, text=True, timeout=120
-    )
-    assert out.returncode == 0, out.stderr
-    assert "WARN" not in out.stdout + out.stderr and "ERROR" not in out.stdout + out.stderr
-    assert len(out.stdout.splitlines()) == len(paths)
+    texts = [
+        build_mdp(job, variant=variant).text
+        for k, job in enumerate(jobs)
+        if not (variant == "full" and k > 0)  # unreduced cleaner models take seconds
+    ]
+    assert_storm_reads_cleanly(tmp_path, texts)

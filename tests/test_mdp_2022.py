@@ -5,8 +5,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import re
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -14,6 +12,7 @@ import reference_data as ref
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 from jobs import jobs_of
+from storm_warnings import assert_storm_reads_cleanly
 from strategies import small_problems
 
 from kanoa.check import check_cluster
@@ -305,27 +304,4 @@ def test_models_parse_without_storm_warnings(tmp_path: Path) -> None:
         {"u": {"q"}, "v": {"p"}, "j": {"u"}},
     )
     texts += [build_mdp_2022(mixed).text, build_mdp_2022(mixed, reduced=False).text]
-    paths = []
-    for k, text in enumerate(texts):
-        path = tmp_path / f"model-{k}.prism"
-        path.write_text(text)
-        paths.append(str(path))
-    # kanoa.check turns Storm's log off when imported: import it first, then turn it on.
-    script = (
-        "import sys, stormpy\n"
-        "from kanoa.check import PROPERTIES\n"
-        "from stormpy import developer\n"
-        "developer.set_log_level(developer.LogLevel.WARN)\n"
-        "for path in sys.argv[1:]:\n"
-        "    prog = stormpy.parse_prism_program(path)\n"
-        "    props = stormpy.parse_properties(';'.join(PROPERTIES.values()), prog)\n"
-        "    m = stormpy.build_model(prog, options=stormpy.BuilderOptions(props))\n"
-        "    for p in props: stormpy.model_checking(m, p)\n"
-        "    print(path, m.nr_states)\n"
-    )
-    out = subprocess.run(
-        [sys.executable, "-c", script, *paths], capture_output=True, text=True, timeout=120
-    )
-    assert out.returncode == 0, out.stderr
-    assert "WARN" not in out.stdout + out.stderr and "ERROR" not in out.stdout + out.stderr
-    assert len(out.stdout.splitlines()) == len(paths)
+    assert_storm_reads_cleanly(tmp_path, texts)
