@@ -106,6 +106,11 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _line_to(line: str, out: Console, errors: Console) -> None:
+    """recover reports errors and results through one callback: errors go to stderr."""
+    (errors if line.startswith("error") else out).print(line, markup=False, highlight=False)
+
+
 def _positive(text: str) -> int:
     try:
         value = int(text)
@@ -162,7 +167,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         elif args.command == "recover":
             from runner.record import recover_command
 
-            return recover_command(args.src, args.dst)
+            return recover_command(
+                args.src, args.dst, print_line=lambda line: _line_to(line, console, errors)
+            )
     except ProblemError as e:
         errors.print(f"error: {e}", markup=False)
         return EXIT_BAD_INPUT

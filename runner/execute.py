@@ -383,6 +383,8 @@ def run_sweep(
 
     environment_ready()
     start = time.perf_counter()
+    # Reach the cluster before anything is written: a wrong address leaves nothing behind.
+    dask_client = connect_dask(scheduler, jobs) if backend == "dask" else None
     if record:
         folder.mkdir(parents=True, exist_ok=True)
     version = code_version()
@@ -424,13 +426,7 @@ def run_sweep(
             thread.start()
         config: dict[str, Any] = {"backend": backend}
         if backend == "dask":
-            from dask.distributed import Client
-
-            client = (
-                Client(scheduler)
-                if scheduler
-                else Client(processes=True, n_workers=jobs, threads_per_worker=1)
-            )
+            client = dask_client
         else:
             config["n_jobs"] = jobs
         with parallel_config(**config):
@@ -460,6 +456,23 @@ def run_sweep(
             client.close()
         progress.close()
     return SweepSummary(folder, tuple(outcomes), skipped, time.perf_counter() - start)
+
+
+def connect_dask(scheduler: str | None, jobs: int) -> Any:
+    """A client of the scheduler at `scheduler`, or of a local cluster of `jobs` processes."""
+    from dask.distributed import Client
+
+    from kanoa.problem import ProblemError
+
+    if not scheduler:
+        return Client(processes=True, n_workers=jobs, threads_per_worker=1)
+    try:
+        return Client(scheduler, timeout="10s")
+    except (OSError, TimeoutError, ValueError) as e:
+        reason = str(e).splitlines()[0] if str(e) else type(e).__name__
+        raise ProblemError(
+            f"cannot reach the dask scheduler {scheduler}: {reason}", "--scheduler"
+        ) from None
 
 
 def _run_one(variant: Variant, sink: Any) -> Outcome:

@@ -170,3 +170,35 @@ def test_bad_sweep_file_fails_before_any_work(tmp_path) -> None:
     lines = [x for x in done.stderr.splitlines() if x.strip()]
     assert len(lines) == 1 and "populaton" in lines[0] and f"{bad}:" in lines[0]
     assert not (tmp_path / "out").exists()
+
+
+def test_unreachable_dask_scheduler_is_one_line_and_writes_nothing(tmp_path) -> None:
+    pytest.importorskip("dask.distributed")
+    out = tmp_path / "out"
+    done = sweep(
+        str(SMOKE),
+        "--out",
+        str(out),
+        "--backend",
+        "dask",
+        "--scheduler",
+        "tcp://127.0.0.1:1",
+        timeout=120,
+    )
+    assert done.returncode == 2
+    lines = [x for x in done.stderr.splitlines() if x.strip()]
+    assert len(lines) == 1 and "cannot reach the dask scheduler" in lines[0], done.stderr
+    assert not out.exists()
+
+
+def test_recover_of_a_missing_file_is_one_line_on_stderr(tmp_path) -> None:
+    missing = tmp_path / "gone.mcap"
+    done = subprocess.run(
+        [sys.executable, "-m", "runner.cli", "recover", str(missing)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        cwd=ROOT,
+    )
+    assert done.returncode == 2 and done.stdout == ""
+    assert done.stderr.strip().splitlines() == [f"error: {missing}: no such file"]
