@@ -67,6 +67,12 @@ def build_parser() -> argparse.ArgumentParser:
         default=100,
         help="most generations (the search stops earlier once the front is stable)",
     )
+    sv.add_argument(
+        "--stall",
+        type=_count,
+        default=8,
+        help="stop once the front is unchanged this many generations (0: never; default 8)",
+    )
     sv.add_argument("--seed", type=int, default=1)
     sv.add_argument("--time-limit", type=float, metavar="SECONDS", help="stop after this long")
     sv.add_argument("--semantics", default="kanoa", choices=["kanoa", "kanoa-2022"])
@@ -121,6 +127,16 @@ def _positive(text: str) -> int:
     return value
 
 
+def _count(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got {text!r}")
+    return value
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     console = Console()
@@ -150,6 +166,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 strategy=args.strategy,
                 population=args.population,
                 generations=args.generations,
+                stall=args.stall,
                 seed=args.seed,
                 time_limit=args.time_limit,
                 semantics=args.semantics,

@@ -146,7 +146,8 @@ def test_a_killed_variant_is_marked_and_the_rest_complete(tmp_path) -> None:
 
 def test_a_killed_sweep_resumes_with_only_what_is_missing(tmp_path) -> None:
     proc = _start(tmp_path, "--jobs", "1")
-    assert _wait_for(lambda: any(tmp_path.glob("*.mcap")) and any(tmp_path.glob("*.partial")))
+    # a small variant's messages may all arrive at once, so a partial file need not be seen
+    assert _wait_for(lambda: any(tmp_path.glob("*.mcap")))
     parent = psutil.Process(proc.pid)
     for child in parent.children(recursive=True):
         child.kill()

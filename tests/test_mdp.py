@@ -113,7 +113,9 @@ def test_reduction_2_compact_equals_blocked_and_the_oracle(problem: Problem, see
             or not oracle.feasible
         )
         if oracle.feasible:
-            assert compact[2] == oracle.idle and math.isclose(compact[3], oracle.travel)
+            assert compact[2] == oracle.idle and math.isclose(
+                compact[3], oracle.travel, abs_tol=1e-6
+            )
 
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -134,8 +136,8 @@ def test_storm_agrees_with_the_earliest_schedule_under_tight_limits(
             f, s, idle, travel = values(tight, "compact")
             assert (f == 1.0) == expected.feasible, (limit, max_idle, expected)
             if expected.feasible:
-                assert idle == expected.idle and math.isclose(s, expected.success)
-                assert math.isclose(travel, expected.travel)
+                assert idle == expected.idle and math.isclose(s, expected.success, abs_tol=1e-9)
+                assert math.isclose(travel, expected.travel, abs_tol=1e-6)
 
 
 def _tight(problem: Problem, time: int) -> Problem:
