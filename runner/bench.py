@@ -37,7 +37,8 @@ from kanoa.search import Settings, search
 from kanoa.semantics import KANOA, Job, make_job
 from kanoa.world import distances, needed_pairs
 
-PROBLEMS = Path(__file__).resolve().parent.parent / "sweeps" / "problems"
+ROOT = Path(__file__).resolve().parent.parent
+PROBLEMS = ROOT / "sweeps" / "problems"
 
 
 def _median(fn: Callable[[], object], runs: int = 5) -> float:
@@ -136,7 +137,68 @@ def main() -> int:
     console.print(table)
     console.print(_cluster_scaling())
     console.print(_hospital_search(p, m, d))
+    console.print(_paper_sweep())
     return 0
+
+
+def _paper_sweep() -> Table:
+    """The runner's two figures on sweeps/paper.yaml: what recording costs and what the second
+    worker gains. On and off runs alternate so that drifts in the machine's speed hit both; the
+    wall figures take the best run of each kind, and the CPU figure (the parent's recording time
+    over the variants' own CPU time) is what the wall times would show on a quiet machine."""
+    import io
+    import tempfile
+
+    from runner.execute import run_sweep
+    from runner.sweep import expand, load_sweep
+
+    variants = expand(load_sweep(ROOT / "sweeps" / "paper.yaml"))
+    quiet = Console(file=io.StringIO())
+    walls: dict[tuple[int, bool], list[float]] = {}
+    recording: list[float] = []
+    variant_cpu: list[float] = []
+    plan = [(2, False), (2, True)] * 3 + [(1, True)]
+    with tempfile.TemporaryDirectory() as tmp:
+        for k, (jobs, record) in enumerate(plan):
+            summary = run_sweep(
+                variants,
+                "paper",
+                Path(tmp) / str(k),
+                jobs=jobs,
+                force=True,
+                console=quiet,
+                record=record,
+            )
+            failed = [o.variant for o in summary.outcomes if o.status != "ok"]
+            assert not failed, f"paper.yaml variants failed: {failed}"
+            walls.setdefault((jobs, record), []).append(summary.seconds)
+            if record:
+                recording.append(summary.recording_seconds)
+                variant_cpu.append(sum(o.cpu_seconds or 0.0 for o in summary.outcomes))
+    off, on, one = (min(walls[key]) for key in ((2, False), (2, True), (1, True)))
+    t = Table(
+        title=f"sweeps/paper.yaml ({len(variants)} variants): recording and workers",
+        title_justify="left",
+    )
+    t.add_column("measure")
+    t.add_column("value", justify="right")
+    t.add_column("target", justify="right")
+
+    def runs(key: tuple[int, bool]) -> str:
+        return ", ".join(f"{x:.1f}" for x in walls[key]) + " s"
+
+    t.add_row("2 workers, recording off: wall of each run", runs((2, False)), "")
+    t.add_row("2 workers, recording on: wall of each run", runs((2, True)), "")
+    t.add_row("1 worker, recording on: wall", runs((1, True)), "")
+    t.add_row("recording overhead, wall (best on / best off - 1)", f"{on / off - 1:+.1%}", "<= 10%")
+    t.add_row(
+        "recording overhead, CPU (parent's recording / variants' CPU)",
+        f"{statistics.mean(recording):.1f} s / {statistics.mean(variant_cpu):.0f} s = "
+        f"{statistics.mean(recording) / statistics.mean(variant_cpu):.1%}",
+        "<= 10%",
+    )
+    t.add_row("2 workers / 1 worker, wall (best runs)", f"{on / one:.2f}", "<= 0.65")
+    return t
 
 
 def _hospital_search(p: Problem, m: Any, d: Any) -> Table:

@@ -48,12 +48,24 @@ PACKAGES = ("kanoa", "stormpy", "ompl", "pymoo", "mcap", "joblib", "numpy", "lar
 Emit = Callable[[str, dict[str, Any]], None]
 
 
+# What makes a recording: the pipeline, and the runner code that expands, runs and writes it.
+# Readers of recordings (report, replay, nightly) and the command line are left out, so that
+# changing them does not make a resumed sweep redo every variant.
+_RECORDING_SOURCES = (
+    "kanoa/*.py",
+    "kanoa/*.lark",
+    "runner/execute.py",
+    "runner/record.py",
+    "runner/sweep.py",
+)
+
+
 def code_version() -> str:
-    """A hash of the pipeline's source: a rerun redoes variants once the code changed."""
+    """A hash of the source that makes recordings: a rerun redoes variants once it changed."""
     h = hashlib.sha256()
-    for folder in ("kanoa", "runner"):
-        for path in sorted((ROOT / folder).glob("*.py")) + sorted((ROOT / folder).glob("*.lark")):
-            h.update(path.name.encode())
+    for pattern in _RECORDING_SOURCES:
+        for path in sorted(ROOT.glob(pattern)):
+            h.update(path.relative_to(ROOT).as_posix().encode())
             h.update(path.read_bytes())
     return h.hexdigest()[:16]
 
@@ -177,8 +189,10 @@ def _child(variant: Variant, conn: Any) -> None:
 
     try:
         pipeline(variant, emit)
+        usage = usage_message()
+        emit("/usage", usage)
         conn.send(("messages", batch))
-        conn.send(("done", None))
+        conn.send(("done", usage["cpu_seconds"]))
     except MemoryError:
         conn.send(("messages", batch))
         conn.send(("failed", "out of memory (memory limit reached)"))
@@ -190,12 +204,24 @@ def _child(variant: Variant, conn: Any) -> None:
         conn.close()
 
 
+def usage_message() -> dict[str, float]:
+    """CPU time and peak memory of this (forked, so freshly counted) process and the model
+    checkers it ran. The peak is the larger of the two: they do not run at the same time."""
+    own = resource.getrusage(resource.RUSAGE_SELF)
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return {
+        "cpu_seconds": own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime,
+        "peak_memory_mb": max(own.ru_maxrss, children.ru_maxrss) / 1024,  # ru_maxrss is in KiB
+    }
+
+
 @dataclass(frozen=True)
 class Outcome:
     variant: str
     status: str  # "ok", "failed" or "skipped"
     reason: str | None = None
     seconds: float = 0.0
+    cpu_seconds: float | None = None  # of the variant's process, when it finished
     messages: tuple[tuple[str, dict[str, Any]], ...] = ()  # when not streamed
 
 
@@ -217,7 +243,7 @@ def run_isolated(variant: Variant, sink: Any = None) -> Outcome:
         current._config["daemon"] = was_daemon  # type: ignore[attr-defined]
     child.close()
     kept: list[tuple[str, dict[str, Any]]] = []
-    status, reason = "failed", None
+    status, reason, cpu = "failed", None, None
     deadline = None if variant.time_limit is None else start + variant.time_limit
     try:
         while True:
@@ -239,7 +265,7 @@ def run_isolated(variant: Variant, sink: Any = None) -> Outcome:
                 else:
                     kept.extend(payload)
             elif kind == "done":
-                status = "ok"
+                status, cpu = "ok", payload
                 break
             else:
                 reason = payload
@@ -248,7 +274,7 @@ def run_isolated(variant: Variant, sink: Any = None) -> Outcome:
         if proc.is_alive():
             proc.kill()
         proc.join()
-    return Outcome(variant.name, status, reason, time.perf_counter() - start, tuple(kept))
+    return Outcome(variant.name, status, reason, time.perf_counter() - start, cpu, tuple(kept))
 
 
 # ---- the parent: recording, resume, scheduling
@@ -296,6 +322,7 @@ class SweepRecorder:
         self.open: dict[str, _Open] = {}
         self.lock = threading.Lock()
         self.on_progress = on_progress
+        self.cpu_seconds = 0.0  # what recording costs this process (start, write, finish)
 
     def path(self, variant: Variant) -> Path:
         return self.folder / f"{variant.name}.mcap"
@@ -311,6 +338,14 @@ class SweepRecorder:
         )
 
     def start(self, variant: Variant) -> None:
+        t = time.thread_time()
+        try:
+            self._start(variant)
+        finally:
+            with self.lock:
+                self.cpu_seconds += time.thread_time() - t
+
+    def _start(self, variant: Variant) -> None:
         if not self.record:
             with self.lock:
                 self.open[variant.name] = _Open(_NullRecorder())  # type: ignore[arg-type]
@@ -328,6 +363,7 @@ class SweepRecorder:
             self.open[variant.name] = _Open(rec)
 
     def write(self, name: str, messages: Iterable[tuple[str, dict[str, Any]]]) -> None:
+        t = time.thread_time()
         with self.lock:
             state = self.open[name]
             for topic, message in messages:
@@ -339,15 +375,23 @@ class SweepRecorder:
                         o = message["objectives"]
                         v = (o["failure_probability"], o["idle"], o["travel"])
                         state.best = v if state.best is None else min(state.best, v)
+            self.cpu_seconds += time.thread_time() - t
         if self.on_progress:
             self.on_progress(name, state)
 
     def finish(self, outcome: Outcome) -> Path:
+        t = time.thread_time()
         with self.lock:
             state = self.open.pop(outcome.variant)
-        if outcome.status == "ok":
-            return state.recorder.finish()
-        return state.recorder.abort(outcome.reason or "failed", stage="run", kind="variant failed")
+        try:
+            if outcome.status == "ok":
+                return state.recorder.finish()
+            return state.recorder.abort(
+                outcome.reason or "failed", stage="run", kind="variant failed"
+            )
+        finally:
+            with self.lock:
+                self.cpu_seconds += time.thread_time() - t
 
 
 def environment_ready() -> None:
@@ -362,6 +406,7 @@ class SweepSummary:
     outcomes: tuple[Outcome, ...]
     skipped: tuple[str, ...]
     seconds: float
+    recording_seconds: float = 0.0  # CPU time this process spent writing the recordings
 
 
 def run_sweep(
@@ -455,7 +500,9 @@ def run_sweep(
         if client is not None:
             client.close()
         progress.close()
-    return SweepSummary(folder, tuple(outcomes), skipped, time.perf_counter() - start)
+    return SweepSummary(
+        folder, tuple(outcomes), skipped, time.perf_counter() - start, recorder.cpu_seconds
+    )
 
 
 def connect_dask(scheduler: str | None, jobs: int) -> Any:

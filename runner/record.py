@@ -417,6 +417,10 @@ _TOPIC_SCHEMAS: dict[str, tuple[str, dict[str, Any]]] = {
         ),
     ),
     "/timing": ("kanoa.Timing", _object({"stage": _STR, "seconds": _SECONDS})),
+    "/usage": (
+        "kanoa.Usage",
+        _object({"cpu_seconds": _SECONDS, "peak_memory_mb": {"type": "number", "minimum": 0}}),
+    ),
     "/error": (
         "kanoa.Error",
         _object(
@@ -433,7 +437,9 @@ TOPICS: dict[str, dict[str, Any]] = {
 SCHEMA_NAMES: dict[str, str] = {topic: name for topic, (name, _) in _TOPIC_SCHEMAS.items()}
 
 # Rare messages that close a stage: flushed at once so a crash never loses them.
-FLUSH_TOPICS = frozenset({"/run", "/problem", "/distances", "/generation", "/front", "/error"})
+FLUSH_TOPICS = frozenset(
+    {"/run", "/problem", "/distances", "/generation", "/front", "/usage", "/error"}
+)
 
 
 # ---- fast validation

@@ -43,7 +43,11 @@ def sweep_command(args: argparse.Namespace, console: Console, errors: Console) -
     console.print(
         f"{len(summary.outcomes)} run, {len(summary.skipped)} skipped, {len(failed)} failed "
         f"in {summary.seconds:.1f} s; "
-        + ("not recorded" if args.no_record else f"recordings in {summary.folder}"),
+        + (
+            "not recorded"
+            if args.no_record
+            else f"recordings in {summary.folder} ({summary.recording_seconds:.1f} s CPU)"
+        ),
         markup=False,
     )
     return 0

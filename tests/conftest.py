@@ -30,3 +30,21 @@ def reference(*parts: str) -> Path:
 @pytest.fixture
 def hospital_file() -> Path:
     return PROBLEMS / "hospital.mydsl"
+
+
+@pytest.fixture(scope="session")
+def smoke_results(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A folder with the four MCAP files of a real run of sweeps/smoke.yaml (shared, read-only:
+    copy a file before changing it)."""
+    import io
+
+    from rich.console import Console
+
+    from runner.execute import run_sweep
+    from runner.sweep import expand, load_sweep
+
+    folder = tmp_path_factory.mktemp("smoke") / "run"
+    variants = expand(load_sweep(ROOT / "sweeps" / "smoke.yaml"))
+    summary = run_sweep(variants, "smoke", folder, console=Console(file=io.StringIO()))
+    assert all(o.status == "ok" for o in summary.outcomes), summary.outcomes
+    return folder

@@ -82,12 +82,27 @@ def test_same_seeds_same_vectors_and_models(tmp_path) -> None:
 
 
 def test_dask_backend_gives_the_same_vectors(tmp_path) -> None:
-    pytest.importorskip("dask.distributed")
-    a, b = tmp_path / "loky", tmp_path / "dask"
+    distributed = pytest.importorskip("dask.distributed")
+    a, b, c = tmp_path / "loky", tmp_path / "dask", tmp_path / "cluster"
     assert sweep(str(SMOKE), "--out", str(a)).returncode == 0
     done = sweep(str(SMOKE), "--out", str(b), "--backend", "dask")
     assert done.returncode == 0, done.stderr
     assert vectors(a) == vectors(b)
+    # a cluster started on its own, reached by its scheduler's address as a user would
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+    ) as cluster:
+        done = sweep(
+            str(SMOKE),
+            "--out",
+            str(c),
+            "--backend",
+            "dask",
+            "--scheduler",
+            cluster.scheduler_address,
+        )
+    assert done.returncode == 0, done.stderr
+    assert vectors(a) == vectors(c)
 
 
 def _variant_children(proc: psutil.Process) -> list[psutil.Process]:

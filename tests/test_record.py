@@ -133,6 +133,7 @@ def real_messages() -> Messages:
     out += [
         ("/front", front),
         ("/timing", {"stage": "search", "seconds": result.seconds}),
+        ("/usage", {"cpu_seconds": 1.5, "peak_memory_mb": 120.0}),
         ("/error", {"stage": "plots", "message": "example: no display", "kind": "RuntimeError"}),
     ]
     return tuple(out)
@@ -254,6 +255,7 @@ def test_schemas_are_valid_json_schemas() -> None:
         "/generation",
         "/front",
         "/timing",
+        "/usage",
         "/error",
     }
     for topic, schema in TOPICS.items():
