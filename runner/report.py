@@ -1,0 +1,530 @@
+"""`kanoa report RESULTS...`: one efficiency row per recorded variant (an MCAP file of a sweep),
+written as ``efficiency.csv``, ``efficiency.md`` and a self-contained ``report.html`` with plots.
+
+The figures follow the KANOA paper's efficiency evaluation: time per feasible solution per
+variant, scaling of wall time and model size with instances and robots, and the Pareto fronts.
+``runner/nightly.py`` reads the CSV's columns (``COLUMNS``): keep their names stable.
+"""
+
+from __future__ import annotations
+
+import argparse
+import base64
+import html
+import io
+import os
+import re
+import shutil
+import tempfile
+from collections.abc import Iterable, Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")  # files only, no screen
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+from matplotlib.figure import Figure
+from matplotlib.patches import Patch
+from matplotlib.ticker import MaxNLocator
+from rich.console import Console
+from rich.table import Table
+from rich.text import Text
+
+from runner.record import RecordError, Run, read_run
+
+EXIT_BAD_INPUT = 2
+DEFAULT_OUT = Path("results") / "report"
+FILES = ("efficiency.csv", "efficiency.md", "report.html")
+FRONT_CAP = 12  # variants drawn in the Pareto plot: more markers than this are unreadable
+
+COLUMNS = (
+    "sweep",
+    "variant",
+    "seed",
+    "status",
+    "instances",
+    "robots",
+    "clusters",
+    "allocations",
+    "candidates",
+    "feasible",
+    "pareto_size",
+    "hypervolume",
+    "first_feasible_s",
+    "per_feasible_s",
+    "wall_s",
+    "cpu_s",
+    "peak_memory_mb",
+    "states_mean",
+    "states_max",
+    "build_s",
+    "check_s",
+    "cache_hit_rate",
+    "file",
+)
+# Counts that may be unknown (a run stopped before its problem or allocations were recorded).
+_NULLABLE_INTS = ("seed", "instances", "robots", "states_max")
+_COUNTS = ("allocations", "candidates", "feasible", "pareto_size")
+
+# An aborted run's /error message when a variant hit its time or memory limit (runner/execute).
+_LIMIT_MESSAGE = re.compile(r"\b(time|memory) limit\b|\bout of memory\b", re.IGNORECASE)
+_SUFFIXES = (".partial", ".mcap", ".failed", ".recovered")
+NAN = float("nan")
+
+
+@dataclass(frozen=True, eq=False)  # eq would compare DataFrames, which has no truth value
+class Efficiency:
+    table: pd.DataFrame  # one row per variant file, columns COLUMNS
+    skipped: tuple[tuple[str, str], ...]  # (path, one-line reason)
+    runs: tuple[Run, ...]  # the runs read, in the order of the rows
+
+
+# ---- reading
+
+
+def status_label(recording_status: str | None, errors: Sequence[str]) -> str:
+    """The report's status of a file: ok, limit, failed or interrupted."""
+    if recording_status == "finished":
+        return "ok"
+    if recording_status == "recovered":
+        return "interrupted"
+    if recording_status == "aborted":
+        return "limit" if any(_LIMIT_MESSAGE.search(m) for m in errors) else "failed"
+    raise ValueError(f"unknown recording status {recording_status!r}")
+
+
+def _variant_from_name(path: Path) -> str:
+    name = path.name
+    for suffix in _SUFFIXES:
+        name = name.removesuffix(suffix)
+    return name
+
+
+def _mean(values: pd.Series) -> float:
+    return float(values.mean()) if len(values) else NAN
+
+
+def efficiency_row(run: Run) -> dict[str, Any]:
+    """The figures of one run (RecordError when the file is not a kanoa recording)."""
+    if run.status is None:
+        raise RecordError(run.path, "not a kanoa recording (no kanoa.recording metadata)")
+    head = run["/run"][-1] if run["/run"] else {}
+    problem = run["/problem"][-1]["problem"] if run["/problem"] else None
+    allocations = run["/allocation"]
+    instance_ids = {i for a in allocations for i in a["allocation"]}  # each covers every one
+    evaluations = pd.DataFrame(run["/evaluation"], columns=["index", "feasible", "seconds"])
+    evaluations = evaluations.sort_values("index", kind="stable")
+    feasible = evaluations["feasible"].astype(bool)
+    models = pd.DataFrame(run["/model"], columns=["states", "build_time", "check_time"])
+    generations = run["/generation"]
+    last_generation = generations[-1] if generations else None
+    front = run["/front"][-1] if run["/front"] else None
+    timing = {m["stage"]: float(m["seconds"]) for m in run["/timing"]}  # the last per stage
+    usage = run["/usage"][-1] if run["/usage"] else {}
+
+    # Time to the first feasible candidate: the evaluation times of every candidate before it.
+    elapsed = evaluations["seconds"].astype(float).cumsum()[feasible]
+    search_s = timing.get("search", last_generation["seconds"] if last_generation else NAN)
+    n_feasible = int(feasible.sum())
+    if front is not None:
+        hypervolume = float(front["hypervolume"])
+    else:
+        hypervolume = float(last_generation["hypervolume"]) if last_generation else NAN
+    lookups = last_generation["cache_lookups"] if last_generation else 0
+    return {
+        "sweep": head.get("sweep"),
+        "variant": head.get("variant") or _variant_from_name(run.path),
+        "seed": head.get("seed"),
+        "status": status_label(run.status, [m["message"] for m in run["/error"]]),
+        "instances": len(instance_ids) if allocations else None,
+        "robots": len(problem["robots"]) if problem is not None else None,
+        "clusters": _mean(pd.Series([len(a["clusters"]) for a in allocations], dtype=float)),
+        "allocations": len(allocations),
+        "candidates": len(evaluations),
+        "feasible": n_feasible,
+        "pareto_size": len(front["points"]) if front is not None else 0,
+        "hypervolume": hypervolume,
+        "first_feasible_s": float(elapsed.iloc[0]) if len(elapsed) else NAN,
+        "per_feasible_s": float(search_s) / n_feasible if n_feasible else NAN,
+        "wall_s": timing.get("total", NAN),
+        "cpu_s": float(usage.get("cpu_seconds", NAN)),
+        "peak_memory_mb": float(usage.get("peak_memory_mb", NAN)),
+        "states_mean": _mean(models["states"]),
+        "states_max": int(models["states"].max()) if len(models) else None,
+        "build_s": _mean(models["build_time"]),
+        "check_s": _mean(models["check_time"]),
+        "cache_hit_rate": last_generation["cache_hits"] / lookups if lookups else NAN,
+        "file": str(run.path),
+    }
+
+
+def _mcap_files(paths: Iterable[Path | str]) -> Iterator[tuple[Path, str | None]]:
+    """Each file to read with None, or a path that gives none with the reason. Folders are
+    searched recursively for *.mcap (finished, failed and recovered; never *.mcap.partial)."""
+    seen: set[Path] = set()
+    for given in map(Path, paths):
+        if given.is_dir():
+            found = sorted(p for p in given.rglob("*.mcap") if p.is_file())
+            if not found:
+                yield given, "no .mcap files in this folder"
+        elif given.exists():
+            found = [given]
+        else:
+            yield given, "no such file or folder"
+            continue
+        for path in found:
+            key = path.resolve()
+            if key not in seen:
+                seen.add(key)
+                yield path, None
+
+
+def efficiency(paths: Iterable[Path | str]) -> Efficiency:
+    """Read every recording under `paths`; unreadable files are skipped with their reason."""
+    rows: list[dict[str, Any]] = []
+    runs: list[Run] = []
+    skipped: list[tuple[str, str]] = []
+    for path, unusable in _mcap_files(paths):
+        if unusable is not None:
+            skipped.append((str(path), unusable))
+            continue
+        try:
+            run = read_run(path)
+            row = efficiency_row(run)
+        except RecordError as e:
+            skipped.append((str(path), e.message))
+            continue
+        except (KeyError, TypeError, ValueError, IndexError) as e:  # a valid MCAP, odd content
+            skipped.append((str(path), f"unexpected content ({type(e).__name__}: {e})"))
+            continue
+        rows.append(row)
+        runs.append(run)
+    table = pd.DataFrame(rows, columns=list(COLUMNS))
+    table = table.astype({c: "Int64" for c in _NULLABLE_INTS} | {c: "int64" for c in _COUNTS})
+    return Efficiency(table, tuple(skipped), tuple(runs))
+
+
+# ---- figures
+
+
+def _labels(table: pd.DataFrame) -> list[str]:
+    """A distinct label per row: the variant, with its sweep when several sweeps are mixed."""
+    names = table["variant"].astype(str)
+    if table["sweep"].nunique(dropna=False) > 1:
+        names = table["sweep"].fillna("?").astype(str) + "/" + names
+    repeated = names.duplicated(keep=False)
+    numbers = pd.Series(range(1, len(names) + 1), index=names.index).astype(str)
+    return list(names.where(~repeated, names + " #" + numbers))
+
+
+def _png(fig: Figure) -> bytes:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=100)
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def _no_data(ax: Any, what: str) -> None:
+    ax.text(0.5, 0.5, f"no {what}", ha="center", va="center", transform=ax.transAxes, color="0.4")
+
+
+_STATUS_COLOURS = {
+    "ok": "tab:blue",
+    "limit": "tab:orange",
+    "failed": "tab:red",
+    "interrupted": "tab:gray",
+}
+
+
+def time_per_feasible_figure(table: pd.DataFrame) -> bytes:
+    """Bars of search time per feasible solution, one per variant (the paper's efficiency
+    figure); bars coloured by status, variants without a feasible candidate marked."""
+    n = len(table)
+    fig, ax = plt.subplots(figsize=(max(6.0, 0.45 * n + 2), 4.5), constrained_layout=True)
+    values = table["per_feasible_s"].astype(float)
+    x = np.arange(n)
+    colours = [_STATUS_COLOURS[s] for s in table["status"]]
+    ax.bar(x, values.fillna(0).to_numpy(), color=colours)
+    positive = values[values > 0]
+    if len(positive) and positive.max() / positive.min() > 100:
+        ax.set_yscale("log")  # variants that differ by orders of magnitude
+    for k in np.flatnonzero(values.isna().to_numpy()):
+        ax.text(k, 0, " no feasible", rotation=90, ha="center", va="bottom", fontsize=8)
+    ax.set_xticks(x, _labels(table), rotation=45, ha="right", fontsize=8)
+    present = [s for s in _STATUS_COLOURS if s in set(table["status"])]
+    if present != ["ok"] and n:
+        handles = [Patch(color=_STATUS_COLOURS[s], label=s) for s in present]
+        ax.legend(handles=handles, fontsize=8, loc="best")
+    ax.set_ylabel("search time per feasible solution (s)")
+    ax.set_title("Time per feasible solution")
+    ax.grid(axis="y", alpha=0.3)
+    if n == 0:
+        _no_data(ax, "runs")
+    return _png(fig)
+
+
+def scaling_figure(table: pd.DataFrame) -> bytes:
+    """Wall time and mean model states against instances and robots (log y), one curve (the
+    mean per x) per sweep over the individual runs."""
+    fig, axes = plt.subplots(2, 2, figsize=(11, 8), constrained_layout=True)
+    for row, (y, y_label) in enumerate((("wall_s", "wall time (s)"), ("states_mean", "states"))):
+        for col, x in enumerate(("instances", "robots")):
+            ax = axes[row][col]
+            data = table[["sweep", x, y]].dropna()
+            data = data.assign(**{x: data[x].astype(float), y: data[y].astype(float)})
+            data = data[data[y] > 0]  # a log axis has no room for zero
+            for sweep, runs in data.groupby(data["sweep"].astype(str)):
+                curve = runs.groupby(x)[y].mean()
+                (line,) = ax.plot(curve.index, curve.to_numpy(), marker="o", label=sweep)
+                ax.scatter(runs[x], runs[y], s=12, alpha=0.35, color=line.get_color())
+            if len(data):
+                ax.set_yscale("log")
+                ax.legend(fontsize=8, loc="best")
+            else:
+                _no_data(ax, "data")
+            ax.xaxis.set_major_locator(MaxNLocator(integer=True))  # counts of things
+            ax.set_xlabel(x)
+            ax.set_ylabel(y_label)
+            ax.grid(alpha=0.3)
+    fig.suptitle("Scaling")
+    return _png(fig)
+
+
+_MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*", "<", ">", "h", "p")
+
+
+def pareto_figure(labels: Sequence[str], runs: Sequence[Run], cap: int = FRONT_CAP) -> bytes:
+    """Failure probability against idle and against travel: one marker series per variant
+    with a recorded front (the first `cap` of them)."""
+    fronts = [
+        (label, run["/front"][-1]["points"])
+        for label, run in zip(labels, runs, strict=True)
+        if run["/front"] and run["/front"][-1]["points"]
+    ]
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.8), constrained_layout=True)
+    for ax, other in zip(axes, ("idle", "travel"), strict=True):
+        for k, (label, points) in enumerate(fronts[:cap]):
+            ax.scatter(
+                [p["objectives"]["failure_probability"] for p in points],
+                [p["objectives"][other] for p in points],
+                marker=_MARKERS[k % len(_MARKERS)],
+                s=36,
+                alpha=0.8,
+                label=label,
+            )
+        ax.set_xlabel("failure probability")
+        ax.set_ylabel(other)
+        ax.grid(alpha=0.3)
+        if not fronts:
+            _no_data(ax, "Pareto front recorded")
+    if fronts:
+        axes[1].legend(fontsize=8, loc="center left", bbox_to_anchor=(1.02, 0.5))
+    shown = f" (the first {cap} of {len(fronts)} variants)" if len(fronts) > cap else ""
+    fig.suptitle(f"Pareto fronts{shown}")
+    return _png(fig)
+
+
+# ---- writing
+
+
+def _for_display(table: pd.DataFrame) -> pd.DataFrame:
+    """Missing values as None, which tabulate prints as an empty cell."""
+    return table.astype(object).where(table.notna(), None)
+
+
+def _markdown(eff: Efficiency) -> str:
+    parts = [
+        "# kanoa efficiency report",
+        "",
+        _for_display(eff.table).to_markdown(index=False, floatfmt=".6g", missingval=""),
+        "",
+    ]
+    if eff.skipped:
+        parts += ["## Skipped files", ""]
+        parts += [f"- `{path}`: {reason}" for path, reason in eff.skipped]
+        parts.append("")
+    return "\n".join(parts)
+
+
+_CSS = """
+body { font-family: sans-serif; margin: 2em; color: #222; }
+table.efficiency { border-collapse: collapse; font-size: 0.85em; }
+table.efficiency th, table.efficiency td { border: 1px solid #ccc; padding: 0.2em 0.5em; }
+table.efficiency td { text-align: right; }
+table.efficiency tbody tr:nth-child(even) { background: #f5f5f5; }
+figure { margin: 1.5em 0; }
+img { max-width: 100%; }
+"""
+
+
+def _html(eff: Efficiency, figures: Sequence[tuple[str, bytes]]) -> str:
+    table = eff.table.to_html(
+        index=False, na_rep="", float_format=lambda v: f"{v:.6g}", border=0, classes="efficiency"
+    )
+    images = "\n".join(
+        f'<figure><img alt="{html.escape(title)}" '
+        f'src="data:image/png;base64,{base64.b64encode(png).decode("ascii")}">'
+        f"<figcaption>{html.escape(title)}</figcaption></figure>"
+        for title, png in figures
+    )
+    if eff.skipped:
+        items = "".join(
+            f"<li><code>{html.escape(path)}</code>: {html.escape(reason)}</li>"
+            for path, reason in eff.skipped
+        )
+        skipped = f"<ul>{items}</ul>"
+    else:
+        skipped = "<p>none</p>"
+    return f"""<!DOCTYPE html>
+<html lang="en">
+<head><meta charset="utf-8"><title>kanoa efficiency report</title><style>{_CSS}</style></head>
+<body>
+<h1>kanoa efficiency report</h1>
+<p>{len(eff.table)} runs read, {len(eff.skipped)} skipped.</p>
+<h2>Efficiency</h2>
+{table}
+<h2>Figures</h2>
+{images}
+<h2>Skipped files</h2>
+{skipped}
+</body>
+</html>
+"""
+
+
+def write_report(eff: Efficiency, out: Path) -> list[Path]:
+    """Write FILES into `out` (created if needed); returns their paths. Everything is written
+    into a temporary folder beside `out` first, so a failure leaves no half-written report."""
+    out = Path(out)
+    parent = out.resolve().parent
+    parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.resolve().name}.report-", dir=parent))
+    try:
+        labels = _labels(eff.table)
+        figures = [
+            ("Time per feasible solution", time_per_feasible_figure(eff.table)),
+            ("Scaling with instances and robots", scaling_figure(eff.table)),
+            ("Pareto fronts", pareto_figure(labels, eff.runs)),
+        ]
+        eff.table.to_csv(tmp / "efficiency.csv", index=False)
+        (tmp / "efficiency.md").write_text(_markdown(eff), encoding="utf-8")
+        (tmp / "report.html").write_text(_html(eff, figures), encoding="utf-8")
+        out.mkdir(exist_ok=True)
+        written = []
+        for name in FILES:
+            os.replace(tmp / name, out / name)
+            written.append(out / name)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return written
+
+
+# ---- the command
+
+
+_STATUS_STYLES = {"ok": "green", "limit": "yellow", "failed": "red", "interrupted": "magenta"}
+_SHOWN = (  # column, heading, format (kept narrow: the table should fit 80 columns)
+    ("variant", "variant", ""),
+    ("status", "status", ""),
+    ("instances", "inst", ""),
+    ("robots", "rob", ""),
+    ("candidates", "cand", ""),
+    ("feasible", "feas", ""),
+    ("pareto_size", "front", ""),
+    ("hypervolume", "hv", "ratio"),
+    ("per_feasible_s", "s/feas", "seconds"),
+    ("wall_s", "wall", "seconds"),
+    ("states_max", "states", ""),
+)
+
+
+def _cell(value: Any, kind: str = "") -> Text:
+    if value is None or value is pd.NA or (isinstance(value, float) and np.isnan(value)):
+        return Text("-", style="dim")
+    if kind == "ratio":
+        return Text(f"{value:.3f}")
+    if isinstance(value, float):
+        return Text(f"{value:.3g}")
+    return Text(str(value))
+
+
+def efficiency_table(eff: Efficiency) -> Table:
+    """The readable subset of the efficiency columns, as a rich table."""
+    t = Table(
+        title="Efficiency",
+        title_justify="left",
+        box=None,
+        header_style="bold underline",
+        padding=(0, 1, 0, 0),
+    )
+    for column, heading, _ in _SHOWN:
+        if column == "variant":
+            t.add_column(heading, overflow="fold", min_width=10)
+        else:
+            left = column == "status"
+            t.add_column(heading, justify="left" if left else "right", no_wrap=True)
+    labels = _labels(eff.table)
+    for label, (_, row) in zip(labels, eff.table.iterrows(), strict=True):
+        cells = [Text(label)]
+        cells.append(Text(row["status"], style=_STATUS_STYLES.get(row["status"], "")))
+        cells += [_cell(row[column], kind) for column, _, kind in _SHOWN[2:]]
+        t.add_row(*cells)
+    return t
+
+
+def _default_out(results: Sequence[Path]) -> Path:
+    return results[0] if len(results) == 1 and results[0].is_dir() else DEFAULT_OUT
+
+
+def report_command(args: argparse.Namespace, console: Console, errors: Console) -> int:
+    """`kanoa report RESULTS... [--out DIR]`: exit 0 once a run was read; 2 (one line on stderr,
+    nothing written) when no run could be read or the output folder is not a folder."""
+    results = [Path(p) for p in args.results]
+    out = Path(args.out) if args.out else _default_out(results)
+    if out.exists() and not out.is_dir():
+        errors.print(f"error: {out}: not a folder (--out)", markup=False)
+        return EXIT_BAD_INPUT
+    eff = efficiency(results)
+    if not eff.runs:
+        if len(eff.skipped) == 1:
+            line = "{}: {}".format(*eff.skipped[0])
+        else:
+            line = "no readable run: " + "; ".join(f"{p}: {r}" for p, r in eff.skipped)
+        errors.print(f"error: {line}", markup=False)
+        return EXIT_BAD_INPUT
+    console.print(efficiency_table(eff))
+    for path, reason in eff.skipped:
+        errors.print(f"skipped {path}: {reason}", markup=False)
+    try:
+        written = write_report(eff, out)
+    except OSError as e:
+        errors.print(f"error: {out}: cannot write the report ({e.strerror or e})", markup=False)
+        return EXIT_BAD_INPUT
+    console.print(
+        f"{len(eff.runs)} runs, {len(eff.skipped)} skipped; written to {out}: "
+        + ", ".join(p.name for p in written),
+        markup=False,
+        highlight=False,
+        soft_wrap=True,
+    )
+    return 0
+
+
+__all__ = [
+    "COLUMNS",
+    "Efficiency",
+    "efficiency",
+    "efficiency_row",
+    "efficiency_table",
+    "pareto_figure",
+    "report_command",
+    "scaling_figure",
+    "status_label",
+    "time_per_feasible_figure",
+    "write_report",
+]

@@ -1,0 +1,272 @@
+"""`kanoa report` (runner/report.py) on real recordings: the figures against the MCAP messages
+read independently, the written files, bad files skipped, statuses, and the command's exits."""
+
+from __future__ import annotations
+
+import base64
+import csv
+import io
+import json
+import os
+import shutil
+import subprocess
+import sys
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+import pytest
+from mcap.reader import make_reader
+from rich.console import Console
+
+from runner.record import recover
+from runner.report import efficiency, status_label, write_report
+
+ROOT = Path(__file__).resolve().parent.parent
+HOSPITAL = ROOT / "sweeps" / "problems" / "hospital.mydsl"
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+# The CSV header other modules (runner/nightly.py) rely on, spelled out here on purpose.
+EXPECTED_COLUMNS = [
+    "sweep",
+    "variant",
+    "seed",
+    "status",
+    "instances",
+    "robots",
+    "clusters",
+    "allocations",
+    "candidates",
+    "feasible",
+    "pareto_size",
+    "hypervolume",
+    "first_feasible_s",
+    "per_feasible_s",
+    "wall_s",
+    "cpu_s",
+    "peak_memory_mb",
+    "states_mean",
+    "states_max",
+    "build_s",
+    "check_s",
+    "cache_hit_rate",
+    "file",
+]
+
+
+def messages_of(path: Path) -> dict[str, list[dict[str, Any]]]:
+    """Every message of a file by topic, decoded with mcap and json alone (not runner code)."""
+    topics: dict[str, list[dict[str, Any]]] = defaultdict(list)
+    with open(path, "rb") as f:
+        for _, channel, message in make_reader(f).iter_messages(log_time_order=True):
+            topics[channel.topic].append(json.loads(message.data))
+    return topics
+
+
+def expected_figures(path: Path) -> dict[str, float]:
+    m = messages_of(path)
+    evaluations = sorted(m["/evaluation"], key=lambda e: e["index"])
+    feasible = sum(e["feasible"] for e in evaluations)
+    first, elapsed = None, 0.0
+    for e in evaluations:
+        elapsed += e["seconds"]
+        if e["feasible"]:
+            first = elapsed
+            break
+    timing = {t["stage"]: t["seconds"] for t in m["/timing"]}
+    return {
+        "candidates": len(evaluations),
+        "feasible": feasible,
+        "allocations": len(m["/allocation"]),
+        "pareto_size": len(m["/front"][-1]["points"]),
+        "instances": len({i for a in m["/allocation"] for i in a["allocation"]}),
+        "states_max": max(model["states"] for model in m["/model"]),
+        "wall_s": timing["total"],
+        "first_feasible_s": first,
+        "per_feasible_s": timing["search"] / feasible,
+        "robots": len(m["/problem"][0]["problem"]["robots"]),
+    }
+
+
+def cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
+    env = {**os.environ, "COLUMNS": "200"}  # long variant names stay on one line
+    return subprocess.run(
+        [sys.executable, "-m", "runner.cli", "report", *args],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=cwd or ROOT,
+        env=env,
+    )
+
+
+def bad_files(folder: Path, real: Path) -> tuple[Path, Path]:
+    """A copy of `real` cut to its first half, and a text file named like a recording."""
+    data = real.read_bytes()
+    truncated = folder / "truncated.mcap"
+    truncated.write_bytes(data[: len(data) // 2])
+    foreign = folder / "foreign.mcap"
+    foreign.write_text("variant,seconds\nmovers,1.0\n")
+    return truncated, foreign
+
+
+@pytest.fixture(scope="module")
+def smoke_report(smoke_results: Path, tmp_path_factory: pytest.TempPathFactory):
+    eff = efficiency([smoke_results])
+    out = tmp_path_factory.mktemp("report") / "out"
+    return eff, out, write_report(eff, out)
+
+
+def test_csv_figures_equal_the_recorded_messages(smoke_results: Path, smoke_report) -> None:
+    _, out, _ = smoke_report
+    with open(out / "efficiency.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    files = sorted(smoke_results.glob("*.mcap"))
+    assert len(files) == 4
+    assert sorted(Path(r["file"]).name for r in rows) == [p.name for p in files]
+    for row in rows:
+        expected = expected_figures(Path(row["file"]))
+        for key in ("candidates", "feasible", "allocations", "pareto_size", "instances"):
+            assert int(row[key]) == expected[key], (row["variant"], key)
+        assert int(row["states_max"]) == expected["states_max"], row["variant"]
+        assert int(row["robots"]) == expected["robots"], row["variant"]
+        for key in ("wall_s", "first_feasible_s", "per_feasible_s"):
+            assert float(row[key]) == pytest.approx(expected[key], rel=1e-12), (row["variant"], key)
+        assert row["status"] == "ok"
+        assert row["sweep"] == "smoke"
+
+
+def test_table_columns_rows_and_runs(smoke_results: Path, smoke_report) -> None:
+    eff, _, _ = smoke_report
+    assert list(eff.table.columns) == EXPECTED_COLUMNS
+    assert eff.skipped == ()
+    assert [str(r.path) for r in eff.runs] == list(eff.table["file"])
+    movers = eff.table.set_index("variant").loc["movers-s1"]
+    assert (movers["robots"], movers["clusters"]) == (2, 1.0)  # r1, r2 share the joint moves
+    assert 0 < movers["hypervolume"] <= 1
+    assert movers["cpu_s"] > 0 and movers["peak_memory_mb"] > 0
+
+
+def test_report_files_embed_the_plots(smoke_report) -> None:
+    _, out, written = smoke_report
+    assert [p.name for p in written] == ["efficiency.csv", "efficiency.md", "report.html"]
+    assert all(p.is_file() and p.stat().st_size > 0 for p in written)
+    page = (out / "report.html").read_text()
+    images = page.split("data:image/png;base64,")[1:]
+    assert len(images) == 3
+    for image in images:
+        assert base64.b64decode(image.split('"', 1)[0]).startswith(PNG_MAGIC)
+    assert "<table" in page and "wings-tasks2-robots2-s1" in page
+    markdown = (out / "efficiency.md").read_text()
+    assert "| sweep " in markdown and "movers-s1" in markdown
+    assert sorted(p.name for p in out.parent.iterdir()) == ["out"]  # no temporary folder left
+
+
+def test_bad_files_are_skipped_beside_a_real_one(smoke_results: Path, tmp_path: Path) -> None:
+    real = shutil.copy(smoke_results / "movers-s1.mcap", tmp_path / "movers-s1.mcap")
+    truncated, foreign = bad_files(tmp_path, smoke_results / "cleaner-s1.mcap")
+    eff = efficiency([tmp_path])
+    assert list(eff.table["file"]) == [str(real)]
+    reasons = dict(eff.skipped)
+    assert set(reasons) == {str(truncated), str(foreign)}
+    assert "truncated" in reasons[str(truncated)]
+    assert "not an MCAP file" in reasons[str(foreign)]
+    assert all("\n" not in r for r in reasons.values())
+    write_report(eff, tmp_path / "report")
+    page = (tmp_path / "report" / "report.html").read_text()
+    assert "foreign.mcap" in page and "truncated.mcap" in page
+
+
+def test_missing_path_and_partial_files(smoke_results: Path, tmp_path: Path) -> None:
+    shutil.copy(smoke_results / "movers-s1.mcap", tmp_path / "movers-s1.mcap.partial")
+    eff = efficiency([tmp_path, tmp_path / "absent.mcap"])
+    assert eff.runs == ()
+    assert dict(eff.skipped) == {
+        str(tmp_path): "no .mcap files in this folder",  # a .partial is still being written
+        str(tmp_path / "absent.mcap"): "no such file or folder",
+    }
+
+
+def test_limit_and_interrupted_statuses(smoke_results: Path, tmp_path: Path) -> None:
+    from runner.execute import run_sweep
+    from runner.sweep import expand, load_sweep
+
+    sweep = tmp_path / "limit.yaml"
+    sweep.write_text(
+        f"name: limit\nproblem: {HOSPITAL}\n"
+        "search: {strategy: direct, population: 8, generations: 4, semantics: kanoa}\n"
+        "seeds: [1]\nlimits: {time: 0.05}\n"
+        "variants:\n  - name: movers\n    mission: [m1, m2]\n    robots: [r1, r2]\n"
+    )
+    folder = tmp_path / "runs"
+    run_sweep(expand(load_sweep(sweep)), "limit", folder, console=Console(file=io.StringIO()))
+    (failed,) = folder.glob("*.failed.mcap")
+    data = (smoke_results / "wings-tasks2-robots2-s1.mcap").read_bytes()
+    cut = tmp_path / "wings.mcap.partial"
+    cut.write_bytes(data[: len(data) * 2 // 3])
+    recovered = folder / "wings-s1.recovered.mcap"
+    recover(cut, recovered)
+
+    eff = efficiency([failed, recovered])
+    assert list(eff.table["status"]) == ["limit", "interrupted"]
+    limit = eff.table.iloc[0]
+    assert limit["variant"] == "movers-s1" and limit["feasible"] == 0
+    assert limit["per_feasible_s"] != limit["per_feasible_s"]  # NaN: nothing feasible
+    assert eff.table.iloc[1]["candidates"] == len(messages_of(recovered)["/evaluation"])
+
+
+def test_status_label() -> None:
+    assert status_label("finished", []) == "ok"
+    assert status_label("recovered", []) == "interrupted"
+    assert status_label("aborted", ["time limit of 60 s reached"]) == "limit"
+    assert status_label("aborted", ["out of memory (memory limit reached)"]) == "limit"
+    assert status_label("aborted", ["ZeroDivisionError: division by zero"]) == "failed"
+    assert status_label("aborted", []) == "failed"
+
+
+def test_cli_on_a_folder_writes_into_it(smoke_results: Path, tmp_path: Path) -> None:
+    folder = tmp_path / "run"
+    shutil.copytree(smoke_results, folder)
+    done = cli(str(folder))
+    assert done.returncode == 0, done.stderr
+    assert "Efficiency" in done.stdout
+    for name in ("movers-s1", "cleaner-s1", "wings-tasks2-robots2-s1", "warehouse-s1"):
+        assert name in done.stdout
+    assert done.stderr == ""
+    for name in ("efficiency.csv", "efficiency.md", "report.html"):
+        assert (folder / name).is_file()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
+
+
+def test_cli_reports_skipped_files_on_stderr(smoke_results: Path, tmp_path: Path) -> None:
+    truncated, _ = bad_files(tmp_path, smoke_results / "movers-s1.mcap")
+    out = tmp_path / "out"
+    done = cli(str(smoke_results / "cleaner-s1.mcap"), str(truncated), "--out", str(out))
+    assert done.returncode == 0, done.stderr
+    (line,) = done.stderr.splitlines()
+    assert line.startswith(f"skipped {truncated}: truncated MCAP file")
+    assert (out / "efficiency.csv").read_text().count("\n") == 2  # header and cleaner
+
+
+def test_cli_on_only_bad_files_writes_nothing(smoke_results: Path, tmp_path: Path) -> None:
+    truncated, foreign = bad_files(tmp_path, smoke_results / "movers-s1.mcap")
+    out = tmp_path / "out"
+    done = cli(str(truncated), str(foreign), "--out", str(out))
+    assert done.returncode == 2
+    lines = done.stderr.splitlines()
+    assert len(lines) == 1, done.stderr
+    assert str(truncated) in lines[0] and str(foreign) in lines[0]
+    assert "Traceback" not in done.stderr and done.stdout == ""
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["foreign.mcap", "truncated.mcap"]
+
+
+def test_cli_bad_arguments(smoke_results: Path, tmp_path: Path) -> None:
+    done = cli(str(tmp_path / "nowhere"), "--out", str(tmp_path / "out"))
+    assert done.returncode == 2
+    assert done.stderr.splitlines() == [f"error: {tmp_path / 'nowhere'}: no such file or folder"]
+    not_a_folder = tmp_path / "file.txt"
+    not_a_folder.write_text("x")
+    done = cli(str(smoke_results), "--out", str(not_a_folder))
+    assert done.returncode == 2
+    assert done.stderr.splitlines() == [f"error: {not_a_folder}: not a folder (--out)"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["file.txt"]
