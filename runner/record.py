@@ -43,7 +43,7 @@ from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field, fields, is_dataclass
 from pathlib import Path
 from types import TracebackType
-from typing import IO, Any
+from typing import IO, TYPE_CHECKING, Any
 
 import mcap
 from jsonschema import Draft202012Validator
@@ -71,6 +71,9 @@ from mcap.records import (
 )
 from mcap.stream_reader import breakup_chunk
 from mcap.writer import CompressionType, Writer
+
+if TYPE_CHECKING:
+    from kanoa.problem import Problem
 
 FORMAT = "kanoa-record/1"
 PROFILE = "kanoa"
@@ -966,6 +969,94 @@ def problem_to_json(problem: Any) -> dict[str, Any]:
     }
 
 
+def problem_from_json(data: Mapping[str, Any], file: str = "<recorded>") -> Problem:
+    """The `kanoa.problem.Problem` of a /problem `problem` field: the inverse of
+    `problem_to_json` (source positions are not recorded, so they stay empty)."""
+    # Imported here: kanoa.problem is light, but recording never needs it.
+    from kanoa import problem as kp
+
+    def bound(value: float | None, unbounded: float) -> float:
+        return unbounded if value is None else float(value)  # null stands for an infinity
+
+    def task(t: Mapping[str, Any]) -> Any:
+        if t["kind"] == "compound":
+            return kp.CompoundTask(
+                t["name"],
+                tuple(t["subtasks"]),
+                t["location"],
+                t["critical"],
+                t["ordered"],
+                t["consecutive"],
+                t["description"],
+            )
+        return kp.AtomicTask(
+            t["name"], t["robots_needed"], t["location"], t["critical"], t["description"]
+        )
+
+    c = data["constraints"]
+    constraints = kp.Constraints(
+        time_available=c["time_available"],
+        max_idle=c["max_idle"],
+        all_deployed=c["all_deployed"],
+        areas=tuple(
+            kp.Area(
+                a["robot"],
+                a["axis"],
+                bound(a["low"], -math.inf),
+                bound(a["high"], math.inf),
+                a["low_strict"],
+                a["high_strict"],
+            )
+            for a in c["areas"]
+        ),
+        assignments=tuple(kp.Assignment(a["task"], a["robot"]) for a in c["assignments"]),
+        task_limits=tuple(kp.TaskLimit(t["robot"], t["limit"]) for t in c["task_limits"]),
+        min_success=c["min_success"],
+        allocations=c["allocations"],
+        population=c["population"],
+        evaluations=c["evaluations"],
+    )
+    return kp.Problem(
+        name=data["name"],
+        locations=tuple(
+            kp.Location(x["name"], float(x["x"]), float(x["y"]), x["description"])
+            for x in data["locations"]
+        ),
+        paths=tuple(kp.Path(p["source"], p["target"], float(p["distance"])) for p in data["paths"]),
+        obstacles=tuple(
+            kp.Obstacle(o["name"], float(o["x0"]), float(o["y0"]), float(o["x1"]), float(o["y1"]))
+            for o in data["obstacles"]
+        ),
+        tasks=tuple(task(t) for t in data["tasks"]),
+        robots=tuple(
+            kp.Robot(
+                r["name"],
+                r["start"],
+                float(r["velocity"]),
+                tuple(
+                    kp.Capability(k["task"], float(k["time"]), float(k["success"]))
+                    for k in r["capabilities"]
+                ),
+            )
+            for r in data["robots"]
+        ),
+        mission=tuple(
+            kp.MissionTask(
+                m["name"],
+                m["task"],
+                m["form"],
+                m["location"],
+                None if m["locations"] is None else tuple(m["locations"]),
+                m["criticality"],
+                m["description"],
+            )
+            for m in data["mission"]
+        ),
+        constraints=constraints,
+        file=file,
+    )
+
+
 def problem_message(problem: Any, text: bytes | None = None) -> dict[str, Any]:
     """The /problem message; `text`: the file's bytes, for its sha256."""
     out: dict[str, Any] = {
@@ -1603,6 +1694,7 @@ __all__ = [
     "is_complete",
     "model_message",
     "partial_path",
+    "problem_from_json",
     "problem_message",
     "problem_to_json",
     "read_run",

@@ -300,6 +300,22 @@ def expand(sweep: Sweep) -> list[Variant]:
     return variants
 
 
+def settings_of(search: Mapping[str, Any], seed: int) -> Settings:
+    """The search settings of a resolved search mapping (as in ``Variant.params["search"]``,
+    where ``jobs`` is left out: it defaults to 1, since it does not change the result)."""
+    return Settings(
+        strategy=search["strategy"],
+        population=search["population"],
+        generations=search["generations"],
+        seed=seed,
+        time_limit=search["time_limit"],
+        allocations=search["allocations"],
+        orders=search["orders"],
+        jobs=search.get("jobs", 1),
+        stall=search["stall"],
+    )
+
+
 def dry_run_table(variants: Sequence[Variant]) -> Table:
     """The expanded variants, one row each, as `kanoa sweep FILE --dry-run` shows them."""
     table = Table(title=f"{len(variants)} variants")
@@ -903,17 +919,7 @@ def _expand_spec(doc: _Doc, sweep: Sweep, spec: VariantSpec) -> list[Variant]:
                 "seed": seed,
                 "limits": limits,
             }
-            settings = Settings(
-                strategy=search["strategy"],
-                population=search["population"],
-                generations=search["generations"],
-                seed=seed,
-                time_limit=search["time_limit"],
-                allocations=search["allocations"],
-                orders=search["orders"],
-                jobs=search["jobs"],
-                stall=search["stall"],
-            )
+            settings = settings_of(search, seed)
             out.append(
                 Variant(
                     name=f"{name}-s{seed}",
@@ -1361,4 +1367,5 @@ __all__ = [
     "dry_run_table",
     "expand",
     "load_sweep",
+    "settings_of",
 ]
