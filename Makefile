@@ -7,7 +7,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-stamp
 SWEEP ?= scaling.yaml
 
-.PHONY: install test sweep bench reference lint clean
+.PHONY: install test sweep report replay bench reference lint clean
 
 $(STAMP): pyproject.toml constraints.txt
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -27,6 +27,17 @@ lint: $(STAMP)
 # The main job: `make sweep` runs sweeps/scaling.yaml; `make sweep SWEEP=smoke.yaml` another.
 sweep: $(STAMP)
 	$(BIN)/kanoa sweep sweeps/$(SWEEP)
+
+# `make report` reads the latest run of $(SWEEP); `make report RESULTS=dir-or-files` others.
+RESULTS ?= $(lastword $(sort $(wildcard results/$(basename $(SWEEP))/*/)))
+report: $(STAMP)
+	@test -n "$(RESULTS)" || { echo "make report: no results of $(SWEEP) yet (run make sweep, or give RESULTS=...)" >&2; exit 2; }
+	$(BIN)/kanoa report $(RESULTS)
+
+# `make replay FILE=results/.../variant.mcap`: re-check the models and re-run the variant.
+replay: $(STAMP)
+	@test -n "$(FILE)" || { echo "make replay: give the run to replay, FILE=results/.../NAME.mcap" >&2; exit 2; }
+	$(BIN)/kanoa replay $(FILE)
 
 bench: $(STAMP)
 	$(BIN)/python -m runner.bench

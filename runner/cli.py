@@ -109,6 +109,38 @@ def build_parser() -> argparse.ArgumentParser:
     )
     rc.add_argument("src", help="the damaged .mcap (or .mcap.partial) file")
     rc.add_argument("dst", nargs="?", help="where to write the recovered file")
+    rp = sub.add_parser(
+        "report",
+        help="aggregate MCAP recordings into an efficiency table (CSV, Markdown, HTML)",
+        description="Read MCAP files (or folders of them) and write an efficiency table per "
+        "variant as efficiency.csv, efficiency.md and report.html (with plots). Truncated or "
+        "foreign files are reported and skipped.",
+    )
+    rp.add_argument("results", nargs="+", help="MCAP files or folders holding them")
+    rp.add_argument(
+        "--out",
+        metavar="DIR",
+        help="where to write (default: the folder given, when one is; else results/report)",
+    )
+    ry = sub.add_parser(
+        "replay",
+        help="re-check a logged run's models and re-run it; print every difference",
+        description="Re-check every logged PRISM model with Storm and re-run the variant from "
+        "its logged problem, parameters and seed; print the differences and exit 1 on any.",
+    )
+    ry.add_argument("file", help="a run's .mcap file")
+    ry.add_argument("--list", action="store_true", help="list the run's events as a table")
+    ry.add_argument("--model", metavar="HASH", help="a logged model (with --extract)")
+    ry.add_argument(
+        "--extract", metavar="DIR", help="write the model and its properties file into DIR"
+    )
+    ry.add_argument(
+        "--plan", type=_count, metavar="N", help="draw plan N of the logged front as a Gantt chart"
+    )
+    ry.add_argument("--out", metavar="PATH", help="where --plan writes its PNG")
+    ry.add_argument(
+        "--models-only", action="store_true", help="re-check the models, do not re-run the search"
+    )
     return parser
 
 
@@ -139,8 +171,8 @@ def _count(text: str) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    console = Console()
-    errors = Console(stderr=True, highlight=False, soft_wrap=True)
+    console = Console(emoji=False)  # ":x:" in a path or message is text, not an emoji
+    errors = Console(stderr=True, highlight=False, soft_wrap=True, emoji=False)
     try:
         if args.command == "check":
             from runner.summary import check_summary
@@ -181,6 +213,14 @@ def main(argv: Sequence[str] | None = None) -> int:
             from runner.sweep_command import sweep_command
 
             return sweep_command(args, console, errors)
+        elif args.command == "report":
+            from runner.report import report_command
+
+            return report_command(args, console, errors)
+        elif args.command == "replay":
+            from runner.replay import replay_command
+
+            return replay_command(args, console, errors)
         elif args.command == "recover":
             from runner.record import recover_command
 
