@@ -97,11 +97,11 @@ def gantt_figure(plan: Plan, path: Path, joint: set[str], title: str = "") -> No
         plt.Rectangle((0, 0), 1, 1, color=c, alpha=a)
         for c, a in (("tab:gray", 0.6), ("gold", 1), ("tab:blue", 1), ("tab:orange", 1))
     ]
-    ax.legend(
+    # below the axis label, with room made by the layout engine
+    fig.legend(
         handles,
         ["travel", "idle", "task", "joint task"],
-        loc="upper center",
-        bbox_to_anchor=(0.5, -0.12 - 0.05 / max(len(robots), 1)),
+        loc="outside lower center",
         ncol=4,
         fontsize=8,
     )
