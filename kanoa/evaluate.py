@@ -41,7 +41,12 @@ class ClusterResult:
 
     @property
     def model_hash(self) -> str:
-        return hashlib.sha256(self.model.text.encode()).hexdigest()[:16]
+        return model_hash(self.model.text)
+
+
+def model_hash(text: str) -> str:
+    """The name a PRISM model is cached, logged and replayed under."""
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
 @dataclass(frozen=True)

@@ -74,6 +74,20 @@ class Plan:
             },
         }
 
+    @classmethod
+    def from_json(cls, data: Mapping[str, Any]) -> Plan:
+        """The inverse of `to_json` (a plan file or a logged front point's plan)."""
+        o = data["objectives"]
+        return cls(
+            data["problem"],
+            data["semantics"],
+            Objectives(o["failure_probability"], o["idle"], o["travel"]),
+            tuple(
+                (robot, tuple(PlanStep(**step) for step in steps))
+                for robot, steps in data["robots"].items()
+            ),
+        )
+
 
 def _number(x: float) -> int | float:
     return round(x) if math.isclose(x, round(x), abs_tol=1e-9) else x

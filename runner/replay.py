@@ -19,7 +19,6 @@ stderr and exit 2; a difference exits 1.
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import math
 import os
@@ -34,8 +33,8 @@ from rich.table import Table
 from rich.text import Text
 
 from kanoa.check import PROPERTIES_TEXT, check_cluster
-from kanoa.evaluate import Limits
-from kanoa.plan import Objectives, Plan, PlanStep
+from kanoa.evaluate import Limits, model_hash
+from kanoa.plan import Plan
 from runner.record import RecordError, Run, problem_from_json, read_run
 from runner.sweep import Variant, settings_of
 
@@ -142,11 +141,6 @@ def _plain(message: Mapping[str, Any]) -> dict[str, Any]:
 
 
 # ---- re-checking the logged models
-
-
-def model_hash(text: str) -> str:
-    """The hash a model is logged under: as kanoa.evaluate.ClusterResult.model_hash."""
-    return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
 def recheck_model(message: Mapping[str, Any], limits: Limits = SEARCH_LIMITS) -> list[Difference]:
@@ -528,34 +522,6 @@ def extract_model(model: Mapping[str, Any], folder: Path) -> tuple[Path, Path]:
 # ---- --plan N
 
 
-def plan_from_json(data: Mapping[str, Any]) -> Plan:
-    """A logged plan (kanoa-plan/1) as a `kanoa.plan.Plan`."""
-    o = data["objectives"]
-    return Plan(
-        data["problem"],
-        data["semantics"],
-        Objectives(o["failure_probability"], o["idle"], o["travel"]),
-        tuple(
-            (
-                robot,
-                tuple(
-                    PlanStep(
-                        s["instance"],
-                        s["type"],
-                        s["location"],
-                        s["depart"],
-                        s["arrive"],
-                        s["start"],
-                        s["end"],
-                    )
-                    for s in steps
-                ),
-            )
-            for robot, steps in data["robots"].items()
-        ),
-    )
-
-
 def joint_instances(plan: Plan) -> set[str]:
     """Instances done by more than one robot: the joint tasks the chart highlights."""
     seen: dict[str, int] = {}
@@ -575,7 +541,7 @@ def front_plan(run: Run, n: int) -> Plan:
     plan = points[n].get("plan")
     if plan is None:
         raise ReplayError(run.path, f"--plan {n}: front point {n} has no plan")
-    return plan_from_json(plan)
+    return Plan.from_json(plan)
 
 
 def draw_plan(plan: Plan, out: Path, title: str) -> Path:
@@ -716,8 +682,6 @@ __all__ = [
     "find_model",
     "front_plan",
     "joint_instances",
-    "model_hash",
-    "plan_from_json",
     "plan_table",
     "recheck_model",
     "recheck_models",

@@ -11,6 +11,7 @@ from conftest import PROBLEMS
 from plan_rules import plan_violations
 
 from kanoa.language import parse_file
+from kanoa.plan import Plan
 
 ORDERS = PROBLEMS.parent / "orders"
 BEST = ORDERS / "hospital-best.yaml"
@@ -53,6 +54,7 @@ def test_evaluate_writes_a_valid_plan_and_models(tmp_path, hospital_file) -> Non
         "end": 22,
     }
     assert plan_violations(parse_file(hospital_file), plan) == []
+    assert Plan.from_json(plan).to_json() == plan  # what replay --plan reads back
     model = (folder / "cluster-1.prism").read_text()
     assert "module r1" in model and "[m1_joint]" in model and "// order of r1:" in model
     assert 'label "done"' in model and 'rewards "idle"' in model
