@@ -7,7 +7,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-stamp
 SWEEP ?= scaling.yaml
 
-.PHONY: install test sweep report replay bench reference lint clean
+.PHONY: install test sweep report replay nightly bench reference lint clean
 
 $(STAMP): pyproject.toml constraints.txt
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -38,6 +38,10 @@ report: $(STAMP)
 replay: $(STAMP)
 	@test -n "$(FILE)" || { echo "make replay: give the run to replay, FILE=results/.../NAME.mcap" >&2; exit 2; }
 	$(BIN)/kanoa replay $(FILE)
+
+# Fixed sweep, figures appended to results/history.csv, exit 1 on a regression.
+nightly: $(STAMP)
+	$(BIN)/python -m runner.nightly
 
 bench: $(STAMP)
 	$(BIN)/python -m runner.bench
