@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from pathlib import Path
 
 from rich.console import Console
@@ -16,6 +14,7 @@ from kanoa.instances import expand_mission
 from kanoa.language import parse_file
 from kanoa.semantics import semantics_named
 from kanoa.world import distances, needed_pairs
+from runner.files import write_text
 from runner.orders_file import read_orders
 
 EXIT_INFEASIBLE = 3
@@ -92,17 +91,10 @@ def _table(result: Evaluation) -> Table:
     return t
 
 
-def _write_atomic(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    with os.fdopen(fd, "w") as f:
-        f.write(text)
-    os.replace(tmp, path)
-
-
 def _write(folder: Path, result: Evaluation) -> None:
     folder.mkdir(parents=True, exist_ok=True)
     for k, c in enumerate(result.clusters, 1):
-        _write_atomic(folder / f"cluster-{k}.prism", c.model.text)
-        _write_atomic(folder / f"cluster-{k}.props", PROPERTIES_TEXT)
+        write_text(folder / f"cluster-{k}.prism", c.model.text)
+        write_text(folder / f"cluster-{k}.props", PROPERTIES_TEXT)
     if result.plan is not None:
-        _write_atomic(folder / "plan.json", json.dumps(result.plan.to_json(), indent=2) + "\n")
+        write_text(folder / "plan.json", json.dumps(result.plan.to_json(), indent=2) + "\n")

@@ -41,7 +41,6 @@ import os
 import re
 import socket
 import sys
-import tempfile
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
@@ -62,6 +61,7 @@ from rich.text import Text
 from scipy.stats import median_abs_deviation
 
 from kanoa.problem import ProblemError
+from runner.files import replacing
 
 EXIT_REGRESSION = 1
 EXIT_BAD_INPUT = 2
@@ -319,14 +319,9 @@ def append_history(path: Path, rows: pd.DataFrame) -> None:
 
 def _save_png(fig: Any, target: Path) -> None:
     """Write beside the target, then rename: a plot is replaced whole or not at all."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
     try:
-        with os.fdopen(fd, "wb") as f:
-            fig.savefig(f, format="png", dpi=100)
-        os.replace(tmp, target)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+        with replacing(target) as tmp:
+            fig.savefig(tmp, format="png", dpi=100)
     finally:
         plt.close(fig)
 

@@ -21,8 +21,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
-import tempfile
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -35,6 +33,7 @@ from rich.text import Text
 from kanoa.check import PROPERTIES_TEXT, check_cluster
 from kanoa.evaluate import Limits, model_hash
 from kanoa.plan import Plan
+from runner.files import replacing, write_text
 from runner.record import RecordError, Run, problem_from_json, read_run
 from runner.sweep import Variant, settings_of
 
@@ -497,25 +496,13 @@ def find_model(run: Run, prefix: str) -> Mapping[str, Any]:
     return next(iter(found.values()))
 
 
-def _write_atomic(path: Path, data: str) -> None:
-    """Write beside the target, then rename: a reader never sees half a file."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def extract_model(model: Mapping[str, Any], folder: Path) -> tuple[Path, Path]:
     """Write FOLDER/<hash>.prism (the model) and FOLDER/<hash>.props (its properties)."""
     folder.mkdir(parents=True, exist_ok=True)
     prism = folder / f"{model['hash']}.prism"
     props = folder / f"{model['hash']}.props"
-    _write_atomic(prism, model["text"])
-    _write_atomic(props, PROPERTIES_TEXT)
+    write_text(prism, model["text"])
+    write_text(props, PROPERTIES_TEXT)
     return prism, props
 
 
@@ -549,15 +536,8 @@ def draw_plan(plan: Plan, out: Path, title: str) -> Path:
     from kanoa.plots import gantt_figure  # matplotlib, only for this mode
 
     out.parent.mkdir(parents=True, exist_ok=True)
-    fd, name = tempfile.mkstemp(prefix=f".{out.stem}.", suffix=".png", dir=out.parent)
-    os.close(fd)
-    tmp = Path(name)
-    try:
+    with replacing(out) as tmp:
         gantt_figure(plan, tmp, joint_instances(plan), title)
-        os.replace(tmp, out)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
     return out
 
 
