@@ -91,6 +91,9 @@ def test_ctrl_c_still_writes_the_best_front(tmp_path, hospital_file) -> None:
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        # A shell running the tests in the background ignores SIGINT, and children inherit
+        # that (Python then installs no Ctrl-C handler): give the command the default back.
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     time.sleep(6)
     proc.send_signal(signal.SIGINT)
