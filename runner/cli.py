@@ -16,7 +16,7 @@ from kanoa.problem import ProblemError
 EXIT_BAD_INPUT = 2
 
 
-class _ArgumentParser(argparse.ArgumentParser):
+class OneLineArgumentParser(argparse.ArgumentParser):
     """argparse, but a usage error is one line (no usage dump) with exit code 2."""
 
     def error(self, message: str) -> None:  # type: ignore[override]
@@ -25,11 +25,11 @@ class _ArgumentParser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _ArgumentParser(
+    parser = OneLineArgumentParser(
         prog="kanoa",
         description="Formal task allocation and scheduling for heterogeneous multi-robot missions.",
     )
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_ArgumentParser)
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=OneLineArgumentParser)
     check = sub.add_parser(
         "check",
         help="parse and validate a problem file and print its summary",

@@ -61,6 +61,7 @@ from rich.text import Text
 from scipy.stats import median_abs_deviation
 
 from kanoa.problem import ProblemError
+from runner.cli import OneLineArgumentParser
 from runner.files import replacing
 
 EXIT_REGRESSION = 1
@@ -452,14 +453,6 @@ def _run_info(runs: Sequence[Any]) -> tuple[str, str, str]:
     return date, commit, host
 
 
-class _ArgumentParser(argparse.ArgumentParser):
-    """A usage error is one line (no usage dump) with exit code 2."""
-
-    def error(self, message: str) -> None:  # type: ignore[override]
-        sys.stderr.write(f"{self.prog}: error: {message}\n")
-        raise SystemExit(EXIT_BAD_INPUT)
-
-
 def _window(text: str) -> int:
     try:
         value = int(text)
@@ -471,7 +464,7 @@ def _window(text: str) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = _ArgumentParser(
+    p = OneLineArgumentParser(
         prog="python -m runner.nightly",
         description="Run the nightly sweep, compare its figures with the history, append it, "
         "print regressions and improvements, draw trend plots. Exit 1 on any regression.",
