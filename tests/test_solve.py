@@ -95,9 +95,13 @@ def test_ctrl_c_still_writes_the_best_front(tmp_path, hospital_file) -> None:
         # that (Python then installs no Ctrl-C handler): give the command the default back.
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
-    time.sleep(6)
-    proc.send_signal(signal.SIGINT)
-    stdout, stderr = proc.communicate(timeout=120)
+    try:
+        time.sleep(6)
+        proc.send_signal(signal.SIGINT)
+        stdout, stderr = proc.communicate(timeout=120)
+    finally:  # never leave an endless search behind when the test fails
+        proc.kill()
+        proc.wait()
     assert proc.returncode == 0, stderr
     assert "interrupted" in stdout
     assert (out / "pareto.csv").exists() and (out / "summary.json").exists()
