@@ -506,8 +506,8 @@ def report_command(args: argparse.Namespace, console: Console, errors: Console) 
         errors.print(f"error: {out}: cannot write the report ({e.strerror or e})", markup=False)
         return EXIT_BAD_INPUT
     console.print(
-        f"{len(eff.runs)} runs, {len(eff.skipped)} skipped; written to {out}: "
-        + ", ".join(p.name for p in written),
+        f"{len(eff.runs)} {'run' if len(eff.runs) == 1 else 'runs'}, "
+        f"{len(eff.skipped)} skipped; written to {out}: " + ", ".join(p.name for p in written),
         markup=False,
         highlight=False,
         soft_wrap=True,
