@@ -507,9 +507,21 @@ def nightly(args: argparse.Namespace, console: Console) -> int:
     errors = [r["/error"][-1]["message"] if r["/error"] else "" for r in eff.runs]
     current = one_per_variant(eff.table.assign(error=errors))
     date, commit, host = _run_info(eff.runs)
-    judged = judge(history, current, args.window, host=host)
+    # A run judged again (--no-run on a folder already in the history) is compared with the
+    # runs before it, not with itself, and is not appended a second time.
+    if len(history):
+        same = (history["date"].astype(str) == date) & (history["host"].astype(str) == host)
+    else:
+        same = pd.Series(False, index=history.index)
+    earlier = history[~same]
+    judged = judge(earlier, current, args.window, host=host)
     rows = history_rows(current, date=date, commit=commit, host=host)
-    append_history(args.history, rows)
+    if same.any():
+        rows = rows.iloc[0:0]
+        note = f"this run is in {args.history} already: not appended again"
+    else:
+        append_history(args.history, rows)
+        note = f"{len(rows)} rows appended to {args.history}"
     findings = [f for f in judged if f.kind in ("regression", "improvement")]
     if findings:
         console.print(_findings_table(findings))
@@ -520,13 +532,16 @@ def nightly(args: argparse.Namespace, console: Console) -> int:
     console.print(
         f"{len(current)} variants: {counts['regression']} regressions, "
         f"{counts['improvement']} improvements, {steady} steady, {building} building "
-        f"baseline{waiting}; {len(rows)} rows appended to {args.history}",
+        f"baseline{waiting}; {note}",
         markup=False,
         highlight=False,
         soft_wrap=True,
     )
     sweeps = sorted(set(current["sweep"].map(_sweep_name)))
-    everything = pd.concat([history, rows], ignore_index=True) if len(history) else rows
+    if same.any() or not len(rows):
+        everything = history
+    else:
+        everything = pd.concat([history, rows], ignore_index=True) if len(history) else rows
     plots = trend_plots(everything, judged, args.trends, sweeps, date)
     console.print(f"trend plots: {len(plots)} in {args.trends}", markup=False, highlight=False)
     return EXIT_REGRESSION if counts["regression"] else 0

@@ -3,7 +3,6 @@ command on real recordings (the `smoke_results` run)."""
 
 from __future__ import annotations
 
-import importlib.util
 import math
 import subprocess
 import sys
@@ -272,11 +271,6 @@ def test_a_malformed_history_names_file_and_line(tmp_path: Path, text: str, wher
 
 # ---- the command on real recordings
 
-needs_report = pytest.mark.skipif(
-    importlib.util.find_spec("runner.report") is None,
-    reason="runner/report.py (efficiency) is not written yet",
-)
-
 
 def _run(args: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
     code = main(args)
@@ -284,7 +278,6 @@ def _run(args: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str,
     return code, out.out, out.err
 
 
-@needs_report
 def test_first_runs_append_rows_and_exit_0(
     smoke_results: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch
 ) -> None:
@@ -300,18 +293,23 @@ def test_first_runs_append_rows_and_exit_0(
     assert set(first.sweep) == {"smoke"}
     assert set(first.figure) <= {f.name for f in FIGURES}
     assert {"wall_s", "cpu_s", "hypervolume", "feasible"} <= set(first.figure)
-    for _ in range(3):  # three more nights of the same recordings: a baseline, all steady
-        before = history.read_bytes()
-        code, out, err = _run(args, capsys)
-        assert (code, err) == (0, "")
-        assert history.read_bytes().startswith(before)
+    # The same recordings judged again: not appended twice, and not compared with themselves.
+    before = history.read_bytes()
+    code, out, err = _run(args, capsys)
+    assert (code, err) == (0, "") and history.read_bytes() == before
+    assert "not appended again" in out and "0 steady" in out
+    # Three earlier nights equal to tonight: a baseline, and tonight is steady throughout.
+    history.unlink()
+    for k in range(3):
+        append_history(history, first.assign(date=f"2026-11-0{k + 1}T02:00:00+00:00"))
+    code, out, err = _run(args, capsys)
+    assert (code, err) == (0, "")
     assert len(read_history(history)) == 4 * len(first)
     assert "0 regressions" in out and "0 building baseline" in out
     for figure in FIGURES:
         assert (trends / f"{figure.name}.png").read_bytes()[:4] == b"\x89PNG"
 
 
-@needs_report
 def test_a_planted_regression_in_the_history_exits_1(
     smoke_results: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch
 ) -> None:
@@ -338,7 +336,6 @@ def test_a_planted_regression_in_the_history_exits_1(
     assert len(read_history(history)) == 4 * len(tonight)  # tonight was still appended
 
 
-@needs_report
 def test_a_malformed_history_exits_2_with_one_line(smoke_results: Path, tmp_path: Path) -> None:
     history = tmp_path / "history.csv"
     history.write_text("date,commit,host,sweep,variant,figure,value\n2026-11-01,c,h,n,v,wall_s,\n")
@@ -354,7 +351,6 @@ def test_a_malformed_history_exits_2_with_one_line(smoke_results: Path, tmp_path
     assert not trends.exists()
 
 
-@needs_report
 def test_bad_results_and_arguments_exit_2(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
