@@ -79,14 +79,16 @@ class Reference:
         return out
 
 
-def load(folder: Path = REFERENCE) -> Reference:
-    problem = parse_file(folder / "hospital.mydsl")
-    mission = expand_mission(problem)
-    table = distances(problem, needed_pairs(problem, mission.sites))
-    # The original numbered instances depth first in mission order: at1_move_0, at1_move_1, ...
-    name = {f"{i.type}_{n}": i.id for n, i in enumerate(mission.instances)}
-    allocs = {}
-    for line in (folder / "Allocations.csv").read_text().splitlines():
+def original_names(mission: Mission) -> dict[str, str]:
+    """The original tool numbered instances depth first in mission order: at1_move_0, ..."""
+    return {f"{i.type}_{n}": i.id for n, i in enumerate(mission.instances)}
+
+
+def read_allocations(path: Path, mission: Mission) -> dict[str, Allocation]:
+    """Allocations.csv: `|`-separated; the fifth field is `robot:[instances]::...`."""
+    name = original_names(mission)
+    out = {}
+    for line in path.read_text().splitlines():
         fields = line.strip().split("|")
         robots_of: dict[str, list[str]] = collections.defaultdict(list)
         for part in fields[4].split("::"):
@@ -95,15 +97,29 @@ def load(folder: Path = REFERENCE) -> Reference:
                 robot, listed = part.split(":", 1)
                 for inst in ast.literal_eval(listed):
                     robots_of[name[inst]].append(robot)
-        allocs[fields[1]] = Allocation(
+        out[fields[1]] = Allocation(
             tuple((i.id, tuple(sorted(robots_of[i.id]))) for i in mission.instances)
         )
+    return out
+
+
+def read_permutations(path: Path, mission: Mission) -> dict[tuple[str, int], Orders]:
+    """permutations.csv: allocation,,number,,robot,,"['r4_at4_notify_8', ...]"."""
+    name = original_names(mission)
     per: dict[tuple[str, int], dict[str, tuple[str, ...]]] = collections.defaultdict(dict)
-    for line in (folder / "permutations.csv").read_text().splitlines()[1:]:
+    for line in path.read_text().splitlines()[1:]:
         alloc, number, robot, listed = line.split(",,")
         items = ast.literal_eval(ast.literal_eval(listed))
         per[alloc, int(number)][robot] = tuple(name[x.split("_", 1)[1]] for x in items)
-    perms = {key: Orders.of_mapping(v) for key, v in per.items()}
+    return {key: Orders.of_mapping(v) for key, v in per.items()}
+
+
+def load(folder: Path = REFERENCE) -> Reference:
+    problem = parse_file(folder / "hospital.mydsl")
+    mission = expand_mission(problem)
+    table = distances(problem, needed_pairs(problem, mission.sites))
+    allocs = read_allocations(folder / "Allocations.csv", mission)
+    perms = read_permutations(folder / "permutations.csv", mission)
     return Reference(problem, mission, table, allocs, perms, folder)
 
 
