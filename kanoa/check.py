@@ -15,12 +15,16 @@ result with status "limit", never a dead or hung process.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import multiprocessing
 import os
 import resource
+import signal
 import tempfile
+import threading
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -85,9 +89,25 @@ def _check_here(model: str, max_states: int, time_limit: float, scheduler: bool)
     """In this process, for models the builder bounds: small, so they need no alarm. Storm's
     own signal handler is kept out of this process, because it would take over Ctrl-C."""
     try:
-        return _check(model, max_states, scheduler)
+        with _ctrl_c_held():
+            return _check(model, max_states, scheduler)
     except RuntimeError as e:
         return CheckResult("error", message=str(e).splitlines()[0] if str(e) else "Storm error")
+
+
+@contextlib.contextmanager
+def _ctrl_c_held() -> Iterator[None]:
+    """Z3, inside Storm's model builder, puts in its own SIGINT handler for a moment and would
+    swallow a Ctrl-C that lands then. Hold SIGINT back during the check: it is delivered, and
+    raises KeyboardInterrupt, as soon as the check is over."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    before = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, before)
 
 
 def _check_with_alarm(

@@ -47,7 +47,8 @@ def pareto_figure(
         ax.set_xlabel(_NAMES[a])
         ax.set_ylabel(_NAMES[b])
         ax.grid(alpha=0.3)
-    axes[0].legend(loc="best", fontsize=8)
+    if axes[0].get_legend_handles_labels()[0]:  # nothing evaluated (interrupted at once)
+        axes[0].legend(loc="best", fontsize=8)
     if title:
         fig.suptitle(title)
     fig.savefig(path, dpi=110)

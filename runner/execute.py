@@ -13,7 +13,6 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import multiprocessing
-import os
 import platform
 import queue
 import resource
@@ -394,12 +393,6 @@ class SweepRecorder:
                 self.cpu_seconds += time.thread_time() - t
 
 
-def environment_ready() -> None:
-    """Workers inherit this: no nested BLAS threads fighting for the two cores."""
-    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ.setdefault(var, "1")
-
-
 @dataclass(frozen=True)
 class SweepSummary:
     folder: Path
@@ -426,7 +419,6 @@ def run_sweep(
 
     from runner.progress import SweepProgress
 
-    environment_ready()
     start = time.perf_counter()
     # Reach the cluster before anything is written: a wrong address leaves nothing behind.
     dask_client = connect_dask(scheduler, jobs) if backend == "dask" else None
