@@ -148,6 +148,8 @@ class _Builder:
         value = str(tok)
         if tok.type == "STRING":
             value = _unquote(value)
+            if not value.strip():
+                raise self.error(f"empty name {tok!s}", tok)
         return value, _pos(tok)
 
     def number(self, tree: Tree) -> tuple[float, Pos]:

@@ -55,6 +55,12 @@ def _unique_names(problem: Problem) -> Iterator[ProblemError]:
     yield from _duplicates(
         problem, "mission task", ((x.name, x.pos.get("name")) for x in problem.mission)
     )
+    for m in problem.mission:
+        if "/" in m.name:  # '/' joins instance ids (m3/1/0), so 'm3/0' could name two instances
+            yield problem.error(
+                f"mission task name {m.name!r} contains '/', which separates instance ids",
+                m.pos.get("name"),
+            )
     yield from _duplicates(
         problem,
         "path",

@@ -396,6 +396,18 @@ CASES = [
         "subtasks [wipe,«,» check] ordered",
         "unexpected ','",
     ),
+    Case(
+        "empty-quoted-name",
+        "room3 : (x 8.0 y 6.0)",
+        'room3 : (x 8.0 y 6.0)\n    «""» : (x 1.0 y 1.0)',
+        "empty name",
+    ),
+    Case(
+        "mission-name-with-slash",
+        "m2: atomic task wipe at room2",
+        '«"m3/0"»: atomic task wipe at room2',
+        "contains '/'",
+    ),
 ]
 
 
