@@ -139,8 +139,10 @@ def allocation_rules(problem: Problem, mission: Mission | None = None) -> Rules:
             )
             if area is not None:
                 who = f"robot {robot.name}" if area.robot else "all robots"
+                line = next(iter(area.pos.values()), None)
+                at = f", line {line.line}" if line else ""
                 why_not[inst.id, robot.name] = (
-                    f"{inst.location} is outside the work area of {who} ({area.axis} bound)"
+                    f"{inst.location} is outside the work area of {who} ({area.axis} bound{at})"
                 )
                 continue
             allowed.append(robot.name)
@@ -217,14 +219,15 @@ def is_valid_allocation(
 
 
 class _Counter:
-    """Completions of a partial allocation, memoised on (instance index, global state).
+    """Completions of a partial allocation per (instance index, global state), tabulated.
 
     The state is a sorted tuple of (robot, count) for tracked robots still in play; a robot
-    leaves the state after its last eligible instance (its count can no longer change)."""
+    leaves the state after its last eligible instance (its count can no longer change). A count
+    only matters up to the robot's limit, or up to 1 when only deployment is tracked, so it is
+    capped there: the states then grow with the robots, not with the instances they take."""
 
     def __init__(self, rules: Rules) -> None:
         self.rules = rules
-        self.memo: dict[tuple[int, tuple[tuple[str, int], ...]], int] = {}
         tracked = set(rules.tracked)
         self.retire: list[list[str]] = [[] for _ in rules.instances]
         for r, last in rules.last_use.items():
@@ -232,6 +235,7 @@ class _Counter:
                 self.retire[last].append(r)
         # A tracked robot no instance can take: deployment is impossible.
         self.dead = rules.all_deployed and any(rules.last_use[r] < 0 for r in rules.robots)
+        self._tables: list[dict[tuple[tuple[str, int], ...], int]] | None = None
 
     def start(self) -> tuple[tuple[str, int], ...]:
         return tuple((r, 0) for r in self.rules.tracked if self.rules.last_use[r] >= 0)
@@ -244,28 +248,53 @@ class _Counter:
         counts = dict(state)
         for r in option:
             if r in counts:
-                counts[r] += 1
-                if r in rules.limits and counts[r] > rules.limits[r]:
+                limit = rules.limits.get(r)
+                if limit is None:
+                    counts[r] = 1
+                elif counts[r] == limit:
                     return None
+                else:
+                    counts[r] += 1
         for r in self.retire[i]:
             if rules.all_deployed and counts[r] == 0:
                 return None
             del counts[r]
         return tuple(sorted(counts.items()))
 
+    @property
+    def tables(self) -> list[dict[tuple[tuple[str, int], ...], int]]:
+        """Per instance index, completions of every reachable state (no recursion: missions
+        may have thousands of instances)."""
+        if self._tables is None:
+            n = len(self.rules.instances)
+            layers = [{self.start()}]
+            for i in range(n):
+                layers.append(
+                    {
+                        nxt
+                        for state in layers[i]
+                        for option in self.rules.options[i]
+                        if (nxt := self.step(i, state, option)) is not None
+                    }
+                )
+            tables = [dict.fromkeys(layers[n], 1)]
+            for i in reversed(range(n)):
+                after = tables[-1]
+                tables.append(
+                    {
+                        state: sum(
+                            after[nxt]
+                            for option in self.rules.options[i]
+                            if (nxt := self.step(i, state, option)) is not None
+                        )
+                        for state in layers[i]
+                    }
+                )
+            self._tables = tables[::-1]
+        return self._tables
+
     def completions(self, i: int, state: tuple[tuple[str, int], ...]) -> int:
-        if i == len(self.rules.instances):
-            return 1
-        key = (i, state)
-        found = self.memo.get(key)
-        if found is None:
-            found = 0
-            for option in self.rules.options[i]:
-                nxt = self.step(i, state, option)
-                if nxt is not None:
-                    found += self.completions(i + 1, nxt)
-            self.memo[key] = found
-        return found
+        return self.tables[i].get(state, 0)
 
     def total(self) -> int:
         if self.dead:
@@ -289,7 +318,11 @@ def _no_allocation(problem: Problem, rules: Rules) -> ProblemError:
     for i, inst in enumerate(rules.instances):
         if not rules.options[i]:
             have = len(rules.eligible[i])
-            reasons = sorted({v for (j, _), v in rules.why_not.items() if j == inst})
+            # A work area is the surprising cause, a missing capability the obvious one.
+            reasons = sorted(
+                {v for (j, _), v in rules.why_not.items() if j == inst},
+                key=lambda v: ("work area" not in v, v),
+            )
             detail = f"; {'; '.join(reasons[:3])}" if reasons else ""
             forced = rules.required[i]
             if len(forced) > rules.needed[i]:
@@ -297,14 +330,25 @@ def _no_allocation(problem: Problem, rules: Rules) -> ProblemError:
             elif not forced <= set(rules.eligible[i]):
                 r = sorted(forced - set(rules.eligible[i]))[0]
                 detail = f"; 'allocate task' forces {r}, but {rules.why_not[inst, r]}"
+            mission_task = next(m for m in problem.mission if m.name == inst.split("/")[0])
             return problem.error(
                 f"no allocation satisfies the rules: {inst} needs {rules.needed[i]} "
-                f"robot(s), {have} may do it{detail}"
+                f"robot(s), {have} may do it{detail}",
+                mission_task.pos.get("name"),
             )
+    c = problem.constraints
     if rules.limits and count_allocations(problem, _without(rules, all_deployed=False)) == 0:
-        return problem.error("no allocation satisfies the task limits")
+        tightest = min(c.task_limits, key=lambda t: t.limit)
+        return problem.error(
+            f"no allocation satisfies the task limits (at most {tightest.limit} per robot"
+            f"{'' if tightest.robot is None else ' for ' + tightest.robot})",
+            tightest.pos.get("limit"),
+        )
+    unused = [r for r in rules.robots if rules.last_use[r] < 0]
+    detail = f": {', '.join(unused)} may do no instance" if unused else ""
     return problem.error(
-        "no allocation satisfies 'all robot deployed' together with the other rules"
+        f"no allocation satisfies 'all robot deployed' together with the other rules{detail}",
+        c.pos.get("all_deployed"),
     )
 
 
@@ -326,23 +370,33 @@ def _build(rules: Rules, choice: list[tuple[str, ...]]) -> Allocation:
 
 
 def _enumerate(rules: Rules, counter: _Counter | None) -> Iterator[Allocation]:
-    choice: list[tuple[str, ...]] = []
-
-    def walk(i: int, state: tuple[tuple[str, int], ...]) -> Iterator[Allocation]:
-        if i == len(rules.instances):
-            yield _build(rules, choice)
-            return
-        for option in rules.options[i]:
-            nxt = counter.step(i, state, option) if counter else state
-            if nxt is None or (counter and counter.completions(i + 1, nxt) == 0):
-                continue
-            choice.append(option)
-            yield from walk(i + 1, nxt)
-            choice.pop()
-
+    """Every valid allocation, depth first with an explicit stack (no recursion limit)."""
     if counter is not None and counter.total() == 0:
         return
-    yield from walk(0, counter.start() if counter else ())
+    n = len(rules.instances)
+    if n == 0:
+        yield _build(rules, [])
+        return
+    choice: list[tuple[str, ...]] = []
+    stack = [(counter.start() if counter else (), iter(rules.options[0]))]
+    while stack:
+        state, options = stack[-1]
+        i = len(stack) - 1
+        for option in options:
+            nxt = counter.step(i, state, option) if counter else state
+            if nxt is not None and (counter is None or counter.completions(i + 1, nxt)):
+                break
+        else:
+            stack.pop()
+            if choice:
+                choice.pop()
+            continue
+        choice.append(option)
+        if i + 1 == n:
+            yield _build(rules, choice)
+            choice.pop()
+        else:
+            stack.append((nxt, iter(rules.options[i + 1])))
 
 
 def _sample(rules: Rules, counter: _Counter | None, rng: random.Random) -> Allocation:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
+import math
 import time
 
 import pytest
@@ -63,9 +64,12 @@ def test_global_rules_are_counted_exactly(hospital_file) -> None:
     assert all(is_valid_allocation(p, a, limited) for a in sample)
 
 
+def _constrained(path, extra: str) -> str:
+    return path.read_text().replace("time available: 100", f"time available: 100\n{extra}")
+
+
 def _with_constraints(path, extra: str) -> Problem:
-    text = path.read_text().replace("time available: 100", f"time available: 100\n{extra}")
-    return parse(text, "hospital.mydsl")
+    return parse(_constrained(path, extra), "hospital.mydsl")
 
 
 def test_constraint_lines_shape_the_space(hospital_file) -> None:
@@ -86,8 +90,9 @@ def test_constraint_lines_shape_the_space(hospital_file) -> None:
 def test_small_space_is_returned_whole(hospital_file) -> None:
     p = _with_constraints(hospital_file, "all robots work in y greater than 6.0")
     # rooms 4, 5 and 6 are now out of reach: the move in room6 has no robot
-    with pytest.raises(ProblemError, match=r"no allocation satisfies .* m2 needs 2 robot"):
+    with pytest.raises(ProblemError, match=r"no allocation satisfies .* m2 needs 2 robot") as e:
         allocations(p, 10)
+    assert (e.value.line, e.value.pos.token) == (_line_of(hospital_file, "", "m2:"), "m2")
     text = hospital_file.read_text()
     for room in ("m4", "m5", "m6"):
         text = "\n".join(x for x in text.splitlines() if not x.strip().startswith(f"{room}:"))
@@ -99,15 +104,23 @@ def test_small_space_is_returned_whole(hospital_file) -> None:
 
 def test_over_constrained_problems_name_the_rule(hospital_file) -> None:
     p = _with_constraints(hospital_file, "limit max number of tasks per robot to 3")
-    with pytest.raises(ProblemError, match="task limits"):
+    with pytest.raises(ProblemError, match="task limits") as e:
         allocations(p, 5)
-    p = _with_constraints(
-        hospital_file,
+    extra = "limit max number of tasks per robot to 3"
+    assert (e.value.line, e.value.pos.token) == (_line_of(hospital_file, extra, "limit"), "3")
+    extra = (
         "allocate task m1 to robot r1\nall robot deployed\n"
-        "limit max number of tasks in robot r3 to 0",
+        "limit max number of tasks in robot r3 to 0"
     )
-    with pytest.raises(ProblemError, match="all robot deployed"):
-        allocations(p, 5)
+    with pytest.raises(ProblemError, match="all robot deployed") as e:
+        allocations(_with_constraints(hospital_file, extra), 5)
+    assert e.value.line == _line_of(hospital_file, extra, "all robot")
+
+
+def _line_of(path, extra: str, start: str) -> int:
+    """The 1-based line, in the file with `extra` constraints, that starts with `start`."""
+    lines = _constrained(path, extra).splitlines()
+    return next(n for n, x in enumerate(lines, 1) if x.strip().startswith(start))
 
 
 def test_is_valid_allocation_explains(hospital_file) -> None:
@@ -158,3 +171,31 @@ def test_count_agrees_with_brute_force(problem: Problem) -> None:
     else:
         with pytest.raises(ProblemError, match="no allocation satisfies"):
             allocations(problem, 5)
+
+
+def test_deployment_of_many_robots_is_counted_quickly(hospital_file) -> None:
+    # 12 cleaners for the 12 cleaning instances, each deployed: every cleaner gets exactly one.
+    cleaner = (
+        "    c{k}: at initial location dock3 has velocity 1.0\n"
+        "        can do (floor - time required: 5.0, success probability: 0.99,\n"
+        "                sanitise - time required: 4.0, success probability: 0.99,\n"
+        "                notify - time required: 1.0, success probability: 0.99)\n"
+    )
+    text = _constrained(hospital_file, "all robot deployed")
+    text = text.replace("\nMission:", "".join(cleaner.format(k=k) for k in range(9)) + "\nMission:")
+    p = parse(text, "clones.mydsl")
+    assert len(p.robots) == 14
+    started = time.perf_counter()
+    assert count_allocations(p) == math.factorial(12)
+    got = allocations(p, 50, seed=2)
+    assert time.perf_counter() - started < 5
+    assert len(set(got)) == 50 and all(is_valid_allocation(p, a) for a in got)
+
+
+def test_thousands_of_instances_need_no_deep_recursion(hospital_file) -> None:
+    rooms = "\n".join(f"    x{i}: compound task patient at room{2 + i % 4}" for i in range(400))
+    text = _constrained(hospital_file, "limit max number of tasks in robot r3 to 10")
+    p = parse(text.replace("    time available: 100", f"{rooms}\n    time available: 100"), "x")
+    assert len(expand_mission(p).instances) > 800
+    assert count_allocations(p) > 2**800
+    assert all(is_valid_allocation(p, a) for a in allocations(p, 3, seed=1))
