@@ -37,7 +37,12 @@ def build_parser() -> argparse.ArgumentParser:
         "instances, constraints and distances.",
     )
     check.add_argument("problem", help="problem file (.mydsl)")
-    check.add_argument("--seed", type=int, default=1, help="roadmap seed (worlds with obstacles)")
+    check.add_argument(
+        "--seed",
+        type=_roadmap_seed,
+        default=1,
+        help="roadmap seed, 1..2**32-1 (worlds with obstacles)",
+    )
     ev = sub.add_parser(
         "evaluate",
         help="evaluate robot orders you wrote: feasibility, objectives, plan and models",
@@ -156,6 +161,14 @@ def _positive(text: str) -> int:
         raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
     if value < 1:
         raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return value
+
+
+def _roadmap_seed(text: str) -> int:
+    # OMPL ignores seed 0 and keeps 32 bits, so other values would not be the seed asked for.
+    value = _positive(text)
+    if value >= 2**32:
+        raise argparse.ArgumentTypeError(f"expected a seed in 1..4294967295, got {text!r}")
     return value
 
 

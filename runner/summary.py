@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 from rich.console import Console
 from rich.table import Table
 
@@ -160,13 +162,27 @@ def _distances(problem: Problem, mission: Mission, table: Distances) -> Table:
     return t
 
 
+def count_text(n: int) -> str:
+    """An exact count with thousands separators, or rounded when it is too long to read."""
+    if n < 10**15:
+        return f"{n:,}"
+    exponent = int(math.log10(n))
+    # log10 of a huge integer can be off by one in the last place: correct with exact arithmetic
+    if 10**exponent > n:
+        exponent -= 1
+    elif 10 ** (exponent + 1) <= n:
+        exponent += 1
+    lead = n // 10 ** (exponent - 3)
+    return f"{lead // 1000}.{lead % 1000:03d}e{exponent} ({exponent + 1} digits)"
+
+
 def _allocation(problem: Problem, mission: Mission) -> Table:
     """The exact size of the allocation space and the clusters of one valid allocation."""
     rules = allocation_rules(problem, mission)
     total = count_allocations(problem, rules)
     example = allocations(problem, 1, seed=0, rules=rules)[0]  # raises if none exists
     t = Table(
-        title=f"Allocations: {total:,} valid; clusters of one of them",
+        title=f"Allocations: {count_text(total)} valid; clusters of one of them",
         title_justify="left",
     )
     t.add_column("cluster", justify="right")
