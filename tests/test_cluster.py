@@ -9,7 +9,7 @@ from strategies import small_problems
 from kanoa.allocate import Allocation, allocations
 from kanoa.cluster import cluster_robots, constrained_subtrees
 from kanoa.instances import expand_mission
-from kanoa.language import parse_file
+from kanoa.language import parse, parse_file
 from kanoa.problem import Problem
 
 
@@ -56,7 +56,36 @@ def test_clusters_share_no_constraint(problem: Problem) -> None:
         )
 
 
-def test_singleton_leaf_is_its_own_cluster() -> None:
-    a = Allocation((("m1", ("r1", "r2")), ("m2", ("r1", "r2"))))
-    _, mission = ref.hospital()
-    assert a.deployed == ("r1", "r2") and mission.instances[0].id == "m1"
+def test_unconstrained_leaf_is_its_own_cluster() -> None:
+    problem = parse(
+        """ProblemSpecification {
+WorldModel:
+    a : (x 0.0 y 0.0)
+    b : (x 3.0 y 4.0)
+TasksModel:
+    lift : 2 robots needed
+    wipe : 1 robots needed
+RobotsModel:
+  robots:
+    r1: at initial location a has velocity 1.0
+        can do (lift - time required: 1.0, success probability: 0.9,
+                wipe - time required: 1.0, success probability: 0.9)
+    r2: at initial location a has velocity 1.0
+        can do (lift - time required: 1.0, success probability: 0.9)
+    r3: at initial location b has velocity 1.0
+        can do (wipe - time required: 1.0, success probability: 0.9)
+Mission:
+    m1: atomic task lift at a
+    m2: atomic task wipe at b
+    m3: atomic task wipe at a
+}""",
+        "leaf.mydsl",
+    )
+    mission = expand_mission(problem)
+    alone = Allocation((("m1", ("r1", "r2")), ("m2", ("r3",)), ("m3", ("r3",))))
+    assert [c.robots for c in cluster_robots(mission, alone)] == [("r1", "r2"), ("r3",)]
+    shared = Allocation((("m1", ("r1", "r2")), ("m2", ("r3",)), ("m3", ("r1",))))
+    # m3 is an unconstrained leaf: r1 doing it does not pull r3 into r1's cluster
+    clusters = cluster_robots(mission, shared)
+    assert [c.robots for c in clusters] == [("r1", "r2"), ("r3",)]
+    assert [c.instances for c in clusters] == [("m1", "m3"), ("m2",)]

@@ -30,6 +30,8 @@ def test_reference_permutations_are_valid_except_for_consecutive() -> None:
         if not verdict:
             assert verdict.rule == "consecutive", verdict
             assert "consecutive group" in verdict.reason
+            # ... and that is the only rule they break
+            assert check_orders(mission, allocs[alloc], orders, consecutive=False)
     assert sum(verdicts.values()) == 290
     # The original tool did not enforce consecutive tasks: most of its orders break them.
     assert verdicts[None] == 95 and verdicts["consecutive"] == 195

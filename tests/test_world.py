@@ -10,9 +10,10 @@ import sys
 from pathlib import Path as FilePath
 
 import pytest
-from conftest import PROBLEMS
+from conftest import PROBLEMS, reference
 
 from kanoa import world
+from kanoa.instances import expand_mission
 from kanoa.language import parse_file
 from kanoa.problem import Location, Obstacle, Path, Pos, Problem, ProblemError, Robot
 from kanoa.world import Distances, distances, needed_pairs, travel_time
@@ -313,6 +314,42 @@ def test_warehouse_example() -> None:
     ]
     assert ("dock", "packing") in longer and len(longer) >= 10, longer
     assert distances(p, needed_pairs(p, sites)).table == d.table  # the same table every run
+
+
+def test_warehouse_table_is_the_same_in_a_fresh_process() -> None:
+    code = (
+        "from kanoa.language import parse_file\n"
+        "from kanoa.instances import expand_mission\n"
+        "from kanoa.world import distances, needed_pairs\n"
+        f"p = parse_file({str(PROBLEMS / 'warehouse.mydsl')!r})\n"
+        "print(sorted(distances(p, needed_pairs(p, expand_mission(p).sites)).table.items()))\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=60
+    )
+    p = parse_file(PROBLEMS / "warehouse.mydsl")
+    table = distances(p, needed_pairs(p, expand_mission(p).sites)).table
+    assert out.stdout.strip() == str(sorted(table.items()))
+
+
+@pytest.mark.parametrize("which", ["project", "reference"])
+def test_hospital_distances_are_the_files_paths(which: str) -> None:
+    path = (
+        PROBLEMS / "hospital.mydsl"
+        if which == "project"
+        else reference("hospital", "hospital.mydsl")
+    )
+    p = parse_file(path)
+    pairs = needed_pairs(p, expand_mission(p).sites)
+    d = distances(p, pairs)
+    assert len(pairs) >= 60 and set(d.table) == set(pairs)
+    given = {(x.source, x.target): x.distance for x in p.paths}
+    for a, b in pairs:
+        if a == b:
+            assert d(a, b) == 0.0
+        else:
+            assert d.source[(a, b)] in ("given", "reverse"), (a, b)
+            assert d(a, b) == given.get((a, b), given.get((b, a))), (a, b)
 
 
 # --- pairs and travel times -------------------------------------------------------------------
