@@ -1,6 +1,7 @@
-"""`make bench`: measured figures of the pipeline stages, printed as a table.
+"""`make bench`: measured figures of the pipeline stages, printed as tables.
 
-Long measurements live here, not in the tests. Each figure is the median of a few runs.
+Long measurements live here, not in the tests. Each figure is the median of a few runs. A figure
+with a target (from the issues) is marked met or MISSED, and `make bench` exits 1 if any is missed.
 """
 
 from __future__ import annotations
@@ -41,6 +42,18 @@ ROOT = Path(__file__).resolve().parent.parent
 PROBLEMS = ROOT / "sweeps" / "problems"
 
 
+class Targets:
+    """The targets of one bench run: each figure is checked as it is added to a table."""
+
+    def __init__(self) -> None:
+        self.missed: list[str] = []
+
+    def mark(self, name: str, met: bool) -> str:
+        if not met:
+            self.missed.append(name)
+        return "met" if met else "MISSED"
+
+
 def _median(fn: Callable[[], object], runs: int = 5) -> float:
     times = []
     for _ in range(runs):
@@ -53,7 +66,12 @@ def _median(fn: Callable[[], object], runs: int = 5) -> float:
 def main() -> int:
     hospital = PROBLEMS / "hospital.mydsl"
     warehouse = PROBLEMS / "warehouse.mydsl"
-    rows: list[tuple[str, str]] = []
+    targets = Targets()
+    rows: list[tuple[str, ...]] = []
+
+    def row(measure: str, value: str, target: str = "", met: bool | None = None) -> None:
+        verdict = "" if met is None else targets.mark(measure, met)
+        rows.append((measure, value, target, verdict))
 
     def cli_check(path: Path) -> None:
         subprocess.run(
@@ -62,57 +80,43 @@ def main() -> int:
             capture_output=True,
         )
 
-    rows.append(
-        (
-            "kanoa check hospital (process, incl. start-up)",
-            f"{_median(lambda: cli_check(hospital), 3):.2f} s",
-        )
+    seconds = _median(lambda: cli_check(hospital), 3)
+    row("kanoa check hospital (process, incl. start-up)", f"{seconds:.2f} s", "< 2 s", seconds < 2)
+    row(
+        "kanoa check warehouse (process, incl. roadmap)",
+        f"{_median(lambda: cli_check(warehouse), 3):.2f} s",
     )
-    rows.append(
-        (
-            "kanoa check warehouse (process, incl. roadmap)",
-            f"{_median(lambda: cli_check(warehouse), 3):.2f} s",
-        )
-    )
-    rows.append(
-        ("parse + validate hospital", f"{_median(lambda: parse_file(hospital)) * 1e3:.1f} ms")
-    )
+    row("parse + validate hospital", f"{_median(lambda: parse_file(hospital)) * 1e3:.1f} ms")
 
     p = parse_file(warehouse)
     m = expand_mission(p)
     pairs = needed_pairs(p, m.sites)
-    rows.append(
-        (
-            f"warehouse distance table ({len(pairs)} pairs, roadmap)",
-            f"{_median(lambda: distances(p, pairs), 3):.2f} s",
-        )
+    row(
+        f"warehouse distance table ({len(pairs)} pairs, roadmap)",
+        f"{_median(lambda: distances(p, pairs), 3):.2f} s",
     )
 
     p = parse_file(hospital)
     m = expand_mission(p)
     d = distances(p, needed_pairs(p, m.sites))
     rules = allocation_rules(p, m)
-    rows.append(("hospital count_allocations", f"{count_allocations(p, rules):,}"))
-    rows.append(
-        (
-            "hospital 1000 allocations",
-            f"{_median(lambda: allocations(p, 1000, seed=1, rules=rules)) * 1e3:.1f} ms",
-        )
+    count = count_allocations(p, rules)
+    row("hospital count_allocations", f"{count:,}", "531,441", count == 3**12)
+    row(
+        "hospital 1000 allocations",
+        f"{_median(lambda: allocations(p, 1000, seed=1, rules=rules)) * 1e3:.1f} ms",
     )
     allocs = allocations(p, 1000, seed=1, rules=rules)
 
-    def orders_all() -> None:
-        for k, a in enumerate(allocs):
+    def allocations_and_orders() -> None:
+        for k, a in enumerate(allocations(p, 1000, seed=1, rules=rules)):
             random_orders(m, a, 20, seed=k)
 
-    rows.append(
-        ("hospital 20 orders for each of 1000 allocations", f"{_median(orders_all, 3):.2f} s")
-    )
-    rows.append(
-        (
-            "hospital clusters of 1000 allocations",
-            f"{_median(lambda: [cluster_robots(m, a) for a in allocs]) * 1e3:.1f} ms",
-        )
+    seconds = _median(allocations_and_orders, 3)
+    row("hospital 1000 allocations and 20 orders each", f"{seconds:.2f} s", "< 1 s", seconds < 1)
+    row(
+        "hospital clusters of 1000 allocations",
+        f"{_median(lambda: [cluster_robots(m, a) for a in allocs]) * 1e3:.1f} ms",
     )
 
     jobs = []
@@ -124,24 +128,31 @@ def main() -> int:
     check_cluster(models[0].text, state_bound=models[0].state_bound)  # warm up
     per_model = [check_cluster(x.text, state_bound=x.state_bound) for x in models]
     mean_ms = statistics.mean(r.build_time + r.check_time for r in per_model) * 1e3
-    rows.append(
-        (f"hospital cluster models, mean build+check ({len(models)} models)", f"{mean_ms:.1f} ms")
+    row(
+        f"hospital cluster models, mean build+check ({len(models)} models)",
+        f"{mean_ms:.1f} ms",
+        "< 20 ms",
+        mean_ms < 20,
     )
 
     table = Table(title="kanoa bench", title_justify="left")
-    table.add_column("measure")
-    table.add_column("value", justify="right")
-    for row in rows:
-        table.add_row(*row)
+    for col in ("measure", "value", "target", ""):
+        table.add_column(col, justify="left" if col == "measure" else "right")
+    for r in rows:
+        table.add_row(*r)
     console = Console()
     console.print(table)
-    console.print(_cluster_scaling())
-    console.print(_hospital_search(p, m, d))
-    console.print(_paper_sweep())
+    console.print(_cluster_scaling(targets))
+    console.print(_hospital_search(p, m, d, targets))
+    console.print(_paper_sweep(targets))
+    if targets.missed:
+        console.print(f"targets missed: {'; '.join(targets.missed)}", markup=False)
+        return 1
+    console.print("every target met", markup=False)
     return 0
 
 
-def _paper_sweep() -> Table:
+def _paper_sweep(targets: Targets) -> Table:
     """The runner's two figures on sweeps/paper.yaml: what recording costs and what the second
     worker gains. On and off runs alternate so that drifts in the machine's speed hit both; the
     wall figures take the best run of each kind, and the CPU figure (the parent's recording time
@@ -183,50 +194,71 @@ def _paper_sweep() -> Table:
     t.add_column("measure")
     t.add_column("value", justify="right")
     t.add_column("target", justify="right")
+    t.add_column("")
 
     def runs(key: tuple[int, bool]) -> str:
         return ", ".join(f"{x:.1f}" for x in walls[key]) + " s"
 
-    t.add_row("2 workers, recording off: wall of each run", runs((2, False)), "")
-    t.add_row("2 workers, recording on: wall of each run", runs((2, True)), "")
-    t.add_row("1 worker, recording on: wall", runs((1, True)), "")
-    t.add_row("recording overhead, wall (best on / best off - 1)", f"{on / off - 1:+.1%}", "<= 10%")
+    t.add_row("2 workers, recording off: wall of each run", runs((2, False)), "", "")
+    t.add_row("2 workers, recording on: wall of each run", runs((2, True)), "", "")
+    t.add_row("1 worker, recording on: wall", runs((1, True)), "", "")
+    wall_overhead = on / off - 1
+    t.add_row(
+        "recording overhead, wall (best on / best off - 1)",
+        f"{wall_overhead:+.1%}",
+        "<= 10%",
+        targets.mark("recording overhead, wall", wall_overhead <= 0.10),
+    )
+    cpu_overhead = statistics.mean(recording) / statistics.mean(variant_cpu)
     t.add_row(
         "recording overhead, CPU (parent's recording / variants' CPU)",
         f"{statistics.mean(recording):.1f} s / {statistics.mean(variant_cpu):.0f} s = "
-        f"{statistics.mean(recording) / statistics.mean(variant_cpu):.1%}",
+        f"{cpu_overhead:.1%}",
         "<= 10%",
+        targets.mark("recording overhead, CPU", cpu_overhead <= 0.10),
     )
-    t.add_row("2 workers / 1 worker, wall (best runs)", f"{on / one:.2f}", "<= 0.65")
+    t.add_row(
+        "2 workers / 1 worker, wall (best runs)",
+        f"{on / one:.2f}",
+        "<= 0.65",
+        targets.mark("2 workers / 1 worker", on / one <= 0.65),
+    )
     return t
 
 
-def _hospital_search(p: Problem, m: Any, d: Any) -> Table:
+def _hospital_search(p: Problem, m: Any, d: Any, targets: Targets) -> Table:
     """The issue's figure: the exact front for 5 of 5 seeds, each run under 10 s wall."""
     expected = [(0.418442886, 1.0, 57.0), (0.418442886, 2.0, 56.0)]
-    t = Table(title="Hospital search, default settings (kanoa semantics)", title_justify="left")
-    for col in ("seed", "front", "exact", "candidates", "generations", "cache hits", "wall"):
+    t = Table(
+        title="Hospital search, default settings (kanoa semantics); target: the exact front "
+        "{(0.418442886, 1, 57), (0.418442886, 2, 56)} for every seed, each under 10 s",
+        title_justify="left",
+    )
+    for col in ("seed", "front", "exact", "candidates", "generations", "cache hits", "wall", ""):
         t.add_column(col, justify="right")
     for seed in range(1, 6):
         start = time.perf_counter()
         r = search(p, m, d, KANOA, Settings(seed=seed))
         wall = time.perf_counter() - start
         front = [(round(c.vector[0], 9), c.vector[1], c.vector[2]) for c in r.front]
+        exact = front == expected
         t.add_row(
             str(seed),
             "; ".join(f"{f:.9f}/{i:g}/{tr:g}" for f, i, tr in front),
-            "yes" if front == expected else "NO",
+            "yes" if exact else "NO",
             str(len(r.archive)),
             str(len(r.generations)),
             f"{r.cache_hit_rate:.0%}",
             f"{wall:.1f} s",
+            targets.mark(f"hospital search seed {seed}", exact and wall < 10),
         )
     return t
 
 
 def synthetic_cluster(n_robots: int, n_instances: int) -> Job:
-    """One cluster of `n_robots` chained by joint tasks: instance k needs robots k and k+1
-    (mod n) when k is even, one robot otherwise; every third mission task is an ordered pair."""
+    """One cluster of `n_robots` chained by joint tasks: the j-th joint carry needs robots j and
+    j+1 (mod n), and the first n-1 of them connect every robot; after those, carries and single
+    scans alternate, and every third mission task is an ordered pair of scans."""
     locations = tuple(Location(f"l{i}", float(i % 7) * 3, float(i // 7) * 3) for i in range(12))
     robots = tuple(
         Robot(
@@ -242,14 +274,19 @@ def synthetic_cluster(n_robots: int, n_instances: int) -> Job:
         AtomicTask("scan", 1),
         CompoundTask("inspect", ("scan", "scan"), ordered=True),
     )
-    mission = []
-    k = 0
-    while sum(2 if t.task == "inspect" else 1 for t in mission) < n_instances:
-        if k % 3 == 2 and sum(2 if t.task == "inspect" else 1 for t in mission) <= n_instances - 2:
+    mission: list[MissionTask] = []
+    size, joint, k = 0, 0, 0
+    while size < n_instances:
+        # The first n-1 joint carries chain every robot into one cluster.
+        chain = joint < n_robots - 1
+        if not chain and k % 3 == 2 and size <= n_instances - 2:
             mission.append(MissionTask(f"m{k}", "inspect", "compound_at", location=f"l{k % 12}"))
+            size += 2
         else:
-            kind = "carry" if k % 2 == 0 else "scan"
+            kind = "carry" if chain or k % 2 == 0 else "scan"
             mission.append(MissionTask(f"m{k}", kind, "atomic_at", location=f"l{k % 12}"))
+            joint += kind == "carry"
+            size += 1
         k += 1
     problem = Problem(
         "synthetic",
@@ -263,9 +300,13 @@ def synthetic_cluster(n_robots: int, n_instances: int) -> Job:
     )
     mission_x = expand_mission(problem)
     of = []
+    joint = 0
     for j, inst in enumerate(mission_x.instances):
-        first = j % n_robots
-        pick = (first, (first + 1) % n_robots) if inst.joint else (first,)
+        if inst.joint:
+            pick: tuple[int, ...] = (joint % n_robots, (joint + 1) % n_robots)
+            joint += 1
+        else:
+            pick = (j % n_robots,)
         of.append((inst.id, tuple(f"r{x}" for x in sorted(set(pick)))))
     allocation = Allocation(tuple(of))
     orders = canonical_orders(mission_x, allocation)
@@ -274,9 +315,13 @@ def synthetic_cluster(n_robots: int, n_instances: int) -> Job:
     return make_job(problem, mission_x, table, allocation, cluster, orders, KANOA)
 
 
-def _cluster_scaling() -> Table:
-    t = Table(title="Compact cluster models: robots sharing joint tasks", title_justify="left")
-    for col in ("robots", "instances", "states", "transitions", "build+check"):
+def _cluster_scaling(targets: Targets) -> Table:
+    t = Table(
+        title="Compact cluster models: robots sharing joint tasks; target for 8 robots and 32 "
+        "instances: < 1e5 states and < 1 s",
+        title_justify="left",
+    )
+    for col in ("robots", "instances", "states", "transitions", "build+check", ""):
         t.add_column(col, justify="right")
     for n_robots in (2, 4, 8):
         for n_instances in (8, 16, 32):
@@ -284,12 +329,17 @@ def _cluster_scaling() -> Table:
             model = build_mdp(job)
             r = check_cluster(model.text, state_bound=model.state_bound)
             assert r.status == "ok", r.message
+            seconds = r.build_time + r.check_time
+            verdict = ""
+            if (n_robots, n_instances) == (8, 32):
+                verdict = targets.mark("8 robots, 32 instances", r.states < 1e5 and seconds < 1)
             t.add_row(
                 str(n_robots),
                 str(len(job.instances)),
                 f"{r.states:,}",
                 f"{r.transitions:,}",
-                f"{(r.build_time + r.check_time) * 1e3:.0f} ms",
+                f"{seconds * 1e3:.0f} ms",
+                verdict,
             )
     return t
 
