@@ -6,6 +6,7 @@ Exit codes: 0 success, 2 bad input (problem file, arguments), 3 no feasible plan
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from collections.abc import Sequence
 
@@ -14,6 +15,7 @@ from rich.console import Console
 from kanoa.problem import ProblemError
 
 EXIT_BAD_INPUT = 2
+POOL_ORDERS = 10  # --orders when not given
 
 
 class OneLineArgumentParser(argparse.ArgumentParser):
@@ -78,11 +80,17 @@ def build_parser() -> argparse.ArgumentParser:
         default=8,
         help="stop once the front is unchanged this many generations (0: never; default 8)",
     )
-    sv.add_argument("--seed", type=int, default=1)
-    sv.add_argument("--time-limit", type=float, metavar="SECONDS", help="stop after this long")
+    sv.add_argument(
+        "--seed", type=_search_seed, default=1, help="random seed, 0..2**32-1 (default 1)"
+    )
+    sv.add_argument(
+        "--time-limit", type=_seconds, metavar="SECONDS", help="stop after this long (> 0)"
+    )
     sv.add_argument("--semantics", default="kanoa", choices=["kanoa", "kanoa-2022"])
     sv.add_argument("--allocations", type=_positive, help="pool: allocations drawn (default 30)")
-    sv.add_argument("--orders", type=_positive, default=10, help="pool: orders per allocation")
+    sv.add_argument(
+        "--orders", type=_positive, help=f"pool: orders per allocation (default {POOL_ORDERS})"
+    )
     sv.add_argument("--jobs", type=_positive, default=1, help="processes checking models")
     sv.add_argument("--out", metavar="DIR", help="output folder (default results/solve/NAME)")
     sw = sub.add_parser(
@@ -172,6 +180,24 @@ def _roadmap_seed(text: str) -> int:
     return value
 
 
+def _search_seed(text: str) -> int:
+    # numpy's generators (pymoo) take seeds in 0..2**32-1 only.
+    value = _count(text)
+    if value >= 2**32:
+        raise argparse.ArgumentTypeError(f"expected a seed in 0..4294967295, got {text!r}")
+    return value
+
+
+def _seconds(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"expected a positive number of seconds, got {text!r}")
+    return value
+
+
 def _count(text: str) -> int:
     try:
         value = int(text)
@@ -184,6 +210,16 @@ def _count(text: str) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    if args.command == "solve" and args.strategy != "pool":
+        given = [o for o in ("allocations", "orders") if getattr(args, o) is not None]
+        if given:
+            options = " and ".join(f"--{o}" for o in given)
+            verb = "apply" if len(given) > 1 else "applies"
+            sys.stderr.write(
+                f"kanoa solve: error: {options} {verb} to --strategy pool only "
+                f"(the strategy is {args.strategy})\n"
+            )
+            return EXIT_BAD_INPUT
     console = Console(emoji=False)  # ":x:" in a path or message is text, not an emoji
     errors = Console(stderr=True, highlight=False, soft_wrap=True, emoji=False)
     try:
@@ -217,7 +253,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 semantics=args.semantics,
                 out=args.out,
                 allocations=args.allocations,
-                orders=args.orders,
+                orders=args.orders or POOL_ORDERS,
                 jobs=args.jobs,
                 console=console,
                 errors=errors,

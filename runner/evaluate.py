@@ -14,10 +14,16 @@ from kanoa.instances import expand_mission
 from kanoa.language import parse_file
 from kanoa.semantics import semantics_named
 from kanoa.world import distances, needed_pairs
-from runner.files import write_text
+from runner.files import OutputFolder, OutputKind
 from runner.orders_file import read_orders
 
 EXIT_INFEASIBLE = 3
+# evaluation.json marks a folder as an earlier result, which a new run may replace whole.
+EVALUATE_OUTPUT = OutputKind(
+    "kanoa evaluate",
+    "evaluation.json",
+    r"evaluation\.json|plan\.json|cluster-\d+\.(prism|props)",
+)
 
 
 def evaluate_command(
@@ -35,13 +41,17 @@ def evaluate_command(
     sem = semantics_named(semantics)
     allocation, orders = read_orders(orders_path, problem, mission, sem)
     table = distances(problem, needed_pairs(problem, mission.sites))
-    result = evaluate(problem, mission, table, allocation, orders, sem, reduced=reduced, plan=True)
     folder = (
         Path(out)
         if out
         else Path("results") / "evaluate" / f"{problem.name}-{Path(orders_path).stem}"
     )
-    _write(folder, result)
+    # A bad --out fails here, before any model is checked.
+    with OutputFolder(folder, EVALUATE_OUTPUT) as tmp:
+        result = evaluate(
+            problem, mission, table, allocation, orders, sem, reduced=reduced, plan=True
+        )
+        _write(tmp, result, problem_path, orders_path, semantics)
     console.print(_table(result))
     if result.status != "ok":
         errors.print(f"error: the model checker stopped: {result.reason}", markup=False)
@@ -91,10 +101,27 @@ def _table(result: Evaluation) -> Table:
     return t
 
 
-def _write(folder: Path, result: Evaluation) -> None:
-    folder.mkdir(parents=True, exist_ok=True)
+def _write(
+    folder: Path, result: Evaluation, problem_path: str, orders_path: str, semantics: str
+) -> None:
+    """Write every output file into `folder` (a fresh temporary folder swapped in later)."""
     for k, c in enumerate(result.clusters, 1):
-        write_text(folder / f"cluster-{k}.prism", c.model.text)
-        write_text(folder / f"cluster-{k}.props", PROPERTIES_TEXT)
+        (folder / f"cluster-{k}.prism").write_text(c.model.text)
+        (folder / f"cluster-{k}.props").write_text(PROPERTIES_TEXT)
     if result.plan is not None:
-        write_text(folder / "plan.json", json.dumps(result.plan.to_json(), indent=2) + "\n")
+        (folder / "plan.json").write_text(json.dumps(result.plan.to_json(), indent=2) + "\n")
+    verdict = {
+        "problem": problem_path,
+        "orders": orders_path,
+        "semantics": semantics,
+        "status": result.status,
+        "feasible": result.feasible,
+        "reason": result.reason,
+        # as plan.json rounds them
+        "objectives": None if result.plan is None else result.plan.to_json()["objectives"],
+        "clusters": [
+            {"robots": list(c.cluster.robots), "model": f"cluster-{k}.prism"}
+            for k, c in enumerate(result.clusters, 1)
+        ],
+    }
+    (folder / "evaluation.json").write_text(json.dumps(verdict, indent=2) + "\n")

@@ -1,12 +1,26 @@
-"""Output files that appear whole or not at all: written beside the target, then renamed."""
+"""Output files and folders that appear whole or not at all: written beside the target, then
+renamed into place. An output folder replaces only an earlier result of the same command."""
 
 from __future__ import annotations
 
 import contextlib
 import os
+import re
+import shutil
 import tempfile
 from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
+from types import TracebackType
+
+from kanoa.problem import ProblemError
+
+
+def _umask() -> int:
+    # The only portable way to read the umask is to set it and put it back.
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
 
 
 @contextlib.contextmanager
@@ -16,6 +30,7 @@ def replacing(target: Path) -> Iterator[Path]:
     fd, name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=target.suffix, dir=target.parent)
     os.close(fd)
     tmp = Path(name)
+    os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes it 0600; a written file follows the umask
     try:
         yield tmp
         os.replace(tmp, target)
@@ -27,3 +42,127 @@ def replacing(target: Path) -> Iterator[Path]:
 def write_text(target: Path, text: str) -> None:
     with replacing(target) as tmp:
         tmp.write_text(text)
+
+
+@dataclass(frozen=True)
+class OutputKind:
+    """What one command writes into its output folder."""
+
+    command: str  # "kanoa solve", for messages
+    marker: str  # the file every result of the command holds (how an earlier one is known)
+    entries: str  # regex every path of a result matches (relative, '/'-separated)
+
+    def is_result(self, folder: Path) -> bool:
+        """Whether `folder` holds an earlier result of this command and nothing else."""
+        names = _entries(folder)
+        pattern = re.compile(self.entries)
+        return self.marker in names and all(pattern.fullmatch(n) for n in names)
+
+
+def _entries(folder: Path) -> list[str]:
+    """Every path under `folder`, relative; a symbolic link counts as foreign (never followed)."""
+    out = []
+    for path in sorted(folder.rglob("*")):
+        rel = path.relative_to(folder).as_posix()
+        out.append(rel + "@" if path.is_symlink() else rel)
+    return out
+
+
+def _error(target: Path, message: str) -> ProblemError:
+    return ProblemError(message, f"--out {target}")
+
+
+def check_output(target: Path, kind: OutputKind) -> Path:
+    """The absolute folder `target` names, once it may be replaced: absent, empty, or an earlier
+    result of `kind`'s command; the nearest existing folder above it must be a folder. Raises
+    a one-line ProblemError otherwise (bad input: nothing was written)."""
+    folder = Path(os.path.abspath(target))
+    here = Path.cwd()
+    if folder == here or folder in here.parents:
+        raise _error(target, "is the current folder or holds it; give a folder inside it")
+    if folder.is_symlink():
+        raise _error(target, "is a symbolic link; give the folder itself")
+    if folder.exists():
+        if not folder.is_dir():
+            raise _error(target, "is a file, not a folder")
+        try:
+            names = _entries(folder)
+        except OSError as e:
+            raise _error(target, f"cannot be read: {e.strerror or e}") from None
+        if names and not kind.is_result(folder):
+            foreign = [n for n in names if not re.fullmatch(kind.entries, n)] or names
+            listed = ", ".join(n.rstrip("@") for n in foreign[:3])
+            more = f" and {len(foreign) - 3} more" if len(foreign) > 3 else ""
+            raise _error(
+                target,
+                f"holds files that are not an earlier {kind.command} result ({listed}{more}); "
+                "give an empty or new folder",
+            )
+    above = folder.parent
+    while not above.exists() and above != above.parent:
+        above = above.parent
+    if not above.is_dir():
+        raise _error(target, f"{above} is a file, so no folder can be made under it")
+    return folder
+
+
+class OutputFolder:
+    """`with OutputFolder(target, kind) as tmp:` checks `target` at once (see check_output),
+    makes a temporary folder beside it (proving the place writable) and, when the block ends
+    normally, swaps it in for `target`: an earlier result is replaced whole, a later run
+    leaves no stale file, and a failed or interrupted block leaves nothing behind."""
+
+    def __init__(self, target: Path, kind: OutputKind) -> None:
+        self.target = target
+        self.kind = kind
+        self.folder = check_output(target, kind)
+        self.created: list[Path] = []  # parent folders made here, removed again on failure
+        missing = [p for p in (self.folder.parent, *self.folder.parent.parents) if not p.exists()]
+        try:
+            for p in reversed(missing):
+                p.mkdir()
+                self.created.append(p)
+            self.tmp = Path(
+                tempfile.mkdtemp(prefix=f".{self.folder.name}.", dir=self.folder.parent)
+            )
+        except OSError as e:
+            self._remove_created()
+            where = self.folder.parent
+            raise _error(target, f"cannot write in {where}: {e.strerror or e}") from None
+        os.chmod(self.tmp, 0o777 & ~_umask())  # mkdtemp makes it 0700
+
+    def __enter__(self) -> Path:
+        return self.tmp
+
+    def __exit__(
+        self,
+        kind: type[BaseException] | None,
+        error: BaseException | None,
+        trace: TracebackType | None,
+    ) -> None:
+        if kind is not None:
+            shutil.rmtree(self.tmp, ignore_errors=True)
+            self._remove_created()
+            return
+        try:
+            check_output(self.target, self.kind)
+        except ProblemError as e:
+            # Someone put files there during the run: keep both, tell where the result is.
+            kept = Path(tempfile.mkdtemp(prefix=f"{self.folder.name}.new-", dir=self.folder.parent))
+            os.rename(self.tmp, kept)
+            message = f"{e.message} (it changed during the run); the result is in {kept}"
+            raise _error(self.target, message) from None
+        if self.folder.exists():
+            # rename() may replace an empty folder: this one reserves a unique name.
+            old = Path(tempfile.mkdtemp(prefix=f".{self.folder.name}.old.", dir=self.folder.parent))
+            os.rename(self.folder, old)
+            os.rename(self.tmp, self.folder)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.rename(self.tmp, self.folder)
+
+    def _remove_created(self) -> None:
+        for p in reversed(self.created):
+            with contextlib.suppress(OSError):
+                p.rmdir()  # only if still empty
+        self.created = []

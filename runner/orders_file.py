@@ -6,6 +6,7 @@ is a ProblemError naming the file, line and column of the offending key or item.
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import yaml
@@ -35,19 +36,27 @@ def read_orders(
         raise fail("expected a mapping of robot names to lists of instance ids", root)
     orders: dict[str, tuple[str, ...]] = {}
     where: dict[tuple[str, str], yaml.Node] = {}
+    keys: dict[str, yaml.Node] = {}
     for key, value in root.value:
+        if not isinstance(key, yaml.ScalarNode):
+            raise fail(f"expected a robot name, got {_kind(key)}", key)
         robot = str(key.value)
-        if not isinstance(key, yaml.ScalarNode) or robot not in problem.robot:
+        if robot not in problem.robot:
             raise fail(f"unknown robot {robot!r}", key)
         if robot in orders:
             raise fail(f"robot {robot!r} is listed twice", key)
         if not isinstance(value, yaml.SequenceNode):
             raise fail(f"the order of {robot} must be a list of instance ids", value)
         seq = []
+        keys[robot] = key
         for item in value.value:
-            inst = str(item.value) if isinstance(item, yaml.ScalarNode) else None
-            if inst is None or inst not in mission.instance:
-                raise fail(f"unknown instance {inst or item.tag!r} in the order of {robot}", item)
+            if not isinstance(item, yaml.ScalarNode):
+                raise fail(
+                    f"expected an instance id in the order of {robot}, got {_kind(item)}", item
+                )
+            inst = str(item.value)
+            if inst not in mission.instance:
+                raise fail(f"unknown instance {inst!r} in the order of {robot}", item)
             if inst in seq:
                 raise fail(f"{robot} lists {inst} twice", item)
             kind = mission.instance[inst].type
@@ -79,11 +88,47 @@ def read_orders(
     )
     verdict = is_valid_allocation(problem, allocation, allocation_rules(problem, mission))
     if not verdict:
-        raise fail(f"the allocation breaks the {verdict.rule} rule: {verdict.reason}", root)
+        raise fail(
+            f"the allocation breaks the {verdict.rule} rule: {verdict.reason}",
+            _culprit(str(verdict.reason), orders, keys, where, last=False) or root,
+        )
     robot_orders = Orders(
         tuple((r.name, orders[r.name]) for r in problem.robots if orders.get(r.name))
     )
     verdict = check_orders(mission, allocation, robot_orders, consecutive=semantics.consecutive)
     if not verdict:
-        raise fail(f"the orders break the {verdict.rule} rule: {verdict.reason}", root)
+        # consecutive: the last instance named is the one between the group's members
+        node = _culprit(
+            str(verdict.reason), orders, keys, where, last=verdict.rule == "consecutive"
+        )
+        raise fail(f"the orders break the {verdict.rule} rule: {verdict.reason}", node or root)
     return allocation, robot_orders
+
+
+def _kind(node: yaml.Node) -> str:
+    return "a list" if isinstance(node, yaml.SequenceNode) else "a mapping"
+
+
+def _culprit(
+    reason: str,
+    orders: dict[str, tuple[str, ...]],
+    keys: dict[str, yaml.Node],
+    where: dict[tuple[str, str], yaml.Node],
+    *,
+    last: bool,
+) -> yaml.Node | None:
+    """The node a rule's reason points at: the first robot it names that the file lists (else
+    a robot listing the first instance it names), at the first (or last) instance it names in
+    that robot's order; the robot's key when it names none."""
+    words = re.findall(r"[^\s,;:()]+", reason)
+    listed = {i for _, i in where}
+    instances = [w for w in words if w in listed]
+    robot = next((w for w in words if w in orders), None)
+    if robot is None:
+        robot = next((r for i in instances for r, seq in orders.items() if i in seq), None)
+    if robot is None:
+        return None
+    mine = [i for i in instances if (robot, i) in where]
+    if mine:
+        return where[robot, mine[-1] if last else mine[0]]
+    return keys[robot]

@@ -5,27 +5,52 @@ from __future__ import annotations
 import csv
 import io
 import json
+import math
 import re
-import shutil
-import tempfile
 from pathlib import Path
 
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
+from kanoa.allocate import allocation_rules
+from kanoa.allocate import allocations as draw_allocations
 from kanoa.evaluate import Limits, evaluate
 from kanoa.instances import Mission, expand_mission
 from kanoa.language import parse_file
 from kanoa.plan import Plan
 from kanoa.plots import gantt_figure, pareto_figure
-from kanoa.problem import Problem
-from kanoa.search import Candidate, GenerationStats, SearchResult, Settings, search
+from kanoa.problem import Problem, ProblemError
+from kanoa.search import (
+    Candidate,
+    GenerationStats,
+    SearchResult,
+    Settings,
+    reference_point,
+    search,
+)
 from kanoa.semantics import Semantics, semantics_named
 from kanoa.world import Distances, distances, needed_pairs
+from runner.files import OutputFolder, OutputKind
 
 EXIT_NO_PLAN = 3
+EXIT_INTERRUPTED = 130  # as the shell reports a process ended by Ctrl-C
 CSV_FIELDS = ("point", "failure_probability", "idle", "travel", "allocation", "orders", "plan")
+CANDIDATE_FIELDS = (
+    "index",
+    "generation",
+    "feasible",
+    "failure_probability",
+    "idle",
+    "travel",
+    "reason",
+)
+# summary.json marks a folder as an earlier result, which a new run may replace whole.
+SOLVE_OUTPUT = OutputKind(
+    "kanoa solve",
+    "summary.json",
+    r"pareto\.csv|candidates\.csv|pareto\.png|gantt\.png|summary\.json|plans(/plan-\d+\.json)?",
+)
 
 
 def solve_command(
@@ -61,10 +86,16 @@ def solve_command(
         orders=orders,
         jobs=jobs,
     )
-    result = _search_with_progress(problem, mission, table, sem, settings, console)
-    plans = [_plan_of(problem, mission, table, sem, cand) for cand in result.front]
     folder = Path(out) if out else Path("results") / "solve" / problem.name
-    _write(folder, problem, mission, result, plans)
+    # A bad --out fails here, before the search it would otherwise cost.
+    with OutputFolder(folder, SOLVE_OUTPUT) as tmp:
+        no_allocation = _no_allocation(problem, mission, settings.seed)
+        if no_allocation is not None:
+            result = _empty_result(problem, mission, table)
+        else:
+            result = _search_with_progress(problem, mission, table, sem, settings, console)
+        plans = [_plan_of(problem, mission, table, sem, cand) for cand in result.front]
+        _write(tmp, problem, mission, result, plans)
     console.print(_front_table(result, plans))
     ref = result.reference_point
     console.print(
@@ -77,10 +108,36 @@ def solve_command(
     if result.interrupted:
         console.print("interrupted: wrote the best front found so far", markup=False)
     console.print(f"written to {folder}", markup=False)
+    if no_allocation is not None:
+        errors.print(f"no feasible plan: {no_allocation}", markup=False)
+        return EXIT_NO_PLAN
+    if not result.front and result.interrupted:
+        # Stopped before anything feasible turned up: that says nothing about the problem.
+        errors.print(
+            f"interrupted: no feasible plan found yet ({len(result.archive)} candidates "
+            "evaluated); the problem may still have one",
+            markup=False,
+        )
+        return EXIT_INTERRUPTED
     if not result.front:
         errors.print(f"no feasible plan: {tightest(result)}", markup=False)
         return EXIT_NO_PLAN
     return 0
+
+
+def _no_allocation(problem: Problem, mission: Mission, seed: int) -> ProblemError | None:
+    """The error naming the allocation rule (file:line) that leaves no allocation, if one
+    does: a problem without a feasible plan, not a defect of the file."""
+    try:
+        draw_allocations(problem, 1, seed, allocation_rules(problem, mission))
+    except ProblemError as e:
+        return e
+    return None
+
+
+def _empty_result(problem: Problem, mission: Mission, table: Distances) -> SearchResult:
+    ref = reference_point(problem, mission, table)
+    return SearchResult((), (), (), 0.0, ref, 0, 0, 0.0, False)
 
 
 def _search_with_progress(
@@ -130,25 +187,47 @@ def _plan_of(
 
 
 def tightest(result: SearchResult) -> str:
-    """The failed constraint that came closest to holding, over every candidate tried."""
+    """The failed constraint that came closest to holding, over every candidate tried: each
+    kind of reason scored by how far it misses, relative to the bound it misses."""
     best: tuple[float, str] | None = None
     for cand in result.archive:
         reason = cand.reason or ""
-        m = re.search(
-            r"time available (\d+) is too short \(the earliest schedule ends at (\d+)", reason
-        )
-        if m:
-            gap = (int(m.group(2)) - int(m.group(1))) / max(int(m.group(1)), 1)
-        else:
-            m = re.search(
-                r"max idle (\d+) is too small \(the earliest schedule idles (\d+)", reason
-            )
-            gap = (int(m.group(2)) - int(m.group(1))) / max(int(m.group(1)), 1) if m else 1e9
+        gap = _shortfall(cand, reason)
         if best is None or gap < best[0]:
             best = (gap, reason)
     if best is None:
         return "no candidate could be evaluated"
     return f"{best[1]} (the closest of {len(result.archive)} candidates)"
+
+
+_NUMBER = r"(\d+(?:\.\d*)?(?:e[+-]?\d+)?)"
+
+
+def _shortfall(cand: Candidate, reason: str) -> float:
+    """How far a candidate misses the constraint its reason names (1e9: not measurable)."""
+    m = re.search(
+        r"time available (\d+) is too short \(the earliest schedule ends at (\d+)", reason
+    ) or re.search(r"max idle (\d+) is too small \(the earliest schedule idles (\d+)", reason)
+    if m:
+        return (int(m.group(2)) - int(m.group(1))) / max(int(m.group(1)), 1)
+    m = re.search(rf"success probability below the minimum {_NUMBER}", reason)
+    if m:
+        minimum = float(m.group(1))
+        found = re.search(rf"\(found {_NUMBER}", reason)
+        success = float(found.group(1)) if found else _success(cand)
+        if minimum <= 0:
+            return 0.0
+        # Unknown success: at worst the whole minimum is missing.
+        return 1.0 if success is None else (minimum - success) / minimum
+    return 1e9
+
+
+def _success(cand: Candidate) -> float | None:
+    """The success probability of a candidate whose every cluster was checked."""
+    ev = cand.evaluation
+    if ev is None or not ev.clusters or any(c.result.status != "ok" for c in ev.clusters):
+        return None
+    return math.prod(c.result.success for c in ev.clusters)
 
 
 def _describe_allocation(cand: Candidate) -> str:
@@ -176,14 +255,17 @@ def _front_table(result: SearchResult, plans: list[Plan | None]) -> Table:
     return t
 
 
+def _value(x: float) -> float | int:
+    """An idle or travel as pareto.csv shows it: float noise removed, whole numbers as int."""
+    x = round(x, 6)
+    return int(x) if x == int(x) else x
+
+
 def _write(
     folder: Path, problem: Problem, mission: Mission, result: SearchResult, plans: list[Plan | None]
 ) -> None:
-    """Write everything into a fresh folder, then move it into place: a reader never sees
-    half a result, and an earlier result is replaced only by a complete one."""
-    folder.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", dir=folder.parent))
-    (tmp / "plans").mkdir()
+    """Write every output file into `folder` (a fresh temporary folder swapped in later)."""
+    (folder / "plans").mkdir()
     buf = io.StringIO()
     writer = csv.writer(buf)
     writer.writerow(CSV_FIELDS)
@@ -192,43 +274,61 @@ def _write(
         assert v is not None
         name = f"plans/plan-{k}.json"
         if plan is not None:
-            (tmp / name).write_text(json.dumps(plan.to_json(), indent=2) + "\n")
+            (folder / name).write_text(json.dumps(plan.to_json(), indent=2) + "\n")
         writer.writerow(
             [
                 k,
                 repr(v[0]),
-                f"{v[1]:g}",
-                f"{v[2]:g}",
+                _value(v[1]),
+                _value(v[2]),
                 _describe_allocation(cand),
                 _describe_orders(cand),
                 name if plan else "",
             ]
         )
-    (tmp / "pareto.csv").write_text(buf.getvalue())
+    (folder / "pareto.csv").write_text(buf.getvalue())
+    (folder / "candidates.csv").write_text(candidates_csv(result))
     feasible = [c.vector for c in result.archive if c.feasible and c.vector is not None]
     front = [c.vector for c in result.front if c.vector is not None]
-    pareto_figure(front, feasible, tmp / "pareto.png", title=f"{problem.name}: Pareto front")
+    pareto_figure(front, feasible, folder / "pareto.png", title=f"{problem.name}: Pareto front")
     best = next((p for p in plans if p is not None), None)
     if best is not None:
-        gantt_figure(best, tmp / "gantt.png", set(mission.joint))
-    summary = {
+        gantt_figure(best, folder / "gantt.png", set(mission.joint))
+    (folder / "summary.json").write_text(json.dumps(summary(problem, result), indent=2) + "\n")
+
+
+def summary(problem: Problem, result: SearchResult) -> dict[str, object]:
+    """The content of summary.json; objectives rounded as in pareto.csv."""
+    return {
         "problem": problem.name,
-        "front": [list(v) for v in front],
+        "front": [[v[0], _value(v[1]), _value(v[2])] for c in result.front if (v := c.vector)],
         "hypervolume": result.hypervolume,
         "reference_point": list(result.reference_point),
         "candidates": len(result.archive),
-        "feasible": len(feasible),
+        "feasible": sum(c.feasible for c in result.archive),
         "cache_hit_rate": result.cache_hit_rate,
         "seconds": result.seconds,
         "interrupted": result.interrupted,
         "generations": len(result.generations),
     }
-    (tmp / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    if folder.exists():
-        old = folder.with_name(f".{folder.name}.old")
-        shutil.rmtree(old, ignore_errors=True)
-        folder.rename(old)
-        tmp.rename(folder)
-        shutil.rmtree(old, ignore_errors=True)
-    else:
-        tmp.rename(folder)
+
+
+def candidates_csv(result: SearchResult) -> str:
+    """One row per candidate evaluated, in order: the population the front was chosen from."""
+    buf = io.StringIO()
+    writer = csv.writer(buf)
+    writer.writerow(CANDIDATE_FIELDS)
+    for c in result.archive:
+        v = c.vector if c.feasible else None
+        writer.writerow(
+            [
+                c.index,
+                c.generation,
+                int(c.feasible),
+                "" if v is None else repr(v[0]),
+                "" if v is None else _value(v[1]),
+                "" if v is None else _value(v[2]),
+                c.reason or "",
+            ]
+        )
+    return buf.getvalue()

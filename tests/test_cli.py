@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import csv
+import json
 import subprocess
 import sys
 import time
@@ -39,3 +41,40 @@ def test_check_warehouse_marks_roadmap_distances() -> None:
     out = run("check", str(PROBLEMS / "warehouse.mydsl"))
     assert out.returncode == 0, out.stderr
     assert "28*" in out.stdout  # dock -> packing, around both racks
+
+
+def dominates(a: tuple[float, ...], b: tuple[float, ...]) -> bool:
+    return all(x <= y for x, y in zip(a, b, strict=True)) and a != b
+
+
+def test_solve_in_the_papers_configuration(tmp_path) -> None:
+    out = tmp_path / "paper"
+    paper = ["--strategy", "pool", "--allocations", "30", "--orders", "10"]
+    paper += ["--semantics", "kanoa-2022", "--out", str(out)]
+    done = subprocess.run(
+        [sys.executable, "-m", "runner.cli", "solve", str(PROBLEMS / "hospital.mydsl"), *paper],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert done.returncode == 0, done.stderr
+
+    def vector(row: dict[str, str]) -> tuple[float, float, float]:
+        # failure probabilities told apart at 9 digits, as the front does
+        return (
+            round(float(row["failure_probability"]), 9),
+            float(row["idle"]),
+            float(row["travel"]),
+        )
+
+    front = [vector(r) for r in csv.DictReader((out / "pareto.csv").open())]
+    candidates = list(csv.DictReader((out / "candidates.csv").open()))
+    feasible = [vector(r) for r in candidates if r["feasible"] == "1"]
+    expected = {p for p in feasible if not any(dominates(q, p) for q in feasible)}
+    assert front and len(front) == len(set(front))
+    assert set(front) == expected
+    summary = json.loads((out / "summary.json").read_text())
+    assert (summary["candidates"], summary["feasible"]) == (len(candidates), len(feasible))
+    # objectives rounded as in pareto.csv (this run once wrote travel 111.99999999999999)
+    assert [v[1:] for v in summary["front"]] == [list(v[1:]) for v in front]
+    assert all(x == round(x) for v in summary["front"] for x in v[1:])

@@ -35,6 +35,7 @@ def test_evaluate_writes_a_valid_plan_and_models(tmp_path, hospital_file) -> Non
         "cluster-2.props",
         "cluster-3.prism",
         "cluster-3.props",
+        "evaluation.json",  # marks the folder as a kanoa evaluate result
         "plan.json",
     ]
     plan = json.loads((folder / "plan.json").read_text())
@@ -107,6 +108,29 @@ BAD_ORDERS = [
     ("not a list", "r1: m1\n", 1, 5, "must be a list"),
     ("yaml syntax", "r1: [m1, m2\n", 2, 1, "YAML syntax error"),
     ("not a mapping", "- r1\n", 1, 1, "expected a mapping"),
+    ("nested list", "r1: [m1, [m2]]\n", 1, 10, "expected an instance id in the order of r1"),
+    # rule errors point at the robot and item they name
+    (
+        "ordered",
+        BEST.read_text().replace("m3/0, m3/1/0, m3/1/1", "m3/1/0, m3/1/1, m3/0"),
+        4,
+        6,
+        "ordered rule: r3 does m3/1/0 before m3/0",
+    ),
+    (
+        "consecutive",
+        BEST.read_text().replace("m3/0, m3/1/0, m3/1/1, m4/0", "m3/0, m3/1/0, m4/0, m3/1/1"),
+        4,
+        20,
+        "consecutive rule: r3 does m3/1/0 and m3/1/1",
+    ),
+    (
+        "deadlock",
+        BEST.read_text().replace("r2: [m1, m2]", "r2: [m2, m1]"),
+        2,
+        6,
+        "deadlock rule: no schedule can follow these orders: r1 does m1 before m2",
+    ),
 ]
 
 
@@ -124,6 +148,7 @@ def test_bad_orders_files_give_one_line(
     assert len(lines) == 1 and "Traceback" not in out.stderr
     assert f"{orders}:{line}:{column}:" in lines[0], lines[0]
     assert message in lines[0]
+    assert "tag:yaml.org" not in lines[0]
     assert not (tmp_path / "o").exists()  # nothing written for bad input
 
 
@@ -148,3 +173,71 @@ def test_orders_breaking_a_rule_name_it(tmp_path, hospital_file) -> None:
         "kanoa-2022",
     )
     assert "consecutive" not in out.stderr
+
+
+def test_a_rule_of_the_problem_points_at_the_robot_breaking_it(tmp_path, hospital_file) -> None:
+    problem = tmp_path / "limit.mydsl"
+    problem.write_text(
+        hospital_file.read_text().replace(
+            "time available: 100", "time available: 100\nlimit max number of tasks in robot r3 to 5"
+        )
+    )
+    out = run("evaluate", str(problem), str(BEST), "--out", str(tmp_path / "o"))
+    assert out.returncode == 2, out.stderr
+    assert f"{BEST}:4:1: the allocation breaks the task limit rule: r3 has 6" in out.stderr
+
+
+def _evaluate(*args: str) -> tuple[int, str]:
+    """kanoa evaluate in this process (no start-up cost): exit code and stderr."""
+    import contextlib
+    import io
+
+    from runner.cli import main
+
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        code = main(["evaluate", *args])
+    return code, err.getvalue()
+
+
+def test_bad_out_is_one_line_before_any_model_is_checked(
+    tmp_path, hospital_file, monkeypatch
+) -> None:
+    import runner.evaluate
+
+    def no_evaluation(*args, **kwargs):
+        raise AssertionError("evaluated before --out was checked")
+
+    monkeypatch.setattr(runner.evaluate, "evaluate", no_evaluation)
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "afile").write_text("mine\n")
+    (tmp_path / "user").mkdir()
+    (tmp_path / "user" / "notes.txt").write_text("mine\n")
+    for out, message in (
+        ("afile", "is a file, not a folder"),
+        ("afile/sub", "is a file, so no folder can be made under it"),
+        ("/proc/kanoa-out", "cannot write in /proc"),  # fails for root too
+        ("user", "holds files that are not an earlier kanoa evaluate result (notes.txt)"),
+        (".", "is the current folder"),
+    ):
+        code, err = _evaluate(str(hospital_file), str(BEST), "--out", out)
+        lines = [x for x in err.splitlines() if x.strip()]
+        assert code == 2 and len(lines) == 1, (out, err)
+        assert lines[0].startswith(f"error: --out {out}: ") and message in lines[0], lines[0]
+    assert (tmp_path / "afile").read_text() == "mine\n"
+    assert sorted(p.name for p in tmp_path.rglob("*")) == ["afile", "notes.txt", "user"]
+
+
+def test_an_earlier_result_is_replaced_whole(tmp_path, hospital_file) -> None:
+    folder = tmp_path / "o"
+    assert _evaluate(str(hospital_file), str(BEST), "--out", str(folder))[0] == 0
+    assert (folder / "plan.json").exists()
+    short = tmp_path / "short.mydsl"
+    short.write_text(hospital_file.read_text().replace("time available: 100", "time available: 30"))
+    code, err = _evaluate(str(short), str(BEST), "--out", str(folder))
+    assert code == 3 and "time available 30 is too short" in err
+    # the earlier plan said feasible: it must not survive next to the infeasible verdict
+    assert not (folder / "plan.json").exists()
+    verdict = json.loads((folder / "evaluation.json").read_text())
+    assert verdict["feasible"] is False and "time available 30" in verdict["reason"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["o", "short.mydsl"]  # no temp folder

@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import contextlib
 import csv
+import io
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -12,7 +15,11 @@ import time
 import matplotlib.image as mpimg
 from plan_rules import plan_violations
 
+from kanoa.allocate import Allocation
 from kanoa.language import parse_file
+from kanoa.orders import Orders
+from kanoa.search import Candidate, SearchResult
+from runner.solve import tightest
 
 
 def run(*args: str, timeout: float = 300) -> subprocess.CompletedProcess[str]:
@@ -63,11 +70,26 @@ def test_no_feasible_plan_exits_3_with_an_empty_valid_csv(tmp_path, hospital_fil
 
 
 def test_bad_arguments_are_one_line(tmp_path, hospital_file) -> None:
-    for args in (["--population", "0"], ["--strategy", "random"], ["--generations", "x"]):
+    for args in (
+        ["--population", "0"],
+        ["--strategy", "random"],
+        ["--generations", "x"],
+        ["--seed", "-5"],
+        ["--seed", "4294967296"],
+        ["--time-limit", "-1"],
+        ["--time-limit", "0"],
+        ["--time-limit", "nan"],
+        ["--time-limit", "inf"],
+        ["--orders", "3"],
+        ["--allocations", "3", "--strategy", "direct"],
+    ):
         done = run("solve", str(hospital_file), "--out", str(tmp_path / "o"), *args)
-        assert done.returncode == 2
+        assert done.returncode == 2, (args, done.stderr)
         assert len([x for x in done.stderr.splitlines() if x.strip()]) == 1, done.stderr
+        assert "Traceback" not in done.stderr
         assert not (tmp_path / "o").exists()
+    done = run("solve", str(hospital_file), "--orders", "3")
+    assert "--orders applies to --strategy pool" in done.stderr
 
 
 def test_ctrl_c_still_writes_the_best_front(tmp_path, hospital_file) -> None:
@@ -106,3 +128,153 @@ def test_ctrl_c_still_writes_the_best_front(tmp_path, hospital_file) -> None:
     assert "interrupted" in stdout
     assert (out / "pareto.csv").exists() and (out / "summary.json").exists()
     assert json.loads((out / "summary.json").read_text())["interrupted"] is True
+
+
+def solve(*args: str) -> tuple[int, str]:
+    """kanoa solve in this process (no start-up cost): exit code and stderr."""
+    from runner.cli import main
+
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        code = main(["solve", *args])
+    return code, err.getvalue()
+
+
+def test_bad_out_is_one_line_before_the_search(tmp_path, hospital_file, monkeypatch) -> None:
+    import runner.solve
+
+    def no_search(*args, **kwargs):
+        raise AssertionError("searched before --out was checked")
+
+    monkeypatch.setattr(runner.solve, "search", no_search)
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "afile").write_text("mine\n")
+    (tmp_path / "user").mkdir()
+    (tmp_path / "user" / "notes.txt").write_text("mine\n")
+    (tmp_path / "mixed").mkdir()  # an earlier result the user added a file to
+    (tmp_path / "mixed" / "summary.json").write_text("{}\n")
+    (tmp_path / "mixed" / "notes.txt").write_text("mine\n")
+    before = sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*"))
+    for out, message in (
+        ("user", "holds files that are not an earlier kanoa solve result (notes.txt)"),
+        ("mixed", "holds files that are not an earlier kanoa solve result (notes.txt)"),
+        ("afile", "is a file, not a folder"),
+        ("afile/sub", "is a file, so no folder can be made under it"),
+        ("/proc/kanoa-out", "cannot write in /proc"),  # fails for root too
+        (".", "is the current folder"),
+        (str(tmp_path), "is the current folder"),
+    ):
+        code, err = solve(str(hospital_file), "--out", out)
+        lines = [x for x in err.splitlines() if x.strip()]
+        assert code == 2 and len(lines) == 1, (out, err)
+        assert lines[0].startswith(f"error: --out {out}: ") and message in lines[0], lines[0]
+    assert sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*")) == before
+    assert (tmp_path / "afile").read_text() == "mine\n"
+
+
+def test_an_earlier_result_is_replaced_whole_with_normal_permissions(
+    tmp_path, hospital_file
+) -> None:
+    out = tmp_path / "solve"
+    small = ("--population", "4", "--generations", "1", "--out", str(out))
+    old_mask = os.umask(0o027)
+    try:
+        assert solve(str(hospital_file), *small)[0] == 0
+        (out / "plans" / "plan-9.json").write_text("{}\n")  # as if from a larger earlier front
+        assert solve(str(hospital_file), *small, "--seed", "5")[0] == 0
+    finally:
+        os.umask(old_mask)
+    assert not (out / "plans" / "plan-9.json").exists()
+    assert (out / "plans" / "plan-1.json").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["solve"]  # no temporary folder left
+    for folder in (out, out / "plans"):
+        assert folder.stat().st_mode & 0o777 == 0o750, folder
+    for name in ("pareto.csv", "summary.json", "plans/plan-1.json"):
+        assert (out / name).stat().st_mode & 0o777 == 0o640, name
+
+
+def test_ctrl_c_before_anything_feasible_says_interrupted(tmp_path, hospital_file) -> None:
+    problem = tmp_path / "rush.mydsl"
+    problem.write_text(
+        hospital_file.read_text().replace("time available: 100", "time available: 25")
+    )
+    out = tmp_path / "solve"
+    # Nothing is feasible, and a large population makes the first generation last.
+    command = ["solve", str(problem), "--out", str(out), "--population", "400"]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "runner.cli", *command, "--generations", "5"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
+    try:
+        deadline = time.monotonic() + 60
+        while not list(tmp_path.glob(".solve.*")):  # made just before the search starts
+            assert time.monotonic() < deadline and proc.poll() is None
+            time.sleep(0.05)
+        time.sleep(1.5)
+        proc.send_signal(signal.SIGINT)
+        stdout, stderr = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+        proc.wait()
+    assert proc.returncode == 130, stdout + stderr
+    assert "interrupted" in stderr and "no feasible plan:" not in stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["interrupted"] is True and summary["generations"] == 0
+    rows = list(csv.reader((out / "pareto.csv").open()))
+    assert rows == [
+        ["point", "failure_probability", "idle", "travel", "allocation", "orders", "plan"]
+    ]
+
+
+def test_no_allocation_exits_3_naming_the_rule_with_an_empty_csv(tmp_path, hospital_file) -> None:
+    limit = "limit max number of tasks per robot to 2"
+    problem = tmp_path / "limit.mydsl"
+    problem.write_text(
+        hospital_file.read_text().replace("time available: 100", f"time available: 100\n{limit}")
+    )
+    line = problem.read_text().splitlines().index(limit) + 1
+    out = tmp_path / "solve"
+    code, err = solve(str(problem), "--out", str(out))
+    assert code == 3, err
+    assert f"no feasible plan: {problem}:{line}:" in err
+    assert "no allocation satisfies the task limits (at most 2 per robot)" in err
+    rows = list(csv.reader((out / "pareto.csv").open()))
+    assert rows == [
+        ["point", "failure_probability", "idle", "travel", "allocation", "orders", "plan"]
+    ]
+    assert json.loads((out / "summary.json").read_text())["candidates"] == 0
+
+
+def _result(*reasons: str) -> SearchResult:
+    archive = tuple(
+        Candidate(k, 0, (), Allocation(()), Orders(()), False, None, r, 0, 0, 0.0)
+        for k, r in enumerate(reasons)
+    )
+    return SearchResult((), archive, (), 0.0, (1.0, 1.0, 1.0), 0, 0, 0.0, False)
+
+
+def test_tightest_scores_the_minimum_success_by_its_shortfall() -> None:
+    late = "cluster r3: time available 100 is too short (the earliest schedule ends at {})"
+    unsafe = "success probability below the minimum 0.9 (found {})"
+    # 0.9 missed by 35% beats 100 missed by 80%, and loses to 100 missed by 10%
+    found = tightest(_result(late.format(180), unsafe.format(0.581557114), unsafe.format(0.42)))
+    assert found.startswith(unsafe.format(0.581557114)), found
+    found = tightest(_result(late.format(180), unsafe.format(0.581557114), late.format(110)))
+    assert found.startswith(late.format(110)), found
+
+
+def test_a_minimum_success_no_plan_meets_is_named(tmp_path, hospital_file) -> None:
+    problem = tmp_path / "reliable.mydsl"
+    problem.write_text(
+        hospital_file.read_text().replace(
+            "time available: 100", "time available: 100\nminimum success probability: 0.9"
+        )
+    )
+    code, err = solve(
+        str(problem), "--out", str(tmp_path / "o"), "--population", "8", "--generations", "2"
+    )
+    assert code == 3, err
+    assert "no feasible plan: success probability below the minimum 0.9" in err
