@@ -5,11 +5,14 @@ apart, as pymoo does:
 
 - ``PlanSearch`` is the pymoo problem: decode genes to (allocation, orders), evaluate every
   cluster with Storm (through a cache keyed by the cluster model), return the three objectives,
-  and one constraint: <= 0 when the plan is feasible and obeys the global allocation rules.
+  and one constraint: <= 0 when the plan is feasible and obeys the global allocation rules,
+  else graded (how far from feasible) so that NSGA-II can rank infeasible candidates.
 - ``direct`` encoding (default): per instance one gene choosing its robot set among the valid
   ones, and one priority key; orders are decoded by placing, at every point, the placeable
   instance of least key, so every gene vector decodes to a valid allocation per instance and
-  valid orders. Crossover and mutation work per instance; repair clips genes into range.
+  valid orders. Crossover and mutation work per instance; repair clips genes into range and
+  moves instances between robots until the global rules (task limits, all robot deployed)
+  hold.
 - ``pool`` encoding (the paper's): N allocations drawn, P orders each, one integer gene
   indexing the pairs.
 
@@ -21,6 +24,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -40,14 +44,23 @@ from pymoo.operators.repair.rounding import RoundingRepair
 from pymoo.operators.sampling.rnd import IntegerRandomSampling
 
 from kanoa.allocate import Allocation, Rules, allocation_rules, allocations, is_valid_allocation
-from kanoa.check import CheckResult, check_cluster
-from kanoa.evaluate import Cache, Evaluation, Limits, cache_key, cluster_jobs, evaluate
+from kanoa.check import CheckResult
+from kanoa.evaluate import (
+    Cache,
+    Evaluation,
+    Key,
+    Limits,
+    cache_key,
+    cluster_jobs,
+    evaluate,
+    run_check,
+)
 from kanoa.instances import Mission
 from kanoa.mdp import build_mdp
 from kanoa.orders import Orders, orders_by_priority, random_orders
 from kanoa.plan import Objectives
 from kanoa.problem import Problem
-from kanoa.semantics import Semantics
+from kanoa.semantics import KANOA, Semantics
 from kanoa.world import Distances
 
 STRATEGIES = ("direct", "pool")
@@ -125,15 +138,37 @@ class SearchResult:
 
 
 def reference_point(
-    problem: Problem, mission: Mission, distances: Distances
+    problem: Problem, mission: Mission, distances: Distances, semantics: Semantics = KANOA
 ) -> tuple[float, float, float]:
     """The fixed hypervolume reference point of a problem: failure 1; idle: every robot idle
-    for the whole time available; travel: every robot of every instance crossing the longest
-    distance of the table. Objectives are divided by it, so the hypervolume lies in [0, 1]."""
-    horizon = problem.constraints.time_available or 1
+    for the whole horizon; travel: every robot of every instance crossing the longest distance
+    of the table. Objectives are divided by it, so the hypervolume lies in [0, 1]."""
     longest = max(distances.table.values(), default=1.0) or 1.0
     hops = sum(i.robots_needed for i in mission.instances)
+    horizon = problem.constraints.time_available or fallback_horizon(
+        problem, mission, longest, semantics
+    )
     return (1.0, float(len(problem.robots) * horizon), float(hops * longest))
+
+
+def fallback_horizon(
+    problem: Problem, mission: Mission, longest: float, semantics: Semantics
+) -> int:
+    """With no time available, the semantics let a cluster run until the serial sum of its
+    robots' travel and task times (`kanoa.semantics.make_job`); this bounds that sum for any
+    plan: every robot of every instance travels the longest distance, at the slowest pace and
+    task time of the robots that may take it. No robot idles that long, so no feasible point
+    falls outside the reference box."""
+    rules = allocation_rules(problem, mission)
+    total = 0
+    for inst, need, eligible in zip(mission.instances, rules.needed, rules.eligible, strict=True):
+        worst = 0
+        for name in eligible:
+            robot = problem.robot[name]
+            travel = semantics.travel_time(longest, robot.velocity)
+            worst = max(worst, travel + semantics.duration(robot.skills[inst.type].time))
+        total += need * worst
+    return max(total, 1)
 
 
 def non_dominated(points: Sequence[tuple[float, ...]]) -> list[int]:
@@ -186,14 +221,20 @@ class DirectEncoding:
         self.n = len(self.ids)
         self.n_var = 2 * self.n
         self._memo: dict[bytes, tuple[Allocation, Orders]] = {}
+        tasks = {
+            t: n for n, t in enumerate(dict.fromkeys(i.mission_task for i in mission.instances))
+        }
+        self.groups = tuple(tasks[mission.instance[i].mission_task] for i in self.ids)
+
+    def choice(self, x: np.ndarray) -> list[int]:
+        """The option index each option gene selects."""
+        return [min(int(x[k] * len(opts)), len(opts) - 1) for k, opts in enumerate(self.options)]
 
     def decode(self, x: np.ndarray) -> tuple[Allocation, Orders]:
         key = np.asarray(x, dtype=float).tobytes()
         found = self._memo.get(key)
         if found is None:
-            choice = []
-            for k, opts in enumerate(self.options):
-                choice.append(opts[min(int(x[k] * len(opts)), len(opts) - 1)])
+            choice = [opts[j] for opts, j in zip(self.options, self.choice(x), strict=True)]
             allocation = Allocation(tuple(zip(self.ids, choice, strict=True)))
             priority = {i: float(x[self.n + k]) for k, i in enumerate(self.ids)}
             found = (allocation, orders_by_priority(self.mission, allocation, priority))
@@ -244,9 +285,10 @@ class PlanSearch(PymooProblem):
         self.rules = rules
         self.limits = limits
         self.on_candidate = on_candidate
-        self.cache: Cache = {}
-        self.cache_hits = 0
-        self.cache_lookups = 0
+        self.cache = Cache()
+        # Normalises the allocation part of the constraint violation: at most every robot slot
+        # is over a limit and every robot undeployed.
+        self.slots = sum(rules.needed) + len(rules.robots)
         self.archive: list[Candidate] = []
         self.generation = 0
         self.seen: dict[tuple[Allocation, Orders], Candidate] = {}
@@ -261,10 +303,19 @@ class PlanSearch(PymooProblem):
             vtype=int if pool else float,
         )
 
+    @property
+    def cache_hits(self) -> int:
+        return self.cache.hits
+
+    @property
+    def cache_lookups(self) -> int:
+        return self.cache.lookups
+
     def prefill(self, X: np.ndarray) -> None:
         """Check, in one batch (in parallel when a pool is set), every cluster model of the
-        new candidates that the cache does not hold yet."""
-        pending: dict[tuple[str, bool], Any] = {}
+        new candidates that the cache does not hold yet. The evaluation that follows looks
+        each one up, and that lookup counts the Storm call as its miss."""
+        pending: dict[Key, Any] = {}
         for x in X:
             allocation, orders = self.encoding.decode(x)
             if (allocation, orders) in self.seen:
@@ -276,10 +327,7 @@ class PlanSearch(PymooProblem):
             ):
                 model = build_mdp(job)
                 key = cache_key(model)
-                self.cache_lookups += 1
-                if key in self.cache or key in pending:
-                    self.cache_hits += 1
-                else:
+                if key not in pending and not self.cache.holds(key, self.limits):
                     pending[key] = model
         if not pending:
             return
@@ -287,16 +335,15 @@ class PlanSearch(PymooProblem):
         models = [pending[k] for k in keys]
         results = self.check_many(models)
         for key, result in zip(keys, results, strict=True):
-            if result.status == "ok":
-                self.cache[key] = result
+            self.cache.store(key, result, self.limits, ahead=True)
 
     def check_many(self, models: list[Any]) -> list[CheckResult]:
         limits = self.limits
         if self.pool is None or len(models) < 4:
-            return [_check_model(m.text, m.state_bound, limits) for m in models]
+            return [run_check(m.text, m.state_bound, limits) for m in models]
         from joblib import delayed
 
-        return list(self.pool(delayed(_check_model)(m.text, m.state_bound, limits) for m in models))
+        return list(self.pool(delayed(run_check)(m.text, m.state_bound, limits) for m in models))
 
     def _evaluate(self, X: np.ndarray, out: dict[str, Any], *args: Any, **kwargs: Any) -> None:
         self.prefill(X)
@@ -308,11 +355,20 @@ class PlanSearch(PymooProblem):
                 F[row] = c.vector
                 G[row] = -1.0
             else:
-                # Infeasible: a constraint violation, with objectives that rank last.
+                # Infeasible: objectives that rank last, and a violation graded by how far
+                # from feasible the candidate is, so that NSGA-II prefers the nearer ones.
                 F[row] = (1.0, 1e9, 1e9)
-                G[row] = 1.0
+                G[row] = self.violation(c)
         out["F"] = F
         out["G"] = G
+
+    def violation(self, c: Candidate) -> float:
+        """In (0, 1] for a valid allocation whose plan is infeasible (the evaluation's
+        grade); in (1, 2] for a broken allocation: 1 + the instances over task limits and the
+        undeployed robots, relative to the most there can be."""
+        if c.evaluation is not None:
+            return max(c.evaluation.violation, 1e-9)
+        return 1.0 + max(allocation_excess(c.allocation, self.rules), 1) / self.slots
 
     def candidate(self, x: np.ndarray) -> Candidate:
         allocation, orders = self.encoding.decode(x)
@@ -350,17 +406,7 @@ class PlanSearch(PymooProblem):
         clusters: int,
         start: float,
     ) -> Candidate:
-        feasible = ev is not None and ev.feasible
-        min_success = self.kanoa.constraints.min_success
-        objectives = ev.objectives if ev is not None else None
-        if (
-            feasible
-            and objectives is not None
-            and min_success is not None
-            and 1.0 - objectives.failure_probability < min_success - 1e-12
-        ):
-            feasible = False
-            reason = f"success probability below the minimum {min_success:g}"
+        feasible = ev is not None and ev.feasible  # the evaluation applies every rule
         c = Candidate(
             len(self.archive),
             self.generation,
@@ -381,13 +427,16 @@ class PlanSearch(PymooProblem):
         return c
 
 
+def allocation_excess(allocation: Allocation, rules: Rules) -> int:
+    """How far an allocation is from the global rules: instances over task limits plus
+    robots left undeployed under `all robot deployed`."""
+    counts = {r: len(t) for r, t in allocation.tasks.items()}
+    over = sum(max(counts.get(r, 0) - lim, 0) for r, lim in rules.limits.items())
+    idle = sum(r not in counts for r in rules.robots) if rules.all_deployed else 0
+    return over + idle
+
+
 # ---- operators of the direct encoding
-
-
-def _check_model(text: str, state_bound: int | None, limits: Limits) -> CheckResult:
-    return check_cluster(
-        text, state_bound=state_bound, max_states=limits.max_states, time_limit=limits.time_limit
-    )
 
 
 class _Seeded(Sampling):
@@ -406,7 +455,7 @@ class _Seeded(Sampling):
         return X
 
 
-class _InstanceCrossover(Crossover):
+class InstanceCrossover(Crossover):
     """Uniform crossover per instance: a child takes both genes of an instance (robots and
     priority) from the same parent, so good sub-assignments travel together."""
 
@@ -426,7 +475,7 @@ class _InstanceCrossover(Crossover):
         return out
 
 
-class _InstanceMutation(Mutation):
+class InstanceMutation(Mutation):
     """One change per child, chosen at random: new robots for one instance; two instances of
     one robot swap priorities (a change of its order); priorities drift; or one mission task
     moves as a whole to one robot (single moves rarely pay off alone: a robot's route changes
@@ -488,9 +537,143 @@ class _InstanceMutation(Mutation):
         return X
 
 
-class _Clip(Repair):
+class AllocationRepair(Repair):
+    """Clips genes into range; then, where the global allocation rules break, changes option
+    genes (only to other options of the same instance, so capability, work areas, `allocate`
+    lines and robots needed still hold) until they hold or no single move helps."""
+
+    def __init__(self, encoding: DirectEncoding) -> None:
+        super().__init__()
+        self.encoding = encoding
+
     def _do(self, problem: Any, X: np.ndarray, **kwargs: Any) -> np.ndarray:
-        return np.clip(X, 0.0, _TOP)
+        X = np.clip(X, 0.0, _TOP)
+        enc = self.encoding
+        if not enc.rules.global_rules:
+            return X
+        for row in X:
+            before = enc.choice(row)
+            after = repair_choice(enc.rules, before, enc.groups)
+            for k, (a, b) in enumerate(zip(before, after, strict=True)):
+                if a != b:
+                    row[k] = (b + 0.5) / len(enc.options[k])
+        return X
+
+
+def repair_choice(rules: Rules, choice: Sequence[int], groups: Sequence[int]) -> list[int]:
+    """Option indices per instance that meet the task limits and `all robot deployed`, found
+    by moves from `choice` that each replace one robot of one instance by another: an
+    instance goes from a robot over its limit to one under it (an undeployed robot first), or
+    an undeployed robot takes an instance from a robot that keeps another. Single moves come
+    first, preferring robots that already do part of the same mission task (`groups`: its
+    index per instance), so rooms stay together; when none helps, a chain of moves through
+    robots whose counts stay the same (a shortest augmenting path). Stops when no chain helps
+    either (the allocation then stays broken, and its graded violation ranks it)."""
+    choice = list(choice)
+    options = rules.options
+    index = [{frozenset(o): j for j, o in enumerate(opts)} for opts in options]
+    order = {r: n for n, r in enumerate(rules.robots)}
+    held = [frozenset(options[k][j]) for k, j in enumerate(choice)]
+    count = dict.fromkeys(rules.robots, 0)
+    in_group: dict[tuple[int, str], int] = {}  # (mission task, robot) -> its instances there
+    for k, rs in enumerate(held):
+        for r in rs:
+            count[r] += 1
+            in_group[groups[k], r] = in_group.get((groups[k], r), 0) + 1
+
+    def room(r: str) -> float:
+        return rules.limits.get(r, math.inf) - count[r]
+
+    def siblings(k: int, r: str) -> int:
+        """Other instances of k's mission task that r does."""
+        return in_group.get((groups[k], r), 0) - (r in held[k])
+
+    def move(k: int, out: str, into: str) -> int | None:
+        if out in rules.required[k] or into in held[k]:
+            return None
+        return index[k].get(held[k] - {out} | {into})
+
+    for _ in range(sum(rules.needed) + len(rules.robots)):  # each move lowers the excess
+        over = {r for r in rules.robots if room(r) < 0}
+        idle = {r for r in rules.robots if count[r] == 0} if rules.all_deployed else set()
+        if not over and not idle:
+            break
+        best: tuple[tuple[Any, ...], int, str, str, int] | None = None
+        for k, rs in enumerate(held):
+            for out in rs:
+                # Off a robot over its limit, or off a robot that keeps another instance onto
+                # an undeployed one.
+                if out not in over and not (idle and count[out] > 1):
+                    continue
+                for into in rules.robots:
+                    if room(into) < 1 or (out not in over and into not in idle):
+                        continue
+                    j = move(k, out, into)
+                    if j is None:
+                        continue
+                    score = (
+                        out not in over,
+                        into not in idle,
+                        -siblings(k, into),
+                        siblings(k, out),
+                        -room(into),
+                        k,
+                        order[out],
+                        order[into],
+                    )
+                    if best is None or score < best[0]:
+                        best = (score, k, out, into, j)
+        if best is not None:
+            steps = [best[1:4]]
+        else:
+            sources = over or {r for r in rules.robots if count[r] > 1}
+            sinks = {r for r in rules.robots if room(r) >= 1} if over else idle
+            found = _chain(rules, held, sources, sinks - sources, move)
+            if found is None:
+                break
+            steps = found
+        for k, out, into in steps:
+            j = move(k, out, into)
+            if j is None:  # a chain that reuses an instance: this step no longer holds
+                return choice
+            held[k] = held[k] - {out} | {into}
+            count[out] -= 1
+            count[into] += 1
+            in_group[groups[k], out] -= 1
+            in_group[groups[k], into] = in_group.get((groups[k], into), 0) + 1
+            choice[k] = j
+    return choice
+
+
+def _chain(
+    rules: Rules,
+    held: list[frozenset[str]],
+    sources: set[str],
+    sinks: set[str],
+    move: Callable[[int, str, str], int | None],
+) -> list[tuple[int, str, str]] | None:
+    """The fewest moves (instance, from, to) that take one instance off a source robot and
+    give one to a sink robot, every robot between giving one and taking one (breadth first
+    over robots)."""
+    came: dict[str, tuple[str, int] | None] = dict.fromkeys(sorted(sources), None)
+    queue = deque(came)
+    while queue:
+        a = queue.popleft()
+        for k, robots in enumerate(held):
+            if a not in robots:
+                continue
+            for b in rules.robots:
+                if b in came or move(k, a, b) is None:
+                    continue
+                came[b] = (a, k)
+                if b in sinks:
+                    path = []
+                    while (step := came[b]) is not None:
+                        path.append((step[1], step[0], b))
+                        b = step[0]
+                    return path[::-1]
+                queue.append(b)
+    return None
 
 
 class _SamePlan(ElementwiseDuplicateElimination):
@@ -599,9 +782,9 @@ def search(
         algorithm = NSGA2(
             pop_size=settings.population,
             sampling=_Seeded(greedy_seeds(problem, mission, distances, direct)),
-            crossover=_InstanceCrossover(direct.n),
-            mutation=_InstanceMutation(direct),
-            repair=_Clip(),
+            crossover=InstanceCrossover(direct.n),
+            mutation=InstanceMutation(direct),
+            repair=AllocationRepair(direct),
             eliminate_duplicates=_SamePlan(direct),
         )
     target = PlanSearch(
@@ -640,7 +823,7 @@ def _run(
     on_generation: Callable[[GenerationStats], None] | None,
     should_stop: Callable[[], bool] | None,
 ) -> SearchResult:
-    ref = reference_point(problem, mission, distances)
+    ref = reference_point(problem, mission, distances, target.semantics)
     algorithm.setup(
         target, termination=("n_gen", settings.generations), seed=settings.seed, verbose=False
     )

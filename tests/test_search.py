@@ -1,16 +1,46 @@
-"""Pareto search: the hospital front, the pool strategy, the archive and the front filter."""
+"""Pareto search: the hospital front, the pool strategy, the archive and the front filter; the
+evaluation cache, the direct strategy's repair and graded violations, minimum success, and the
+hypervolume."""
 
 from __future__ import annotations
 
+import hashlib
 import time
+from collections import Counter
 
+import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from kanoa.allocate import (
+    Allocation,
+    Rules,
+    allocation_rules,
+    allocations,
+    count_allocations,
+    is_valid_allocation,
+)
+from kanoa.evaluate import Cache, Limits, evaluate
 from kanoa.instances import expand_mission
 from kanoa.language import parse_file
-from kanoa.search import Settings, non_dominated, pareto_front, search
+from kanoa.orders import Orders, canonical_orders, check_orders
+from kanoa.plan import Objectives
+from kanoa.search import (
+    AllocationRepair,
+    Candidate,
+    DirectEncoding,
+    InstanceCrossover,
+    InstanceMutation,
+    PlanSearch,
+    Settings,
+    hypervolume,
+    non_dominated,
+    pareto_front,
+    reference_point,
+    repair_choice,
+    search,
+)
 from kanoa.semantics import KANOA, KANOA_2022
 from kanoa.world import distances, needed_pairs
 
@@ -92,3 +122,269 @@ def test_pareto_front_dedupes_equal_vectors(hospital_file) -> None:
     result = search(p, m, d, KANOA, Settings(population=8, generations=2, stall=0, jobs=1))
     again = pareto_front([*result.archive, *result.archive])
     assert rounded(again) == rounded(result.front)
+
+
+# ---- the evaluation cache: every model is checked by Storm once
+
+
+def variant(tmp_path, hospital_file, name, replace_with):
+    """The hospital with its `time available: 100` line replaced."""
+    text = hospital_file.read_text()
+    assert "time available: 100" in text
+    path = tmp_path / f"{name}.mydsl"
+    path.write_text(text.replace("time available: 100", replace_with))
+    return setup(path)
+
+
+CONSTRAINED = (
+    "time available: 100\n    all robot deployed\n    limit max number of tasks per robot to 4"
+)
+# ... and a work area and an `allocate` line, so that single moves can get stuck (r5 may not go
+# to rooms 2 and 3; r3 must do all of m3).
+RESTRICTED = (
+    CONSTRAINED + "\n    robot r5 work in y lower than 6.0\n    allocate task m3 to robot r3"
+)
+
+
+@pytest.fixture
+def storm_calls(monkeypatch):
+    """Every model sent to Storm, as (model hash, plan wanted); the real check still runs."""
+    import kanoa.evaluate
+
+    calls = []
+    real = kanoa.evaluate.check_cluster
+
+    def counted(text, **kwargs):
+        calls.append((hashlib.sha256(text.encode()).hexdigest(), kwargs.get("scheduler", False)))
+        return real(text, **kwargs)
+
+    monkeypatch.setattr(kanoa.evaluate, "check_cluster", counted)
+    return calls
+
+
+def assert_checked_once(result, calls) -> None:
+    assert calls, "no model was checked"
+    repeated = [k for k, n in Counter(calls).items() if n > 1]
+    assert not repeated, f"{len(repeated)} models checked more than once"
+    assert result.cache_lookups - result.cache_hits == len(calls)
+    assert result.cache_hit_rate == pytest.approx(1 - len(calls) / result.cache_lookups)
+
+
+def test_infeasible_problem_checks_each_model_once(tmp_path, hospital_file, storm_calls) -> None:
+    p, m, d = variant(tmp_path, hospital_file, "short", "time available: 25")
+    result = search(p, m, d, KANOA, Settings(population=12, generations=3, stall=0))
+    assert result.archive and not any(c.feasible for c in result.archive)
+    assert all("time available 25 is too short" in c.reason for c in result.archive)
+    assert_checked_once(result, storm_calls)
+    assert result.cache_hits > 0  # candidates share infeasible clusters
+
+
+def test_normal_run_checks_each_model_once(hospital_file, storm_calls) -> None:
+    p, m, d = setup(hospital_file)
+    result = search(p, m, d, KANOA, Settings(population=12, generations=3, stall=0))
+    assert any(c.feasible for c in result.archive)
+    assert_checked_once(result, storm_calls)
+
+
+def test_limit_results_are_cached(hospital_file, storm_calls) -> None:
+    """A model over a limit is not checked again (it would cost its whole limit again)."""
+    p, m, d = setup(hospital_file)
+    rules = allocation_rules(p, m)
+    allocation = allocations(p, 1, 0, rules)[0]
+    orders = canonical_orders(m, allocation)
+    tiny = Limits(max_states=1)
+    cache = Cache()
+    first = evaluate(p, m, d, allocation, orders, KANOA, limits=tiny, cache=cache)
+    again = evaluate(p, m, d, allocation, orders, KANOA, limits=tiny, cache=cache)
+    assert first.status == again.status == "limit" and first.violation == 1.0
+    assert len(storm_calls) == len(first.clusters) > 0
+    assert all(c.cached for c in again.clusters)
+    # the same model under other limits is checked again
+    roomy = evaluate(p, m, d, allocation, orders, KANOA, cache=cache)
+    assert roomy.status == "ok" and len(storm_calls) > 1
+
+
+# ---- the direct strategy's operators keep allocations valid
+
+
+@pytest.mark.parametrize("constraints", ["time available: 100", CONSTRAINED, RESTRICTED])
+def test_children_are_valid_allocations_and_orders(tmp_path, hospital_file, constraints) -> None:
+    p, m, _ = variant(tmp_path, hospital_file, "ops", constraints)
+    rules = allocation_rules(p, m)
+    assert count_allocations(p, rules) > 0
+    enc = DirectEncoding(m, rules)
+    crossover, mutation, repair = (
+        InstanceCrossover(enc.n),
+        InstanceMutation(enc),
+        AllocationRepair(enc),
+    )
+    genes = st.lists(st.floats(-0.2, 1.2), min_size=enc.n_var, max_size=enc.n_var)
+
+    @settings(max_examples=60, deadline=None)
+    @given(genes, genes, st.integers(0, 2**32 - 1))
+    def children_are_valid(a, b, seed) -> None:
+        rng = np.random.default_rng(seed)
+        parents = repair._do(None, np.array([a, b]))
+        for x in parents:
+            assert is_valid_allocation(p, enc.decode(x)[0], rules)
+        children = crossover._do(None, parents.reshape(2, 1, -1), random_state=rng).reshape(2, -1)
+        children = repair._do(None, mutation._do(None, children, random_state=rng))
+        for x in children:
+            assert np.all((x >= 0) & (x < 1))
+            allocation, orders = enc.decode(x)
+            assert is_valid_allocation(p, allocation, rules), allocation
+            assert check_orders(m, allocation, orders), orders
+
+    children_are_valid()
+
+
+def test_repair_moves_along_a_chain() -> None:
+    """r3 over its limit can give only to r4, who is full; r4 gives to r5, who has room."""
+    rules = Rules(
+        robots=("r3", "r4", "r5"),
+        instances=("a", "b", "c"),
+        needed=(1, 1, 1),
+        eligible=(("r3", "r4"), ("r3", "r4"), ("r4", "r5")),
+        required=(frozenset(), frozenset(), frozenset()),
+        limits={"r3": 1, "r4": 1, "r5": 1},
+        all_deployed=True,
+        why_not={},
+    )
+    choice = repair_choice(rules, [0, 0, 0], [0, 1, 2])  # a, b on r3; c on r4
+    got = [rules.options[k][j] for k, j in enumerate(choice)]
+    assert sorted(got[:2]) == [("r3",), ("r4",)] and got[2] == ("r5",)
+
+
+def test_constrained_search_finds_feasible_plans(tmp_path, hospital_file) -> None:
+    p, m, d = variant(tmp_path, hospital_file, "constrained", CONSTRAINED)
+    result = search(p, m, d, KANOA, Settings(population=16, generations=4, stall=0))
+    feasible = sum(c.feasible for c in result.archive)
+    # Without the repair, about 15% of the candidates met the task limit (most had 5 or 6
+    # instances on one cleaner); with it, every candidate is a valid allocation.
+    assert result.front and feasible == len(result.archive)
+    assert all(c.reason is None or "limit" not in c.reason for c in result.archive)
+
+
+def best_orders(problem, mission):
+    """sweeps/orders/hospital-best.yaml: ends at 37 (r1, r2), 35 (r3) and 29 (r4)."""
+    orders = Orders.of_mapping(
+        {
+            "r1": ["m1", "m2"],
+            "r2": ["m1", "m2"],
+            "r3": ["m3/0", "m3/1/0", "m3/1/1", "m4/0", "m4/1/0", "m4/1/1"],
+            "r4": ["m6/0", "m6/1/0", "m6/1/1", "m5/0", "m5/1/0", "m5/1/1"],
+        }
+    )
+    order = [r.name for r in problem.robots]
+    allocation = Allocation(
+        tuple(
+            (i.id, tuple(r for r in order if i.id in orders.of.get(r, ())))
+            for i in mission.instances
+        )
+    )
+    return allocation, orders
+
+
+@pytest.mark.parametrize(
+    ("time_available", "violation"),
+    [
+        (37, 0.0),
+        (36, 1 / 37),  # the movers end 1/36 late: e / (1 + e) = 1/37
+        (30, 2 / 7),  # movers 7/30 and r3 5/30 late: e = 0.4
+        (25, 26 / 51),  # movers 12/25, r3 10/25, r4 4/25 late
+    ],
+)
+def test_violation_grows_with_the_lateness(tmp_path, hospital_file, time_available, violation):
+    p, m, d = variant(tmp_path, hospital_file, "t", f"time available: {time_available}")
+    allocation, orders = best_orders(p, m)
+    ev = evaluate(p, m, d, allocation, orders, KANOA, cache=Cache())
+    assert ev.feasible == (violation == 0.0)
+    assert ev.violation == pytest.approx(violation, abs=1e-12)
+
+
+def test_broken_allocations_rank_after_infeasible_plans(tmp_path, hospital_file) -> None:
+    p, m, d = variant(tmp_path, hospital_file, "c", CONSTRAINED.replace("100", "36"))
+    rules = allocation_rules(p, m)
+    enc = DirectEncoding(m, rules)
+    target = PlanSearch(p, m, d, KANOA, enc, rules, Limits())
+    allocation, _ = best_orders(p, m)  # r5 undeployed, r3 and r4 2 over the limit of 4
+    x = enc.encode(allocation)
+    fixed = AllocationRepair(enc)._do(None, x[None, :].copy())[0]
+    out: dict = {}
+    target._evaluate(np.array([x, fixed]), out)
+    broken, repaired = target.archive
+    assert not broken.feasible and broken.evaluation is None
+    assert repaired.evaluation is not None and is_valid_allocation(p, repaired.allocation, rules)
+    # 2 + 2 instances over limits + 1 undeployed robot, of 16 robot slots + 5 robots
+    assert out["G"][0, 0] == pytest.approx(1 + 5 / 21)
+    assert out["G"][1, 0] == (-1.0 if repaired.feasible else repaired.evaluation.violation)
+    assert out["G"][1, 0] < 1
+
+
+# ---- minimum success probability: every caller of kanoa.evaluate gets it
+
+
+def test_minimum_success_makes_evaluate_infeasible(tmp_path, hospital_file) -> None:
+    p, m, d = variant(
+        tmp_path, hospital_file, "sure", "time available: 100\n    minimum success probability: 0.9"
+    )
+    allocation, orders = best_orders(p, m)
+    ev = evaluate(p, m, d, allocation, orders, KANOA, plan=True)
+    assert ev.status == "ok" and not ev.feasible and ev.objectives is None
+    assert "success probability below the minimum 0.9" in ev.reason
+    assert "0.581557114" in ev.reason  # the success found
+    assert ev.violation == pytest.approx((0.9 - 0.581557114) / 0.9)
+    lax = variant(
+        tmp_path, hospital_file, "lax", "time available: 100\n    minimum success probability: 0.58"
+    )
+    assert evaluate(*lax, allocation, orders, KANOA).feasible
+
+
+def test_search_applies_the_minimum_success(tmp_path, hospital_file) -> None:
+    p, m, d = variant(
+        tmp_path,
+        hospital_file,
+        "sure",
+        "time available: 100\n    minimum success probability: 0.59",
+    )
+    result = search(p, m, d, KANOA, Settings(population=8, generations=2, stall=0))
+    assert not result.front
+    assert any(
+        "success probability below the minimum 0.59" in (c.reason or "") for c in result.archive
+    )
+
+
+# ---- hypervolume
+
+
+def candidate(vector):
+    return Candidate(
+        0, 0, (), Allocation(()), Orders(()), True, Objectives(*vector), None, 0, 0, 0.0
+    )
+
+
+def test_hypervolume_exact_value() -> None:
+    """Normalised by (1, 10, 100): (0.5, 0.2, 0.5) and (0.25, 0.5, 0.8). Their boxes up to
+    (1, 1, 1): 0.5 * 0.8 * 0.5 = 0.2 and 0.75 * 0.5 * 0.2 = 0.075, overlapping in
+    0.5 * 0.5 * 0.2 = 0.05: 0.225. A point on the reference box adds nothing."""
+    front = [candidate((0.5, 2, 50)), candidate((0.25, 5, 80)), candidate((0.1, 10, 1))]
+    assert hypervolume(front, (1.0, 10.0, 100.0)) == pytest.approx(0.225, abs=1e-12)
+    assert hypervolume(front[:1], (1.0, 10.0, 100.0)) == pytest.approx(0.2, abs=1e-12)
+
+
+def test_reference_point_without_time_available(tmp_path, hospital_file) -> None:
+    p, m, d = variant(tmp_path, hospital_file, "free", "")
+    assert p.constraints.time_available is None
+    # Per instance, its robots x the slowest robot that may do it over the longest distance
+    # (19, room3 to room1, at velocity 1) plus its task time: move 2 x (19 + 10) twice; four
+    # rooms of notify (19 + 1), floor (19 + 5), sanitise (19 + 4): 116 + 4 x 67 = 384.
+    longest = max(d.table.values())
+    assert longest == 19
+    assert reference_point(p, m, d, KANOA) == (1.0, 5 * 384.0, 16 * 19.0)
+    with_limit = setup(hospital_file)
+    assert reference_point(*with_limit)[1] == 5 * 100.0
+    # no feasible point falls outside the box (before: idle reference 5 x 1)
+    result = search(p, m, d, KANOA, Settings(population=8, generations=2, stall=0))
+    ref = result.reference_point
+    assert all(c.vector[1] < ref[1] for c in result.archive if c.feasible)
+    assert max(c.vector[1] for c in result.archive if c.feasible) >= 5
