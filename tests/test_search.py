@@ -10,6 +10,7 @@ from collections import Counter
 
 import numpy as np
 import pytest
+from conftest import reference
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -63,12 +64,30 @@ def test_hospital_front_with_default_settings(hospital_file) -> None:
     result = search(p, m, d, KANOA, Settings(seed=3))
     elapsed = time.perf_counter() - start
     assert rounded(result.front) == FRONT
-    # each point dominates all ten points of the paper's Table 1 (failure >= 0.4184, idle >= 1,
-    # travel >= 80)
     assert all(c.feasible for c in result.front)
     assert 0 < result.cache_hit_rate < 1 and result.hypervolume > 0.47
     assert result.generations[-1].front_size == 2
     assert elapsed < 60  # the 10 s figure is measured by `make bench`
+
+
+def _dominates(a: tuple[float, ...], b: tuple[float, ...]) -> bool:
+    return all(x <= y + 1e-9 for x, y in zip(a, b, strict=True)) and a != b
+
+
+def test_the_front_dominates_the_papers_table_1() -> None:
+    import csv
+
+    with reference("hospital", "optimalData.csv").open() as f:
+        table_1 = [
+            (float(r["prob"]), float(r["idle"]), float(r["travel"])) for r in csv.DictReader(f)
+        ]
+    assert len(table_1) == 10
+    best_idle, best_travel = FRONT  # idle 1 / travel 57 and idle 2 / travel 56
+    assert all(_dominates(best_idle, t) for t in table_1)
+    beaten = [t for t in table_1 if _dominates(best_travel, t)]
+    assert len(beaten) == 9
+    [left] = set(table_1) - set(beaten)
+    assert left[1] < best_travel[1]  # the only one with less idle than the second point
 
 
 def test_front_is_the_exact_non_dominated_subset_of_the_archive(hospital_file) -> None:
