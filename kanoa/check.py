@@ -1,7 +1,9 @@
 """Model checking one cluster MDP with Storm (stormpy): feasibility, success, idle, travel.
 
-Every model follows one convention: labels "done" (every robot finished its order) and
-"failed" (some task failed), reward structures "idle" and "travel". The four properties:
+Every model follows one convention: labels "done" (every robot finished its order), "failed"
+(some task failed) and "success" (none failed), reward structures "idle" and "travel". The
+four properties (the paper's `Pmin=? [G "success"]` gives the same success value on a feasible
+model: every order is run to the end, so it is the product of every success factor):
 
     feasible  Pmax=? [F "done"]
     success   Pmax=? [!"failed" U ("done" & !"failed")]   (a failing last step is no success)
@@ -16,6 +18,7 @@ result with status "limit", never a dead or hung process.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import math
 import multiprocessing
 import os
@@ -39,7 +42,9 @@ PROPERTIES = {
     "idle": 'R{"idle"}min=? [F "done"]',
     "travel": 'R{"travel"}min=? [F "done"]',
 }
-PROPERTIES_TEXT = "".join(f"// {k}\n{v};\n" for k, v in PROPERTIES.items())
+PROPERTIES_TEXT = "".join(f"// {k}\n{v};\n" for k, v in PROPERTIES.items()) + (
+    '// the paper\'s success property: Pmin=? [G "success"]\n'
+)
 
 DEFAULT_MAX_STATES = 2_000_000
 DEFAULT_TIME_LIMIT = 60.0
@@ -117,11 +122,16 @@ def _check_with_alarm(
     at once after, or Storm kills the process)."""
     developer.install_signal_handler(1)
     developer.set_timeout_alarm(max(1, math.ceil(time_limit)))
+    start = time.perf_counter()
     try:
         return _check(model, max_states, scheduler)
     except RuntimeError as e:
         if "Abort" in str(e):
-            return CheckResult("limit", message=f"time limit of {time_limit:g} s reached")
+            return CheckResult(
+                "limit",
+                message=f"time limit of {time_limit:g} s reached",
+                build_time=time.perf_counter() - start,
+            )
         return CheckResult("error", message=str(e).splitlines()[0] if str(e) else "Storm error")
     finally:
         developer.reset_timeout_alarm()
@@ -221,7 +231,13 @@ def _scratch() -> str:
     )
 
 
-def _child(conn: Any, model: str, max_states: int, time_limit: float, scheduler: bool) -> None:
+def _child(
+    conn: Any, noise: int, model: str, max_states: int, time_limit: float, scheduler: bool
+) -> None:
+    # Storm writes to fds 1 and 2 past its log level ("ERROR: The program received signal
+    # 14 ...", "Explored N states ... before abort"): into the parent's file, not the terminal.
+    os.dup2(noise, 1)
+    os.dup2(noise, 2)
     limit = _BASE_BYTES + _BYTES_PER_STATE * max_states
     resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
     try:
@@ -238,21 +254,28 @@ def _check_in_child(model: str, max_states: int, time_limit: float, scheduler: b
     ctx = multiprocessing.get_context("fork")
     parent, child = ctx.Pipe(duplex=False)
     start = time.perf_counter()
-    proc = ctx.Process(target=_child, args=(child, model, max_states, time_limit, scheduler))
-    proc.start()
-    child.close()
-    result: CheckResult | None = None
-    try:
-        if parent.poll(time_limit + 5):
-            try:
-                result = parent.recv()
-            except EOFError:
-                result = None
-        proc.join(timeout=1)
-    finally:  # also on Ctrl-C: never leave a model checker behind
-        if proc.is_alive():
-            proc.kill()
-            proc.join()
+    with tempfile.TemporaryFile(dir=_scratch()) as noise:  # the child's stdout and stderr
+        proc = ctx.Process(
+            target=_child,
+            args=(child, noise.fileno(), model, max_states, time_limit, scheduler),
+        )
+        proc.start()
+        child.close()
+        result: CheckResult | None = None
+        try:
+            if parent.poll(time_limit + 5):
+                try:
+                    result = parent.recv()
+                except EOFError:
+                    result = None
+            proc.join(timeout=1)
+        finally:  # also on Ctrl-C: never leave a model checker behind
+            if proc.is_alive():
+                proc.kill()
+                proc.join()
+            parent.close()
+        noise.seek(0)
+        said = _last_line(noise.read())
     if result is None:
         elapsed = time.perf_counter() - start
         if elapsed >= time_limit:
@@ -262,7 +285,16 @@ def _check_in_child(model: str, max_states: int, time_limit: float, scheduler: b
         # Storm aborts (std::bad_alloc) or is killed when it hits the memory limit.
         return CheckResult(
             "limit",
-            message=f"the model checker stopped at the memory limit (exit {proc.exitcode})",
+            message=f"the model checker stopped at the memory limit (exit {proc.exitcode})"
+            + (f": {said}" if said else ""),
             build_time=elapsed,
         )
+    if result.status == "error" and said:
+        return dataclasses.replace(result, message=f"{result.message} ({said})")
     return result
+
+
+def _last_line(noise: bytes) -> str:
+    """The last line the child printed, for a failure's message (the rest is Storm chatter)."""
+    lines = [x.strip() for x in noise.decode(errors="replace").splitlines() if x.strip()]
+    return lines[-1][:200] if lines else ""

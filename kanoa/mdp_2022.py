@@ -40,7 +40,8 @@ their done flags and for the clocks of the predecessors' robots that are not its
 the synchronised command (the partners' clocks are equal there). The robots of a joint
 predecessor are all its partners.
 
-Model convention (kanoa/check.py): labels "done" and "failed", rewards "idle" and "travel";
+Model convention (kanoa/check.py): labels "done", "failed" and "success" (= not failed: the
+original's formula, for the paper's `Pmin=? [G "success"]`), rewards "idle" and "travel";
 travel is the sum of the rounded-up hop distances, without the semantics' +1.
 """
 
@@ -49,8 +50,27 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable
 
-from kanoa.mdp import PrismModel, ident
+from kanoa.mdp import Naming, PrismModel, ids_note, prism_ids
 from kanoa.semantics import Job, Step
+
+NAMING_2022 = Naming(
+    frozenset({"TT", "maxIdle", "done", "failed", "outcome", "some_safe"}),
+    (
+        "{r}",
+        "{r}_order",
+        "{r}_t",
+        "{r}_idled",
+        "{r}_hops",
+        "{r}_fail",
+        "{r}_travel",
+        "{r}_recover",
+        "{r}_idle",
+        "{r}_read",
+        "{r}_go",
+    ),
+    ("{i}_joint", "{i}_done", "{i}_start", "{i}_en"),
+    ("{r}_{i}_travel", "{r}_{i}_time", "{r}_{i}_p", "{r}_{i}", "{r}_{i}_go"),
+)
 
 
 def build_mdp_2022(job: Job, *, reduced: bool = True) -> PrismModel:
@@ -60,6 +80,9 @@ def build_mdp_2022(job: Job, *, reduced: bool = True) -> PrismModel:
     for the reduced models (hospital: at most 227 states against bounds of up to 7e6)."""
     builder = _Builder(job)
     return builder.reduced() if reduced else builder.unreduced()
+
+
+PAPER = '// the paper\'s: Pmin=? [G "success"]'
 
 
 def _and(terms: Iterable[str]) -> str:
@@ -85,12 +108,9 @@ def _int(x: float) -> int:
 class _Builder:
     def __init__(self, job: Job) -> None:
         self.job = job
-        self.rid = {r.robot: ident(r.robot) for r in job.robots}
-        self.iid = {i: ident(i) for i in job.instances}
-        names = [*self.rid.values(), *self.iid.values()]
-        if len(set(names)) < len(names):
-            # every generated name is a robot or instance name plus a suffix
-            raise ValueError(f"robot and instance names collide as PRISM identifiers: {names}")
+        self.ids = prism_ids(job, NAMING_2022)
+        self.rid = self.ids.robot
+        self.iid = self.ids.instance
         self.steps = {r.robot: r.steps for r in job.robots}
         self.rank = {r.robot: k for k, r in enumerate(job.robots)}
 
@@ -150,6 +170,7 @@ class _Builder:
             "",
             f"// kanoa cluster model, semantics {job.semantics.name}, {encoding}",
             f"// robots: {', '.join(r.robot for r in job.robots)}",
+            *ids_note(self.ids),
             "",
             f"const int TT = {job.time_available}; // time available",
         ]
@@ -217,6 +238,7 @@ class _Builder:
             f"formula done = {_and(done)};",
             'label "done" = done;',
             f'label "failed" = {failed or "false"};',
+            f'label "success" = !({failed or "false"}); {PAPER}',
             "",
             *self.rewards(
                 "idle", [f"  [{self.rid[rs.robot]}_idle] true : 1;" for rs in job.robots]
@@ -416,6 +438,7 @@ class _Builder:
             f"formula done = {done};",
             'label "done" = done;',
             'label "failed" = failed;',
+            f'label "success" = !failed; {PAPER}',
             "",
             *self.rewards("idle", idle),
             *self.rewards("travel", travel),

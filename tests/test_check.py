@@ -1,4 +1,4 @@
-"""Checking models with Storm in this process: Ctrl-C must always reach Python."""
+"""Checking models with Storm: Ctrl-C always reaches Python; limits stop a check quietly."""
 
 from __future__ import annotations
 
@@ -8,6 +8,8 @@ import sys
 import time
 
 import pytest
+
+from kanoa.check import check_cluster
 
 # A process like the kanoa command's (runner imported first: one thread), checking models in a
 # loop until interrupted.
@@ -47,3 +49,58 @@ def test_ctrl_c_during_checks_is_never_swallowed(delay: float) -> None:
     finally:
         proc.kill()
         proc.wait()
+
+
+# ---- limits: the time limit and the state cap really stop a check, quietly and quickly
+
+
+def _grid(n: int) -> str:
+    """A model of (n+1)^3 states that follows the model convention (no builder bound)."""
+    return f"""mdp
+module grid
+  x : [0..{n}] init 0;
+  y : [0..{n}] init 0;
+  z : [0..{n}] init 0;
+  [] x<{n} -> 0.5: (x'=x+1) + 0.5: (y'=min(y+1, {n}));
+  [] y<{n} -> (y'=y+1);
+  [] z<{n} -> (z'=z+1);
+endmodule
+label "done" = x={n};
+label "failed" = false;
+rewards "idle"
+  true : 1;
+endrewards
+rewards "travel"
+  true : 1;
+endrewards
+"""
+
+
+def test_time_limit_stops_a_long_build_and_storm_stays_off_the_terminal(capfd) -> None:
+    # 8e6 states take Storm well over 10 s to build; the alarm stops it after 1 s
+    start = time.perf_counter()
+    timed = check_cluster(_grid(200), max_states=10**8, time_limit=1)
+    elapsed = time.perf_counter() - start
+    assert timed.status == "limit" and timed.message == "time limit of 1 s reached"
+    assert 0.9 < timed.build_time <= elapsed < 6
+    # Storm's "ERROR: The program received signal 14 ..." and "Explored N states ... before
+    # abort" went to the child's fds 1 and 2, i.e. the user's terminal
+    out, err = capfd.readouterr()
+    assert (out, err) == ("", "")
+
+
+def test_state_cap_stops_a_model_and_sizes_and_times_are_reported(capfd) -> None:
+    text = _grid(30)  # 29791 states
+    capped = check_cluster(text, max_states=1000)
+    assert capped.status == "limit" and capped.message == "29791 states > 1000"
+    assert capped.transitions > capped.choices > capped.states == 29791
+    assert capped.build_time > 0 and capped.check_time == 0
+    # the same model under the cap, in this process (bounded) and in a child (unbounded)
+    here = check_cluster(text, state_bound=29791, max_states=10**5)
+    child = check_cluster(text, max_states=10**5)
+    for r in (here, child):
+        assert r.status == "ok" and r.feasible == 1.0
+        sizes = (r.states, r.transitions, r.choices)
+        assert sizes == (capped.states, capped.transitions, capped.choices)
+        assert r.build_time > 0 and r.check_time > 0
+    assert capfd.readouterr() == ("", "")

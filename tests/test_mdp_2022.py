@@ -5,10 +5,12 @@ from __future__ import annotations
 import dataclasses
 import math
 import re
+import tempfile
 from pathlib import Path
 
 import pytest
 import reference_data as ref
+import stormpy
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 from jobs import jobs_of
@@ -85,6 +87,33 @@ def test_generated_models_give_the_reference_models_values(k: int) -> None:
     # Same shape as the original: the very same reachable states (23496 / 45834 / 434).
     assert unreduced_states == original_states
     assert reduced_states <= 30 and reduced_states * 30 < original_states
+
+
+def _value(text: str, prop: str) -> float:
+    """One property's value at the initial state, on a model given as text."""
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / "model.prism"
+        path.write_text(text)
+        program = stormpy.parse_prism_program(str(path))
+    (formula,) = stormpy.parse_properties(prop, program)
+    model = stormpy.build_model(program, [formula])
+    return stormpy.model_checking(model, formula).get_value(model.initial_states[0])
+
+
+@pytest.mark.parametrize("k", [0, 1, 2])
+def test_the_papers_success_property_runs_on_our_models(k: int) -> None:
+    """`Pmin=? [G success]` (the paper's, on the original's formula `success`) gives the same
+    value on the original's model as `Pmin=? [G "success"]` on ours, reduced or not: the
+    product of every success factor, which is also our success property's value."""
+    text = ref.reference(*PARETO, f"Allocation17_9_{k}.prism").read_text()
+    robots = set(re.findall(r"^module (\w+)", text, re.M))
+    (job,) = [j for j in reference_jobs("Allocation17", 9) if {r.robot for r in j.robots} == robots]
+    original = _value(text, "Pmin=? [G success]")
+    assert 0.5 < original < 0.95
+    for reduced in (True, False):
+        ours = build_mdp_2022(job, reduced=reduced).text
+        assert math.isclose(_value(ours, 'Pmin=? [G "success"]'), original, abs_tol=1e-9)
+        assert math.isclose(check(ours)[0][1], original, abs_tol=1e-9)
 
 
 def test_table_1_row_1_is_reproduced() -> None:
@@ -286,8 +315,11 @@ def test_edge_cases_no_idle_limit_a_robot_without_steps_and_name_clashes() -> No
     lazy = dataclasses.replace(one, robots=(*one.robots, RobotSteps("z", "l", ())))
     (red, _), (unred, _) = both(lazy)
     assert same(red, unred, (1.0, 0.9, 0.0, 1.0))
-    with pytest.raises(ValueError, match="collide"):
-        build_mdp_2022(_job({"a": [("m/1", 1, 1)], "b": [("m_1", 1, 1)]}, {}))
+    # `m/1` and `m_1` are both `m_1` as identifiers (this raised ValueError): indexed ids
+    clash = _job({"a": [("m/1", 1, 1)], "b": [("m_1", 2, 1)]}, {})
+    assert "I0_m_1" in build_mdp_2022(clash).text and "I1_m_1" in build_mdp_2022(clash).text
+    (red, _), (unred, _) = both(clash)
+    assert same(red, unred, (1.0, 0.81, 0.0, 3.0))
 
 
 def test_models_parse_without_storm_warnings(tmp_path: Path) -> None:
