@@ -7,7 +7,7 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from kanoa.mdp import ident
+from kanoa.mdp import robot_ids
 from kanoa.semantics import Job
 
 PLAN_FORMAT = "kanoa-plan/1"
@@ -100,9 +100,10 @@ def steps_from_path(
     on, its clock holds the end of that step (both encodings keep the clock that way)."""
     ends: dict[str, list[int]] = {r.robot: [] for r in job.robots}
     last: dict[str, int] = {r.robot: 0 for r in job.robots}
+    ids = robot_ids(job)  # the model's own names: indexed when readable ones would clash
     for _, values in path:
         for r in job.robots:
-            rid = ident(r.robot)
+            rid = ids[r.robot]
             k = int(values[f"{rid}_order"])
             while last[r.robot] < k:
                 ends[r.robot].append(int(values[f"{rid}_t"]))

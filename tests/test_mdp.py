@@ -4,25 +4,29 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 
 import pytest
-from hypothesis import HealthCheck, given, settings
+import stormpy
+from hypothesis import HealthCheck, assume, event, given, reject, settings
 from hypothesis import strategies as st
 from jobs import jobs_of
-from oracle import earliest_schedule
+from oracle import earliest_schedule, oracle_objectives, plan_from_schedule
+from plan_rules import plan_violations
 from storm_warnings import assert_storm_reads_cleanly
 from strategies import small_problems
 
-from kanoa.allocate import Allocation
-from kanoa.check import check_cluster
+from kanoa.allocate import Allocation, allocations
+from kanoa.check import PROPERTIES, check_cluster
 from kanoa.cluster import cluster_robots
-from kanoa.evaluate import check_job
+from kanoa.evaluate import check_job, cluster_jobs, evaluate
 from kanoa.instances import expand_mission
-from kanoa.language import parse_file
-from kanoa.mdp import build_mdp
-from kanoa.orders import Orders
-from kanoa.problem import Problem
-from kanoa.semantics import KANOA, Job, make_job
+from kanoa.language import parse, parse_file
+from kanoa.mdp import NAMING, VARIANTS, build_mdp, identifiers, prism_ids, robot_ids
+from kanoa.mdp_2022 import NAMING_2022
+from kanoa.orders import Orders, random_orders
+from kanoa.problem import Problem, ProblemError
+from kanoa.semantics import KANOA, KANOA_2022, Job, RobotSteps, make_job
 from kanoa.world import distances, needed_pairs
 
 R3 = ("m3/0", "m3/1/0", "m3/1/1", "m4/0", "m4/1/0", "m4/1/1")
@@ -89,21 +93,31 @@ def test_compact_models_grow_with_steps_not_their_product(hospital_file) -> None
     assert max(sizes) < 40
 
 
+MAX_IDLE = st.one_of(st.none(), st.integers(0, 4))
+
+
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     small_problems(max_robots=3, max_mission=3, global_rules=False, areas=False),
     st.integers(0, 100),
+    MAX_IDLE,
 )
-def test_reduction_1_blocked_idle_equals_unreduced(problem: Problem, seed: int) -> None:
-    problem = _tight(problem, 18)
+def test_reduction_1_blocked_idle_equals_unreduced(
+    problem: Problem, seed: int, max_idle: int | None
+) -> None:
+    problem = _tight(problem, 18, max_idle)
     for job in jobs_of(problem, seed):
+        assert job.max_idle == max_idle
         assert values(job, "blocked") == values(job, "full"), build_mdp(job, variant="full").text
 
 
 @settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(small_problems(max_robots=3, global_rules=False, areas=False), st.integers(0, 100))
-def test_reduction_2_compact_equals_blocked_and_the_oracle(problem: Problem, seed: int) -> None:
-    for job in jobs_of(_tight(problem, 30), seed):
+@given(small_problems(max_robots=3, global_rules=False, areas=False), st.integers(0, 100), MAX_IDLE)
+def test_reduction_2_compact_equals_blocked_and_the_oracle(
+    problem: Problem, seed: int, max_idle: int | None
+) -> None:
+    for job in jobs_of(_tight(problem, 30, max_idle), seed):
+        assert job.max_idle == max_idle
         compact = values(job, "compact")
         assert compact == values(job, "blocked")
         oracle = earliest_schedule(job)
@@ -140,8 +154,8 @@ def test_storm_agrees_with_the_earliest_schedule_under_tight_limits(
                 assert math.isclose(travel, expected.travel, abs_tol=1e-6)
 
 
-def _tight(problem: Problem, time: int) -> Problem:
-    c = dataclasses.replace(problem.constraints, time_available=time)
+def _tight(problem: Problem, time: int, max_idle: int | None = None) -> Problem:
+    c = dataclasses.replace(problem.constraints, time_available=time, max_idle=max_idle)
     return dataclasses.replace(problem, constraints=c)
 
 
@@ -189,3 +203,290 @@ def test_models_parse_without_warnings_and_reload_from_disk(
         if not (variant == "full" and k > 0)  # unreduced cleaner models take seconds
     ]
     assert_storm_reads_cleanly(tmp_path, texts)
+
+
+# ---- sizes as Storm reports them
+
+
+def test_sizes_are_storms_own(hospital_file, tmp_path) -> None:
+    (movers, _, _) = hospital_jobs(
+        hospital_file, {"r1": ("m1", "m2"), "r2": ("m1", "m2"), "r3": R3, "r4": R4}
+    )
+    for variant in VARIANTS:
+        text = build_mdp(movers, variant=variant).text
+        r = check_cluster(text, max_states=10**6)
+        path = tmp_path / f"{variant}.prism"
+        path.write_text(text)
+        program = stormpy.parse_prism_program(str(path))
+        model = stormpy.build_model(
+            program, stormpy.parse_properties(";".join(PROPERTIES.values()), program)
+        )
+        assert (r.states, r.transitions, r.choices) == (
+            model.nr_states,
+            model.nr_transitions,
+            model.nr_choices,
+        )
+        assert r.transitions >= r.choices >= r.states > 0
+        if variant == "compact":  # one path and its failed twin: one choice per state
+            assert r.choices == r.states
+        else:
+            assert r.choices > r.states
+
+
+# ---- the paper's success property
+
+
+def test_the_papers_success_property_runs_on_our_models(hospital_file, tmp_path) -> None:
+    jobs = hospital_jobs(
+        hospital_file, {"r1": ("m1", "m2"), "r2": ("m1", "m2"), "r3": R3, "r4": R4}
+    )
+    for k, job in enumerate(jobs):
+        for variant in ("compact", "blocked", "full") if k == 0 else ("compact", "blocked"):
+            text = build_mdp(job, variant=variant).text
+            path = tmp_path / "model.prism"
+            path.write_text(text)
+            program = stormpy.parse_prism_program(str(path))
+            (prop,) = stormpy.parse_properties('Pmin=? [G "success"]', program)
+            model = stormpy.build_model(program, [prop])
+            always = stormpy.model_checking(model, prop).get_value(model.initial_states[0])
+            expected = math.prod(s.success for r in job.robots for s in r.steps)
+            assert math.isclose(always, expected, abs_tol=1e-9), (k, variant)
+            assert math.isclose(values(job, variant)[1], expected, abs_tol=1e-9)
+
+
+# ---- PRISM names: clashing and reserved names still give models Storm reads
+
+CLASHING = """\
+ProblemSpecification {
+WorldModel:
+    a : (x 0.0 y 0.0)
+    b : (x 3.0 y 4.0)
+TasksModel:
+    t1 : 1 robots needed
+    t2 : 2 robots needed
+    c : subtasks [t1, t1] ordered: true
+RobotsModel:
+  robots:
+    ROBOT1: at initial location a has velocity 1.0
+        can do (t1 - time required: 1.0, success probability: 0.9,
+                t2 - time required: 2.0, success probability: 0.8)
+    ROBOT2: at initial location b has velocity 2.0
+        can do (t1 - time required: 3.0, success probability: 0.7,
+                t2 - time required: 1.0, success probability: 0.95)
+    ROBOT3: at initial location a has velocity 1.0
+        can do (t1 - time required: 2.0, success probability: 0.99)
+Mission:
+    M1: compound task c at b
+    M2: atomic task t1 at a
+    M3: atomic task t2 at b
+    M4: atomic task t1 at b
+    time available: 14
+}
+"""
+# `min` and `outcome` clash with a keyword and a module; instance `m3/0` of `m3` and the
+# mission task `m3_0` are both `m3_0`; robot `end_x`'s clock `end_x_t` is the end variable
+# of instance `x_t`; `done` and `TT` are fixed names of the two encodings.
+NASTY = {
+    "ROBOT1": "min",
+    "ROBOT2": "outcome",
+    "ROBOT3": "end_x",
+    "M1": "m3",
+    "M2": "m3_0",
+    "M3": "x_t",
+    "M4": '"TT"',
+}
+PLAIN = {"ROBOT1": "ra", "ROBOT2": "rb", "ROBOT3": "rc", "M1": "ma", "M2": "mb", "M3": "mc"}
+PLAIN["M4"] = "md"
+
+
+def _named(names: dict[str, str]) -> Problem:
+    text = CLASHING
+    for key, name in names.items():
+        text = text.replace(key, name)
+    return parse(text, "clashing.mydsl")
+
+
+def _renamed(names: dict[str, str], key: str) -> str:
+    """A robot or instance id of the PLAIN problem under other names."""
+    head, *rest = key.split("/")
+    back = {v: k for k, v in PLAIN.items()}
+    return "/".join([names[back[head]].strip('"'), *rest])
+
+
+@pytest.mark.parametrize("semantics", [KANOA, KANOA_2022], ids=lambda s: s.name)
+def test_clashing_and_reserved_names_give_models_storm_reads(semantics, tmp_path) -> None:
+    plain, nasty = _named(PLAIN), _named(NASTY)
+    texts, paths = [], 0
+    for seed in range(3):
+        mission = expand_mission(plain)
+        table = distances(plain, needed_pairs(plain, mission.sites))
+        a = allocations(plain, 1, seed=seed)[0]
+        o = random_orders(mission, a, 1, seed=seed)[0]
+        # the very same allocation and orders under the nasty names
+        a2 = Allocation(
+            tuple((_renamed(NASTY, i), tuple(_renamed(NASTY, r) for r in rs)) for i, rs in a.robots)
+        )
+        o2 = Orders.of_mapping(
+            {_renamed(NASTY, r): [_renamed(NASTY, i) for i in seq] for r, seq in o.sequences}
+        )
+        m2 = expand_mission(nasty)
+        t2 = distances(nasty, needed_pairs(nasty, m2.sites))
+        jobs = cluster_jobs(plain, mission, table, a, o, semantics)
+        jobs2 = cluster_jobs(nasty, m2, t2, a2, o2, semantics)
+        assert len(jobs) == len(jobs2)
+        for job, job2 in zip(jobs, jobs2, strict=True):
+            for reduced in (True, False):
+                model, model2 = build_mdp(job, reduced=reduced), build_mdp(job2, reduced=reduced)
+                texts.append(model2.text)
+                r = check_cluster(model.text, state_bound=model.state_bound)
+                r2 = check_cluster(model2.text, state_bound=model2.state_bound)
+                assert r.status == r2.status == "ok", r2.message
+                assert (r.feasible, r.idle, r.travel) == (r2.feasible, r2.idle, r2.travel)
+                assert math.isclose(r.success, r2.success, abs_tol=1e-12)
+                assert (r.states, r.transitions) == (r2.states, r2.transitions)
+        # plans read the policy's path by the model's own (possibly indexed) names
+        e, e2 = (
+            evaluate(plain, mission, table, a, o, semantics, plan=True),
+            evaluate(nasty, m2, t2, a2, o2, semantics, plan=True),
+        )
+        assert e.feasible == e2.feasible and e.objectives == e2.objectives
+        if e.feasible:
+            steps = [[(s.instance, s.start, s.end) for s in seq] for _, seq in e.plan.robots]
+            steps2 = [[(s.instance, s.start, s.end) for s in seq] for _, seq in e2.plan.robots]
+            assert [[t[1:] for t in x] for x in steps] == [[t[1:] for t in x] for x in steps2]
+        for job2 in jobs2:
+            # the policy's path names each robot's order and clock by `robot_ids` (for plans)
+            path = check_cluster(build_mdp(job2).text, scheduler=True).path  # () if infeasible
+            for rid in robot_ids(job2).values() if path else ():
+                assert {f"{rid}_order", f"{rid}_t"} <= set(path[0][1]), path[0][1]
+                paths += 1
+    assert any("ids carry indices" in t for t in texts) and paths > 0
+    assert_storm_reads_cleanly(tmp_path, texts)
+
+
+NASTY_POOL = ["min", "outcome", "done", "failed", "finish", "TT", "maxIdle", "some_safe"]
+NASTY_POOL += ["end_x", "x_t", "t", "m_1", "m/1", "R0_a", "I0_a", "a", "a_b", "b_c", "R0", "I1"]
+NASTY_NAMES = st.one_of(st.sampled_from(NASTY_POOL), st.text("aRI01t_/", min_size=1, max_size=4))
+
+
+def _rename(job: Job, robots: list[str], instances: list[str]) -> Job:
+    r_map = dict(zip([r.robot for r in job.robots], robots, strict=False))
+    i_map = dict(zip(job.instances, instances, strict=False))
+    return dataclasses.replace(
+        job,
+        robots=tuple(
+            RobotSteps(
+                r_map[r.robot],
+                r.start,
+                tuple(dataclasses.replace(s, instance=i_map[s.instance]) for s in r.steps),
+            )
+            for r in job.robots
+        ),
+        predecessors={
+            i_map[i]: frozenset(map(i_map.get, ps)) for i, ps in job.predecessors.items()
+        },
+        partners={i_map[i]: tuple(map(r_map.get, rs)) for i, rs in job.partners.items()},
+    )
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    small_problems(max_robots=3, global_rules=False, areas=False),
+    st.integers(0, 100),
+    st.lists(NASTY_NAMES, min_size=40, max_size=40, unique=True),
+)
+def test_any_names_give_the_same_models_up_to_ids(
+    problem: Problem, seed: int, names: list[str]
+) -> None:
+    for semantics in (KANOA, KANOA_2022):
+        for job in jobs_of(_tight(problem, 30), seed, semantics):
+            renamed = _rename(job, names[:3], names[3:])
+            for one in (job, renamed):
+                assert len(set(prism_ids(one).robot.values())) == len(one.robots)
+            before, after = build_mdp(job), build_mdp(renamed)
+            a = check_cluster(before.text, state_bound=before.state_bound)
+            b = check_cluster(after.text, state_bound=after.state_bound)
+            assert a.status == b.status == "ok", (b.message, after.text)
+            assert (a.feasible, a.idle, a.travel, a.states) == (
+                b.feasible,
+                b.idle,
+                b.travel,
+                b.states,
+            )
+            assert math.isclose(a.success, b.success, abs_tol=1e-12)
+
+
+# ---- plans from Storm's min-idle policy on random problems
+
+
+@settings(
+    max_examples=40,
+    deadline=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much],
+)
+@given(
+    small_problems(max_robots=4),
+    st.integers(0, 100),
+    st.integers(20, 80),
+    st.one_of(st.none(), st.integers(0, 6)),
+)
+def test_storm_plans_pass_the_validator_and_equal_the_oracle(
+    problem: Problem, seed: int, time_available: int, max_idle: int | None
+) -> None:
+    problem = _tight(problem, time_available, max_idle)
+    mission = expand_mission(problem)
+    table = distances(problem, needed_pairs(problem, mission.sites))
+    try:
+        allocation = allocations(problem, 1, seed=seed)[0]
+    except ProblemError:  # the problem's rules admit no allocation
+        reject()
+    orders = random_orders(mission, allocation, 1, seed=seed)[0]
+    jobs = cluster_jobs(problem, mission, table, allocation, orders, KANOA)
+    failure, idle, travel, feasible = oracle_objectives(jobs)
+    # feasible, and with joint or ordered instances (most small problems have neither)
+    joint = any(len(rs) > 1 for j in jobs for rs in j.partners.values())
+    assume(feasible and (joint or any(j.awaited for j in jobs)))
+    found = evaluate(problem, mission, table, allocation, orders, KANOA, plan=True)
+    assert found.feasible and found.plan is not None, found.reason
+    plan = found.plan.to_json()
+    assert plan_violations(problem, plan, mission=mission, distances=table) == []
+    o = found.objectives
+    assert math.isclose(o.failure_probability, failure, abs_tol=1e-9)
+    assert math.isclose(o.idle, idle, abs_tol=1e-6)  # Storm's values carry float noise
+    assert math.isclose(o.travel, travel, abs_tol=1e-6)
+    # the policy's plan is the earliest schedule, step by step
+    assert plan["robots"] == plan_from_schedule(problem, jobs)["robots"]
+    event(f"idle {'> 0' if idle else '0'}")
+
+
+# words of the PRISM language our models use; every other identifier must come from a Naming
+PRISM_WORDS = {"mdp", "module", "endmodule", "const", "int", "double", "bool", "init"}
+PRISM_WORDS |= {"true", "false", "max", "min", "formula", "label", "rewards", "endrewards"}
+
+
+def _identifiers(text: str) -> set[str]:
+    body = re.sub(r'"[^"]*"', "", re.sub(r"//.*", "", text))
+    return set(re.findall(r"\b[A-Za-z_]\w*", body)) - PRISM_WORDS
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    small_problems(max_robots=3, max_mission=3, global_rules=False, areas=False),
+    st.integers(0, 100),
+    st.one_of(st.none(), st.integers(0, 4)),
+)
+def test_every_identifier_of_a_model_is_in_its_naming(
+    problem: Problem, seed: int, max_idle: int | None
+) -> None:
+    """So that the clash check sees every name the builders make."""
+    problem = _tight(problem, 12, max_idle)
+    for semantics, naming in ((KANOA, NAMING), (KANOA_2022, NAMING_2022)):
+        for job in jobs_of(problem, seed, semantics):
+            known = set(identifiers(prism_ids(job, naming), naming))
+            variants = VARIANTS if semantics is KANOA else ("compact", "full")
+            for variant in variants:
+                if semantics is KANOA:
+                    text = build_mdp(job, variant=variant).text
+                else:
+                    text = build_mdp(job, reduced=variant == "compact").text
+                assert _identifiers(text) <= known, _identifiers(text) - known
