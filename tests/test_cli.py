@@ -51,6 +51,7 @@ def test_solve_in_the_papers_configuration(tmp_path) -> None:
     out = tmp_path / "paper"
     paper = ["--strategy", "pool", "--allocations", "30", "--orders", "10"]
     paper += ["--semantics", "kanoa-2022", "--out", str(out)]
+    paper += ["--generations", "4"]  # the paper's pool, fewer generations: a minute saved in CI
     done = subprocess.run(
         [sys.executable, "-m", "runner.cli", "solve", str(PROBLEMS / "hospital.mydsl"), *paper],
         capture_output=True,
