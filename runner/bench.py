@@ -140,7 +140,7 @@ def main() -> int:
         table.add_column(col, justify="left" if col == "measure" else "right")
     for r in rows:
         table.add_row(*r)
-    console = Console()
+    console = Console(width=None if sys.stdout.isatty() else 140)  # no cut-off columns in logs
     console.print(table)
     console.print(_cluster_scaling(targets))
     console.print(_hospital_search(p, m, d, targets))

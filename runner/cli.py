@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 from collections.abc import Sequence
 
@@ -220,7 +221,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                 f"(the strategy is {args.strategy})\n"
             )
             return EXIT_BAD_INPUT
-    console = Console(emoji=False)  # ":x:" in a path or message is text, not an emoji
+    # ":x:" in a path or message is text, not an emoji; piped into a log, tables are not cut
+    # at rich's 80 columns (COLUMNS still wins).
+    width = None if sys.stdout.isatty() or "COLUMNS" in os.environ else 132
+    console = Console(emoji=False, width=width)
     errors = Console(stderr=True, highlight=False, soft_wrap=True, emoji=False)
     try:
         if args.command == "check":
