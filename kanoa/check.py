@@ -11,7 +11,8 @@ model: every order is run to the end, so it is the product of every success fact
     travel    R{"travel"}min=? [F "done"]
 
 Limits: a model whose builder cannot bound its states under `max_states` is built in a child
-process with a memory limit; every build runs under a time limit. A model over a limit gives a
+process with a memory limit (one long-lived checker process, replaced when a model kills it or
+hits a limit); every build runs under a time limit. A model over a limit gives a
 result with status "limit", never a dead or hung process.
 """
 
@@ -231,51 +232,129 @@ def _scratch() -> str:
     )
 
 
-def _child(
-    conn: Any, noise: int, model: str, max_states: int, time_limit: float, scheduler: bool
-) -> None:
-    # Storm writes to fds 1 and 2 past its log level ("ERROR: The program received signal
-    # 14 ...", "Explored N states ... before abort"): into the parent's file, not the terminal.
+# Requests served by one checker process before it is replaced: its memory cannot drift far.
+_REQUESTS_PER_CHECKER = 200
+
+
+def _serve(conn: Any, noise: int) -> None:
+    """The checker process: check each model sent, under its limits, and send the result back.
+    Storm writes to fds 1 and 2 past its log level ("ERROR: The program received signal 14
+    ...", "Explored N states ... before abort"): into the parent's file, not the terminal."""
     os.dup2(noise, 1)
     os.dup2(noise, 2)
-    limit = _BASE_BYTES + _BYTES_PER_STATE * max_states
-    resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
-    try:
-        result = _check_with_alarm(model, max_states, time_limit, scheduler)
-    except MemoryError:
-        result = CheckResult("limit", message="memory limit reached")
-    except Exception as e:  # report, do not die: the parent must learn what happened
-        result = CheckResult("error", message=f"{type(e).__name__}: {e}".splitlines()[0])
-    conn.send(result)
-    conn.close()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's: it stops this one
+    _, hard = resource.getrlimit(resource.RLIMIT_AS)
+    while True:
+        try:
+            model, max_states, time_limit, scheduler = conn.recv()
+        except EOFError:  # the parent is gone or done
+            return
+        limit = _BASE_BYTES + _BYTES_PER_STATE * max_states
+        if hard != resource.RLIM_INFINITY:
+            limit = min(limit, hard)
+        try:
+            resource.setrlimit(resource.RLIMIT_AS, (limit, hard))  # the soft limit, per model
+            result = _check_with_alarm(model, max_states, time_limit, scheduler)
+        except MemoryError:
+            result = CheckResult("limit", message="memory limit reached")
+        except Exception as e:  # report, do not die: the parent must learn what happened
+            result = CheckResult("error", message=f"{type(e).__name__}: {e}".splitlines()[0])
+        conn.send(result)
+        if result.status != "ok":
+            return  # after an abort Storm's state is suspect: the next model gets a new process
+
+
+class _Checker:
+    """A long-lived child process that checks models under a memory and a time limit. Forking
+    one per model cost about 36 ms each (a 2-core machine, the hospital's kanoa-2022 models:
+    59 ms against 22 ms in this process); one process serves many models instead, and a model
+    that kills it or runs over its time only costs a new one."""
+
+    def __init__(self) -> None:
+        ctx = multiprocessing.get_context("fork")
+        self.owner = os.getpid()
+        # The child's stdout and stderr; open for the checker's life, closed by stop().
+        self.noise = tempfile.TemporaryFile(dir=_scratch())  # noqa: SIM115
+        self.conn, child = ctx.Pipe()
+        self.proc = ctx.Process(target=_serve, args=(child, self.noise.fileno()), daemon=True)
+        self.proc.start()
+        child.close()
+        self.served = 0
+
+    def usable(self) -> bool:
+        return (
+            self.owner == os.getpid()
+            and self.proc.is_alive()
+            and self.served < _REQUESTS_PER_CHECKER
+        )
+
+    def check(
+        self, model: str, max_states: int, time_limit: float, scheduler: bool
+    ) -> tuple[CheckResult | None, str]:
+        """Storm's result (None if the process died or hung) and its last line of output."""
+        said_from = os.fstat(self.noise.fileno()).st_size
+        self.served += 1
+        result: CheckResult | None = None
+        try:
+            self.conn.send((model, max_states, time_limit, scheduler))
+            if self.conn.poll(time_limit + 5):
+                result = self.conn.recv()
+        except (EOFError, OSError):
+            result = None
+        except BaseException:  # Ctrl-C: never leave a model checker behind
+            self.stop()
+            raise
+        said_to = os.fstat(self.noise.fileno()).st_size
+        said = _last_line(os.pread(self.noise.fileno(), said_to - said_from, said_from))
+        if result is None or result.status != "ok":
+            self.stop()
+        return result, said
+
+    def stop(self) -> None:
+        if self.owner != os.getpid():
+            return  # a forked copy of the process that started it: not ours to stop
+        if self.proc.is_alive():
+            self.proc.kill()
+        self.proc.join()
+        self.conn.close()
+        self.noise.close()
+
+
+_checker: _Checker | None = None
+_checker_lock = threading.Lock()
+
+
+def stop_model_checker() -> None:
+    """Stop the checker process, if any (so that its CPU time and memory count as this
+    process's children); the next check that needs one starts a new one."""
+    global _checker
+    with _checker_lock:
+        if _checker is not None:
+            _checker.stop()
+            _checker = None
+
+
+def _forget_checker() -> None:
+    # In a forked child the parent's checker is not ours: start our own when one is needed.
+    global _checker
+    _checker = None
+
+
+os.register_at_fork(after_in_child=_forget_checker)
 
 
 def _check_in_child(model: str, max_states: int, time_limit: float, scheduler: bool) -> CheckResult:
-    ctx = multiprocessing.get_context("fork")
-    parent, child = ctx.Pipe(duplex=False)
+    global _checker
     start = time.perf_counter()
-    with tempfile.TemporaryFile(dir=_scratch()) as noise:  # the child's stdout and stderr
-        proc = ctx.Process(
-            target=_child,
-            args=(child, noise.fileno(), model, max_states, time_limit, scheduler),
-        )
-        proc.start()
-        child.close()
-        result: CheckResult | None = None
-        try:
-            if parent.poll(time_limit + 5):
-                try:
-                    result = parent.recv()
-                except EOFError:
-                    result = None
-            proc.join(timeout=1)
-        finally:  # also on Ctrl-C: never leave a model checker behind
-            if proc.is_alive():
-                proc.kill()
-                proc.join()
-            parent.close()
-        noise.seek(0)
-        said = _last_line(noise.read())
+    with _checker_lock:
+        if _checker is None or not _checker.usable():
+            if _checker is not None:
+                _checker.stop()
+            _checker = _Checker()
+        checker = _checker
+        result, said = checker.check(model, max_states, time_limit, scheduler)
+        if result is None or result.status != "ok":
+            _checker = None  # stopped: the next model gets a new process
     if result is None:
         elapsed = time.perf_counter() - start
         if elapsed >= time_limit:
@@ -285,7 +364,7 @@ def _check_in_child(model: str, max_states: int, time_limit: float, scheduler: b
         # Storm aborts (std::bad_alloc) or is killed when it hits the memory limit.
         return CheckResult(
             "limit",
-            message=f"the model checker stopped at the memory limit (exit {proc.exitcode})"
+            message=f"the model checker stopped at the memory limit (exit {checker.proc.exitcode})"
             + (f": {said}" if said else ""),
             build_time=elapsed,
         )

@@ -188,6 +188,9 @@ def _child(variant: Variant, conn: Any) -> None:
 
     try:
         pipeline(variant, emit)
+        from kanoa.check import stop_model_checker
+
+        stop_model_checker()  # reaped, so its CPU time and memory count in the usage
         usage = usage_message()
         emit("/usage", usage)
         conn.send(("messages", batch))

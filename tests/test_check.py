@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import multiprocessing
 import signal
 import subprocess
 import sys
@@ -9,6 +10,7 @@ import time
 
 import pytest
 
+from kanoa import check
 from kanoa.check import check_cluster
 
 # A process like the kanoa command's (runner imported first: one thread), checking models in a
@@ -104,3 +106,48 @@ def test_state_cap_stops_a_model_and_sizes_and_times_are_reported(capfd) -> None
         assert sizes == (capped.states, capped.transitions, capped.choices)
         assert r.build_time > 0 and r.check_time > 0
     assert capfd.readouterr() == ("", "")
+
+
+def _checker_pid() -> int | None:
+    return check._checker.proc.pid if check._checker is not None else None
+
+
+def test_one_checker_process_serves_many_models_and_a_limit_costs_only_a_new_one() -> None:
+    check.stop_model_checker()
+    models = [_grid(n) for n in (3, 4, 5, 6)]
+    here = [check_cluster(m, state_bound=10**4) for m in models]
+    child = [check_cluster(m) for m in models]  # no bound: in the checker process
+    assert [(r.states, r.feasible, r.idle) for r in child] == [
+        (r.states, r.feasible, r.idle) for r in here
+    ]
+    first = _checker_pid()
+    assert first is not None
+    assert check_cluster(models[0]).states == here[0].states and _checker_pid() == first
+    # a model over its time limit: that process is stopped, the next model gets a new one
+    assert check_cluster(_grid(200), max_states=10**8, time_limit=1).status == "limit"
+    assert _checker_pid() is None
+    assert check_cluster(models[1]).states == here[1].states
+    assert _checker_pid() not in (None, first)
+    check.stop_model_checker()
+    assert _checker_pid() is None
+
+
+def test_a_forked_process_starts_its_own_checker() -> None:
+    check_cluster(_grid(3))
+    parent = _checker_pid()
+    ctx = multiprocessing.get_context("fork")
+    reader, writer = ctx.Pipe(duplex=False)
+
+    def child() -> None:
+        inherited = check._checker
+        result = check_cluster(_grid(4))
+        writer.send((inherited is None, result.states, _checker_pid()))
+
+    proc = ctx.Process(target=child)
+    proc.start()
+    fresh, states, pid = reader.recv()
+    proc.join()
+    assert fresh and states == check_cluster(_grid(4), state_bound=10**4).states
+    assert pid not in (None, parent)
+    assert _checker_pid() == parent and check._checker.proc.is_alive()  # ours is untouched
+    check.stop_model_checker()
