@@ -35,6 +35,10 @@ def test_check_hospital_summary_under_two_seconds() -> None:
         assert heading in out.stdout
     assert "14 instances (2 joint)" in out.stdout
     assert "m3/1/0" in out.stdout and out.stderr == ""
+    # the clusters of one allocation: the movers together, the cleaners (all three or fewer)
+    rows = [x for x in out.stdout.splitlines() if x.startswith("│") and ":r" in x]
+    assert "r1, r2" in rows[0] and "m1:r1+r2 m2:r1+r2" in rows[0]
+    assert all(name in out.stdout.split("m1:r1+r2 m2:r1+r2")[1] for name in ("m3/0:", "m6/1/1:"))
 
 
 def test_check_warehouse_marks_roadmap_distances() -> None:
