@@ -314,7 +314,11 @@ class PlanSearch(PymooProblem):
     def prefill(self, X: np.ndarray) -> None:
         """Check, in one batch (in parallel when a pool is set), every cluster model of the
         new candidates that the cache does not hold yet. The evaluation that follows looks
-        each one up, and that lookup counts the Storm call as its miss."""
+        each one up, and that lookup counts the Storm call as its miss. Without a pool the
+        evaluations check the same models in the same order themselves: nothing to gain from
+        decoding and building every model twice."""
+        if self.pool is None:
+            return
         pending: dict[Key, Any] = {}
         for x in X:
             allocation, orders = self.encoding.decode(x)
