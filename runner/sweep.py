@@ -17,8 +17,10 @@ A sweep file (``sweeps/*.yaml``) is read with ``yaml.safe_load``; every defect i
       stall: 8                             # stop once the front is unchanged this long
       time_limit: 60                       # seconds: stop the search with the best front
       jobs: 1                              # processes checking models (not part of the key)
-    seeds: [1, 2]                          # or `repeats: 3` (seeds 1, 2, 3); default [1]
-    limits: {time: 120, memory: 2048}      # per variant run: wall seconds, MiB (optional)
+    seeds: [1, 2]                          # 0..2**32-1, or `repeats: 3` (seeds 1, 2, 3;
+                                           #   at most 1000); default [1]
+    limits: {time: 120, memory: 2048}      # per variant run: wall seconds, MiB of address
+                                           #   space, above what a process starts with
     axes:                                  # default axes of every variant (see below)
       time_available: [60, 100]
     variants:                              # default: one variant named after the problem
@@ -91,7 +93,8 @@ Variant names: ``<variant>-<tag>...-s<seed>``, one tag per axis in file order: `
 description of everything that determines a run (base problem file and its SHA-256, edits, axis
 values, search settings, seed, limits); ``Variant.key`` hashes it, so the same parameters give
 the same key across runs (for resuming). YAML anchors and ``<<`` merges work as usual; a key
-given twice in one mapping is an error.
+given twice in one mapping is an error, and so are aliases standing for more than
+``runner.yaml_file.MAX_ALIAS_VALUES`` values (a YAML bomb).
 """
 
 from __future__ import annotations
@@ -186,6 +189,11 @@ _WING_COLUMNS = 4
 _DEFAULT_GENERATIONS = Settings().generations  # as `kanoa solve`
 _DEFAULT_POPULATION = Settings().population
 _DEFAULT_ALLOCATIONS = 30
+# numpy's generators (pymoo's search) take seeds in 0..2**32-1 only, as `kanoa solve --seed`.
+MAX_SEED = 2**32 - 1
+# `repeats: n` makes n runs of every combination; more than this is a typo, not a sweep, and
+# would expand millions of variants before any work starts.
+MAX_REPEATS = 1000
 
 
 # ---- the public model
@@ -269,17 +277,34 @@ class Sweep:
     )
 
 
-def load_sweep(path: str | Path) -> Sweep:
+def load_sweep(path: str | Path, *, memory_floor_mb: int | None = None) -> Sweep:
     """Read a sweep file and its problems; raise the first defect as one ProblemError.
 
     Every variant is expanded and validated here, so a bad sweep fails before any work starts.
+    `memory_floor_mb`: the address space (MiB) a variant's process has when it starts (see
+    `process_address_space_mb`); a `memory` limit not above it could never be met.
     """
     file = str(path)
     data, root = read_yaml(path, "sweep file")
     doc = _Doc(file, _positions(root, file) if root is not None else {(): (None, Pos(1, 1, ""))})
+    doc.memory_floor_mb = memory_floor_mb or None
     sweep = _read_sweep(doc, data, Path(path))
     expand(sweep)
     return sweep
+
+
+def process_address_space_mb() -> int:
+    """This process's address space in MiB (VmSize of /proc/self/status), 0 when unknown (not
+    Linux). A variant's process is forked from a process like this one, so its RLIMIT_AS memory
+    limit must be above this."""
+    try:
+        with open("/proc/self/status", encoding="ascii", errors="replace") as status:
+            for line in status:
+                if line.startswith("VmSize:"):
+                    return int(line.split()[1]) // 1024  # kB
+    except (OSError, ValueError, IndexError):
+        pass
+    return 0
 
 
 def expand(sweep: Sweep) -> list[Variant]:
@@ -371,9 +396,9 @@ def _positions(root: yaml.Node, file: str) -> dict[YamlPath, tuple[Pos | None, P
     positions: dict[YamlPath, tuple[Pos | None, Pos]] = {(): (None, _node_pos(root))}
     constructor = yaml.constructor.SafeConstructor()
 
+    # read_yaml refused recursive aliases, deep nesting and aliases expanding far: the walk is
+    # as small as the file
     def walk(node: yaml.Node, path: YamlPath) -> None:
-        if len(path) > 50:  # recursive aliases: positions this deep are never asked for
-            return
         if isinstance(node, yaml.MappingNode):
             seen: set[Any] = set()
             for key_node, _ in node.value:  # the mapping's own keys; merged ones may repeat
@@ -441,6 +466,7 @@ class _Doc:
     def __init__(self, file: str, positions: Mapping[YamlPath, tuple[Pos | None, Pos]]) -> None:
         self.file = file
         self.positions = positions
+        self.memory_floor_mb: int | None = None  # see load_sweep
 
     def pos(self, path: YamlPath, key: bool = False) -> Pos | None:
         while path not in self.positions and path:
@@ -481,9 +507,20 @@ class _Doc:
                 raise self.error(f"missing key {key!r}{where}", path)
         return value
 
-    def integer(self, value: Any, path: YamlPath, minimum: int | None = None, why: str = "") -> int:
+    def integer(
+        self,
+        value: Any,
+        path: YamlPath,
+        minimum: int | None = None,
+        why: str = "",
+        maximum: int | None = None,
+    ) -> int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise self.wrong(path, value, "an integer")
+        if maximum is not None and not (minimum or 0) <= value <= maximum:
+            raise self.error(
+                f"{_name(path)} must be in {minimum or 0}..{maximum}{why}, not {value}", path
+            )
         if minimum is not None and value < minimum:
             raise self.error(f"{_name(path)} must be at least {minimum}, not {value}{why}", path)
         return value
@@ -540,9 +577,18 @@ class _Doc:
         items = self.items(value, path, what)
         return tuple(self.string(x, (*path, i)) for i, x in enumerate(items))
 
-    def integers(self, value: Any, path: YamlPath, minimum: int, why: str = "") -> tuple[int, ...]:
+    def integers(
+        self,
+        value: Any,
+        path: YamlPath,
+        minimum: int,
+        why: str = "",
+        maximum: int | None = None,
+    ) -> tuple[int, ...]:
         items = self.items(value, path, "integers")
-        return tuple(self.integer(x, (*path, i), minimum, why) for i, x in enumerate(items))
+        return tuple(
+            self.integer(x, (*path, i), minimum, why, maximum) for i, x in enumerate(items)
+        )
 
 
 # ---- reading the file
@@ -735,7 +781,16 @@ def _limits(doc: _Doc, value: Any, path: YamlPath) -> dict[str, Any]:
     if "time" in spec:
         out["time"] = doc.number(spec["time"], (*path, "time"), positive=True)
     if "memory" in spec:
-        out["memory"] = doc.integer(spec["memory"], (*path, "memory"), 1)
+        here = (*path, "memory")
+        memory = out["memory"] = doc.integer(spec["memory"], here, 1)
+        floor = doc.memory_floor_mb
+        if floor is not None and memory <= floor:
+            # RLIMIT_AS caps the address space, and the variant's process starts with this much
+            raise doc.error(
+                f"{_label(here)} {memory} MiB is not above the {floor} MiB of address space a "
+                "variant's process starts with; give more (or leave the limit out)",
+                here,
+            )
     return out
 
 
@@ -748,9 +803,17 @@ def _seeds(doc: _Doc, spec: Mapping[str, Any], where: YamlPath) -> tuple[int, ..
             key=True,
         )
     if "seeds" in spec:
-        return doc.integers(spec["seeds"], (*where, "seeds"), 1)
+        return doc.integers(
+            spec["seeds"], (*where, "seeds"), 0, " (numpy's seeds, as kanoa solve --seed)", MAX_SEED
+        )
     if "repeats" in spec:
-        return tuple(range(1, doc.integer(spec["repeats"], (*where, "repeats"), 1) + 1))
+        repeats = doc.integer(spec["repeats"], (*where, "repeats"), 1)
+        if repeats > MAX_REPEATS:
+            raise doc.error(
+                f"{_name((*where, 'repeats'))} must be at most {MAX_REPEATS}, not {repeats}",
+                (*where, "repeats"),
+            )
+        return tuple(range(1, repeats + 1))
     return ()
 
 
@@ -1367,5 +1430,6 @@ __all__ = [
     "dry_run_table",
     "expand",
     "load_sweep",
+    "process_address_space_mb",
     "settings_of",
 ]

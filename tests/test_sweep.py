@@ -17,7 +17,15 @@ from kanoa.problem import ProblemError
 from kanoa.search import Settings
 from kanoa.validate import validate
 from kanoa.world import distances, needed_pairs
-from runner.sweep import Variant, dry_run_table, expand, load_sweep
+from runner.sweep import (
+    MAX_REPEATS,
+    MAX_SEED,
+    Variant,
+    dry_run_table,
+    expand,
+    load_sweep,
+    process_address_space_mb,
+)
 
 SWEEPS = ROOT / "sweeps"
 HOSPITAL = PROBLEMS / "hospital.mydsl"
@@ -302,6 +310,57 @@ variants:
     assert variants[0].key != variants[1].key
 
 
+def test_seeds_span_numpys_range_and_repeats_up_to_the_bound(tmp_path: Path) -> None:
+    variants = sweep_of(
+        tmp_path,
+        f"""
+problem: {HOSPITAL}
+seeds: [0, {MAX_SEED}]
+variants:
+  - {{name: a}}
+  - {{name: b, repeats: {MAX_REPEATS}}}
+""",
+    )
+    assert [v.name for v in variants[:2]] == ["a-s0", f"a-s{MAX_SEED}"]
+    assert [v.settings.seed for v in variants[:2]] == [0, 4294967295]
+    assert [v.seed for v in variants[2:]] == list(range(1, 1001))
+
+
+def test_memory_limits_must_be_above_the_processs_start(tmp_path: Path) -> None:
+    path = tmp_path / "s.yaml"
+    text = f"problem: {HOSPITAL}\nlimits: {{time: 9, memory: «1»}}\n"
+    clean, line, column = at(text)
+    path.write_text(clean)
+    assert load_sweep(path).specs[0].limits["memory"] == 1  # no floor given: no check
+    with pytest.raises(ProblemError) as caught:
+        load_sweep(path, memory_floor_mb=500)
+    assert str(caught.value) == (
+        f"{path}:{line}:{column}: limits.memory 1 MiB is not above the 500 MiB of address space "
+        "a variant's process starts with; give more (or leave the limit out)"
+    )
+    text = f"problem: {HOSPITAL}\nvariants:\n  - name: a\n    limits: {{memory: «500»}}\n"
+    clean, line, column = at(text)
+    path.write_text(clean)
+    with pytest.raises(ProblemError) as caught:
+        load_sweep(path, memory_floor_mb=500)
+    assert str(caught.value).startswith(
+        f"{path}:{line}:{column}: variants[0].limits.memory 500 MiB is not above the 500 MiB"
+    )
+    path.write_text(clean.replace("500", "4096"))
+    [v] = expand(load_sweep(path, memory_floor_mb=500))
+    assert v.memory_limit_mb == 4096
+    assert expand(load_sweep(path, memory_floor_mb=0))  # 0: the size is unknown, no check
+
+
+def test_process_address_space_is_this_processs_vmsize() -> None:
+    status = Path("/proc/self/status")
+    if not status.exists():
+        assert process_address_space_mb() == 0
+        return
+    # the interpreter with kanoa's modules: some hundred MiB, and not a made-up number
+    assert 50 < process_address_space_mb() < 1_000_000
+
+
 def test_anchors_and_merges(tmp_path: Path) -> None:
     text = f"""
 problem: {HOSPITAL}
@@ -385,6 +444,19 @@ BAD = [
         "axes.robots.times[1] must be at least 1, not -2 (0 would leave no robot",
     ),
     (f"problem: {H}\nrepeats: «0»\n", "'repeats' must be at least 1, not 0"),
+    (f"problem: {H}\nrepeats: «1001»\n", "'repeats' must be at most 1000, not 1001"),
+    (
+        f"problem: {H}\nvariants:\n  - {{name: a, repeats: «5000»}}\n",
+        "'repeats' in variants[0] must be at most 1000, not 5000",
+    ),
+    (
+        f"problem: {H}\nseeds: [1, «4294967296»]\n",
+        "seeds[1] must be in 0..4294967295 (numpy's seeds, as kanoa solve --seed), not 4294967296",
+    ),
+    (
+        f"problem: {H}\nvariants:\n  - name: a\n    seeds: [«-1»]\n",
+        "variants[0].seeds[0] must be in 0..4294967295",
+    ),
     (
         f"problem: {H}\nsearch: {{generations: «-5»}}\n",
         "'generations' in search must be at least 1, not -5",
