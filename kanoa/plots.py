@@ -55,8 +55,16 @@ def pareto_figure(
     plt.close(fig)
 
 
-def gantt_figure(plan: Plan, path: Path, joint: set[str], title: str = "") -> None:
-    """Per robot: travel, idle and task bars labelled by instance; joint tasks highlighted."""
+def gantt_figure(
+    plan: Plan,
+    path: Path,
+    joint: set[str],
+    title: str = "",
+    *,
+    metadata: dict[str, str] | None = None,
+) -> None:
+    """Per robot: travel, idle and task bars labelled by instance; joint tasks highlighted.
+    `metadata`: text written into the file (savefig's), e.g. which command drew it."""
     robots = [r for r, steps in plan.robots if steps]
     fig, ax = plt.subplots(figsize=(11, 0.7 * len(robots) + 1.6), constrained_layout=True)
     for y, (_, steps) in enumerate(reversed(plan.robots)):
@@ -107,5 +115,5 @@ def gantt_figure(plan: Plan, path: Path, joint: set[str], title: str = "") -> No
         fontsize=8,
     )
     ax.grid(axis="x", alpha=0.3)
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, metadata=metadata)
     plt.close(fig)

@@ -26,6 +26,7 @@ Every finished file carries a ``kanoa.recording`` metadata record whose ``status
 from __future__ import annotations
 
 import contextlib
+import errno
 import functools
 import hashlib
 import io
@@ -632,7 +633,7 @@ def recovered_path(path: Path) -> Path:
     return path.with_name(_base(path) + ".recovered.mcap")
 
 
-def _unique(path: Path) -> Path:
+def unique_path(path: Path) -> Path:
     """`path`, or NAME-2.EXT, NAME-3.EXT, ... : the first that does not exist (never clobber)."""
     if not path.exists():
         return path
@@ -643,6 +644,24 @@ def _unique(path: Path) -> Path:
         if not candidate.exists():
             return candidate
         k += 1
+
+
+_unique = unique_path
+
+
+def rename_new(src: Path, dst: Path) -> None:
+    """Rename `src` to `dst`, which must not exist: FileExistsError rather than replace it
+    (a hard link fails on an existing name atomically; where links are refused, a check)."""
+    try:
+        os.link(src, dst)
+    except FileExistsError:
+        raise
+    except OSError:
+        if dst.exists() or dst.is_symlink():
+            raise FileExistsError(errno.EEXIST, "exists", str(dst)) from None
+        os.rename(src, dst)
+        return
+    os.unlink(src)
 
 
 def _fsync_dir(folder: Path) -> None:
@@ -728,15 +747,17 @@ class Recorder:
         chunk_size: int = 1024 * 1024,
         compression: str = "zstd",
         flush_interval: float | None = 1.0,
+        allow_existing: bool = False,
     ) -> Recorder:
-        """Start recording `path` (written as PATH.partial until `finish`). Refuses when `path`
-        or its partial exists: a finished run is never overwritten, and an interrupted one
-        must be recovered first (`salvage`)."""
+        """Start recording `path` (written as PATH.partial until `finish`). Refuses when its
+        partial exists (an interrupted recording must be recovered first, `salvage`), and when
+        `path` exists unless `allow_existing`: then the caller moves that file away before
+        `finish`, which never replaces a file (a finished run is never overwritten)."""
         path = Path(path)
         if compression not in _COMPRESSION:
             raise ValueError(f"compression must be one of {sorted(_COMPRESSION)}")
         partial = partial_path(path)
-        if path.exists():
+        if path.exists() and not allow_existing:
             raise RecordError(path, "already recorded; refusing to overwrite it")
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
@@ -906,11 +927,14 @@ class Recorder:
             self._stream.flush()
             os.fsync(self._stream.fileno())
             self._stream.close()
-            os.replace(self.partial, target)
+            rename_new(self.partial, target)
         except OSError as e:
             self._stream.close()
             self.final_path = self.partial
-            raise RecordError(self.partial, f"could not finish ({e}); the partial is kept") from e
+            reason = f"{target.name} exists" if isinstance(e, FileExistsError) else str(e)
+            raise RecordError(
+                self.partial, f"could not finish ({reason}); the partial is kept"
+            ) from e
         _fsync_dir(target.parent)
         self.final_path = target
         return target
@@ -1413,6 +1437,56 @@ def read_run(path: Path | str) -> Run:
     return _read_all(Path(path))[2]
 
 
+# What readers take from a recording's /run message (replay rebuilds the variant from them,
+# report labels its rows): keys the Recorder has always written. The rest vary by version.
+_RUN_KEYS = ("sweep", "variant", "params", "seed")
+
+
+def _json_type(value: Any) -> str:
+    for kind, name in (
+        (bool, "a boolean"),  # before int: a boolean is an int to Python
+        (int, "an integer"),
+        (float, "a number"),
+        (str, "a string"),
+        (list, "an array"),
+        (dict, "an object"),
+    ):
+        if isinstance(value, kind):
+            return name
+    return "null"
+
+
+def _run_problem(message: Any) -> str | None:
+    """What a /run message lacks for the readers of a recording; None when it is usable."""
+    if not isinstance(message, dict):
+        return f"its /run message is {_json_type(message)}, not an object"
+    missing = [k for k in _RUN_KEYS if k not in message]
+    if missing:
+        return "its /run message has no " + ", ".join(repr(k) for k in missing)
+    properties = TOPICS["/run"]["properties"]
+    for key in _RUN_KEYS:
+        wanted = properties[key]["type"]
+        if not Draft202012Validator.TYPE_CHECKER.is_type(message[key], wanted):
+            article = "an" if wanted[0] in "aeiou" else "a"
+            return f"its /run {key!r} is {_json_type(message[key])}, not {article} {wanted}"
+    return None
+
+
+def read_recording(path: Path | str) -> Run:
+    """read_run of a file a kanoa Recorder wrote: a sound MCAP file without kanoa.recording
+    metadata or a usable /run message is a RecordError "not a kanoa recording (...)" too."""
+    run = read_run(path)
+    if run.status is None:
+        raise RecordError(run.path, f"not a kanoa recording (no {RECORDING} metadata)")
+    if not run["/run"]:
+        raise RecordError(run.path, "not a kanoa recording (no /run message)")
+    for message in run["/run"]:
+        problem = _run_problem(message)
+        if problem is not None:
+            raise RecordError(run.path, f"not a kanoa recording ({problem})")
+    return run
+
+
 @functools.lru_cache(maxsize=64)
 def _file_validator(data: bytes) -> Any:
     """The jsonschema validator of a schema text found in a file (checking a schema is slow,
@@ -1515,27 +1589,76 @@ class RecoveryReport:
         )
 
 
+@contextlib.contextmanager
+def making_folders(folder: Path, target: Path | str) -> Iterator[None]:
+    """Make `folder` and the folders missing above it, to write `target` in; the ones made here
+    are removed again (when still empty) if the block raises, so a failed write leaves no empty
+    folder behind. RecordError naming `target` when a file stands where a folder should be or
+    a folder cannot be made; nothing is made then."""
+    missing: list[Path] = []
+    above = folder
+    try:
+        while not above.is_dir() and above != above.parent:
+            if above.exists():
+                raise RecordError(target, f"{above} is a file, so no folder can be made under it")
+            if above.is_symlink():
+                raise RecordError(target, f"{above} is a broken symbolic link, not a folder")
+            missing.append(above)
+            above = above.parent
+    except OSError as e:  # a folder above that cannot be looked into
+        raise RecordError(target, f"cannot look into {above}: {e.strerror or e}") from None
+    created: list[Path] = []
+    try:
+        for p in reversed(missing):
+            try:
+                p.mkdir()
+            except OSError as e:
+                if isinstance(e, FileExistsError) and p.is_dir():
+                    continue  # made meanwhile by someone else: theirs, not removed
+                why = e.strerror or e
+                raise RecordError(target, f"cannot make the folder {p}: {why}") from None
+            created.append(p)
+        yield
+    except BaseException:
+        for p in reversed(created):
+            with contextlib.suppress(OSError):
+                p.rmdir()
+        raise
+
+
 def recover(src: Path | str, dst: Path | str, *, overwrite: bool = False) -> RecoveryReport:
     """Rewrite a truncated or partial recording into `dst` (atomically), keeping every complete
     chunk with its schemas and channels, every attachment and metadata record before the first
-    damaged record. `src` is only read. RecordError for a foreign file or a bad destination."""
+    damaged record. `src` is only read. RecordError for a foreign file or a bad destination
+    (a folder, one under a file, one that cannot be written); nothing is left behind then."""
     src, dst = Path(src), Path(dst)
     size = _sniff(src)
-    if dst.exists() and (dst.resolve() == src.resolve() or not overwrite):
+    if dst.is_dir():
+        raise RecordError(dst, "is a folder; give the name of the file to write (NAME.mcap)")
+    if (dst.exists() or dst.is_symlink()) and (dst.resolve() == src.resolve() or not overwrite):
         raise RecordError(dst, "exists; refusing to overwrite it")
-    dst.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{dst.name}.", suffix=".tmp", dir=dst.parent)
-    tmp = Path(tmp_name)
-    try:
-        with open(src, "rb") as f, os.fdopen(fd, "wb") as out:
-            report = _copy_records(src, dst, f, size, out)
-            out.flush()
-            os.fsync(out.fileno())
-        os.replace(tmp, dst)
-        _fsync_dir(dst.parent)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    with making_folders(dst.parent, dst):
+        try:
+            fd, tmp_name = tempfile.mkstemp(prefix=f".{dst.name}.", suffix=".tmp", dir=dst.parent)
+        except OSError as e:
+            raise RecordError(dst, f"cannot write in {dst.parent}: {e.strerror or e}") from None
+        tmp = Path(tmp_name)
+        try:
+            with open(src, "rb") as f, os.fdopen(fd, "wb") as out:
+                report = _copy_records(src, dst, f, size, out)
+                out.flush()
+                os.fsync(out.fileno())
+            try:
+                # Not os.replace: a file that appeared at `dst` meanwhile is not ours to replace.
+                (os.replace if overwrite else rename_new)(tmp, dst)
+            except FileExistsError:
+                raise RecordError(
+                    dst, "exists (it appeared meanwhile); refusing to overwrite it"
+                ) from None
+            _fsync_dir(dst.parent)
+        except BaseException:
+            tmp.unlink(missing_ok=True)
+            raise
     return report
 
 
@@ -1671,6 +1794,9 @@ def recover_command(src: str, dst: str | None = None, *, print_line: Any = print
     except RecordError as e:
         print_line(f"error: {e}")
         return 2
+    except OSError as e:  # what recover does not foresee (a disk full) is still one line
+        print_line(f"error: {e.filename or dst or src}: {e.strerror or e}")
+        return 2
     print_line(str(report))
     return 0
 
@@ -1692,11 +1818,13 @@ __all__ = [
     "front_message",
     "generation_message",
     "is_complete",
+    "making_folders",
     "model_message",
     "partial_path",
     "problem_from_json",
     "problem_message",
     "problem_to_json",
+    "read_recording",
     "read_run",
     "recover",
     "recover_command",

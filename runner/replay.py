@@ -12,8 +12,11 @@ Two checks, each a list of `Difference`s (what, where, logged value, value now):
 
 Other modes: `--list` (the run's events as tables), `--model HASH --extract DIR` (a model and
 its properties as files for the Storm command line) and `--plan N` (a front point's plan as a
-Gantt chart). Bad input (a missing, foreign or truncated file, a bad argument) is one line on
-stderr and exit 2; a difference exits 1.
+Gantt chart). Bad input (a missing, foreign or truncated file, an MCAP file that is not a
+kanoa recording, a bad argument, an output it must not or cannot write) is one line on stderr
+and exit 2, with nothing written; a difference exits 1. No mode overwrites a file it did not
+write: --extract leaves files of the same content as they are and refuses others, --plan draws
+over a chart only when an earlier --plan drew it (marked in the PNG's text metadata).
 """
 
 from __future__ import annotations
@@ -33,8 +36,8 @@ from rich.text import Text
 from kanoa.check import PROPERTIES_TEXT, check_cluster
 from kanoa.evaluate import Limits, model_hash
 from kanoa.plan import Plan
-from runner.files import replacing, write_text
-from runner.record import RecordError, Run, problem_from_json, read_run
+from runner.files import replacing
+from runner.record import RecordError, Run, making_folders, problem_from_json, read_recording
 from runner.sweep import Variant, settings_of
 
 EXIT_DIFFERENCES = 1
@@ -496,14 +499,52 @@ def find_model(run: Run, prefix: str) -> Mapping[str, Any]:
     return next(iter(found.values()))
 
 
-def extract_model(model: Mapping[str, Any], folder: Path) -> tuple[Path, Path]:
-    """Write FOLDER/<hash>.prism (the model) and FOLDER/<hash>.props (its properties)."""
-    folder.mkdir(parents=True, exist_ok=True)
-    prism = folder / f"{model['hash']}.prism"
-    props = folder / f"{model['hash']}.props"
-    write_text(prism, model["text"])
-    write_text(props, PROPERTIES_TEXT)
-    return prism, props
+@dataclass(frozen=True)
+class Extracted:
+    prism: Path
+    props: Path
+    kept: tuple[Path, ...]  # already there with this very content: left as they were
+
+
+def _must_write(path: Path, data: bytes) -> bool:
+    """Whether `path` is to be written (False: it holds `data` already); ReplayError when it
+    holds anything else, which is not ours to replace."""
+    if path.is_dir():
+        raise ReplayError(path, "is a folder; give another --extract DIR")
+    if path.is_symlink() and not path.exists():
+        raise ReplayError(path, "is a broken symbolic link; give another --extract DIR")
+    if not path.exists():
+        return True
+    if path.stat().st_size == len(data) and path.read_bytes() == data:
+        return False
+    raise ReplayError(path, "exists with other content; give another --extract DIR")
+
+
+def extract_model(model: Mapping[str, Any], folder: Path) -> Extracted:
+    """Write FOLDER/<hash>.prism (the model) and FOLDER/<hash>.props (its properties). A file
+    that holds what would be written is left as it is; another file of either name is refused
+    before anything is written, and a failed write leaves neither file nor new folder."""
+    if folder.exists() and not folder.is_dir():
+        raise ReplayError(folder, "is a file, not a folder; give a folder to --extract")
+    files = {
+        folder / f"{model['hash']}.prism": str(model["text"]).encode(),
+        folder / f"{model['hash']}.props": PROPERTIES_TEXT.encode(),
+    }
+    todo = {path: data for path, data in files.items() if _must_write(path, data)}
+    written: list[Path] = []
+    with making_folders(folder, folder):
+        try:
+            for path, data in todo.items():
+                with replacing(path) as tmp:
+                    tmp.write_bytes(data)
+                written.append(path)
+        except OSError as e:
+            for done in written:  # both or neither
+                done.unlink(missing_ok=True)
+            why = e.strerror or e
+            raise ReplayError(folder, f"cannot write {path.name} in it: {why}") from None
+    prism, props = files
+    return Extracted(prism, props, tuple(p for p in files if p not in todo))
 
 
 # ---- --plan N
@@ -531,13 +572,49 @@ def front_plan(run: Run, n: int) -> Plan:
     return Plan.from_json(plan)
 
 
+PLAN_SOFTWARE = "kanoa replay --plan"  # the PNG text that marks a chart --plan drew
+
+
+def drawn_by_replay(path: Path) -> bool:
+    """Whether `path` is a PNG that --plan drew (its "Software" text says so)."""
+    from PIL import Image
+
+    try:
+        with Image.open(path) as image:
+            text = getattr(image, "text", {})  # PNG text chunks; other formats have none
+            return image.format == "PNG" and text.get("Software") == PLAN_SOFTWARE
+    except Exception:  # Pillow raises many kinds for what is not a sound image: not ours
+        return False
+
+
+def check_plan_out(out: Path) -> None:
+    """ReplayError unless --plan may write `out`: a name ending in .png that is no folder or
+    link, and either new or a chart --plan drew before (never anyone else's file)."""
+    if out.is_symlink():
+        raise ReplayError(out, "is a symbolic link; give another --out")
+    if out.is_dir():
+        raise ReplayError(out, "is a folder; give a file name ending in .png")
+    if out.suffix.lower() != ".png":
+        raise ReplayError(out, "--plan draws a PNG; give a file name ending in .png")
+    if out.exists() and not drawn_by_replay(out):
+        raise ReplayError(out, "exists and was not written by kanoa replay; give another --out")
+
+
 def draw_plan(plan: Plan, out: Path, title: str) -> Path:
-    """The plan as a Gantt chart PNG at `out`, written beside it and renamed into place."""
+    """The plan as a Gantt chart PNG at `out` (once check_plan_out allows it), written beside
+    it and renamed into place, marked as drawn by --plan; nothing is left when it fails."""
     from kanoa.plots import gantt_figure  # matplotlib, only for this mode
 
-    out.parent.mkdir(parents=True, exist_ok=True)
-    with replacing(out) as tmp:
-        gantt_figure(plan, tmp, joint_instances(plan), title)
+    check_plan_out(out)
+    with making_folders(out.parent, out):
+        try:
+            # The temporary file is made before drawing: a folder that cannot be written is
+            # found before the work.
+            with replacing(out) as tmp:
+                metadata = {"Software": PLAN_SOFTWARE, "Title": title}
+                gantt_figure(plan, tmp, joint_instances(plan), title, metadata=metadata)
+        except OSError as e:
+            raise ReplayError(out, f"cannot write in {out.parent}: {e.strerror or e}") from None
     return out
 
 
@@ -609,14 +686,21 @@ def replay_command(args: argparse.Namespace, console: Console, errors: Console) 
         _line(errors, f"error: {args.file}: {wrong}")
         return EXIT_BAD_INPUT
     try:
-        run = read_run(args.file)
+        run = read_recording(args.file)
         if args.list:
             for table in event_tables(run):
                 console.print(table)
             return 0
         if args.model is not None:
-            prism, props = extract_model(find_model(run, args.model), Path(args.extract))
-            _line(console, f"wrote {prism} and {props}")
+            done = extract_model(find_model(run, args.model), Path(args.extract))
+            prism, props = done.prism, done.props
+            if not done.kept:
+                _line(console, f"wrote {prism} and {props}")
+            elif len(done.kept) == 2:
+                _line(console, f"{prism} and {props} already there (the same content)")
+            else:
+                (new,) = {prism, props} - set(done.kept)
+                _line(console, f"wrote {new} ({done.kept[0]} already there)")
             _line(console, f"storm --prism {prism} --prop {props}")
             return 0
         if args.plan is not None:
@@ -650,13 +734,17 @@ def replay_command(args: argparse.Namespace, console: Console, errors: Console) 
 
 
 __all__ = [
+    "PLAN_SOFTWARE",
     "Difference",
+    "Extracted",
     "ReplayError",
     "ReplayReport",
     "Rerun",
+    "check_plan_out",
     "compare_fronts",
     "compare_rerun",
     "draw_plan",
+    "drawn_by_replay",
     "event_tables",
     "extract_model",
     "find_model",

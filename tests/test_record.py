@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import copy
 import functools
+import hashlib
 import json
 import math
 import os
@@ -736,6 +737,110 @@ def test_recover_command_prints_one_line(written: Written, tmp_path: Path) -> No
     dst = str(tmp_path / "v.recovered.mcap")
     assert recover_command(str(src), dst, print_line=lines.append) == 2  # DST exists
     assert lines[-1].startswith("error: ") and len(lines) == 3
+
+
+def snapshot(folder: Path) -> dict[str, str]:
+    """Every path under `folder`: the sha256 of a file's bytes, "folder" for a folder."""
+    return {
+        str(p.relative_to(folder)): "folder"
+        if p.is_dir()
+        else hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(folder.rglob("*"))
+    }
+
+
+def recover_cli(capsys: pytest.CaptureFixture[str], *args: str | Path) -> tuple[int, str, str]:
+    from runner.cli import main
+
+    code = main(["recover", *map(str, args)])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+RECOVER_DESTINATIONS: dict[str, tuple[str, str]] = {
+    # case: (DST, relative to the test's folder unless absolute; what the error says)
+    "under a file": ("notes.txt/v.mcap", "notes.txt is a file"),
+    "deep under a file": ("notes.txt/a/b/v.mcap", "notes.txt is a file"),
+    "an existing folder": ("old", "is a folder"),
+    "an existing folder named .mcap": ("old.mcap", "is a folder"),
+    "a missing folder of /proc": ("/proc/kanoa-recover-test/v.mcap", "cannot"),
+    "in /proc": ("/proc/kanoa-recover-test.mcap", "cannot write"),
+}
+
+
+@pytest.mark.parametrize("case", RECOVER_DESTINATIONS)
+def test_recover_refuses_a_destination_it_cannot_write(
+    written: Written,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+    case: str,
+) -> None:
+    src = tmp_path / "v.mcap.partial"
+    src.write_bytes(written.snapshots[0][0])
+    (tmp_path / "notes.txt").write_text("my notes\n")
+    (tmp_path / "old").mkdir()
+    (tmp_path / "old.mcap").mkdir()
+    (tmp_path / "old" / "kept.mcap").write_bytes(written.data)
+    monkeypatch.chdir(tmp_path)
+    dst, message = RECOVER_DESTINATIONS[case]
+    before = snapshot(tmp_path)
+    code, out, err = recover_cli(capsys, src, dst)
+    assert code == 2 and out == "", out + err
+    assert len(err.splitlines()) == 1 and err.startswith(f"error: {dst}: "), err
+    assert message in err and "Traceback" not in err, err
+    assert snapshot(tmp_path) == before
+    assert not Path("/proc/kanoa-recover-test").exists()
+
+
+def test_recover_refuses_a_default_destination_it_cannot_write(
+    written: Written, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """SRC named through /proc/self/fd: its folder is one nobody (not even root) writes in."""
+    src = tmp_path / "v.mcap.partial"
+    src.write_bytes(written.snapshots[0][0])
+    before = snapshot(tmp_path)
+    fd = os.open(src, os.O_RDONLY)
+    try:
+        code, out, err = recover_cli(capsys, f"/proc/self/fd/{fd}")
+    finally:
+        os.close(fd)
+    assert code == 2 and out == "", out + err
+    assert len(err.splitlines()) == 1 and err.startswith("error: /proc/self/fd/"), err
+    assert "cannot write" in err and "Traceback" not in err, err
+    assert snapshot(tmp_path) == before
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root writes whatever the permission bits say")
+def test_recover_refuses_a_locked_folder(
+    written: Written, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    src = locked / "v.mcap.partial"
+    src.write_bytes(written.snapshots[0][0])
+    locked.chmod(0o555)
+    try:
+        before = snapshot(tmp_path)
+        for dst in ((), (locked / "v.mcap",), (locked / "new" / "v.mcap",)):
+            code, out, err = recover_cli(capsys, src, *dst)
+            assert code == 2 and out == "" and len(err.splitlines()) == 1, err
+            assert err.startswith("error: ") and "Traceback" not in err
+            assert snapshot(tmp_path) == before
+    finally:
+        locked.chmod(0o755)
+
+
+def test_recover_makes_the_missing_folders_of_its_destination(
+    written: Written, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    src = tmp_path / "v.mcap.partial"
+    src.write_bytes(written.snapshots[0][0])
+    dst = tmp_path / "a" / "b" / "v.recovered.mcap"
+    code, _, err = recover_cli(capsys, src, dst)
+    assert (code, err) == (0, ""), err
+    assert read_run(dst).status == "recovered"
+    assert sorted(p.name for p in dst.parent.iterdir()) == [dst.name]  # no temporary left
 
 
 # ---- the fast validator agrees with jsonschema

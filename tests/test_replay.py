@@ -8,12 +8,18 @@ real one, as a killed or timed-out variant leaves them.
 from __future__ import annotations
 
 import copy
+import hashlib
+import json
+import os
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import pytest
 import stormpy
+from mcap.reader import make_reader
+from mcap.writer import Writer
+from PIL import Image
 
 from kanoa.language import parse, parse_file
 from runner.cli import main
@@ -67,6 +73,63 @@ def rewrite(
     if abort is not None:
         return rec.abort(abort, stage="run", kind="variant failed")
     return rec.finish()
+
+
+def rewrite_raw(
+    src: Path,
+    dst: Path,
+    run_data: Callable[[bytes], bytes | None] = lambda data: data,
+    *,
+    metadata: bool = True,
+) -> Path:
+    """Copy the messages (and, with `metadata`, the metadata) of `src` into `dst` with the plain
+    mcap writer, which, unlike Recorder, writes any bytes: the /run message's go through
+    `run_data` (None drops it)."""
+    with open(src, "rb") as f, open(dst, "wb") as out:
+        reader = make_reader(f)
+        writer = Writer(out)
+        writer.start(profile="kanoa", library="test")
+        schemas: dict[int, int] = {}
+        channels: dict[int, int] = {}
+        for schema, channel, message in reader.iter_messages(log_time_order=False):
+            if schema is not None and schema.id not in schemas:
+                schemas[schema.id] = writer.register_schema(
+                    schema.name, schema.encoding, schema.data
+                )
+            if channel.id not in channels:
+                sid = schemas[schema.id] if schema is not None else 0
+                channels[channel.id] = writer.register_channel(
+                    channel.topic, channel.message_encoding, sid, dict(channel.metadata)
+                )
+            data: bytes | None = message.data
+            if channel.topic == "/run":
+                data = run_data(message.data)
+                if data is None:
+                    continue
+            writer.add_message(channels[channel.id], message.log_time, data, message.log_time)
+        for m in reader.iter_metadata() if metadata else ():
+            writer.add_metadata(m.name, dict(m.metadata))
+        writer.finish()
+    return dst
+
+
+def snapshot(folder: Path) -> dict[str, str]:
+    """Every path under `folder`: the sha256 of a file's bytes, "folder" for a folder."""
+    return {
+        str(p.relative_to(folder)): "folder"
+        if p.is_dir()
+        else hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(folder.rglob("*"))
+    }
+
+
+def assert_bad_input(code: int, out: str, err: str, named: Path | str) -> None:
+    """Exit 2, nothing on stdout, one line on stderr: "error: NAMED: ...", no traceback."""
+    assert code == 2, out + err
+    assert out == "", out
+    assert len(err.splitlines()) == 1, err
+    assert err.startswith(f"error: {named}: "), err
+    assert "Traceback" not in err
 
 
 def summary_line(out: str) -> str:
@@ -307,6 +370,96 @@ def test_extract_refuses_unknown_ambiguous_and_half_given_hashes(
     assert not folder.exists()
 
 
+def test_extract_leaves_the_same_files_alone_and_refuses_others(
+    smoke_results: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = smoke_results / "warehouse-s1.mcap"
+    model = read_run(path)["/model"][-1]
+    folder = tmp_path / "models"
+    prism, props = folder / f"{model['hash']}.prism", folder / f"{model['hash']}.props"
+    args = ("--model", model["hash"], "--extract", folder)
+    code, out, err = replay(capsys, path, *args)
+    assert (code, err) == (0, ""), err
+
+    # Extracted again: the same files, left as they are (not even rewritten).
+    stats = {p: (p.stat().st_ino, p.stat().st_mtime_ns) for p in (prism, props)}
+    before = snapshot(tmp_path)
+    code, out, err = replay(capsys, path, *args)
+    assert (code, err) == (0, ""), err
+    assert "already there" in out and f"storm --prism {prism} --prop {props}" in out
+    assert snapshot(tmp_path) == before
+    assert {p: (p.stat().st_ino, p.stat().st_mtime_ns) for p in (prism, props)} == stats
+
+    # One of them with other content: refused, and the other one is not written either.
+    for changed, removed in ((prism, props), (props, prism)):
+        changed.write_text("// my own edit\n")
+        removed.unlink(missing_ok=True)
+        before = snapshot(tmp_path)
+        code, out, err = replay(capsys, path, *args)
+        assert_bad_input(code, out, err, changed)
+        assert "other content" in err
+        assert snapshot(tmp_path) == before
+        changed.unlink()
+
+    # Half there: the missing one is written, the other left as it is.
+    replay(capsys, path, *args)
+    props.unlink()
+    stat = (prism.stat().st_ino, prism.stat().st_mtime_ns)
+    code, out, err = replay(capsys, path, *args)
+    assert (code, err) == (0, ""), err
+    assert (prism.stat().st_ino, prism.stat().st_mtime_ns) == stat
+    assert props.exists() and sorted(p.name for p in folder.iterdir()) == [prism.name, props.name]
+
+
+EXTRACT_FOLDERS: dict[str, tuple[str, str]] = {
+    "a file": ("notes.txt", "is a file, not a folder"),
+    "a link to a file": ("link.png", "is a file, not a folder"),
+    "under a file": ("notes.txt/models", "notes.txt is a file"),
+    "a missing folder of /proc": ("/proc/kanoa-replay-test/models", "cannot"),
+    "/proc": ("/proc", "cannot write"),
+}
+
+
+@pytest.mark.parametrize("case", EXTRACT_FOLDERS)
+def test_extract_refuses_a_folder_it_cannot_write(
+    smoke_results: Path,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+    case: str,
+) -> None:
+    path = smoke_results / "warehouse-s1.mcap"
+    model = read_run(path)["/model"][-1]
+    work = work_folder(tmp_path)
+    monkeypatch.chdir(work)
+    name, message = EXTRACT_FOLDERS[case]
+    before = snapshot(tmp_path)
+    code, out, err = replay(capsys, path, "--model", model["hash"], "--extract", name)
+    assert_bad_input(code, out, err, name)
+    assert message in err, err
+    assert snapshot(tmp_path) == before
+    assert not Path("/proc/kanoa-replay-test").exists()
+    assert not list(Path("/proc").glob(f"*{model['hash']}*"))
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root writes whatever the permission bits say")
+def test_extract_refuses_a_locked_folder(
+    smoke_results: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = smoke_results / "warehouse-s1.mcap"
+    model = read_run(path)["/model"][-1]
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    locked.chmod(0o555)
+    try:
+        for folder in (locked, locked / "models"):
+            code, out, err = replay(capsys, path, "--model", model["hash"], "--extract", folder)
+            assert_bad_input(code, out, err, folder)
+            assert list(locked.iterdir()) == []
+    finally:
+        locked.chmod(0o755)
+
+
 def test_plan_draws_a_front_point(
     smoke_results: Path,
     tmp_path: Path,
@@ -349,6 +502,99 @@ def test_plan_out_of_range_is_bad_input(
     assert list(tmp_path.iterdir()) == []
 
 
+def drawn_by_replay(path: Path) -> bool:
+    with Image.open(path) as image:
+        return image.format == "PNG" and image.text.get("Software") == "kanoa replay --plan"
+
+
+def test_plan_draws_again_over_its_own_chart(
+    smoke_results: Path,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    path = smoke_results / "cleaner-s1.mcap"
+    monkeypatch.chdir(tmp_path)
+    png = tmp_path / "cleaner-s1-plan-0.png"
+    for args in ((), (), ("--out", png), ("--out", "cleaner-s1-plan-0.png")):
+        code, out, err = replay(capsys, path, "--plan", "0", *args)
+        assert (code, err) == (0, ""), out + err
+        assert drawn_by_replay(png)
+    assert sorted(p.name for p in tmp_path.iterdir()) == [png.name]
+
+
+PLAN_OUTS: dict[str, tuple[str, str]] = {
+    # case: (--out, relative to the work folder unless absolute; what the error says)
+    "not a png": ("plan.jpg", "ending in .png"),
+    "no suffix": ("plan", "ending in .png"),
+    "a folder": ("figures", "is a folder"),
+    "a folder named .png": ("figures.png", "is a folder"),
+    "under a file": ("notes.txt/plan.png", "notes.txt is a file"),
+    "deep under a file": ("notes.txt/a/b/plan.png", "notes.txt is a file"),
+    "another png": ("keep.png", "exists and was not written by kanoa replay; give another --out"),
+    "another file": ("notes.png", "exists and was not written by kanoa replay"),
+    "a link to another png": ("link.png", "symbolic link"),
+    "a missing folder of /proc": ("/proc/kanoa-replay-test/plan.png", "cannot"),
+    "in /proc": ("/proc/kanoa-replay-test.png", "cannot write"),
+}
+
+
+def work_folder(tmp_path: Path) -> Path:
+    """A folder of the user's own files and folders, for an output to stay away from."""
+    work = tmp_path / "work"
+    work.mkdir()
+    (work / "notes.txt").write_text("my notes\n")
+    (work / "notes.png").write_text("not an image\n")
+    Image.new("RGB", (4, 3), "red").save(work / "keep.png")  # a PNG, not drawn by replay
+    (work / "link.png").symlink_to("keep.png")
+    (work / "figures").mkdir()
+    (work / "figures.png").mkdir()
+    (work / "figures" / "old.png").write_bytes((work / "keep.png").read_bytes())
+    return work
+
+
+@pytest.mark.parametrize("case", PLAN_OUTS)
+def test_plan_refuses_an_out_it_cannot_or_must_not_write(
+    smoke_results: Path,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+    case: str,
+) -> None:
+    path = smoke_results / "cleaner-s1.mcap"
+    work = work_folder(tmp_path)
+    monkeypatch.chdir(work)
+    name, message = PLAN_OUTS[case]
+    before = snapshot(tmp_path)
+    code, out, err = replay(capsys, path, "--plan", "0", "--out", name)
+    assert_bad_input(code, out, err, name)
+    assert message in err, err
+    assert snapshot(tmp_path) == before
+    assert (work / "link.png").readlink() == Path("keep.png")
+    assert not Path("/proc/kanoa-replay-test").exists()
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root writes whatever the permission bits say")
+def test_plan_refuses_a_folder_it_cannot_write(
+    smoke_results: Path,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    locked.chmod(0o555)
+    monkeypatch.chdir(locked)
+    try:
+        for args in ((), ("--out", locked / "plan.png"), ("--out", locked / "new" / "plan.png")):
+            code, out, err = replay(capsys, smoke_results / "cleaner-s1.mcap", "--plan", "0", *args)
+            assert code == 2 and out == "" and len(err.splitlines()) == 1, err
+            assert err.startswith("error: ") and "Traceback" not in err
+            assert list(locked.iterdir()) == []
+    finally:
+        locked.chmod(0o755)
+
+
 # ---- bad input
 
 
@@ -371,6 +617,87 @@ def test_bad_files_are_one_line_and_exit_2(
         assert len(err.strip().splitlines()) == 1, err
         assert err.startswith(f"error: {path}: ") and "Traceback" not in err
     assert sorted(tmp_path.iterdir()) == before
+
+
+def other_mcap(path: Path) -> Path:
+    """An MCAP file of somebody else's: JSON messages on a channel of theirs, no kanoa metadata."""
+    with open(path, "wb") as f:
+        writer = Writer(f)
+        writer.start(profile="", library="someone else's recorder")
+        schema = json.dumps({"type": "object"}).encode()
+        channel = writer.register_channel(
+            "/chatter", "json", writer.register_schema("Chatter", "jsonschema", schema)
+        )
+        for k in range(3):
+            writer.add_message(channel, k + 1, json.dumps({"text": f"hello {k}"}).encode(), k + 1)
+        writer.finish()
+    return path
+
+
+def _edit_run(edit: Callable[[dict[str, Any]], Any]) -> Callable[[bytes], bytes]:
+    def run_data(data: bytes) -> bytes:
+        message = json.loads(data)
+        edit(message)
+        return json.dumps(message).encode()
+
+    return run_data
+
+
+BOGUS_RUNS: dict[str, Callable[[bytes], bytes | None]] = {
+    "no /run": lambda data: None,
+    "no variant": _edit_run(lambda m: m.pop("variant")),
+    "no params": _edit_run(lambda m: m.pop("params")),
+    "no seed": _edit_run(lambda m: m.pop("seed")),
+    "a text seed": _edit_run(lambda m: m.update(seed="one")),
+    "a boolean seed": _edit_run(lambda m: m.update(seed=True)),
+    "text params": _edit_run(lambda m: m.update(params="fast")),
+    "a number variant": _edit_run(lambda m: m.update(variant=3)),
+    "/run a list": lambda data: b"[1, 2, 3]",
+}
+
+
+@pytest.mark.parametrize("kind", ["another recorder's", "no kanoa metadata", *BOGUS_RUNS])
+def test_an_mcap_file_that_is_not_a_kanoa_recording_is_refused_in_every_mode(
+    smoke_results: Path,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+    kind: str,
+) -> None:
+    src = smoke_results / "movers-s1.mcap"
+    path = tmp_path / "run.mcap"
+    if kind == "another recorder's":
+        other_mcap(path)
+    elif kind == "no kanoa metadata":
+        rewrite_raw(src, path, metadata=False)
+    else:
+        rewrite_raw(src, path, BOGUS_RUNS[kind])
+    assert read_run(path).messages  # a sound MCAP file: only its content is foreign
+    model = read_run(src)["/model"][0]["hash"]
+    monkeypatch.chdir(tmp_path)
+    before = snapshot(tmp_path)
+    for mode in (
+        (),
+        ("--models-only",),
+        ("--list",),
+        ("--plan", "0"),
+        ("--model", model, "--extract", tmp_path / "models"),
+    ):
+        code, out, err = replay(capsys, path, *mode)
+        assert_bad_input(code, out, err, path)
+        assert "not a kanoa recording" in err, (mode, err)
+    assert snapshot(tmp_path) == before
+
+
+def test_a_raw_copy_of_a_recording_replays(
+    smoke_results: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The helper the tests above break files with keeps a file a recording by itself."""
+    path = rewrite_raw(smoke_results / "movers-s1.mcap", tmp_path / "movers-s1.mcap")
+    code, out, err = replay(capsys, path, "--models-only")
+    assert (code, err) == (0, ""), out + err
+    code, out, err = replay(capsys, path, "--list")
+    assert (code, err) == (0, ""), out + err
 
 
 def test_conflicting_options_are_bad_input(
