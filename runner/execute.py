@@ -5,7 +5,9 @@ running out of memory fails that variant only). The child streams its messages (
 distances, allocations, models, evaluations, generations, front, timings) through a queue to
 the parent process, which writes one MCAP file per variant as they arrive; a file is complete
 only once finished and renamed into place. A rerun into the same folder skips variants whose
-finished file has the same parameters and code version, and salvages interrupted files.
+finished file has the same parameters and code version, salvages interrupted files, and moves
+every earlier recording it replaces into superseded/ (runner.sweep_folder): nothing recorded
+is lost.
 """
 
 from __future__ import annotations
@@ -39,7 +41,8 @@ from runner.record import (
     resume_info,
     salvage,
 )
-from runner.sweep import Variant
+from runner.sweep import Variant, process_address_space_mb
+from runner.sweep_folder import check_sweep_folder, open_sweep_folder, supersede
 
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = ("kanoa", "stormpy", "ompl", "pymoo", "mcap", "joblib", "numpy", "lark")
@@ -173,6 +176,19 @@ def pipeline(variant: Variant, emit: Emit) -> None:
 
 def _child(variant: Variant, conn: Any) -> None:
     if variant.memory_limit_mb:
+        # load_sweep refused limits below the parent's address space; a worker may have grown
+        # since, and a limit already exceeded would only fail in some allocation later.
+        used = process_address_space_mb()
+        if used >= variant.memory_limit_mb:
+            conn.send(
+                (
+                    "failed",
+                    f"memory limit of {variant.memory_limit_mb} MiB cannot be applied: the "
+                    f"variant's process already has {used} MiB of address space",
+                )
+            )
+            conn.close()
+            return
         limit = variant.memory_limit_mb * 1024 * 1024
         resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
     batch: list[tuple[str, dict[str, Any]]] = []
@@ -354,9 +370,8 @@ class SweepRecorder:
             return
         path = self.path(variant)
         salvage(path)  # an interrupted earlier run: keep what it recorded, clear the way
-        if path.exists():
-            path.unlink()  # finished by other parameters or code: redone (old params differ)
-        rec = Recorder.create(path)
+        # A finished recording of other parameters or code stays until this run ends (finish).
+        rec = Recorder.create(path, allow_existing=True)
         rec.write("/run", run_message(self.sweep, variant, self.version))
         text = Path(variant.problem_file).read_bytes()
         rec.attach(Path(variant.problem_file).name, text, "text/plain")
@@ -386,7 +401,10 @@ class SweepRecorder:
         with self.lock:
             state = self.open.pop(outcome.variant)
         try:
-            if outcome.status == "ok":
+            ok = outcome.status == "ok"
+            if self.record:  # earlier attempts move aside now: a failed one keeps the finished
+                supersede(self.folder, outcome.variant, keep_finished=not ok)
+            if ok:
                 return state.recorder.finish()
             return state.recorder.abort(
                 outcome.reason or "failed", stage="run", kind="variant failed"
@@ -416,17 +434,21 @@ def run_sweep(
     scheduler: str | None = None,
     console: Any = None,
     record: bool = True,
+    sweep_file: str | None = None,
 ) -> SweepSummary:
-    """Run every variant not already done; record each into FOLDER/<variant>.mcap."""
+    """Run every variant not already done; record each into FOLDER/<variant>.mcap. FOLDER must
+    be absent, empty or an earlier output of this sweep (ProblemError otherwise)."""
     from joblib import Parallel, delayed, parallel_config
 
     from runner.progress import SweepProgress
 
     start = time.perf_counter()
+    if record:  # a folder of the sweep's own (see runner.sweep_folder), checked before any work
+        folder = check_sweep_folder(folder, sweep_name)
     # Reach the cluster before anything is written: a wrong address leaves nothing behind.
     dask_client = connect_dask(scheduler, jobs) if backend == "dask" else None
     if record:
-        folder.mkdir(parents=True, exist_ok=True)
+        open_sweep_folder(folder, sweep_name, sweep_file)
     version = code_version()
     progress = SweepProgress(console, total=len(variants))
     recorder = SweepRecorder(

@@ -4,6 +4,7 @@ renamed into place. An output folder replaces only an earlier result of the same
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import re
 import shutil
@@ -51,12 +52,28 @@ class OutputKind:
     command: str  # "kanoa solve", for messages
     marker: str  # the file every result of the command holds (how an earlier one is known)
     entries: str  # regex every path of a result matches (relative, '/'-separated)
+    # When set, the marker is a JSON object whose "kanoa" key holds this: a user's own file of
+    # the marker's name does not make a folder ours.
+    signature: str | None = None
 
     def is_result(self, folder: Path) -> bool:
         """Whether `folder` holds an earlier result of this command and nothing else."""
         names = _entries(folder)
         pattern = re.compile(self.entries)
-        return self.marker in names and all(pattern.fullmatch(n) for n in names)
+        return (
+            self.marker in names
+            and all(pattern.fullmatch(n) for n in names)
+            and self._signed(folder / self.marker)
+        )
+
+    def _signed(self, marker: Path) -> bool:
+        if self.signature is None:
+            return True
+        try:
+            data = json.loads(marker.read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            return False
+        return isinstance(data, dict) and data.get("kanoa") == self.signature
 
 
 def _entries(folder: Path) -> list[str]:
@@ -68,41 +85,47 @@ def _entries(folder: Path) -> list[str]:
     return out
 
 
-def _error(target: Path, message: str) -> ProblemError:
-    return ProblemError(message, f"--out {target}")
+def _error(target: Path, message: str, option: str = "--out") -> ProblemError:
+    return ProblemError(message, f"{option} {target}")
 
 
-def check_output(target: Path, kind: OutputKind) -> Path:
+def check_output(target: Path, kind: OutputKind, *, option: str = "--out") -> Path:
     """The absolute folder `target` names, once it may be replaced: absent, empty, or an earlier
     result of `kind`'s command; the nearest existing folder above it must be a folder. Raises
-    a one-line ProblemError otherwise (bad input: nothing was written)."""
+    a one-line ProblemError otherwise (bad input: nothing was written); `option` names the
+    argument that gave `target`."""
+
+    def refuse(message: str) -> ProblemError:
+        return _error(target, message, option)
+
     folder = Path(os.path.abspath(target))
     here = Path.cwd()
     if folder == here or folder in here.parents:
-        raise _error(target, "is the current folder or holds it; give a folder inside it")
+        raise refuse("is the current folder or holds it; give a folder inside it")
     if folder.is_symlink():
-        raise _error(target, "is a symbolic link; give the folder itself")
+        raise refuse("is a symbolic link; give the folder itself")
     if folder.exists():
         if not folder.is_dir():
-            raise _error(target, "is a file, not a folder")
+            raise refuse("is a file, not a folder")
         try:
             names = _entries(folder)
         except OSError as e:
-            raise _error(target, f"cannot be read: {e.strerror or e}") from None
+            raise refuse(f"cannot be read: {e.strerror or e}") from None
         if names and not kind.is_result(folder):
             foreign = [n for n in names if not re.fullmatch(kind.entries, n)] or names
             listed = ", ".join(n.rstrip("@") for n in foreign[:3])
             more = f" and {len(foreign) - 3} more" if len(foreign) > 3 else ""
-            raise _error(
-                target,
+            raise refuse(
                 f"holds files that are not an earlier {kind.command} result ({listed}{more}); "
-                "give an empty or new folder",
+                "give an empty or new folder"
             )
     above = folder.parent
     while not above.exists() and above != above.parent:
         above = above.parent
     if not above.is_dir():
-        raise _error(target, f"{above} is a file, so no folder can be made under it")
+        raise refuse(f"{above} is a file, so no folder can be made under it")
+    if not os.access(above, os.W_OK | os.X_OK):
+        raise refuse(f"cannot write in {above}")
     return folder
 
 
@@ -112,10 +135,11 @@ class OutputFolder:
     normally, swaps it in for `target`: an earlier result is replaced whole, a later run
     leaves no stale file, and a failed or interrupted block leaves nothing behind."""
 
-    def __init__(self, target: Path, kind: OutputKind) -> None:
+    def __init__(self, target: Path, kind: OutputKind, *, option: str = "--out") -> None:
         self.target = target
         self.kind = kind
-        self.folder = check_output(target, kind)
+        self.option = option
+        self.folder = check_output(target, kind, option=option)
         self.created: list[Path] = []  # parent folders made here, removed again on failure
         missing = [p for p in (self.folder.parent, *self.folder.parent.parents) if not p.exists()]
         try:
@@ -128,7 +152,7 @@ class OutputFolder:
         except OSError as e:
             self._remove_created()
             where = self.folder.parent
-            raise _error(target, f"cannot write in {where}: {e.strerror or e}") from None
+            raise _error(target, f"cannot write in {where}: {e.strerror or e}", option) from None
         os.chmod(self.tmp, 0o777 & ~_umask())  # mkdtemp makes it 0700
 
     def __enter__(self) -> Path:
@@ -145,13 +169,13 @@ class OutputFolder:
             self._remove_created()
             return
         try:
-            check_output(self.target, self.kind)
+            check_output(self.target, self.kind, option=self.option)
         except ProblemError as e:
             # Someone put files there during the run: keep both, tell where the result is.
             kept = Path(tempfile.mkdtemp(prefix=f"{self.folder.name}.new-", dir=self.folder.parent))
             os.rename(self.tmp, kept)
             message = f"{e.message} (it changed during the run); the result is in {kept}"
-            raise _error(self.target, message) from None
+            raise _error(self.target, message, self.option) from None
         if self.folder.exists():
             # rename() may replace an empty folder: this one reserves a unique name.
             old = Path(tempfile.mkdtemp(prefix=f".{self.folder.name}.old.", dir=self.folder.parent))

@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import json
 import math
 import os
 import re
@@ -62,7 +63,7 @@ from scipy.stats import median_abs_deviation
 
 from kanoa.problem import ProblemError
 from runner.cli import OneLineArgumentParser
-from runner.files import replacing
+from runner.files import OutputFolder, OutputKind, check_output, replacing
 
 EXIT_REGRESSION = 1
 EXIT_BAD_INPUT = 2
@@ -70,6 +71,13 @@ ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_SWEEP = ROOT / "sweeps" / "nightly.yaml"
 DEFAULT_HISTORY = Path("results") / "history.csv"
 NIGHTLY = Path("results") / "nightly"  # <timestamp>/ per run, trends/ for the plots
+TRENDS_MARKER = "trends.json"
+TRENDS_OUTPUT = OutputKind(  # the plots' folder is replaced whole each night, so it is ours
+    command="nightly trends",
+    marker=TRENDS_MARKER,
+    entries=r"trends\.json|[a-z_]+\.png",
+    signature="nightly trends",
+)
 JOBS = 2
 
 HISTORY_COLUMNS = ("date", "commit", "host", "sweep", "variant", "figure", "value")
@@ -408,6 +416,18 @@ def _findings_table(findings: Sequence[Finding]) -> Table:
     return t
 
 
+def _check_new_file(path: Path, option: str) -> None:
+    """A file may be made at `path`: it is no folder, and the nearest existing folder above
+    it is a folder (not a file)."""
+    if path.is_dir():
+        raise NightlyError(f"{path}: is a folder, not a file ({option})")
+    above = Path(os.path.abspath(path)).parent
+    while not above.exists() and above != above.parent:
+        above = above.parent
+    if not above.is_dir():
+        raise NightlyError(f"{path}: {above} is a file, so no file can be made under it ({option})")
+
+
 def _latest_run(base: Path) -> Path:
     runs = sorted(p for p in base.glob("*") if p.is_dir() and re.fullmatch(r"\d{8}-\d{6}", p.name))
     if not runs:
@@ -422,7 +442,9 @@ def _run_sweep(sweep_file: Path, folder: Path | None, console: Console) -> Path:
     sweep = load_sweep(sweep_file)  # every error of the file before any work starts
     variants = expand(sweep)
     folder = folder or NIGHTLY / time.strftime("%Y%m%d-%H%M%S")
-    summary = run_sweep(variants, sweep.name, folder, jobs=JOBS, console=console)
+    summary = run_sweep(
+        variants, sweep.name, folder, jobs=JOBS, console=console, sweep_file=str(sweep_file)
+    )
     console.print(
         f"nightly sweep: {len(summary.outcomes)} run, {len(summary.skipped)} skipped "
         f"in {summary.seconds:.1f} s; recordings in {summary.folder}",
@@ -492,8 +514,10 @@ def nightly(args: argparse.Namespace, console: Console) -> int:
     from runner.report import efficiency
 
     history = read_history(args.history)  # a malformed history fails before the long run
-    if args.trends.exists() and not args.trends.is_dir():
-        raise NightlyError(f"{args.trends}: not a folder (--trends)")
+    # Where it writes, checked before the long run: the history is appended to only when it is
+    # a history file (read_history) or new, the plots' folder is replaced only when it is ours.
+    _check_new_file(args.history, "--history")
+    check_output(args.trends, TRENDS_OUTPUT, option="--trends")
     if args.no_run:
         folder = args.results or _latest_run(NIGHTLY)
         if not folder.is_dir():
@@ -542,7 +566,10 @@ def nightly(args: argparse.Namespace, console: Console) -> int:
         everything = history
     else:
         everything = pd.concat([history, rows], ignore_index=True) if len(history) else rows
-    plots = trend_plots(everything, judged, args.trends, sweeps, date)
+    with OutputFolder(args.trends, TRENDS_OUTPUT, option="--trends") as tmp:
+        plots = trend_plots(everything, judged, tmp, sweeps, date)
+        marker = {"kanoa": TRENDS_OUTPUT.signature, "date": date, "history": str(args.history)}
+        (tmp / TRENDS_MARKER).write_text(json.dumps(marker, indent=2) + "\n", encoding="utf-8")
     console.print(f"trend plots: {len(plots)} in {args.trends}", markup=False, highlight=False)
     return EXIT_REGRESSION if counts["regression"] else 0
 

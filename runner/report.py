@@ -12,10 +12,8 @@ import argparse
 import base64
 import html
 import io
-import os
+import json
 import re
-import shutil
-import tempfile
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,11 +33,20 @@ from rich.console import Console
 from rich.table import Table
 from rich.text import Text
 
-from runner.record import RecordError, Run, read_run
+from runner.files import OutputFolder, OutputKind, check_output
+from runner.record import RecordError, Run, read_recording
+from runner.sweep_folder import REPORT, SUPERSEDED
 
 EXIT_BAD_INPUT = 2
 DEFAULT_OUT = Path("results") / "report"
 FILES = ("efficiency.csv", "efficiency.md", "report.html")
+MARKER = "report.json"  # what was read and skipped; marks the folder as a report's own
+REPORT_OUTPUT = OutputKind(
+    command="kanoa report",
+    marker=MARKER,
+    entries="|".join(re.escape(n) for n in (*FILES, MARKER)),
+    signature="report",
+)
 FRONT_CAP = 12  # variants drawn in the Pareto plot: more markers than this are unreadable
 
 COLUMNS = (
@@ -165,11 +172,16 @@ def efficiency_row(run: Run) -> dict[str, Any]:
 
 def _mcap_files(paths: Iterable[Path | str]) -> Iterator[tuple[Path, str | None]]:
     """Each file to read with None, or a path that gives none with the reason. Folders are
-    searched recursively for *.mcap (finished, failed and recovered; never *.mcap.partial)."""
+    searched recursively for *.mcap (finished, failed and recovered; never *.mcap.partial),
+    except in the superseded/ folders below them: a folder given is read whole."""
     seen: set[Path] = set()
     for given in map(Path, paths):
         if given.is_dir():
-            found = sorted(p for p in given.rglob("*.mcap") if p.is_file())
+            found = sorted(
+                p
+                for p in given.rglob("*.mcap")
+                if p.is_file() and SUPERSEDED not in p.relative_to(given).parts[:-1]
+            )
             if not found:
                 yield given, "no .mcap files in this folder"
         elif given.exists():
@@ -194,7 +206,7 @@ def efficiency(paths: Iterable[Path | str]) -> Efficiency:
             skipped.append((str(path), unusable))
             continue
         try:
-            run = read_run(path)
+            run = read_recording(path)
             row = efficiency_row(run)
         except RecordError as e:
             skipped.append((str(path), e.message))
@@ -398,13 +410,10 @@ def _html(eff: Efficiency, figures: Sequence[tuple[str, bytes]]) -> str:
 
 
 def write_report(eff: Efficiency, out: Path) -> list[Path]:
-    """Write FILES into `out` (created if needed); returns their paths. Everything is written
-    into a temporary folder beside `out` first, so a failure leaves no half-written report."""
-    out = Path(out)
-    parent = out.resolve().parent
-    parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.resolve().name}.report-", dir=parent))
-    try:
+    """Write FILES and the marker into the folder `out` (absent, empty or an earlier report:
+    ProblemError otherwise); returns their paths. The report is written into a temporary folder
+    beside `out` and swapped in whole, so a failure leaves no half-written report."""
+    with OutputFolder(Path(out), REPORT_OUTPUT) as tmp:
         labels = _labels(eff.table)
         figures = [
             ("Time per feasible solution", time_per_feasible_figure(eff.table)),
@@ -414,14 +423,13 @@ def write_report(eff: Efficiency, out: Path) -> list[Path]:
         eff.table.to_csv(tmp / "efficiency.csv", index=False)
         (tmp / "efficiency.md").write_text(_markdown(eff), encoding="utf-8")
         (tmp / "report.html").write_text(_html(eff, figures), encoding="utf-8")
-        out.mkdir(exist_ok=True)
-        written = []
-        for name in FILES:
-            os.replace(tmp / name, out / name)
-            written.append(out / name)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
-    return written
+        marker = {
+            "kanoa": REPORT_OUTPUT.signature,
+            "runs": [str(r.path) for r in eff.runs],
+            "skipped": [{"path": p, "reason": r} for p, r in eff.skipped],
+        }
+        (tmp / MARKER).write_text(json.dumps(marker, indent=2) + "\n", encoding="utf-8")
+    return [Path(out) / name for name in FILES]
 
 
 # ---- the command
@@ -478,17 +486,17 @@ def efficiency_table(eff: Efficiency) -> Table:
 
 
 def _default_out(results: Sequence[Path]) -> Path:
-    return results[0] if len(results) == 1 and results[0].is_dir() else DEFAULT_OUT
+    """FOLDER/report for one folder (a sweep's output has room for it), else results/report."""
+    return results[0] / REPORT if len(results) == 1 and results[0].is_dir() else DEFAULT_OUT
 
 
 def report_command(args: argparse.Namespace, console: Console, errors: Console) -> int:
     """`kanoa report RESULTS... [--out DIR]`: exit 0 once a run was read; 2 (one line on stderr,
-    nothing written) when no run could be read or the output folder is not a folder."""
+    nothing written) when no run could be read or the output folder may not be written (it
+    must be absent, empty or an earlier report)."""
     results = [Path(p) for p in args.results]
     out = Path(args.out) if args.out else _default_out(results)
-    if out.exists() and not out.is_dir():
-        errors.print(f"error: {out}: not a folder (--out)", markup=False)
-        return EXIT_BAD_INPUT
+    check_output(out, REPORT_OUTPUT)  # before reading: a wrong --out costs nothing
     eff = efficiency(results)
     if not eff.runs:
         if len(eff.skipped) == 1:
@@ -502,7 +510,7 @@ def report_command(args: argparse.Namespace, console: Console, errors: Console) 
         errors.print(f"skipped {path}: {reason}", markup=False)
     try:
         written = write_report(eff, out)
-    except OSError as e:
+    except OSError as e:  # a full disk, say: the swap left nothing behind
         errors.print(f"error: {out}: cannot write the report ({e.strerror or e})", markup=False)
         return EXIT_BAD_INPUT
     console.print(

@@ -1,4 +1,8 @@
-"""`kanoa sweep FILE`: expand, then run (or list) the variants; print a summary table."""
+"""`kanoa sweep FILE`: expand, then run (or list) the variants; print a summary table.
+
+Exit codes: 0 every variant finished, 1 some variant failed or hit a limit (the table shows
+all), 2 bad input (the sweep file, the arguments, the output folder), 130 interrupted.
+"""
 
 from __future__ import annotations
 
@@ -9,12 +13,24 @@ from pathlib import Path
 from rich.console import Console
 from rich.table import Table
 
+from kanoa.problem import ProblemError
 from runner.execute import SweepSummary, run_sweep
-from runner.sweep import dry_run_table, expand, load_sweep
+from runner.sweep import dry_run_table, expand, load_sweep, process_address_space_mb
+from runner.sweep_folder import check_sweep_folder, latest_sweep_folder
+
+EXIT_FAILED = 1
 
 
 def sweep_command(args: argparse.Namespace, console: Console, errors: Console) -> int:
-    sweep = load_sweep(args.sweep)  # every error of the file before any work starts
+    if args.scheduler and args.backend != "dask":
+        raise ProblemError(
+            f"applies to --backend dask only (the backend is {args.backend})",
+            f"--scheduler {args.scheduler}",
+        )
+    # Every error of the file before any work starts. A memory limit that a variant's process
+    # (forked from a worker holding the runner's modules, as this process does) already
+    # exceeds could never be met.
+    sweep = load_sweep(args.sweep, memory_floor_mb=process_address_space_mb())
     variants = expand(sweep)
     if args.dry_run:
         console.print(dry_run_table(variants))
@@ -23,10 +39,14 @@ def sweep_command(args: argparse.Namespace, console: Console, errors: Console) -
     base = Path("results") / sweep.name
     if args.out:
         folder = Path(args.out)
-    elif args.resume and base.is_dir() and any(p.is_dir() for p in base.iterdir()):
-        folder = max(p for p in base.iterdir() if p.is_dir())
+        if args.resume and not (folder.is_dir() and any(folder.iterdir())):
+            raise ProblemError("is no earlier output to resume", f"--out {folder}")
+    elif args.resume:
+        folder = latest_sweep_folder(base, sweep.name)
     else:
         folder = base / time.strftime("%Y%m%d-%H%M%S")
+    if not args.no_record:
+        folder = check_sweep_folder(folder, sweep.name)
     summary = run_sweep(
         variants,
         sweep.name,
@@ -37,6 +57,7 @@ def sweep_command(args: argparse.Namespace, console: Console, errors: Console) -
         scheduler=args.scheduler,
         console=console,
         record=not args.no_record,
+        sweep_file=str(args.sweep),
     )
     console.print(_summary(summary))
     failed = [o for o in summary.outcomes if o.status != "ok"]
@@ -50,7 +71,7 @@ def sweep_command(args: argparse.Namespace, console: Console, errors: Console) -
         ),
         markup=False,
     )
-    return 0
+    return EXIT_FAILED if failed else 0
 
 
 def _summary(summary: SweepSummary) -> Table:

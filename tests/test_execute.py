@@ -148,15 +148,19 @@ def test_a_killed_variant_is_marked_and_the_rest_complete(tmp_path) -> None:
     victim = _variant_children(parent)[0]
     victim.send_signal(signal.SIGKILL)
     stdout, stderr = proc.communicate(timeout=300)
-    assert proc.returncode == 0, stderr
+    assert proc.returncode == 1, stderr  # a variant failed
     assert "failed" in stdout and "killed (signal 9)" in stdout
     failed = list(tmp_path.glob("*.failed.mcap"))
     assert len(failed) == 1
     assert read_run(failed[0])["/error"]
     finished = [p for p in tmp_path.glob("*.mcap") if not p.name.endswith(".failed.mcap")]
     assert len(finished) == 3 and all(validate_run(p) == [] for p in finished)
+    failed_bytes = failed[0].read_bytes()
     rerun = sweep(str(SMOKE), "--out", str(tmp_path))
     assert rerun.returncode == 0 and "1 run, 3 skipped" in rerun.stdout
+    # the failed attempt is kept, superseded by the finished one
+    assert (tmp_path / "superseded" / failed[0].name).read_bytes() == failed_bytes
+    assert len(list(tmp_path.glob("*.mcap"))) == 4 and not list(tmp_path.glob("*.failed.mcap"))
 
 
 def test_a_killed_sweep_resumes_with_only_what_is_missing(tmp_path) -> None:
@@ -174,7 +178,9 @@ def test_a_killed_sweep_resumes_with_only_what_is_missing(tmp_path) -> None:
     assert rerun.returncode == 0, rerun.stderr
     assert f"{4 - len(complete)} run, {len(complete)} skipped" in rerun.stdout
     assert len([p for p in tmp_path.glob("*.mcap") if p.name.count(".") == 1]) == 4
-    for recovered in tmp_path.glob("*.recovered.mcap"):
+    # what the killed run left is kept under superseded/, recovered where it could be
+    assert not list(tmp_path.glob("*.partial*")) and not list(tmp_path.glob("*.recovered.mcap"))
+    for recovered in (tmp_path / "superseded").glob("*.recovered.mcap"):
         assert validate_run(recovered) == []
 
 
@@ -218,3 +224,23 @@ def test_recover_of_a_missing_file_is_one_line_on_stderr(tmp_path) -> None:
     )
     assert done.returncode == 2 and done.stdout == ""
     assert done.stderr.strip().splitlines() == [f"error: {missing}: no such file"]
+
+
+def test_a_memory_limit_the_process_already_exceeds_fails_the_variant_saying_so(
+    tmp_path,
+) -> None:
+    from runner.execute import run_isolated
+    from runner.sweep import expand, load_sweep
+
+    small = tmp_path / "small.yaml"
+    text = SMOKE.read_text().replace("memory: 2048", "memory: 1")
+    small.write_text(text.replace("problems/", f"{SMOKE.parent / 'problems'}/"))
+    variant = expand(load_sweep(small))[0]  # no floor given: the child must catch it
+    outcome = run_isolated(variant)
+    assert outcome.status == "failed"
+    assert outcome.reason is not None and "memory limit of 1 MiB cannot be applied" in (
+        outcome.reason
+    )
+    done = sweep(str(small), "--out", str(tmp_path / "out"))
+    assert done.returncode == 2 and "limits.memory 1 MiB is not above" in done.stderr
+    assert not (tmp_path / "out").exists()

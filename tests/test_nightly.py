@@ -289,7 +289,9 @@ def test_first_runs_append_rows_and_exit_0(
     assert (code, err) == (0, "")
     assert "building baseline" in out
     first = read_history(history)
-    assert set(first.variant) == {p.name.removesuffix(".mcap") for p in smoke_results.iterdir()}
+    assert set(first.variant) == {
+        p.name.removesuffix(".mcap") for p in smoke_results.glob("*.mcap")
+    }
     assert set(first.sweep) == {"smoke"}
     assert set(first.figure) <= {f.name for f in FIGURES}
     assert {"wall_s", "cpu_s", "hypervolume", "feasible"} <= set(first.figure)
@@ -372,3 +374,38 @@ def test_bad_results_and_arguments_exit_2(
     assert e.value.code == 2
     assert "--window" in capsys.readouterr().err
     assert not history.exists() and not (tmp_path / "trends").exists()
+
+
+def test_nightly_never_writes_over_files_it_did_not_write(
+    smoke_results: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "wall_s.png").write_bytes(b"my own plot")
+    (mine / "trends.json").write_text("{}")  # a marker of the user's own, not nightly's
+    text = tmp_path / "notes.txt"
+    text.write_text("my notes")
+    before = {p: p.read_bytes() for p in (*mine.iterdir(), text)}
+    common = ["--no-run", "--results", str(smoke_results)]
+    history = tmp_path / "history.csv"
+    cases = [
+        (["--history", str(history), "--trends", str(mine)], f"--trends {mine}"),
+        (["--history", str(text / "history.csv")], "is a file, so no file can be made"),
+        (["--history", str(mine)], "is a folder, not"),
+        (["--history", str(text)], "not a history file"),
+        (["--history", str(history), "--trends", str(text)], "is a file, not a folder"),
+    ]
+    for extra, expected in cases:
+        code, out, err = _run([*common, *extra], capsys)
+        assert code == 2 and err.count("\n") == 1 and expected in err, (extra, err)
+        assert "Traceback" not in out + err
+    assert {p: p.read_bytes() for p in (*mine.iterdir(), text)} == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["mine", "notes.txt"]
+    # its own trends folder is replaced whole, night after night
+    trends = tmp_path / "trends"
+    for _ in range(2):
+        code, _, err = _run([*common, "--history", str(history), "--trends", str(trends)], capsys)
+        assert (code, err) == (0, "")
+    assert sorted(p.name for p in trends.iterdir()) == sorted(
+        [*(f"{f.name}.png" for f in FIGURES), "trends.json"]
+    )

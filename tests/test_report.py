@@ -224,7 +224,7 @@ def test_status_label() -> None:
     assert status_label("aborted", []) == "failed"
 
 
-def test_cli_on_a_folder_writes_into_it(smoke_results: Path, tmp_path: Path) -> None:
+def test_cli_on_a_folder_writes_into_its_report_folder(smoke_results: Path, tmp_path: Path) -> None:
     folder = tmp_path / "run"
     shutil.copytree(smoke_results, folder)
     done = cli(str(folder))
@@ -233,9 +233,14 @@ def test_cli_on_a_folder_writes_into_it(smoke_results: Path, tmp_path: Path) -> 
     for name in ("movers-s1", "cleaner-s1", "wings-tasks2-robots2-s1", "warehouse-s1"):
         assert name in done.stdout
     assert done.stderr == ""
-    for name in ("efficiency.csv", "efficiency.md", "report.html"):
-        assert (folder / name).is_file()
+    written = sorted(p.name for p in (folder / "report").iterdir())
+    assert written == ["efficiency.csv", "efficiency.md", "report.html", "report.json"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
+    # Again: the report replaces its own earlier report whole, and nothing else changes.
+    before = {p.name: p.read_bytes() for p in folder.iterdir() if p.is_file()}
+    assert cli(str(folder)).returncode == 0
+    assert {p.name: p.read_bytes() for p in folder.iterdir() if p.is_file()} == before
+    assert sorted(p.name for p in (folder / "report").iterdir()) == written
 
 
 def test_cli_reports_skipped_files_on_stderr(smoke_results: Path, tmp_path: Path) -> None:
@@ -268,5 +273,5 @@ def test_cli_bad_arguments(smoke_results: Path, tmp_path: Path) -> None:
     not_a_folder.write_text("x")
     done = cli(str(smoke_results), "--out", str(not_a_folder))
     assert done.returncode == 2
-    assert done.stderr.splitlines() == [f"error: {not_a_folder}: not a folder (--out)"]
+    assert done.stderr.splitlines() == [f"error: --out {not_a_folder}: is a file, not a folder"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["file.txt"]
