@@ -25,7 +25,7 @@ HOSPITAL = PROBLEMS / "hospital.mydsl"
 ADDRESS_SPACE = 1536 * 2**20
 TIMEOUT = 30.0  # seconds: the child is killed after this (a hang on the code before the fix)
 QUICK = 1.0  # seconds a refusal may take, imports not counted
-SMALL_MB = 300  # the child's peak resident memory, imports included
+SMALL_MB = 100  # how far the child's peak resident memory may grow past its imports' peak
 
 # Imports come before the clock starts: what is timed is reading the file, not Python's startup.
 CHILD = """
@@ -36,6 +36,7 @@ import runner.cli, runner.evaluate, runner.sweep_command
 from kanoa.problem import ProblemError
 from runner.sweep import load_sweep
 report, mode, *args = sys.argv[2:]
+base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # KiB on Linux
 start = time.perf_counter()
 if mode == "load_sweep":
     try:
@@ -47,9 +48,9 @@ if mode == "load_sweep":
 else:
     code = runner.cli.main(args)
 seconds = time.perf_counter() - start
-peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # KiB on Linux
+peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 with open(report, "w") as f:
-    json.dump({"seconds": seconds, "peak_mb": peak}, f)
+    json.dump({"seconds": seconds, "peak_mb": peak - base}, f)
 sys.exit(code)
 """
 
