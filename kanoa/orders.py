@@ -13,8 +13,9 @@ valid set of orders arises this way, and every generated one is valid by constru
 
 from __future__ import annotations
 
+import heapq
 import random
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from functools import cached_property
 from itertools import pairwise
@@ -65,6 +66,14 @@ class _Compiled:
         )
 
 
+OrderRules = _Compiled  # public name of an allocation's compiled order rules
+
+
+def order_rules(mission: Mission, allocation: Allocation) -> OrderRules:
+    """The order rules of one allocation, compiled (to decode many priorities with)."""
+    return _compile(mission, allocation)
+
+
 def _compile(mission: Mission, allocation: Allocation) -> _Compiled:
     ids = tuple(i.id for i in mission.instances if i.id in allocation.of)
     index = {x: k for k, x in enumerate(ids)}
@@ -92,27 +101,47 @@ def _compile(mission: Mission, allocation: Allocation) -> _Compiled:
     )
 
 
-def _place(c: _Compiled, pick: Callable[[list[int]], int]) -> list[list[int]] | None:
-    """Place every instance once, `pick` choosing among the placeable ones; each robot's list
-    is the placement order seen by that robot. None on a dead end (a robot inside a
-    consecutive group whose next member cannot be placed yet)."""
+def _place(
+    c: _Compiled, pick: Callable[[list[int]], int] | None, keys: Sequence[float] = ()
+) -> list[list[int]] | None:
+    """Place every instance once, `pick` choosing among the placeable ones (or, without it,
+    the placeable one of least `keys` value, the earliest to become placeable among equals);
+    each robot's list is the placement order seen by that robot. None on a dead end (a robot
+    inside a consecutive group whose next member cannot be placed yet)."""
     waiting = list(c.waiting)
-    ready = [k for k, w in enumerate(waiting) if w == 0]
     robots_of, succs, groups = c.robots_of, c.succs, c.groups
     lists: list[list[int]] = [[] for _ in c.robots]
     remaining: dict[tuple[int, frozenset[int]], set[int]] = {}
     must: dict[int, set[int]] = {}  # robot inside a consecutive group -> what may come next
+
+    def allowed(k: int) -> bool:
+        return all(r not in must or k in must[r] for r in robots_of[k])
+
+    # by priority: a heap of (key, when it became placeable, instance); else a list
+    ready = [k for k, w in enumerate(waiting) if w == 0]
+    heap = [(keys[k], n, k) for n, k in enumerate(ready)] if pick is None else []
+    heapq.heapify(heap)
+    arrivals = len(heap)
     for _ in range(len(c.ids)):
-        if must:
-            candidates = [
-                k for k in ready if all(r not in must or k in must[r] for r in robots_of[k])
-            ]
+        if pick is None:
+            passed = []
+            while heap and must and not allowed(heap[0][2]):
+                passed.append(heapq.heappop(heap))
+            if not heap:
+                return None
+            k = heapq.heappop(heap)[2]
+            for entry in passed:
+                heapq.heappush(heap, entry)
+        else:
+            candidates = (
+                [k for k in ready if all(r not in must or k in must[r] for r in robots_of[k])]
+                if must
+                else ready
+            )
             if not candidates:
                 return None
-        else:
-            candidates = ready
-        k = pick(candidates)
-        ready.remove(k)
+            k = pick(candidates)
+            ready.remove(k)
         for r in robots_of[k]:
             lists[r].append(k)
         for r, parts in groups[k]:
@@ -133,27 +162,35 @@ def _place(c: _Compiled, pick: Callable[[list[int]], int]) -> list[list[int]] | 
         for s in succs[k]:
             waiting[s] -= 1
             if waiting[s] == 0:
-                ready.append(s)
+                if pick is None:
+                    heapq.heappush(heap, (keys[s], arrivals, s))
+                    arrivals += 1
+                else:
+                    ready.append(s)
     return lists
 
 
 def canonical_orders(mission: Mission, allocation: Allocation) -> Orders:
     """Each robot does its instances in mission order as far as the rules allow."""
     c = _compile(mission, allocation)
-    lists = _place(c, min)
+    lists = _place(c, None, range(len(c.ids)))
     if lists is None:  # a dead end of the greedy rule; fall back to a fixed random search
         return random_orders(mission, allocation, 1, seed=0)[0]
     return c.orders(lists)
 
 
 def orders_by_priority(
-    mission: Mission, allocation: Allocation, priority: Mapping[str, float]
+    mission: Mission,
+    allocation: Allocation,
+    priority: Mapping[str, float],
+    rules: OrderRules | None = None,
 ) -> Orders:
     """The orders that place, at every point, the placeable instance of least priority value:
-    any priorities decode to valid orders (used by the search's genes)."""
-    c = _compile(mission, allocation)
+    any priorities decode to valid orders (used by the search's genes). `rules`: the
+    allocation's `order_rules`, when the caller keeps them."""
+    c = rules or _compile(mission, allocation)
     keys = [priority[x] for x in c.ids]
-    lists = _place(c, lambda candidates: min(candidates, key=keys.__getitem__))
+    lists = _place(c, None, keys)
     if lists is None:  # a dead end inside a consecutive group: the canonical order has none
         return canonical_orders(mission, allocation)
     return c.orders(lists)

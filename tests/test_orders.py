@@ -157,3 +157,25 @@ def test_generation_reaches_every_valid_order(problem: Problem) -> None:
         return  # too many to reach reliably by sampling
     generated = set(random_orders(mission, a, len(everything) + 1, seed=1, attempts=3000))
     assert generated == everything
+
+
+@settings(max_examples=150, deadline=None)
+@given(small_problems(global_rules=False), st.integers(0, 1000), st.data())
+def test_decoding_by_priority_takes_the_least_placeable_instance(
+    problem: Problem, seed: int, data: st.DataObject
+) -> None:
+    """The heap that decodes priorities picks what a scan of every placeable instance picks
+    (least priority, the earliest placeable among equals), and gives valid orders."""
+    from kanoa.orders import _place, order_rules, orders_by_priority
+
+    mission = expand_mission(problem)
+    allocation = allocations(problem, 1, seed=seed)[0]
+    rules = order_rules(mission, allocation)
+    # few distinct values, so that equal priorities are common
+    keys = data.draw(st.lists(st.sampled_from([0.0, 0.25, 0.5, 1.0]), min_size=len(rules.ids)))
+    keys = keys[: len(rules.ids)]
+    by_heap = _place(rules, None, keys)
+    by_scan = _place(rules, lambda candidates: min(candidates, key=keys.__getitem__))
+    assert by_heap == by_scan
+    decoded = orders_by_priority(mission, allocation, dict(zip(rules.ids, keys, strict=True)))
+    assert check_orders(mission, allocation, decoded)
