@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
 import math
 import multiprocessing
 import os
@@ -28,12 +29,22 @@ import signal
 import tempfile
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import stormpy
 from stormpy import developer
+from stormpy.datastructures import SparseMatrixBuilder
+from stormpy.models import (
+    ChoiceLabeling,
+    SparseMdp,
+    SparseModelComponents,
+    SparseRewardModel,
+    StateLabeling,
+)
+
+from kanoa.explicit import ExplicitModel
 
 developer.set_log_level(developer.LogLevel.OFF)
 
@@ -377,3 +388,133 @@ def _last_line(noise: bytes) -> str:
     """The last line the child printed, for a failure's message (the rest is Storm chatter)."""
     lines = [x.strip() for x in noise.decode(errors="replace").splitlines() if x.strip()]
     return lines[-1][:200] if lines else ""
+
+
+# ---- explicit models (kanoa/explicit.py): built in this process, through Storm's sparse API
+
+
+@functools.lru_cache(maxsize=1)
+def _properties() -> list[Any]:
+    return stormpy.parse_properties(";".join(PROPERTIES.values()))
+
+
+def sparse_mdp(model: ExplicitModel, *, choice_labels: bool = False) -> Any:
+    """The explicit model as a Storm sparse MDP: one row group per state, one row per choice;
+    labels "init", "done", "failed", "success", "deadlock"; state-action rewards "idle" and
+    "travel" (as Storm gives PRISM transition rewards)."""
+    rows: list[int] = []
+    columns: list[int] = []
+    values: list[float] = []
+    groups: list[int] = []
+    idle: list[float] = []
+    travel: list[float] = []
+    for choices in model.choices:
+        groups.append(len(idle))
+        for c in choices:
+            row = len(idle)
+            for target, p in c.transitions:
+                rows.append(row)
+                columns.append(target)
+                values.append(p)
+            idle.append(c.idle)
+            travel.append(c.travel)
+    n = model.states
+    builder = SparseMatrixBuilder[float](
+        rows=len(idle),
+        columns=n,
+        entries=len(values),
+        force_dimensions=True,
+        has_custom_row_grouping=True,
+        row_groups=n,
+    )
+    builder.add_next_values(rows, columns, values, groups)
+    labeling = StateLabeling(n)
+    for name in ("init", "done", "failed", "success", "deadlock"):
+        labeling.add_label(name)
+    labeling.add_label_to_state("init", 0)
+    for s in range(n):
+        if model.done[s]:
+            labeling.add_label_to_state("done", s)
+        labeling.add_label_to_state("failed" if model.failed[s] else "success", s)
+        if model.deadlock[s]:
+            labeling.add_label_to_state("deadlock", s)
+    components = SparseModelComponents[float](
+        transition_matrix=builder.build(),
+        state_labeling=labeling,
+        reward_models={
+            "idle": SparseRewardModel[float](optional_state_action_reward_vector=idle),
+            "travel": SparseRewardModel[float](optional_state_action_reward_vector=travel),
+        },
+    )
+    if choice_labels:
+        labels = ChoiceLabeling(len(idle))
+        row = 0
+        for choices in model.choices:
+            for c in choices:
+                if c.label is not None:
+                    if not labels.contains_label(c.label):
+                        labels.add_label(c.label)
+                    labels.add_label_to_choice(c.label, row)
+                row += 1
+        components.choice_labeling = labels
+    return SparseMdp[float](components)
+
+
+def check_explicit(
+    model: ExplicitModel,
+    *,
+    scheduler: Sequence[str] | None = None,
+    build_time: float = 0.0,
+) -> CheckResult:
+    """The four properties on an explicit model (`build_time`: what generating it took). With
+    `scheduler` (the robots' PRISM ids, in job order) also the min-idle policy's path, for
+    plans, in the variables the PRISM model would have."""
+    start = time.perf_counter()
+    try:
+        with _ctrl_c_held():
+            mdp = sparse_mdp(model)
+            built = time.perf_counter()
+            props = _properties()
+            init = 0
+            feasible = float(stormpy.model_checking(mdp, props[0]).get_value(init))
+            success = float(stormpy.model_checking(mdp, props[1]).get_value(init))
+            idle = travel = None
+            path: tuple[tuple[str | None, dict[str, Any]], ...] = ()
+            if feasible >= 1.0 - 1e-9:
+                plan = scheduler is not None
+                res = stormpy.model_checking(mdp, props[2], extract_scheduler=plan)
+                idle = float(res.get_value(init))
+                travel = float(stormpy.model_checking(mdp, props[3]).get_value(init))
+                if scheduler is not None:
+                    path = _follow_explicit(model, res.get_scheduler(), scheduler)
+    except RuntimeError as e:
+        return CheckResult("error", message=str(e).splitlines()[0] if str(e) else "Storm error")
+    return CheckResult(
+        "ok",
+        feasible,
+        success,
+        idle,
+        travel,
+        states=model.states,
+        transitions=model.transitions,
+        choices=model.nr_choices,
+        build_time=build_time + built - start,
+        check_time=time.perf_counter() - built,
+        path=path,
+    )
+
+
+def _follow_explicit(
+    model: ExplicitModel, sched: Any, ids: Sequence[str]
+) -> tuple[tuple[str | None, dict[str, Any]], ...]:
+    """As `_follow`, on the explicit model: the policy's choice in each state, preferring
+    successors where no task failed."""
+    s = 0
+    steps: list[tuple[str | None, dict[str, Any]]] = [(None, model.valuation(s, ids))]
+    for _ in range(model.states):
+        if model.done[s]:
+            break
+        choice = model.choices[s][sched.get_choice(s).get_deterministic_choice()]
+        s = max(choice.transitions, key=lambda t: (not model.failed[t[0]], t[1]))[0]
+        steps.append((choice.label, model.valuation(s, ids)))
+    return tuple(steps)

@@ -5,8 +5,16 @@ add up. Plans come from Storm's minimum-idle policy, and their objectives, recom
 steps (spec §5), must equal Storm's values. A plan is feasible when every cluster can finish
 within the time limits and, under `minimum success probability`, it succeeds often enough.
 
-Every Storm call goes through `run_check`; with a `Cache`, each distinct model (and limits) is
-checked once, whatever its result, and each infeasible cluster model is diagnosed once.
+Builders: `explicit` (the default) generates each cluster's MDP directly (kanoa/explicit.py)
+and gives it to Storm's sparse engine; `prism` has Storm parse and build the PRISM text. Both
+give the same model and values; the PRISM text stays the record, generated only when a caller
+asks for it (`ClusterModel.text`: to log, write or replay a model), once per distinct model.
+The unreduced, paper-style models are PRISM only.
+
+Every Storm call goes through `run_check`; with a `Cache`, each distinct cluster job (and
+limits) is checked once, whatever its result, keyed by the job itself (a hit costs no model
+text), and each infeasible cluster is diagnosed once. Under `kanoa` a diagnosis is read off the
+earliest schedule, without a Storm call of its own.
 """
 
 from __future__ import annotations
@@ -14,18 +22,30 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import math
+import time
+from collections.abc import Hashable, Iterable, Sequence
 from dataclasses import dataclass
+from functools import cached_property
 
 from kanoa.allocate import Allocation
-from kanoa.check import DEFAULT_MAX_STATES, DEFAULT_TIME_LIMIT, CheckResult, check_cluster
+from kanoa.check import (
+    DEFAULT_MAX_STATES,
+    DEFAULT_TIME_LIMIT,
+    CheckResult,
+    check_cluster,
+    check_explicit,
+)
 from kanoa.cluster import Cluster, cluster_robots
+from kanoa.explicit import ModelLimit, explicit_model
 from kanoa.instances import Mission
-from kanoa.mdp import PrismModel, build_mdp
+from kanoa.mdp import PrismModel, build_mdp, robot_ids
 from kanoa.orders import Orders
-from kanoa.plan import Objectives, Plan, objectives_of, steps_from_path
+from kanoa.plan import Objectives, Plan, PlanStep, objectives_of, steps_from_path
 from kanoa.problem import Problem
-from kanoa.semantics import Job, Semantics, make_job
+from kanoa.semantics import Job, Semantics, Timing, earliest_schedule, make_job
 from kanoa.world import Distances
+
+BUILDERS = ("explicit", "prism")
 
 
 @dataclass(frozen=True)
@@ -34,17 +54,42 @@ class Limits:
     time_limit: float = DEFAULT_TIME_LIMIT
 
 
+class ClusterModel:
+    """The model of one cluster job. Its PRISM text (the record) is generated when first asked
+    for and kept: a cache hands the same ClusterModel to every result of the same job."""
+
+    def __init__(self, job: Job, reduced: bool = True) -> None:
+        self.job = job
+        self.reduced = reduced
+
+    @cached_property
+    def prism(self) -> PrismModel:
+        return build_mdp(self.job, reduced=self.reduced)
+
+    @property
+    def text(self) -> str:
+        return self.prism.text
+
+    @property
+    def state_bound(self) -> int | None:
+        return self.prism.state_bound
+
+    @cached_property
+    def hash(self) -> str:
+        return model_hash(self.text)
+
+
 @dataclass(frozen=True)
 class ClusterResult:
     cluster: Cluster
     job: Job
-    model: PrismModel
+    model: ClusterModel
     result: CheckResult
     cached: bool = False
 
     @property
     def model_hash(self) -> str:
-        return model_hash(self.model.text)
+        return self.model.hash
 
 
 def model_hash(text: str) -> str:
@@ -72,9 +117,9 @@ class Diagnosis:
     excess: float  # how far the schedule exceeds the limits, relative to them (> 0)
 
 
-# A model's key: a hash of its text (determined by the cluster, its robots' orders and the
-# semantics) and whether a plan was asked for.
-Key = tuple[str, bool]
+# A model's key: the job's key (everything the model is made of, see `job_key`) and whether a
+# plan was asked for.
+Key = tuple[Hashable, bool]
 
 
 class Cache:
@@ -84,6 +129,7 @@ class Cache:
     Every Storm call is one lookup that missed, so hits / lookups = 1 - calls / lookups."""
 
     def __init__(self) -> None:
+        self.models: dict[Hashable, ClusterModel] = {}  # by job key: one text per model
         self.results: dict[Key, tuple[CheckResult, Limits]] = {}
         self.diagnoses: dict[tuple[Key, Limits], Diagnosis] = {}
         # Checked ahead of their lookup (a batch in parallel): that lookup counts the miss.
@@ -117,6 +163,14 @@ class Cache:
         if ahead:
             self.ahead.add(key)
 
+    def model(self, job: Job, reduced: bool, key: Hashable | None = None) -> ClusterModel:
+        """The one ClusterModel of the job (`key`: its job_key, if known)."""
+        key = job_key(job, reduced) if key is None else key
+        found = self.models.get(key)
+        if found is None:
+            found = self.models[key] = ClusterModel(job, reduced)
+        return found
+
 
 def cluster_jobs(
     problem: Problem,
@@ -134,18 +188,51 @@ def cluster_jobs(
     ]
 
 
-def cache_key(model: PrismModel, plan: bool = False) -> Key:
-    return (hashlib.sha256(model.text.encode()).hexdigest(), plan)
+def job_key(job: Job, reduced: bool = True) -> Hashable:
+    """Everything a job's model is made of (its text follows from it, names included): robots
+    and their steps, the cluster's constraints, the limits, the semantics and encoding."""
+    return (
+        job.semantics,
+        reduced,
+        job.time_available,
+        job.max_idle,
+        tuple((r.robot, r.start, r.steps) for r in job.robots),
+        tuple(sorted(job.partners.items())),
+        tuple(sorted((i, tuple(sorted(p))) for i, p in job.predecessors.items())),
+    )
+
+
+def cache_key(job: Job, plan: bool = False, reduced: bool = True) -> Key:
+    return (job_key(job, reduced), plan)
 
 
 def run_check(
-    text: str, state_bound: int | None, limits: Limits, plan: bool = False
+    job: Job,
+    limits: Limits,
+    plan: bool = False,
+    *,
+    reduced: bool = True,
+    builder: str = "explicit",
+    model: ClusterModel | None = None,
 ) -> CheckResult:
     """The one way a cluster model reaches Storm (a module-level function: pool workers get
-    it by name)."""
+    it by name). `model`: the job's, when its PRISM text may already be there."""
+    if builder not in BUILDERS:
+        raise ValueError(f"unknown builder {builder!r}; choose one of {', '.join(BUILDERS)}")
+    if builder == "explicit" and reduced:
+        start = time.perf_counter()
+        try:
+            explicit = explicit_model(
+                job, max_states=limits.max_states, time_limit=limits.time_limit
+            )
+        except ModelLimit as e:
+            return CheckResult("limit", message=str(e), build_time=time.perf_counter() - start)
+        ids = list(robot_ids(job).values()) if plan else None
+        return check_explicit(explicit, scheduler=ids, build_time=time.perf_counter() - start)
+    prism = (model or ClusterModel(job, reduced)).prism
     return check_cluster(
-        text,
-        state_bound=state_bound,
+        prism.text,
+        state_bound=prism.state_bound,
         max_states=limits.max_states,
         time_limit=limits.time_limit,
         scheduler=plan,
@@ -164,15 +251,35 @@ def evaluate(
     plan: bool = False,
     limits: Limits = Limits(),
     cache: Cache | None = None,
+    builder: str = "explicit",
 ) -> Evaluation:
     """Check every cluster of the orders; with `plan`, also follow the min-idle policy."""
+    how = _How(reduced, limits, cache, builder)
     results = [
-        check_job(job, reduced=reduced, plan=plan, limits=limits, cache=cache)
+        how.check(job, plan)
         for job in cluster_jobs(problem, mission, distances, allocation, orders, semantics)
     ]
-    return combine(
-        problem, tuple(results), semantics, plan=plan, reduced=reduced, limits=limits, cache=cache
-    )
+    return combine(problem, tuple(results), semantics, plan=plan, how=how)
+
+
+@dataclass(frozen=True)
+class _How:
+    """How clusters are checked: the encoding, limits, cache and builder of one evaluation."""
+
+    reduced: bool = True
+    limits: Limits = Limits()
+    cache: Cache | None = None
+    builder: str = "explicit"
+
+    def check(self, job: Job, plan: bool = False) -> ClusterResult:
+        return check_job(
+            job,
+            reduced=self.reduced,
+            plan=plan,
+            limits=self.limits,
+            cache=self.cache,
+            builder=self.builder,
+        )
 
 
 def check_job(
@@ -182,14 +289,16 @@ def check_job(
     plan: bool = False,
     limits: Limits = Limits(),
     cache: Cache | None = None,
+    builder: str = "explicit",
 ) -> ClusterResult:
-    model = build_mdp(job, reduced=reduced)
-    key = cache_key(model, plan)
+    jk = job_key(job, reduced)
+    model = cache.model(job, reduced, jk) if cache is not None else ClusterModel(job, reduced)
+    key = (jk, plan)
     if cache is not None:
         found, hit = cache.lookup(key, limits)
         if found is not None:
             return ClusterResult(_cluster_of(job), job, model, found, cached=hit)
-    result = run_check(model.text, model.state_bound, limits, plan)
+    result = run_check(job, limits, plan, reduced=reduced, builder=builder, model=model)
     if cache is not None:
         cache.store(key, result, limits)
     return ClusterResult(_cluster_of(job), job, model, result)
@@ -205,9 +314,7 @@ def combine(
     semantics: Semantics,
     *,
     plan: bool = False,
-    reduced: bool = True,
-    limits: Limits = Limits(),
-    cache: Cache | None = None,
+    how: _How = _How(),
 ) -> Evaluation:
     for c in clusters:
         if c.result.status != "ok":
@@ -217,15 +324,9 @@ def combine(
     infeasible = [c for c in clusters if not c.result.is_feasible]
     if infeasible:
         # The first infeasible cluster names the reason; every one adds to the violation (the
-        # rest only by their earliest schedule: one check each, not a full diagnosis).
-        first = diagnosis(
-            infeasible[0].job,
-            reduced=reduced,
-            limits=limits,
-            cache=cache,
-            model=infeasible[0].model,
-        )
-        excess = first.excess + sum(_excess(c.job, reduced, limits, cache) for c in infeasible[1:])
+        # rest only by their earliest schedule, not a full diagnosis).
+        first = _diagnosed(infeasible[0].job, how)
+        excess = first.excess + sum(_excess(c.job, how) for c in infeasible[1:])
         return Evaluation(
             "ok", False, None, clusters, first.reason, violation=excess / (1.0 + excess)
         )
@@ -254,10 +355,15 @@ def combine(
 
 
 def diagnose(
-    job: Job, *, reduced: bool = True, limits: Limits = Limits(), cache: Cache | None = None
+    job: Job,
+    *,
+    reduced: bool = True,
+    limits: Limits = Limits(),
+    cache: Cache | None = None,
+    builder: str = "explicit",
 ) -> str:
-    """Which constraint makes a cluster infeasible (relax the limits and check again)."""
-    return diagnosis(job, reduced=reduced, limits=limits, cache=cache).reason
+    """Which constraint makes a cluster infeasible."""
+    return diagnosis(job, reduced=reduced, limits=limits, cache=cache, builder=builder).reason
 
 
 def diagnosis(
@@ -266,16 +372,20 @@ def diagnosis(
     reduced: bool = True,
     limits: Limits = Limits(),
     cache: Cache | None = None,
-    model: PrismModel | None = None,
+    builder: str = "explicit",
 ) -> Diagnosis:
     """Which constraint makes a cluster infeasible and by how much; with a cache, each
-    infeasible model (`model`: the job's, if already built) is diagnosed once."""
-    if cache is None:
-        return _diagnosis(job, reduced, limits, None)
-    key = (cache_key(model or build_mdp(job, reduced=reduced)), limits)
-    found = cache.diagnoses.get(key)
+    infeasible job is diagnosed once."""
+    return _diagnosed(job, _How(reduced, limits, cache, builder))
+
+
+def _diagnosed(job: Job, how: _How) -> Diagnosis:
+    if how.cache is None:
+        return _diagnosis(job, how)
+    key = ((job_key(job, how.reduced), False), how.limits)
+    found = how.cache.diagnoses.get(key)
     if found is None:
-        found = cache.diagnoses[key] = _diagnosis(job, reduced, limits, cache)
+        found = how.cache.diagnoses[key] = _diagnosis(job, how)
     return found
 
 
@@ -285,25 +395,32 @@ def _loose_time(job: Job) -> int:
     return max(horizon, job.time_available)
 
 
-def _earliest(
-    job: Job, reduced: bool, limits: Limits, cache: Cache | None
-) -> tuple[int, int] | None:
+def _earliest(job: Job, how: _How) -> tuple[int, int] | None:
     """The end and the largest robot idle of the least-idle schedule with the time limits
-    lifted (under `kanoa`, the earliest schedule), or None when there is none."""
-    loose = dataclasses.replace(job, time_available=_loose_time(job), max_idle=None)
-    c = check_job(loose, reduced=reduced, plan=True, limits=limits, cache=cache)
-    if not c.result.is_feasible:
-        return None
-    ends = steps_from_path(c.job, c.result.path)
-    latest = max((s[-1].end for s in ends.values() if s), default=0)
-    idle = max(sum(s.start - s.arrive for s in steps) for steps in ends.values())
+    lifted, or None when there is none. Under `kanoa` that is the earliest schedule (spec §4),
+    computed directly; under `kanoa-2022`, whose schedules depend on the firing order, the
+    model is checked with the limits lifted."""
+    steps: Iterable[Sequence[Timing] | Sequence[PlanStep]]
+    if not job.semantics.predecessor_clock:
+        schedule = earliest_schedule(job)
+        if schedule is None:
+            return None
+        steps = list(schedule.values())
+    else:
+        loose = dataclasses.replace(job, time_available=_loose_time(job), max_idle=None)
+        c = how.check(loose, plan=True)
+        if not c.result.is_feasible:
+            return None
+        steps = list(steps_from_path(c.job, c.result.path).values())
+    latest = max((s[-1].end for s in steps if s), default=0)
+    idle = max(sum(s.start - s.arrive for s in robot) for robot in steps)
     return latest, idle
 
 
-def _excess(job: Job, reduced: bool, limits: Limits, cache: Cache | None) -> float:
+def _excess(job: Job, how: _How) -> float:
     """How far the earliest schedule exceeds the time available and max idle, relative to
     them (1 when no schedule exists)."""
-    found = _earliest(job, reduced, limits, cache)
+    found = _earliest(job, how)
     return 1.0 if found is None else _relative_excess(job, *found)
 
 
@@ -314,13 +431,9 @@ def _relative_excess(job: Job, latest: int, idle: int) -> float:
     return max(late + over, 1e-6)
 
 
-def _diagnosis(job: Job, reduced: bool, limits: Limits, cache: Cache | None) -> Diagnosis:
+def _diagnosis(job: Job, how: _How) -> Diagnosis:
     who = ", ".join(r.robot for r in job.robots)
-
-    def feasible(j: Job) -> bool:
-        return check_job(j, reduced=reduced, limits=limits, cache=cache).result.is_feasible
-
-    found = _earliest(job, reduced, limits, cache)
+    found = _earliest(job, how)
     if found is None:
         return Diagnosis(f"cluster {who}: no schedule follows these orders", 1.0)
     latest, idle = found
@@ -329,8 +442,26 @@ def _diagnosis(job: Job, reduced: bool, limits: Limits, cache: Cache | None) -> 
         f"time available {job.time_available} is too short (the earliest schedule ends at {latest})"
     )
     too_idle = f"max idle {job.max_idle} is too small (the earliest schedule idles {idle})"
-    if job.max_idle is not None and feasible(dataclasses.replace(job, max_idle=None)):
+    if not job.semantics.predecessor_clock:
+        # The earliest schedule is the only one the compact model has: it is feasible without
+        # the max idle exactly when it ends in time, and with more time exactly when it idles
+        # within the max idle.
+        def in_time() -> bool:
+            return latest <= job.time_available
+
+        def idle_ok() -> bool:
+            return job.max_idle is None or idle <= job.max_idle
+    else:
+
+        def in_time() -> bool:
+            return how.check(dataclasses.replace(job, max_idle=None)).result.is_feasible
+
+        def idle_ok() -> bool:
+            loose = dataclasses.replace(job, time_available=_loose_time(job))
+            return how.check(loose).result.is_feasible
+
+    if job.max_idle is not None and in_time():
         return Diagnosis(f"cluster {who}: {too_idle}", excess)
-    if feasible(dataclasses.replace(job, time_available=_loose_time(job))):
+    if idle_ok():
         return Diagnosis(f"cluster {who}: {too_short}", excess)
     return Diagnosis(f"cluster {who}: {too_short}; {too_idle}", excess)

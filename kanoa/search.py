@@ -56,11 +56,10 @@ from kanoa.evaluate import (
     run_check,
 )
 from kanoa.instances import Mission
-from kanoa.mdp import build_mdp
-from kanoa.orders import Orders, orders_by_priority, random_orders
+from kanoa.orders import OrderRules, Orders, order_rules, orders_by_priority, random_orders
 from kanoa.plan import Objectives
 from kanoa.problem import Problem
-from kanoa.semantics import KANOA, Semantics
+from kanoa.semantics import KANOA, Job, Semantics
 from kanoa.world import Distances
 
 STRATEGIES = ("direct", "pool")
@@ -82,6 +81,7 @@ class Settings:
     # overhead wins back: one process is the default.
     jobs: int = 1
     stall: int = 8  # stop once the front has not changed for this many generations
+    builder: str = "explicit"  # how cluster models reach Storm (kanoa.evaluate.BUILDERS)
 
 
 @dataclass(frozen=True)
@@ -221,6 +221,7 @@ class DirectEncoding:
         self.n = len(self.ids)
         self.n_var = 2 * self.n
         self._memo: dict[bytes, tuple[Allocation, Orders]] = {}
+        self._rules: dict[Allocation, OrderRules] = {}  # compiled once per allocation
         tasks = {
             t: n for n, t in enumerate(dict.fromkeys(i.mission_task for i in mission.instances))
         }
@@ -237,7 +238,10 @@ class DirectEncoding:
             choice = [opts[j] for opts, j in zip(self.options, self.choice(x), strict=True)]
             allocation = Allocation(tuple(zip(self.ids, choice, strict=True)))
             priority = {i: float(x[self.n + k]) for k, i in enumerate(self.ids)}
-            found = (allocation, orders_by_priority(self.mission, allocation, priority))
+            rules = self._rules.get(allocation)
+            if rules is None:
+                rules = self._rules[allocation] = order_rules(self.mission, allocation)
+            found = (allocation, orders_by_priority(self.mission, allocation, priority, rules))
             self._memo[key] = found
         return found
 
@@ -276,6 +280,7 @@ class PlanSearch(PymooProblem):
         rules: Rules,
         limits: Limits,
         on_candidate: Callable[[Candidate], None] | None = None,
+        builder: str = "explicit",
     ) -> None:
         self.kanoa = problem
         self.mission = mission
@@ -284,6 +289,7 @@ class PlanSearch(PymooProblem):
         self.encoding = encoding
         self.rules = rules
         self.limits = limits
+        self.builder = builder
         self.on_candidate = on_candidate
         self.cache = Cache()
         # Normalises the allocation part of the constraint violation: at most every robot slot
@@ -329,25 +335,23 @@ class PlanSearch(PymooProblem):
             for job in cluster_jobs(
                 self.kanoa, self.mission, self.distances, allocation, orders, self.semantics
             ):
-                model = build_mdp(job)
-                key = cache_key(model)
+                key = cache_key(job)
                 if key not in pending and not self.cache.holds(key, self.limits):
-                    pending[key] = model
+                    pending[key] = job
         if not pending:
             return
         keys = list(pending)
-        models = [pending[k] for k in keys]
-        results = self.check_many(models)
+        results = self.check_many([pending[k] for k in keys])
         for key, result in zip(keys, results, strict=True):
             self.cache.store(key, result, self.limits, ahead=True)
 
-    def check_many(self, models: list[Any]) -> list[CheckResult]:
-        limits = self.limits
-        if self.pool is None or len(models) < 4:
-            return [run_check(m.text, m.state_bound, limits) for m in models]
+    def check_many(self, jobs: list[Job]) -> list[CheckResult]:
+        limits, builder = self.limits, self.builder
+        if self.pool is None or len(jobs) < 4:
+            return [run_check(j, limits, builder=builder) for j in jobs]
         from joblib import delayed
 
-        return list(self.pool(delayed(run_check)(m.text, m.state_bound, limits) for m in models))
+        return list(self.pool(delayed(run_check)(j, limits, builder=builder) for j in jobs))
 
     def _evaluate(self, X: np.ndarray, out: dict[str, Any], *args: Any, **kwargs: Any) -> None:
         self.prefill(X)
@@ -393,6 +397,7 @@ class PlanSearch(PymooProblem):
                 self.semantics,
                 limits=self.limits,
                 cache=self.cache,
+                builder=self.builder,
             )
             hits = sum(cl.cached for cl in ev.clusters)
             c = self._record(x, allocation, orders, ev, ev.reason, hits, len(ev.clusters), start)
@@ -792,7 +797,15 @@ def search(
             eliminate_duplicates=_SamePlan(direct),
         )
     target = PlanSearch(
-        problem, mission, distances, semantics, encoding, rules, settings.limits, on_candidate
+        problem,
+        mission,
+        distances,
+        semantics,
+        encoding,
+        rules,
+        settings.limits,
+        on_candidate,
+        builder=settings.builder,
     )
     if settings.jobs > 1:
         from joblib import Parallel

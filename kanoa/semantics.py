@@ -175,3 +175,52 @@ def make_job(
         time_available,
         semantics.max_idle(problem),
     )
+
+
+@dataclass(frozen=True)
+class Timing:
+    """When a robot arrives at a step, starts and ends it."""
+
+    arrive: int
+    start: int
+    end: int
+
+
+def earliest_schedule(job: Job) -> dict[str, tuple[Timing, ...]] | None:
+    """The earliest-start schedule of spec §4, with the job's time limits lifted: each step
+    starts once all its robots have arrived and its predecessors have ended (an instance ends
+    when its slowest robot does), each robot departs when its previous step ends. None when
+    the orders wait on each other (a deadlock). Under `kanoa` it is optimal for every objective;
+    the `kanoa-2022` ordered guard makes schedules depend on the firing order instead."""
+    position = dict.fromkeys((r.robot for r in job.robots), 0)
+    free = dict.fromkeys(position, 0)  # when each robot is free at its current location
+    ended: dict[str, int] = {}
+    out: dict[str, list[Timing]] = {r.robot: [] for r in job.robots}
+    steps = {r.robot: r.steps for r in job.robots}
+    left = sum(len(s) for s in steps.values())
+    while left:
+        fired = False
+        for r in position:
+            k = position[r]
+            if k == len(steps[r]):
+                continue
+            inst = steps[r][k].instance
+            partners = job.partners[inst]
+            if (
+                any(position[q] != job.step_of[q, inst][0] for q in partners)
+                or not job.predecessors[inst] <= ended.keys()
+            ):
+                continue
+            arrivals = {q: free[q] + job.step_of[q, inst][1].travel for q in partners}
+            start = max([*arrivals.values(), *(ended[p] for p in job.predecessors[inst])])
+            for q in partners:
+                end = start + job.step_of[q, inst][1].duration
+                out[q].append(Timing(arrivals[q], start, end))
+                free[q] = end
+                position[q] += 1
+            ended[inst] = max(free[q] for q in partners)
+            left -= len(partners)
+            fired = True
+        if not fired:
+            return None
+    return {r: tuple(t) for r, t in out.items()}

@@ -60,6 +60,7 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument(
         "--unreduced", action="store_true", help="use the unreduced, paper-style models"
     )
+    _builder_option(ev)
     sv = sub.add_parser(
         "solve",
         help="search the Pareto front of a problem (NSGA-II over allocations and orders)",
@@ -93,6 +94,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--orders", type=_positive, help=f"pool: orders per allocation (default {POOL_ORDERS})"
     )
     sv.add_argument("--jobs", type=_positive, default=1, help="processes checking models")
+    _builder_option(sv)
     sv.add_argument("--out", metavar="DIR", help="output folder (default results/solve/NAME)")
     sw = sub.add_parser(
         "sweep",
@@ -156,6 +158,16 @@ def build_parser() -> argparse.ArgumentParser:
         "--models-only", action="store_true", help="re-check the models, do not re-run the search"
     )
     return parser
+
+
+def _builder_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--builder",
+        default="explicit",
+        choices=["explicit", "prism"],
+        help="how cluster models reach Storm: generated directly (explicit, default) or built "
+        "by Storm from their PRISM text (prism); same models and values",
+    )
 
 
 def _line_to(line: str, out: Console, errors: Console) -> None:
@@ -240,6 +252,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 semantics=args.semantics,
                 out=args.out,
                 reduced=not args.unreduced,
+                builder=args.builder,
                 console=console,
                 errors=errors,
             )
@@ -259,6 +272,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 allocations=args.allocations,
                 orders=args.orders or POOL_ORDERS,
                 jobs=args.jobs,
+                builder=args.builder,
                 console=console,
                 errors=errors,
             )

@@ -33,6 +33,7 @@ def evaluate_command(
     semantics: str,
     out: str | None,
     reduced: bool,
+    builder: str = "explicit",
     console: Console,
     errors: Console,
 ) -> int:
@@ -49,7 +50,15 @@ def evaluate_command(
     # A bad --out fails here, before any model is checked.
     with OutputFolder(folder, EVALUATE_OUTPUT) as tmp:
         result = evaluate(
-            problem, mission, table, allocation, orders, sem, reduced=reduced, plan=True
+            problem,
+            mission,
+            table,
+            allocation,
+            orders,
+            sem,
+            reduced=reduced,
+            plan=True,
+            builder=builder,
         )
         _write(tmp, result, problem_path, orders_path, semantics)
     console.print(_table(result))

@@ -156,7 +156,16 @@ def pipeline(variant: Variant, emit: Emit) -> None:
     emit("/timing", {"stage": "search", "seconds": time.perf_counter() - t})
     t = time.perf_counter()
     plans = [
-        evaluate(problem, mission, table, c.allocation, c.orders, semantics, plan=True).plan
+        evaluate(
+            problem,
+            mission,
+            table,
+            c.allocation,
+            c.orders,
+            semantics,
+            plan=True,
+            builder=settings.builder,
+        ).plan
         for c in result.front
     ]
     emit(

@@ -25,7 +25,7 @@ import csv
 import math
 import sys
 import time
-from collections.abc import MutableMapping, Sequence
+from collections.abc import Hashable, MutableMapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -33,11 +33,11 @@ from rich.console import Console
 from rich.table import Table
 
 from kanoa.allocate import Allocation
-from kanoa.check import CheckResult, check_cluster
+from kanoa.check import CheckResult
 from kanoa.cluster import cluster_robots
+from kanoa.evaluate import BUILDERS, Limits, job_key, run_check
 from kanoa.instances import Mission, expand_mission
 from kanoa.language import parse_file
-from kanoa.mdp import build_mdp
 from kanoa.orders import Orders
 from kanoa.problem import Problem
 from kanoa.semantics import KANOA_2022, make_job
@@ -49,7 +49,7 @@ FAIL_TOLERANCE = 1e-8
 # (3.9999999999999996): they are compared rounded to this many digits.
 DIGITS = 6
 
-Cache = MutableMapping[str, CheckResult]
+Cache = MutableMapping[Hashable, CheckResult]  # by job_key
 
 
 @dataclass(frozen=True)
@@ -148,6 +148,7 @@ def evaluate_pair(
     cache: Cache | None = None,
     max_states: int = 20_000_000,
     time_limit: float = 600.0,
+    builder: str = "explicit",
 ) -> PairResult:
     """One (allocation, permutation) pair under kanoa-2022: one model per cluster."""
     start = time.perf_counter()
@@ -166,20 +167,16 @@ def evaluate_pair(
             orders.restrict(cluster.robots),
             KANOA_2022,
         )
-        model = build_mdp(job, reduced=reduced)
-        result = cache.get(model.text) if cache is not None else None
+        key = job_key(job, reduced)
+        result = cache.get(key) if cache is not None else None
         if result is None:
             t = time.perf_counter()
-            result = check_cluster(
-                model.text,
-                state_bound=model.state_bound,
-                max_states=max_states,
-                time_limit=time_limit,
-            )
+            limits = Limits(max_states=max_states, time_limit=time_limit)
+            result = run_check(job, limits, reduced=reduced, builder=builder)
             t = time.perf_counter() - t
             built, storm, slowest = built + 1, storm + t, max(slowest, t)
             if cache is not None and result.status == "ok":
-                cache[model.text] = result
+                cache[key] = result
         states = max(states, result.states)
         everything *= math.prod(s.success for r in job.robots for s in r.steps)
         if result.status != "ok":
@@ -232,6 +229,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--reference", type=Path, default=REFERENCE, help="hospital folder")
     parser.add_argument("--unreduced", action="store_true", help="original-shape models (slow)")
     parser.add_argument("--pairs", nargs="*", help="only these pairs, e.g. Allocation17:9")
+    parser.add_argument("--builder", default="explicit", choices=BUILDERS, help="model builder")
     args = parser.parse_args(argv)
     console = Console()
     if not args.reference.is_dir():
@@ -247,7 +245,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     cache: Cache = {}
     results, bad = [], []
     for key in keys:
-        result = evaluate_pair(ref, *key, reduced=not args.unreduced, cache=cache)
+        result = evaluate_pair(
+            ref, *key, reduced=not args.unreduced, cache=cache, builder=args.builder
+        )
         results.append(result)
         wrong = mismatches(result, expected[key])
         if wrong:
@@ -271,7 +271,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     table = Table(
         title=f"kanoa-2022 vs {args.reference.name} reference "
-        f"({'unreduced' if args.unreduced else 'reduced'} models)"
+        f"({'unreduced' if args.unreduced else 'reduced'} models, {args.builder} builder)"
     )
     table.add_column("figure")
     table.add_column("value", justify="right")

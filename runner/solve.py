@@ -67,6 +67,7 @@ def solve_command(
     allocations: int | None,
     orders: int,
     jobs: int,
+    builder: str = "explicit",
     console: Console,
     errors: Console,
 ) -> int:
@@ -85,6 +86,7 @@ def solve_command(
         allocations=allocations or c.allocations or 30,
         orders=orders,
         jobs=jobs,
+        builder=builder,
     )
     folder = Path(out) if out else Path("results") / "solve" / problem.name
     # A bad --out fails here, before the search it would otherwise cost.
@@ -94,7 +96,7 @@ def solve_command(
             result = _empty_result(problem, mission, table)
         else:
             result = _search_with_progress(problem, mission, table, sem, settings, console)
-        plans = [_plan_of(problem, mission, table, sem, cand) for cand in result.front]
+        plans = [_plan_of(problem, mission, table, sem, c, builder) for c in result.front]
         _write(tmp, problem, mission, result, plans)
     console.print(_front_table(result, plans))
     ref = result.reference_point
@@ -178,10 +180,23 @@ def _search_with_progress(
 
 
 def _plan_of(
-    problem: Problem, mission: Mission, table: Distances, sem: Semantics, cand: Candidate
+    problem: Problem,
+    mission: Mission,
+    table: Distances,
+    sem: Semantics,
+    cand: Candidate,
+    builder: str = "explicit",
 ) -> Plan | None:
     ev = evaluate(
-        problem, mission, table, cand.allocation, cand.orders, sem, plan=True, limits=Limits()
+        problem,
+        mission,
+        table,
+        cand.allocation,
+        cand.orders,
+        sem,
+        plan=True,
+        limits=Limits(),
+        builder=builder,
     )
     return ev.plan
 

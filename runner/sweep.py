@@ -17,6 +17,7 @@ A sweep file (``sweeps/*.yaml``) is read with ``yaml.safe_load``; every defect i
       stall: 8                             # stop once the front is unchanged this long
       time_limit: 60                       # seconds: stop the search with the best front
       jobs: 1                              # processes checking models (not part of the key)
+      builder: explicit                    # explicit | prism: how models reach Storm
     seeds: [1, 2]                          # 0..2**32-1, or `repeats: 3` (seeds 1, 2, 3;
                                            #   at most 1000); default [1]
     limits: {time: 120, memory: 2048}      # per variant run: wall seconds, MiB of address
@@ -113,6 +114,7 @@ from typing import Any
 import yaml
 from rich.table import Table
 
+from kanoa.evaluate import BUILDERS
 from kanoa.instances import expand_mission
 from kanoa.language import parse_file
 from kanoa.problem import (
@@ -168,6 +170,7 @@ SEARCH_KEYS = (
     "stall",
     "time_limit",
     "jobs",
+    "builder",
 )
 LIMIT_KEYS = ("time", "memory")
 CONSTRAINT_KEYS = ("time_available", "max_idle", "robots_needed", "all_deployed", "min_success")
@@ -338,6 +341,8 @@ def settings_of(search: Mapping[str, Any], seed: int) -> Settings:
         orders=search["orders"],
         jobs=search.get("jobs", 1),
         stall=search["stall"],
+        # recordings made before the explicit builder have no "builder": theirs was PRISM
+        builder=search.get("builder", "prism"),
     )
 
 
@@ -762,6 +767,8 @@ def _search(doc: _Doc, value: Any, path: YamlPath) -> dict[str, Any]:
         here = (*path, key)
         if key == "strategy":
             out[key] = doc.string(v, here, STRATEGIES)
+        elif key == "builder":
+            out[key] = doc.string(v, here, BUILDERS)
         elif key == "semantics":
             out[key] = doc.string(v, here, tuple(SEMANTICS))
         elif key == "time_limit":
@@ -1025,6 +1032,7 @@ def _resolved_search(base: Problem, search: Mapping[str, Any]) -> dict[str, Any]
         "stall": search.get("stall", Settings().stall),
         "time_limit": search.get("time_limit"),
         "jobs": search.get("jobs", 1),  # sweeps run variants side by side
+        "builder": search.get("builder", "explicit"),
     }
 
 

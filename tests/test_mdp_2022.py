@@ -13,7 +13,8 @@ import reference_data as ref
 import stormpy
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
-from jobs import jobs_of
+from jobs import hand_job as _job
+from jobs import jobs_of, ordered_jobs
 from storm_warnings import assert_storm_reads_cleanly
 from strategies import small_problems
 
@@ -22,7 +23,7 @@ from kanoa.cluster import cluster_robots
 from kanoa.mdp import build_mdp
 from kanoa.mdp_2022 import build_mdp_2022
 from kanoa.problem import Problem
-from kanoa.semantics import KANOA_2022, Job, RobotSteps, Step, make_job
+from kanoa.semantics import KANOA_2022, Job, RobotSteps, make_job
 from kanoa.world import distances, needed_pairs
 
 Values = tuple[float, float, float | None, float | None]
@@ -212,38 +213,6 @@ def test_reduced_equals_unreduced_on_random_problems(
         assert same(red, unred), build_mdp_2022(job).text
 
 
-@st.composite
-def ordered_jobs(draw: st.DrawFn) -> Job:
-    """Random jobs of 2-3 robots rich in what makes kanoa-2022 order-sensitive: predecessors
-    of other robots (the guard on their current clock), joint steps, joint predecessors, tight
-    time and idle limits. Instances are placed in one global order and each robot's order is
-    that order restricted to it; predecessors come from earlier instances."""
-    robots = [f"r{k}" for k in range(draw(st.integers(2, 3)))]
-    n = draw(st.integers(3, 7))
-    orders: dict[str, list[tuple[str, int, int]]] = {r: [] for r in robots}
-    preds: dict[str, set[str]] = {}
-    for i in range(n):
-        inst = f"i{i}"
-        first = draw(st.sampled_from(robots))
-        mine = [first]
-        if draw(st.integers(0, 3)) == 0:  # joint, one instance in four
-            mine.append(draw(st.sampled_from([r for r in robots if r != first])))
-        for r in mine:
-            orders[r].append((inst, draw(st.integers(0, 4)), draw(st.integers(1, 4))))
-        if i:
-            preds[inst] = set(
-                draw(st.lists(st.sampled_from([f"i{k}" for k in range(i)]), max_size=2))
-            )
-    work = max(sum(t + d for _, t, d in v) for v in orders.values())
-    return _job(
-        {r: v for r, v in orders.items() if v},
-        preds,
-        time_available=work + draw(st.integers(0, 20)),
-        max_idle=draw(st.sampled_from([1, 3, 6, 10, 30])),
-        success=draw(st.sampled_from([0.8, 0.95, 1.0])),
-    )
-
-
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(ordered_jobs())
 def test_reduced_equals_unreduced_on_random_ordered_jobs(job: Job) -> None:
@@ -254,31 +223,6 @@ def test_reduced_equals_unreduced_on_random_ordered_jobs(job: Job) -> None:
 
 
 # --- hand-made jobs where the firing order decides
-
-
-def _job(
-    orders: dict[str, list[tuple[str, int, int]]],
-    preds: dict[str, set[str]],
-    time_available: int = 100,
-    max_idle: int = 30,
-    success: float = 0.9,
-) -> Job:
-    """Robot -> [(instance, travel, duration)]; an instance listed by two robots is joint."""
-    robots, partners = [], {}
-    for r, steps in orders.items():
-        out = []
-        for inst, travel, duration in steps:
-            out.append(Step(inst, "t", "l", "l", float(travel), travel, duration, success))
-            partners.setdefault(inst, []).append(r)
-        robots.append(RobotSteps(r, "l", tuple(out)))
-    return Job(
-        KANOA_2022,
-        tuple(robots),
-        {i: frozenset(preds.get(i, ())) for i in partners},
-        {i: tuple(v) for i, v in partners.items()},
-        time_available,
-        max_idle,
-    )
 
 
 def test_ordered_guard_reads_the_current_clock_of_the_predecessor_robot() -> None:

@@ -4,7 +4,6 @@ hypervolume."""
 
 from __future__ import annotations
 
-import hashlib
 import time
 from collections import Counter
 
@@ -167,17 +166,18 @@ RESTRICTED = (
 
 @pytest.fixture
 def storm_calls(monkeypatch):
-    """Every model sent to Storm, as (model hash, plan wanted); the real check still runs."""
+    """Every model sent to Storm, as (its job's key, plan wanted); the real check still runs
+    (with either builder: every check goes through run_check)."""
     import kanoa.evaluate
 
     calls = []
-    real = kanoa.evaluate.check_cluster
+    real = kanoa.evaluate.run_check
 
-    def counted(text, **kwargs):
-        calls.append((hashlib.sha256(text.encode()).hexdigest(), kwargs.get("scheduler", False)))
-        return real(text, **kwargs)
+    def counted(job, limits, plan=False, **kwargs):
+        calls.append((kanoa.evaluate.job_key(job, kwargs.get("reduced", True)), plan))
+        return real(job, limits, plan, **kwargs)
 
-    monkeypatch.setattr(kanoa.evaluate, "check_cluster", counted)
+    monkeypatch.setattr(kanoa.evaluate, "run_check", counted)
     return calls
 
 

@@ -200,7 +200,7 @@ def test_ctrl_c_before_anything_feasible_says_interrupted(tmp_path, hospital_fil
     )
     out = tmp_path / "solve"
     # Nothing is feasible, and a large population makes the first generation last.
-    command = ["solve", str(problem), "--out", str(out), "--population", "400"]
+    command = ["solve", str(problem), "--out", str(out), "--population", "5000"]
     proc = subprocess.Popen(
         [sys.executable, "-m", "runner.cli", *command, "--generations", "5"],
         stdout=subprocess.PIPE,

@@ -1,0 +1,166 @@
+"""The explicit builder (kanoa/explicit.py) against Storm's own build of the PRISM text: the
+same states, transitions and choices, the same four values and the same plan, on random jobs of
+both semantics; the earliest schedule behind a diagnosis against the independent oracle."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+from hypothesis import HealthCheck, event, given, settings
+from hypothesis import strategies as st
+from jobs import jobs_of, ordered_jobs
+from oracle import earliest_schedule as oracle_schedule
+from strategies import small_problems
+
+from kanoa.check import CheckResult, check_cluster, check_explicit
+from kanoa.evaluate import Cache, Limits, check_job, diagnosis, run_check
+from kanoa.explicit import ModelLimit, explicit_model
+from kanoa.mdp import build_mdp, robot_ids
+from kanoa.plan import steps_from_path
+from kanoa.problem import Problem
+from kanoa.semantics import KANOA, KANOA_2022, Job, earliest_schedule
+
+MAX_IDLE = st.one_of(st.none(), st.integers(0, 8))
+
+
+def by_prism(job: Job, plan: bool = True) -> CheckResult:
+    model = build_mdp(job)
+    return check_cluster(model.text, state_bound=model.state_bound, scheduler=plan)
+
+
+def by_explicit(job: Job, plan: bool = True) -> CheckResult:
+    ids = list(robot_ids(job).values()) if plan else None
+    return check_explicit(explicit_model(job), scheduler=ids)
+
+
+def assert_same(job: Job) -> None:
+    e, p = by_explicit(job), by_prism(job)
+    assert (e.status, p.status) == ("ok", "ok"), (e.message, p.message)
+    assert (e.states, e.transitions, e.choices) == (p.states, p.transitions, p.choices), build_mdp(
+        job
+    ).text
+    for field in ("feasible", "success", "idle", "travel"):
+        a, b = getattr(e, field), getattr(p, field)
+        assert (a is None) == (b is None), field
+        if a is not None:
+            assert math.isclose(a, b, abs_tol=1e-9), (field, a, b)
+    if p.is_feasible:
+        assert steps_from_path(job, e.path) == steps_from_path(job, p.path)
+    event(f"{job.semantics.name}: {'feasible' if p.is_feasible else 'infeasible'}")
+    event(f"states {'< 10' if p.states < 10 else '>= 10'}")
+
+
+def _limits(problem: Problem, time: int, max_idle: int | None) -> Problem:
+    c = dataclasses.replace(problem.constraints, time_available=time, max_idle=max_idle)
+    return dataclasses.replace(problem, constraints=c)
+
+
+@settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    small_problems(max_robots=4, global_rules=False, areas=False),
+    st.integers(0, 100),
+    st.integers(5, 60),
+    MAX_IDLE,
+    st.sampled_from([KANOA, KANOA_2022]),
+)
+def test_explicit_models_equal_storms_build_of_the_prism_text(
+    problem: Problem, seed: int, time: int, max_idle: int | None, semantics
+) -> None:
+    """Joint, ordered and consecutive tasks, with and without max idle, tight and loose time."""
+    for job in jobs_of(_limits(problem, time, max_idle), seed, semantics):
+        assert_same(job)
+
+
+@settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.sampled_from([KANOA, KANOA_2022]).flatmap(lambda s: ordered_jobs(semantics=s)))
+def test_explicit_models_equal_storms_on_order_sensitive_jobs(job: Job) -> None:
+    """Predecessors of other robots, joint predecessors, tight limits: where kanoa-2022's
+    models have real choices."""
+    assert_same(job)
+
+
+def test_the_cap_and_the_time_limit_apply(hospital_file) -> None:
+    from test_mdp import R3, R4, hospital_jobs
+
+    job = hospital_jobs(
+        hospital_file, {"r1": ("m1", "m2"), "r2": ("m1", "m2"), "r3": R3, "r4": R4}
+    )[0]
+    states = explicit_model(job).states
+    assert states > 2
+    try:
+        explicit_model(job, max_states=states - 1)
+        raise AssertionError("the cap did not apply")
+    except ModelLimit as e:
+        assert str(e) == f"more than {states - 1} states"
+    tiny = run_check(job, Limits(max_states=2))
+    assert tiny.status == "limit" and "more than 2 states" in tiny.message
+    assert run_check(job, Limits(max_states=states)).status == "ok"
+    prism = run_check(job, Limits(max_states=2), builder="prism")
+    assert prism.status == "limit"
+
+
+def test_a_cache_hit_costs_no_model_text(hospital_file) -> None:
+    from test_mdp import R3, R4, hospital_jobs
+
+    jobs = hospital_jobs(
+        hospital_file, {"r1": ("m1", "m2"), "r2": ("m1", "m2"), "r3": R3, "r4": R4}
+    )
+    cache = Cache()
+    first = [check_job(j, cache=cache) for j in jobs]
+    again = [check_job(j, cache=cache) for j in jobs]
+    assert all(c.cached for c in again) and not any(c.cached for c in first)
+    assert all("prism" not in c.model.__dict__ for c in first + again)  # no text made
+    assert again[0].model is first[0].model  # one model object per job: its text made once
+    assert first[0].model_hash == again[0].model_hash == again[0].model.hash
+    assert "prism" in again[0].model.__dict__
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(small_problems(max_robots=4, global_rules=False, areas=False), st.integers(0, 100))
+def test_the_earliest_schedule_is_the_oracles(problem: Problem, seed: int) -> None:
+    for job in jobs_of(problem, seed):
+        loose = dataclasses.replace(job, time_available=10**6, max_idle=None)
+        mine, theirs = earliest_schedule(loose), oracle_schedule(loose)
+        assert (mine is not None) == theirs.feasible
+        if mine is not None:
+            assert max((t[-1].end for t in mine.values() if t), default=0) == theirs.makespan
+            idle = sum(t.start - t.arrive for ts in mine.values() for t in ts)
+            assert idle == theirs.idle
+
+
+@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    small_problems(max_robots=3, global_rules=False, areas=False),
+    st.integers(0, 100),
+    st.integers(3, 30),
+    st.integers(0, 4),
+)
+def test_a_diagnosis_needs_no_storm_call_and_says_what_model_checking_says(
+    problem: Problem, seed: int, time: int, max_idle: int
+) -> None:
+    """Under kanoa the diagnosis comes from the earliest schedule alone; relaxing the limit it
+    names makes the model feasible, and the relaxations it rules out do not."""
+    for job in jobs_of(_limits(problem, time, max_idle), seed):
+        if by_explicit(job, plan=False).is_feasible:
+            continue
+        cache = Cache()
+        found = diagnosis(job, cache=cache)
+        assert cache.lookups == 0  # not one model checked
+        no_idle = by_explicit(dataclasses.replace(job, max_idle=None), plan=False).is_feasible
+        more_time = by_explicit(
+            dataclasses.replace(job, time_available=10**6), plan=False
+        ).is_feasible
+        if "no schedule follows" in found.reason:
+            assert not no_idle and not more_time
+            event("deadlock")
+        elif "max idle" in found.reason and "time available" not in found.reason:
+            assert no_idle
+            event("max idle")
+        elif "time available" in found.reason and "max idle" not in found.reason:
+            assert more_time and not no_idle
+            event("time available")
+        else:
+            assert not no_idle and not more_time
+            event("both")
+        assert found.excess > 0
