@@ -18,11 +18,11 @@ from rich.console import Console
 from rich.table import Table
 
 from kanoa.allocate import Allocation, allocation_rules, allocations, count_allocations
-from kanoa.check import check_cluster
 from kanoa.cluster import Cluster, cluster_robots
+from kanoa.copies import disjoint_copies
+from kanoa.evaluate import BUILDERS, Limits, run_check
 from kanoa.instances import expand_mission
 from kanoa.language import parse_file
-from kanoa.mdp import build_mdp
 from kanoa.orders import canonical_orders, random_orders
 from kanoa.problem import (
     AtomicTask,
@@ -124,15 +124,23 @@ def main() -> int:
         o = random_orders(m, a, 1, seed=k)[0]
         for c in cluster_robots(m, a, tuple(r.name for r in p.robots)):
             jobs.append(make_job(p, m, d, a, c, o.restrict(c.robots), KANOA))
-    models = [build_mdp(j) for j in jobs]
-    check_cluster(models[0].text, state_bound=models[0].state_bound)  # warm up
-    per_model = [check_cluster(x.text, state_bound=x.state_bound) for x in models]
-    mean_ms = statistics.mean(r.build_time + r.check_time for r in per_model) * 1e3
+    means = {}
+    for builder in BUILDERS:
+        run_check(jobs[0], Limits(), builder=builder)  # warm up
+        per_model = [run_check(j, Limits(), builder=builder) for j in jobs]
+        means[builder] = statistics.mean(r.build_time + r.check_time for r in per_model) * 1e3
+    explicit, prism = means["explicit"], means["prism"]
     row(
-        f"hospital cluster models, mean build+check ({len(models)} models)",
-        f"{mean_ms:.1f} ms",
+        f"hospital cluster models, mean build+check ({len(jobs)} models), explicit builder",
+        f"{explicit:.2f} ms ({prism / explicit:.0f}x faster)",
+        "<= 1 ms",
+        explicit <= 1,
+    )
+    row(
+        f"hospital cluster models, mean build+check ({len(jobs)} models), PRISM builder",
+        f"{prism:.1f} ms",
         "< 20 ms",
-        mean_ms < 20,
+        prism < 20,
     )
 
     table = Table(title="kanoa bench", title_justify="left")
@@ -144,6 +152,7 @@ def main() -> int:
     console.print(table)
     console.print(_cluster_scaling(targets))
     console.print(_hospital_search(p, m, d, targets))
+    console.print(_copies_search(p, targets))
     console.print(_paper_sweep(targets))
     if targets.missed:
         console.print(f"targets missed: {'; '.join(targets.missed)}", markup=False)
@@ -227,30 +236,99 @@ def _paper_sweep(targets: Targets) -> Table:
 
 
 def _hospital_search(p: Problem, m: Any, d: Any, targets: Targets) -> Table:
-    """The issue's figure: the exact front for 5 of 5 seeds, each run under 10 s wall."""
+    """The exact front for 5 of 5 seeds under both builders, side by side: the search's own
+    time, and `kanoa solve`'s wall time with start-up and outputs (median of the 5 seeds)."""
     expected = [(0.418442886, 1.0, 57.0), (0.418442886, 2.0, 56.0)]
     t = Table(
-        title="Hospital search, default settings (kanoa semantics); target: the exact front "
-        "{(0.418442886, 1, 57), (0.418442886, 2, 56)} for every seed, each under 10 s",
+        title="Hospital search, default settings (kanoa semantics), explicit vs PRISM builder; "
+        "targets: the exact front {(0.418442886, 1, 57), (0.418442886, 2, 56)} for every seed; "
+        "explicit: median search <= 1.5 s and kanoa solve <= 2.5 s wall",
         title_justify="left",
     )
-    for col in ("seed", "front", "exact", "candidates", "generations", "cache hits", "wall", ""):
+    for col in ("builder", "seeds exact", "candidates", "cache hits", "search s (5 seeds)"):
         t.add_column(col, justify="right")
-    for seed in range(1, 6):
-        start = time.perf_counter()
-        r = search(p, m, d, KANOA, Settings(seed=seed))
-        wall = time.perf_counter() - start
-        front = [(round(c.vector[0], 9), c.vector[1], c.vector[2]) for c in r.front]
-        exact = front == expected
+    for col in ("search median", "solve wall median", "ratio to PRISM", ""):
+        t.add_column(col, justify="right")
+    figures: dict[str, tuple[float, float]] = {}
+    rows = []
+    for builder in BUILDERS:
+        searches, walls, exact, cands, hits = [], [], 0, [], []
+        for seed in range(1, 6):
+            start = time.perf_counter()
+            r = search(p, m, d, KANOA, Settings(seed=seed, builder=builder))
+            searches.append(time.perf_counter() - start)
+            front = [(round(c.vector[0], 9), c.vector[1], c.vector[2]) for c in r.front]
+            exact += front == expected
+            cands.append(len(r.archive))
+            hits.append(r.cache_hit_rate)
+            walls.append(_solve_wall(PROBLEMS / "hospital.mydsl", seed, builder))
+        figures[builder] = (statistics.median(searches), statistics.median(walls))
+        rows.append((builder, exact, cands, hits, searches))
+    for builder, exact, cands, hits, searches in rows:
+        med, wall = figures[builder]
+        ratio = figures["prism"][1] / wall
+        verdict = targets.mark(
+            f"hospital search, {builder} builder",
+            exact == 5 and (builder != "explicit" or (med <= 1.5 and wall <= 2.5)),
+        )
         t.add_row(
-            str(seed),
-            "; ".join(f"{f:.9f}/{i:g}/{tr:g}" for f, i, tr in front),
-            "yes" if exact else "NO",
+            builder,
+            f"{exact}/5",
+            ", ".join(map(str, cands)),
+            f"{min(hits):.0%}-{max(hits):.0%}",
+            ", ".join(f"{x:.2f}" for x in searches),
+            f"{med:.2f} s",
+            f"{wall:.2f} s",
+            f"{ratio:.1f}x" if builder != "prism" else "1",
+            verdict,
+        )
+    return t
+
+
+def _solve_wall(problem: Path, seed: int, builder: str) -> float:
+    """`kanoa solve` as a user runs it: a fresh process, start-up and outputs included."""
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        start = time.perf_counter()
+        command = [sys.executable, "-m", "runner.cli", "solve", str(problem)]
+        command += ["--seed", str(seed), "--builder", builder, "--out", f"{tmp}/out"]
+        subprocess.run(command, check=True, capture_output=True)
+        return time.perf_counter() - start
+
+
+def _copies_search(hospital: Problem, targets: Targets) -> Table:
+    """Eight disjoint copies of the hospital (112 instances, 40 robots; copy j shifted 300 in x
+    per copy): the search under both builders, seed 1."""
+    p = disjoint_copies(hospital, 8)
+    m = expand_mission(p)
+    d = distances(p, needed_pairs(p, m.sites))
+    t = Table(
+        title=f"Eight hospital copies ({len(m.instances)} instances, {len(p.robots)} robots), "
+        "default settings, seed 1; target: explicit <= 12 s",
+        title_justify="left",
+    )
+    for col in ("builder", "front", "candidates", "cache hits", "search", "ratio to PRISM", ""):
+        t.add_column(col, justify="right")
+    runs = {}
+    for builder in BUILDERS:
+        start = time.perf_counter()
+        r = search(p, m, d, KANOA, Settings(seed=1, builder=builder))
+        runs[builder] = (r, time.perf_counter() - start)
+    fronts = {b: [c.vector for c in r.front] for b, (r, _) in runs.items()}
+    for builder, (r, seconds) in runs.items():
+        verdict = ""
+        if builder == "explicit":
+            same = fronts["explicit"] == fronts["prism"]
+            verdict = targets.mark("eight hospital copies", seconds <= 12 and same)
+        t.add_row(
+            builder,
+            f"{len(r.front)} points",
             str(len(r.archive)),
-            str(len(r.generations)),
             f"{r.cache_hit_rate:.0%}",
-            f"{wall:.1f} s",
-            targets.mark(f"hospital search seed {seed}", exact and wall < 10),
+            f"{seconds:.1f} s",
+            f"{runs['prism'][1] / seconds:.1f}x" if builder != "prism" else "1",
+            verdict,
         )
     return t
 
@@ -321,14 +399,15 @@ def _cluster_scaling(targets: Targets) -> Table:
         "instances: < 1e5 states and < 1 s",
         title_justify="left",
     )
-    for col in ("robots", "instances", "states", "transitions", "build+check", ""):
+    for col in ("robots", "instances", "states", "transitions", "build+check", "PRISM", ""):
         t.add_column(col, justify="right")
     for n_robots in (2, 4, 8):
         for n_instances in (8, 16, 32):
             job = synthetic_cluster(n_robots, n_instances)
-            model = build_mdp(job)
-            r = check_cluster(model.text, state_bound=model.state_bound)
-            assert r.status == "ok", r.message
+            r = run_check(job, Limits())
+            prism = run_check(job, Limits(), builder="prism")
+            assert r.status == prism.status == "ok", (r.message, prism.message)
+            assert (r.states, r.transitions) == (prism.states, prism.transitions)
             seconds = r.build_time + r.check_time
             verdict = ""
             if (n_robots, n_instances) == (8, 32):
@@ -338,7 +417,8 @@ def _cluster_scaling(targets: Targets) -> Table:
                 str(len(job.instances)),
                 f"{r.states:,}",
                 f"{r.transitions:,}",
-                f"{seconds * 1e3:.0f} ms",
+                f"{seconds * 1e3:.1f} ms",
+                f"{(prism.build_time + prism.check_time) * 1e3:.0f} ms",
                 verdict,
             )
     return t
