@@ -10,10 +10,15 @@ model: every order is run to the end, so it is the product of every success fact
     idle      R{"idle"}min=? [F "done"]
     travel    R{"travel"}min=? [F "done"]
 
-Limits: a model whose builder cannot bound its states under `max_states` is built in a child
-process with a memory limit (one long-lived checker process, replaced when a model kills it or
-hits a limit); every build runs under a time limit. A model over a limit gives a
-result with status "limit", never a dead or hung process.
+Two ways in: `check_cluster` takes PRISM text, which Storm parses and builds; `check_explicit`
+takes a model kanoa/explicit.py generated and hands it to Storm's sparse engine directly (the
+same model, without Storm's parser and builder: about 20-40 times cheaper on cluster models).
+
+Limits of PRISM text: a model whose builder cannot bound its states under `max_states` is built
+in a child process with a memory limit (one long-lived checker process, replaced when a model
+kills it or hits a limit); every build runs under a time limit. A model over a limit gives a
+result with status "limit", never a dead or hung process. (Explicit models are capped while
+they are generated, kanoa/explicit.py.)
 """
 
 from __future__ import annotations

@@ -76,9 +76,9 @@ class Settings:
     allocations: int = 30  # pool: allocations drawn
     orders: int = 10  # pool: orders per allocation
     limits: Limits = field(default_factory=Limits)
-    # Processes checking cluster models in parallel (1: in this process). Measured on this
-    # 2-core machine, two CPU-bound processes run only 1.2x faster than one, less than loky's
-    # overhead wins back: one process is the default.
+    # Processes checking cluster models in parallel (1: in this process). With explicit models
+    # (under a millisecond each) most of a search is Python outside the checks: eight hospital
+    # copies took 11.4 s with 2 processes against 7.5-8.1 s with 1, so 1 is the default.
     jobs: int = 1
     stall: int = 8  # stop once the front has not changed for this many generations
     builder: str = "explicit"  # how cluster models reach Storm (kanoa.evaluate.BUILDERS)
