@@ -59,6 +59,8 @@ OPTIMAL = _optimal()
 
 
 def _pairs() -> list[tuple[str, int]]:
+    if not EXPECTED:  # no ../shared beside the clone: the tests that need it skip
+        return []
     if FULL:
         return sorted(EXPECTED)
     table1 = [(a, p) for a, p, *_ in OPTIMAL]
