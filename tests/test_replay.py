@@ -150,6 +150,9 @@ def test_replay_of_a_real_run_finds_no_differences(
 ) -> None:
     path = smoke_results / f"{name}.mcap"
     run = read_run(path)
+    # recorded with the explicit builder; replay re-checks the logged PRISM text with Storm's
+    # own builder, and the sizes and values agree
+    assert run["/run"][0]["params"]["search"]["builder"] == "explicit"
     code, out, err = replay(capsys, path)
     assert (code, err) == (0, ""), out + err
     models, evaluations = len(run["/model"]), len(run["/evaluation"])
