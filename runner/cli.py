@@ -95,6 +95,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sv.add_argument("--jobs", type=_positive, default=1, help="processes checking models")
     _builder_option(sv)
+    sv.add_argument(
+        "--reference",
+        metavar="FRONT.csv",
+        help="a reference front (failure_probability, idle, travel columns; a pareto.csv is "
+        "one): print and write the front's quality against it",
+    )
     sv.add_argument("--out", metavar="DIR", help="output folder (default results/solve/NAME)")
     sw = sub.add_parser(
         "sweep",
@@ -273,6 +279,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 orders=args.orders or POOL_ORDERS,
                 jobs=args.jobs,
                 builder=args.builder,
+                reference=args.reference,
                 console=console,
                 errors=errors,
             )

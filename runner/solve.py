@@ -21,6 +21,7 @@ from kanoa.language import parse_file
 from kanoa.plan import Plan
 from kanoa.plots import gantt_figure, pareto_figure
 from kanoa.problem import Problem, ProblemError
+from kanoa.quality import quality
 from kanoa.search import (
     Candidate,
     GenerationStats,
@@ -32,6 +33,7 @@ from kanoa.search import (
 from kanoa.semantics import Semantics, semantics_named
 from kanoa.world import Distances, distances, needed_pairs
 from runner.files import OutputFolder, OutputKind
+from runner.front_file import read_front
 
 EXIT_NO_PLAN = 3
 EXIT_INTERRUPTED = 130  # as the shell reports a process ended by Ctrl-C
@@ -68,10 +70,12 @@ def solve_command(
     orders: int,
     jobs: int,
     builder: str = "explicit",
+    reference: str | None = None,
     console: Console,
     errors: Console,
 ) -> int:
     problem = parse_file(problem_path)
+    front_file = read_front(reference) if reference else None  # a bad file before the search
     mission = expand_mission(problem)
     sem = semantics_named(semantics)
     table = distances(problem, needed_pairs(problem, mission.sites))
@@ -97,7 +101,10 @@ def solve_command(
         else:
             result = _search_with_progress(problem, mission, table, sem, settings, console)
         plans = [_plan_of(problem, mission, table, sem, c, builder) for c in result.front]
-        _write(tmp, problem, mission, result, plans)
+        found = [c.vector for c in result.front if c.vector is not None]
+        judged = None if front_file is None else quality(found, front_file)
+        written = None if judged is None else {**judged.to_json(), "reference": str(reference)}
+        _write(tmp, problem, mission, result, plans, written)
     console.print(_front_table(result, plans))
     ref = result.reference_point
     console.print(
@@ -109,6 +116,8 @@ def solve_command(
     )
     if result.interrupted:
         console.print("interrupted: wrote the best front found so far", markup=False)
+    if judged is not None:
+        console.print(f"quality against {reference}: {judged}", markup=False, soft_wrap=True)
     console.print(f"written to {folder}", markup=False)
     if no_allocation is not None:
         errors.print(f"no feasible plan: {no_allocation}", markup=False)
@@ -277,7 +286,12 @@ def _value(x: float) -> float | int:
 
 
 def _write(
-    folder: Path, problem: Problem, mission: Mission, result: SearchResult, plans: list[Plan | None]
+    folder: Path,
+    problem: Problem,
+    mission: Mission,
+    result: SearchResult,
+    plans: list[Plan | None],
+    judged: dict[str, object] | None = None,
 ) -> None:
     """Write every output file into `folder` (a fresh temporary folder swapped in later)."""
     (folder / "plans").mkdir()
@@ -309,7 +323,10 @@ def _write(
     best = next((p for p in plans if p is not None), None)
     if best is not None:
         gantt_figure(best, folder / "gantt.png", set(mission.joint))
-    (folder / "summary.json").write_text(json.dumps(summary(problem, result), indent=2) + "\n")
+    content = summary(problem, result)
+    if judged is not None:
+        content["quality"] = judged
+    (folder / "summary.json").write_text(json.dumps(content, indent=2) + "\n")
 
 
 def summary(problem: Problem, result: SearchResult) -> dict[str, object]:

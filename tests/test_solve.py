@@ -278,3 +278,38 @@ def test_a_minimum_success_no_plan_meets_is_named(tmp_path, hospital_file) -> No
     )
     assert code == 3, err
     assert "no feasible plan: success probability below the minimum 0.9" in err
+
+
+def test_solve_reports_its_quality_against_a_reference_front(tmp_path, hospital_file) -> None:
+    """The hospital's exact front written out: ratio 1, IGD+ 0 and 2/2 points; with a planted
+    better point the same front scores below 1 and holds 2 of 3."""
+    exact = tmp_path / "exact.csv"
+    exact.write_text("failure_probability,idle,travel\n0.418442886,1,57\n0.418442886,2,56\n")
+    planted = tmp_path / "planted.csv"
+    planted.write_text(exact.read_text() + "0.3,5,60\n")  # less failure, more idle
+    for reference, ratio, points in ((exact, 1.0, (2, 2)), (planted, None, (2, 3))):
+        out = tmp_path / reference.stem
+        done = run("solve", str(hospital_file), "--out", str(out), "--reference", str(reference))
+        assert done.returncode == 0, done.stderr
+        q = json.loads((out / "summary.json").read_text())["quality"]
+        assert (q["exact_points"], q["reference_points"]) == points
+        assert q["reference"] == str(reference)
+        line = next(x for x in done.stdout.splitlines() if x.startswith("quality against"))
+        assert f"exact points {points[0]}/{points[1]}" in line
+        if ratio is not None:
+            assert abs(q["hypervolume_ratio"] - 1.0) < 1e-9 and abs(q["igd_plus"]) < 1e-12
+        else:
+            assert q["hypervolume_ratio"] < 0.95 and q["igd_plus"] > 0.3
+            assert abs(q["epsilon"] - 1.0) < 1e-6
+
+
+def test_a_bad_reference_front_fails_before_the_search(tmp_path, hospital_file) -> None:
+    bad = tmp_path / "bad.csv"
+    bad.write_text("failure_probability,idle,travel\n1.5,1,57\n")
+    out = tmp_path / "out"
+    done = run("solve", str(hospital_file), "--out", str(out), "--reference", str(bad))
+    assert done.returncode == 2 and "Traceback" not in done.stderr
+    assert done.stderr.splitlines() == [
+        f"error: {bad}:2:1: failure_probability '1.5' is not in [0, 1]"
+    ]
+    assert not out.exists()
