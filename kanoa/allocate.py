@@ -423,6 +423,12 @@ def _sample(rules: Rules, counter: _Counter | None, rng: random.Random) -> Alloc
     return _build(rules, choice)
 
 
+def all_allocations(problem: Problem, rules: Rules | None = None) -> Iterator[Allocation]:
+    """Every valid allocation, in a fixed order (see `count_allocations` for how many)."""
+    rules = rules or allocation_rules(problem)
+    yield from _enumerate(rules, _Counter(rules) if rules.global_rules else None)
+
+
 def allocations(
     problem: Problem, n: int, seed: int = 0, rules: Rules | None = None
 ) -> list[Allocation]:

@@ -320,3 +320,57 @@ def _deadlock(mission: Mission, orders: Orders) -> Verdict:
                 why = "; ".join(edges[a][b] for a, b in pairwise(cycle))
                 return Verdict.broken("deadlock", f"no schedule can follow these orders: {why}")
     return OK
+
+
+def robot_sequences(
+    mission: Mission,
+    allocation: Allocation,
+    robot: str,
+    *,
+    consecutive: bool = True,
+    limit: int | None = None,
+) -> list[tuple[str, ...]]:
+    """Every order of one robot's instances that keeps the ordered and consecutive rules among
+    them (in the order a depth-first search meets them): what a robot's order can be before the
+    other robots' orders are known (they add joint and deadlock constraints). With `limit`, the
+    search stops after limit + 1 orders (more than the caller wants)."""
+    mine = allocation.tasks.get(robot, ())
+    index = {x: k for k, x in enumerate(mine)}
+    # every instance that must come before, not only direct predecessors: one of those may be
+    # another robot's, between two of this robot's
+    preds = []
+    for x in mine:
+        before: set[str] = set()
+        todo = list(mission.predecessors[x])
+        while todo:
+            y = todo.pop()
+            if y not in before:
+                before.add(y)
+                todo.extend(mission.predecessors[y])
+        preds.append(frozenset(index[y] for y in before if y in index))
+    groups = []
+    for group in mission.consecutive_groups if consecutive else ():
+        part = frozenset(index[x] for x in group if x in index)
+        if len(part) >= 2:
+            groups.append(part)
+    out: list[tuple[str, ...]] = []
+    seq: list[int] = []
+
+    def extend(placed: frozenset[int]) -> None:
+        if limit is not None and len(out) > limit:
+            return
+        if len(seq) == len(mine):
+            out.append(tuple(mine[k] for k in seq))
+            return
+        # a group that is begun but not finished must be continued: the smallest (laminar)
+        begun = [g for g in groups if g & placed and not g <= placed]
+        allowed = min(begun, key=len) if begun else None
+        for k in range(len(mine)):
+            if k in placed or not preds[k] <= placed or (allowed is not None and k not in allowed):
+                continue
+            seq.append(k)
+            extend(placed | {k})
+            seq.pop()
+
+    extend(frozenset())
+    return out

@@ -68,7 +68,12 @@ def build_parser() -> argparse.ArgumentParser:
         "gantt.png and summary.json into DIR.",
     )
     sv.add_argument("problem", help="problem file (.mydsl)")
-    sv.add_argument("--strategy", default="direct", choices=["direct", "pool"])
+    sv.add_argument("--strategy", default="direct", choices=["direct", "pool", "exhaustive"])
+    sv.add_argument(
+        "--max-candidates",
+        type=_positive,
+        help="exhaustive: most allocations plus order sets to enumerate (default 1,000,000)",
+    )
     sv.add_argument("--population", type=_positive, help="population size (default 32)")
     sv.add_argument(
         "--generations",
@@ -229,16 +234,20 @@ def _count(text: str) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    if args.command == "solve" and args.strategy != "pool":
-        given = [o for o in ("allocations", "orders") if getattr(args, o) is not None]
-        if given:
-            options = " and ".join(f"--{o}" for o in given)
-            verb = "apply" if len(given) > 1 else "applies"
-            sys.stderr.write(
-                f"kanoa solve: error: {options} {verb} to --strategy pool only "
-                f"(the strategy is {args.strategy})\n"
-            )
-            return EXIT_BAD_INPUT
+    if args.command == "solve":
+        for strategy, options in (
+            ("pool", ("allocations", "orders")),
+            ("exhaustive", ("max_candidates",)),
+        ):
+            given = [o for o in options if getattr(args, o) is not None]
+            if given and args.strategy != strategy:
+                named = " and ".join(f"--{o.replace('_', '-')}" for o in given)
+                verb = "apply" if len(given) > 1 else "applies"
+                sys.stderr.write(
+                    f"kanoa solve: error: {named} {verb} to --strategy {strategy} only "
+                    f"(the strategy is {args.strategy})\n"
+                )
+                return EXIT_BAD_INPUT
     # ":x:" in a path or message is text, not an emoji; piped into a log, tables are not cut
     # at rich's 80 columns (COLUMNS still wins).
     width = None if sys.stdout.isatty() or "COLUMNS" in os.environ else 132
@@ -280,6 +289,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 jobs=args.jobs,
                 builder=args.builder,
                 reference=args.reference,
+                max_candidates=args.max_candidates,
                 console=console,
                 errors=errors,
             )

@@ -16,6 +16,7 @@ from rich.table import Table
 from kanoa.allocate import allocation_rules
 from kanoa.allocate import allocations as draw_allocations
 from kanoa.evaluate import Limits, evaluate
+from kanoa.exhaustive import DEFAULT_MAX_CANDIDATES, TooManyCandidates, exact_front
 from kanoa.instances import Mission, expand_mission
 from kanoa.language import parse_file
 from kanoa.plan import Plan
@@ -27,6 +28,7 @@ from kanoa.search import (
     GenerationStats,
     SearchResult,
     Settings,
+    hypervolume,
     reference_point,
     search,
 )
@@ -71,6 +73,7 @@ def solve_command(
     jobs: int,
     builder: str = "explicit",
     reference: str | None = None,
+    max_candidates: int | None = None,
     console: Console,
     errors: Console,
 ) -> int:
@@ -98,6 +101,9 @@ def solve_command(
         no_allocation = _no_allocation(problem, mission, settings.seed)
         if no_allocation is not None:
             result = _empty_result(problem, mission, table)
+        elif strategy == "exhaustive":
+            limit = max_candidates or DEFAULT_MAX_CANDIDATES
+            result = _exhaustive(problem, mission, table, sem, limit, builder)
         else:
             result = _search_with_progress(problem, mission, table, sem, settings, console)
         plans = [_plan_of(problem, mission, table, sem, c, builder) for c in result.front]
@@ -144,6 +150,45 @@ def _no_allocation(problem: Problem, mission: Mission, seed: int) -> ProblemErro
     except ProblemError as e:
         return e
     return None
+
+
+def _exhaustive(
+    problem: Problem,
+    mission: Mission,
+    table: Distances,
+    sem: Semantics,
+    max_candidates: int,
+    builder: str,
+) -> SearchResult:
+    """The exact front (kanoa/exhaustive.py) as a search result: its points, each checked by
+    Storm, are the front and the candidates."""
+    try:
+        exact = exact_front(
+            problem, mission, table, sem, max_candidates=max_candidates, builder=builder
+        )
+    except TooManyCandidates as e:
+        raise ProblemError(
+            f"{e}; raise --max-candidates or use another strategy", "--strategy exhaustive"
+        ) from None
+    front = tuple(
+        Candidate(
+            k,
+            0,
+            (),
+            p.allocation,
+            p.orders,
+            True,
+            p.evaluation.objectives,
+            None,
+            0,
+            len(p.evaluation.clusters),
+            0.0,
+            p.evaluation,
+        )
+        for k, p in enumerate(exact.points)
+    )
+    ref = reference_point(problem, mission, table, sem)
+    return SearchResult(front, front, (), hypervolume(front, ref), ref, 0, 0, exact.seconds, False)
 
 
 def _empty_result(problem: Problem, mission: Mission, table: Distances) -> SearchResult:

@@ -313,3 +313,33 @@ def test_a_bad_reference_front_fails_before_the_search(tmp_path, hospital_file) 
         f"error: {bad}:2:1: failure_probability '1.5' is not in [0, 1]"
     ]
     assert not out.exists()
+
+
+def test_solve_exhaustive_writes_the_exact_front_or_refuses(tmp_path, hospital_file) -> None:
+    movers = tmp_path / "movers.mydsl"
+    text = hospital_file.read_text()
+    movers.write_text(text[: text.index("    m3: compound")] + "    time available: 100\n}\n")
+    out = tmp_path / "exact"
+    done = run("solve", str(movers), "--strategy", "exhaustive", "--out", str(out))
+    assert done.returncode == 0, done.stderr
+    rows = list(csv.DictReader((out / "pareto.csv").open()))
+    assert len(rows) >= 1 and all(r["plan"] for r in rows)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["candidates"] == len(rows) and summary["feasible"] == len(rows)
+    refused = tmp_path / "refused"
+    done = run(
+        "solve",
+        str(hospital_file),
+        "--strategy",
+        "exhaustive",
+        "--max-candidates",
+        "1000",
+        "--out",
+        str(refused),
+    )
+    assert done.returncode == 2 and "Traceback" not in done.stderr
+    assert done.stderr.splitlines() == [
+        "error: --strategy exhaustive: 531,441 valid allocations, more than the limit of 1,000 "
+        "candidates; raise --max-candidates or use another strategy"
+    ]
+    assert not refused.exists()
