@@ -142,6 +142,18 @@ def pipeline(variant: Variant, emit: Emit) -> None:
     def on_generation(stats: Any) -> None:
         emit("/generation", generation_message(stats))
 
+    reference = None
+    if variant.reference == "exact":  # enumerated first: the search is scored against it
+        from kanoa.exhaustive import exact_front
+
+        t = time.perf_counter()
+        exact = exact_front(problem, mission, table, semantics, builder=variant.settings.builder)
+        reference = [p.vector for p in exact.points]
+        emit("/timing", {"stage": "reference", "seconds": time.perf_counter() - t})
+    elif variant.reference is not None:
+        from runner.front_file import read_front
+
+        reference = read_front(variant.reference)
     t = time.perf_counter()
     settings = replace(variant.settings, jobs=1)  # the sweep's workers are the parallelism
     result = search(
@@ -168,6 +180,12 @@ def pipeline(variant: Variant, emit: Emit) -> None:
         ).plan
         for c in result.front
     ]
+    judged = None
+    if reference is not None:
+        from kanoa.quality import quality
+
+        found = [c.vector for c in result.front if c.vector is not None]
+        judged = {**quality(found, reference).to_json(), "reference": variant.reference}
     emit(
         "/front",
         front_message(
@@ -177,6 +195,7 @@ def pipeline(variant: Variant, emit: Emit) -> None:
             result.reference_point,
             evaluations=len(result.archive),
             interrupted=result.interrupted,
+            quality=judged,
         ),
     )
     emit("/timing", {"stage": "plans", "seconds": time.perf_counter() - t})

@@ -416,8 +416,21 @@ _TOPIC_SCHEMAS: dict[str, tuple[str, dict[str, Any]]] = {
                 },
                 "evaluations": _COUNT,
                 "interrupted": _BOOL,
+                # against the variant's reference front (spec §9), when it names one
+                "quality": _nullable(
+                    _object(
+                        {
+                            "hypervolume_ratio": {"type": "number", "minimum": 0},
+                            "igd_plus": _nullable(_NUM),
+                            "epsilon": _nullable(_NUM),
+                            "exact_points": _COUNT,
+                            "reference_points": _COUNT,
+                            "reference": _STR,
+                        }
+                    )
+                ),
             },
-            optional=("evaluations", "interrupted"),
+            optional=("evaluations", "interrupted", "quality"),
         ),
     ),
     "/timing": ("kanoa.Timing", _object({"stage": _STR, "seconds": _SECONDS})),

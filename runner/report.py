@@ -72,10 +72,16 @@ COLUMNS = (
     "build_s",
     "check_s",
     "cache_hit_rate",
+    # against the variant's reference front (spec §9), when it names one
+    "hv_ratio",
+    "igd_plus",
+    "epsilon",
+    "exact_points",
+    "reference_points",
     "file",
 )
 # Counts that may be unknown (a run stopped before its problem or allocations were recorded).
-_NULLABLE_INTS = ("seed", "instances", "robots", "states_max")
+_NULLABLE_INTS = ("seed", "instances", "robots", "states_max", "exact_points", "reference_points")
 _COUNTS = ("allocations", "candidates", "feasible", "pareto_size")
 
 # An aborted run's /error message when a variant hit its time or memory limit (runner/execute).
@@ -166,7 +172,24 @@ def efficiency_row(run: Run) -> dict[str, Any]:
         "build_s": _mean(models["build_time"]),
         "check_s": _mean(models["check_time"]),
         "cache_hit_rate": last_generation["cache_hits"] / lookups if lookups else NAN,
+        **_quality(front),
         "file": str(run.path),
+    }
+
+
+def _quality(front: dict[str, Any] | None) -> dict[str, Any]:
+    q = (front or {}).get("quality") or {}
+
+    def number(key: str) -> float:
+        value = q.get(key)
+        return NAN if value is None else float(value)
+
+    return {
+        "hv_ratio": number("hypervolume_ratio"),
+        "igd_plus": number("igd_plus"),
+        "epsilon": number("epsilon"),
+        "exact_points": q.get("exact_points"),
+        "reference_points": q.get("reference_points"),
     }
 
 
@@ -448,6 +471,7 @@ _SHOWN = (  # column, heading, format (kept narrow: the table should fit 80 colu
     ("per_feasible_s", "s/feas", "seconds"),
     ("wall_s", "wall", "seconds"),
     ("states_max", "states", ""),
+    ("hv_ratio", "hv/ref", "ratio"),
 )
 
 

@@ -132,6 +132,7 @@ from kanoa.problem import Path as Edge
 from kanoa.search import STRATEGIES, Settings
 from kanoa.semantics import SEMANTICS
 from kanoa.validate import validate
+from runner.front_file import read_front
 from runner.yaml_file import read_yaml
 
 YamlPath = tuple[str | int, ...]
@@ -145,6 +146,7 @@ TOP_KEYS = (
     "repeats",
     "limits",
     "axes",
+    "reference",
     "variants",
 )
 VARIANT_KEYS = (
@@ -159,6 +161,7 @@ VARIANT_KEYS = (
     "repeats",
     "limits",
     "axes",
+    "reference",
 )
 SEARCH_KEYS = (
     "strategy",
@@ -216,6 +219,8 @@ class Variant:
     memory_limit_mb: int | None
     problem_file: str  # the base problem file as opened
     description: str | None = field(default=None, compare=False)
+    # the front the result is scored against: "exact" (enumerated first) or a front file
+    reference: str | None = field(default=None, compare=False)
 
     @cached_property
     def key(self) -> str:
@@ -265,6 +270,7 @@ class VariantSpec:
     axes: Axes
     path: YamlPath  # the entry in the file
     description: str | None = None
+    reference: str | None = None  # "exact", or a front file as opened
 
 
 @dataclass(frozen=True)
@@ -611,6 +617,7 @@ def _read_sweep(doc: _Doc, data: Any, path: Path) -> Sweep:
     seeds = _seeds(doc, top, ()) or (1,)
     limits = _limits(doc, top["limits"], ("limits",)) if "limits" in top else {}
     axes = _axes(doc, top["axes"], ("axes",)) if "axes" in top else Axes()
+    reference = _reference(doc, top, (), path.parent)
     problems: dict[str, Problem] = {}
     digests: dict[str, str] = {}
     folder = path.parent
@@ -647,11 +654,12 @@ def _read_sweep(doc: _Doc, data: Any, path: Path) -> Sweep:
                     f"missing key 'problem' in {_label(where)} (and no sweep-level 'problem')",
                     where,
                 )
-            specs.append(
-                _variant_spec(
-                    doc, spec, where, written, opened, problems[opened], search, seeds, limits, axes
-                )
+            made = _variant_spec(
+                doc, spec, where, written, opened, problems[opened], search, seeds, limits, axes
             )
+            own = _reference(doc, spec, where, path.parent) if "reference" in spec else reference
+            at = (*where, "reference") if "reference" in spec else ("reference",)
+            specs.append(_one_problem(doc, replace(made, reference=own), at))
     else:
         if default_problem is None:
             raise doc.error("missing key 'problem' (the base problem file)", ())
@@ -661,9 +669,21 @@ def _read_sweep(doc: _Doc, data: Any, path: Path) -> Sweep:
             raise doc.error(f"problem name {problem.name!r} is not filesystem-safe", ("problem",))
         specs.append(
             VariantSpec(
-                problem.name, written, opened, None, None, {}, search, seeds, limits, axes, ()
+                problem.name,
+                written,
+                opened,
+                None,
+                None,
+                {},
+                search,
+                seeds,
+                limits,
+                axes,
+                (),
+                reference=reference,
             )
         )
+        _one_problem(doc, specs[-1], ("reference",))
     names: dict[str, int] = {}
     for k, spec_ in enumerate(specs):
         if spec_.name in names:
@@ -758,6 +778,34 @@ def _subset_names(
                 (*path, i),
             )
     return names
+
+
+def _reference(doc: _Doc, spec: Mapping[str, Any], where: YamlPath, folder: Path) -> str | None:
+    """`reference: exact` (the front enumerated before the search, kanoa/exhaustive.py) or a
+    front file relative to the sweep file (read here: its defects before any work)."""
+    if "reference" not in spec:
+        return None
+    here = (*where, "reference")
+    value = doc.string(spec["reference"], here)
+    if value == "exact":
+        return value
+    target = folder / value
+    try:
+        read_front(target)
+    except ProblemError as e:
+        raise doc.error(f"reference front {value!r}: {e}", here) from None
+    return str(target)
+
+
+def _one_problem(doc: _Doc, spec: VariantSpec, where: YamlPath) -> VariantSpec:
+    """A reference front file fits one problem: not a variant that axes expand."""
+    if spec.reference not in (None, "exact") and spec.axes.axes:
+        raise doc.error(
+            "a reference front file fits one problem, not every combination of axes: "
+            "give 'exact' or no axes",
+            where,
+        )
+    return spec
 
 
 def _search(doc: _Doc, value: Any, path: YamlPath) -> dict[str, Any]:
@@ -989,6 +1037,12 @@ def _expand_spec(doc: _Doc, sweep: Sweep, spec: VariantSpec) -> list[Variant]:
                 "seed": seed,
                 "limits": limits,
             }
+            if spec.reference is not None:
+                params["reference"] = (
+                    "exact"
+                    if spec.reference == "exact"
+                    else hashlib.sha256(Path(spec.reference).read_bytes()).hexdigest()
+                )
             settings = settings_of(search, seed)
             out.append(
                 Variant(
@@ -1002,6 +1056,7 @@ def _expand_spec(doc: _Doc, sweep: Sweep, spec: VariantSpec) -> list[Variant]:
                     memory_limit_mb=limits.get("memory"),
                     problem_file=spec.problem_path,
                     description=spec.description,
+                    reference=spec.reference,
                 )
             )
     return out

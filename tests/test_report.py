@@ -15,6 +15,7 @@ from collections import defaultdict
 from pathlib import Path
 from typing import Any
 
+import pandas as pd
 import pytest
 from mcap.reader import make_reader
 from rich.console import Console
@@ -50,6 +51,11 @@ EXPECTED_COLUMNS = [
     "build_s",
     "check_s",
     "cache_hit_rate",
+    "hv_ratio",
+    "igd_plus",
+    "epsilon",
+    "exact_points",
+    "reference_points",
     "file",
 ]
 
@@ -275,3 +281,35 @@ def test_cli_bad_arguments(smoke_results: Path, tmp_path: Path) -> None:
     assert done.returncode == 2
     assert done.stderr.splitlines() == [f"error: --out {not_a_folder}: is a file, not a folder"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["file.txt"]
+
+
+def test_a_variants_quality_against_its_reference_is_recorded_and_reported(tmp_path: Path) -> None:
+    """`reference: exact` enumerates the movers' front (2 points) before the search, which finds
+    both; against a file that plants a third, non-dominated point the same front holds 2/3."""
+    from runner.execute import run_sweep
+    from runner.record import validate_run
+    from runner.sweep import expand, load_sweep
+
+    planted = tmp_path / "planted.csv"
+    planted.write_text("failure_probability,idle,travel\n0.3439,1,33\n0.3439,2,32\n0.2,9,90\n")
+    movers = "    mission: [m1, m2]\n    robots: [r1, r2]\n"
+    sweep = tmp_path / "quality.yaml"
+    sweep.write_text(
+        f"name: quality\nproblem: {HOSPITAL}\n"
+        "search: {strategy: direct, population: 8, generations: 6, semantics: kanoa}\n"
+        "variants:\n"
+        f"  - name: exact\n    reference: exact\n{movers}"
+        f"  - name: planted\n    reference: planted.csv\n{movers}"
+        f"  - name: none\n{movers}"
+    )
+    folder = tmp_path / "runs"
+    run_sweep(expand(load_sweep(sweep)), "quality", folder, console=Console(file=io.StringIO()))
+    for path in folder.glob("*.mcap"):
+        assert validate_run(path) == [], path
+    table = efficiency([folder]).table.set_index("variant")
+    exact, planted_row, none = table.loc["exact-s1"], table.loc["planted-s1"], table.loc["none-s1"]
+    assert exact["hv_ratio"] == pytest.approx(1.0) and exact["igd_plus"] == pytest.approx(0.0)
+    assert (exact["exact_points"], exact["reference_points"]) == (2, 2)
+    assert (planted_row["exact_points"], planted_row["reference_points"]) == (2, 3)
+    assert planted_row["hv_ratio"] < 1.0 and planted_row["epsilon"] > 0
+    assert pd.isna(none["hv_ratio"]) and pd.isna(none["exact_points"])

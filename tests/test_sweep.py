@@ -557,3 +557,31 @@ def test_unreadable_problem_and_empty_sweep(tmp_path: Path) -> None:
         load_sweep(path)
     with pytest.raises(ProblemError, match="cannot read sweep file"):
         load_sweep(tmp_path / "missing.yaml")
+
+
+def test_references_exact_or_a_front_file(tmp_path: Path) -> None:
+    front = tmp_path / "front.csv"
+    front.write_text("failure_probability,idle,travel\n0.3439,1,33\n")
+    head = f"problem: {PROBLEMS / 'hospital.mydsl'}\nreference: exact\nvariants:\n"
+    movers = "    mission: [m1, m2]\n    robots: [r1, r2]\n"
+    variants = sweep_of(
+        tmp_path,
+        head + "  - name: a\n" + movers + "  - name: b\n    reference: front.csv\n" + movers,
+    )
+    a, b = by_name(variants)["a-s1"], by_name(variants)["b-s1"]
+    assert (a.reference, a.params["reference"]) == ("exact", "exact")
+    assert b.reference == str(front) and len(b.params["reference"]) == 64  # its sha256
+    bad = [
+        ("reference: absent.csv\n", "2:12: reference front 'absent.csv'"),
+        ("reference: 3\n", "2:12: wrong type for 'reference'"),
+        (
+            "reference: front.csv\naxes: {time_available: [50, 100]}\n",
+            "2:12: a reference front file fits one problem",
+        ),
+    ]
+    for text, message in bad:
+        path = tmp_path / "bad.yaml"
+        path.write_text(f"problem: {PROBLEMS / 'hospital.mydsl'}\n{text}")
+        with pytest.raises(ProblemError) as e:
+            load_sweep(path)
+        assert message in str(e.value), str(e.value)
