@@ -118,6 +118,7 @@ class GenerationStats:
     cache_hits: int
     cache_lookups: int
     seconds: float
+    front: tuple[tuple[float, float, float], ...] = ()  # the front's objective vectors
 
 
 @dataclass(frozen=True)
@@ -865,6 +866,7 @@ def _run(
                     target.cache_hits,
                     target.cache_lookups,
                     time.perf_counter() - start,
+                    tuple(c.vector for c in front if c.vector is not None),
                 )
             )
             if on_generation:

@@ -111,6 +111,7 @@ def pipeline(variant: Variant, emit: Emit) -> None:
     """Distances, search, plans of the front; every step reported through `emit`."""
     from kanoa.evaluate import evaluate
     from kanoa.instances import expand_mission
+    from kanoa.quality import Point, quality
     from kanoa.search import search
     from kanoa.semantics import semantics_named
     from kanoa.world import distances, needed_pairs
@@ -140,9 +141,10 @@ def pipeline(variant: Variant, emit: Emit) -> None:
         emit("/evaluation", evaluation_message(c))
 
     def on_generation(stats: Any) -> None:
-        emit("/generation", generation_message(stats))
+        judged = None if reference is None else quality(list(stats.front), reference).to_json()
+        emit("/generation", generation_message(stats, judged))
 
-    reference = None
+    reference: list[Point] | None = None
     if variant.reference == "exact":  # enumerated first: the search is scored against it
         from kanoa.exhaustive import exact_front
 
@@ -182,8 +184,6 @@ def pipeline(variant: Variant, emit: Emit) -> None:
     ]
     judged = None
     if reference is not None:
-        from kanoa.quality import quality
-
         found = [c.vector for c in result.front if c.vector is not None]
         judged = {**quality(found, reference).to_json(), "reference": variant.reference}
     emit(

@@ -16,8 +16,9 @@ are never rewritten. Only variants that finished are recorded: a failed run's fi
 nothing about the code's speed.
 
 Figures and their direction (``FIGURES``): lower is better for wall_s, cpu_s, per_feasible_s,
-first_feasible_s, peak_memory_mb, states_mean and check_s; higher is better for hypervolume and
-feasible.
+first_feasible_s, peak_memory_mb, states_mean, check_s and igd_plus; higher is better for
+hypervolume, feasible and hv_ratio (hv_ratio and igd_plus only for variants that name a
+reference front).
 
 The rule, per variant and figure:
 
@@ -107,6 +108,9 @@ FIGURES: tuple[Figure, ...] = (
     Figure("check_s", "lower", "mean check time per model (s)"),
     Figure("hypervolume", "higher", "hypervolume"),
     Figure("feasible", "higher", "feasible candidates"),
+    # against the variant's reference front (variants that name one): the front's quality
+    Figure("hv_ratio", "higher", "hypervolume ratio to the reference front"),
+    Figure("igd_plus", "lower", "IGD+ to the reference front"),
 )
 FIGURE_BY_NAME = {f.name: f for f in FIGURES}
 STATUS = "status"  # the pseudo-figure of a variant that did not finish
@@ -410,7 +414,7 @@ def _findings_table(findings: Sequence[Finding]) -> Table:
             Text(f.kind, style=style),
             f"{f.value:.4g}",
             f"{f.baseline:.4g}",
-            f"{f.change:+.0%}",
+            "-" if math.isnan(f.change) else f"{f.change:+.0%}",  # from a baseline of 0
             f"{f.threshold:.3g}",
         )
     return t

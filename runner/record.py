@@ -274,6 +274,19 @@ PROBLEM = _object(
     }
 )
 
+# A front scored against the variant's reference front (spec §9, kanoa/quality.py).
+QUALITY = _object(
+    {
+        "hypervolume_ratio": {"type": "number", "minimum": 0},
+        "igd_plus": _nullable(_NUM),
+        "epsilon": _nullable(_NUM),
+        "exact_points": _COUNT,
+        "reference_points": _COUNT,
+        "reference": _STR,
+    },
+    optional=("reference",),
+)
+
 _TOPIC_SCHEMAS: dict[str, tuple[str, dict[str, Any]]] = {
     "/run": (
         "kanoa.Run",
@@ -389,7 +402,9 @@ _TOPIC_SCHEMAS: dict[str, tuple[str, dict[str, Any]]] = {
                 "cache_hits": _COUNT,
                 "cache_lookups": _COUNT,
                 "seconds": _SECONDS,
-            }
+                "quality": QUALITY,  # of this generation's front, when a reference is known
+            },
+            optional=("quality",),
         ),
     ),
     "/front": (
@@ -416,19 +431,7 @@ _TOPIC_SCHEMAS: dict[str, tuple[str, dict[str, Any]]] = {
                 },
                 "evaluations": _COUNT,
                 "interrupted": _BOOL,
-                # against the variant's reference front (spec §9), when it names one
-                "quality": _nullable(
-                    _object(
-                        {
-                            "hypervolume_ratio": {"type": "number", "minimum": 0},
-                            "igd_plus": _nullable(_NUM),
-                            "epsilon": _nullable(_NUM),
-                            "exact_points": _COUNT,
-                            "reference_points": _COUNT,
-                            "reference": _STR,
-                        }
-                    )
-                ),
+                "quality": _nullable(QUALITY),
             },
             optional=("evaluations", "interrupted", "quality"),
         ),
@@ -1190,9 +1193,11 @@ def evaluation_message(candidate: Any) -> dict[str, Any]:
     }
 
 
-def generation_message(stats: Any) -> dict[str, Any]:
-    """A `kanoa.search.GenerationStats` as /generation."""
+def generation_message(stats: Any, quality: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """A `kanoa.search.GenerationStats` as /generation (with its front's quality, if known)."""
+    extra = {} if quality is None else {"quality": dict(quality)}
     return {
+        **extra,
         "generation": stats.generation,
         "evaluations": stats.evaluations,
         "feasible": stats.feasible,

@@ -364,6 +364,46 @@ def pareto_figure(labels: Sequence[str], runs: Sequence[Run], cap: int = FRONT_C
     return _png(fig)
 
 
+def quality_figure(runs: Sequence[Run], cap: int = FRONT_CAP) -> bytes:
+    """Anytime curves: the hypervolume ratio to the reference front against search time, per
+    variant (seeds merged: each seed a thin line, the median over seeds by generation bold),
+    for the runs whose generations were scored against a reference."""
+    curves: dict[str, list[list[tuple[float, float]]]] = {}
+    for run in runs:
+        points = [
+            (float(g["seconds"]), float(g["quality"]["hypervolume_ratio"]))
+            for g in run["/generation"]
+            if g.get("quality")
+        ]
+        if points:
+            head = run["/run"][-1] if run["/run"] else {}
+            name = str(head.get("variant") or _variant_from_name(run.path))
+            curves.setdefault(re.sub(r"-s\d+$", "", name), []).append(points)
+    fig, ax = plt.subplots(figsize=(11, 5), constrained_layout=True)
+    for k, (variant, seeds) in enumerate(sorted(curves.items())[:cap]):
+        colour = f"C{k % 10}"
+        for points in seeds:
+            ax.plot(*zip(*points, strict=True), color=colour, alpha=0.3, linewidth=0.8)
+        longest = max(map(len, seeds))
+        median = [
+            (
+                float(np.median([p[g][0] for p in seeds if len(p) > g])),
+                float(np.median([p[g][1] for p in seeds if len(p) > g])),
+            )
+            for g in range(longest)
+        ]
+        ax.plot(*zip(*median, strict=True), color=colour, linewidth=2, label=variant)
+    if curves:
+        ax.legend(fontsize=8, loc="center left", bbox_to_anchor=(1.02, 0.5))
+    else:
+        _no_data(ax, "run scored against a reference front")
+    ax.set_xlabel("search time (s)")
+    ax.set_ylabel("hypervolume ratio to the reference front")
+    ax.grid(alpha=0.3)
+    fig.suptitle("Front quality against search time (median over seeds)")
+    return _png(fig)
+
+
 # ---- writing
 
 
@@ -442,6 +482,7 @@ def write_report(eff: Efficiency, out: Path) -> list[Path]:
             ("Time per feasible solution", time_per_feasible_figure(eff.table)),
             ("Scaling with instances and robots", scaling_figure(eff.table)),
             ("Pareto fronts", pareto_figure(labels, eff.runs)),
+            ("Front quality against search time", quality_figure(eff.runs)),
         ]
         eff.table.to_csv(tmp / "efficiency.csv", index=False)
         (tmp / "efficiency.md").write_text(_markdown(eff), encoding="utf-8")
@@ -554,6 +595,7 @@ __all__ = [
     "efficiency_row",
     "efficiency_table",
     "pareto_figure",
+    "quality_figure",
     "report_command",
     "scaling_figure",
     "status_label",

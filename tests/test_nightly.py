@@ -39,6 +39,8 @@ TYPICAL = {  # one night's figures of a variant of size 1
     "check_s": 0.004,
     "hypervolume": 0.6,
     "feasible": 500.0,
+    "hv_ratio": 0.9,
+    "igd_plus": 0.05,
 }
 NOISE = 0.025  # normal, so about +-5% (two standard deviations)
 
@@ -409,3 +411,52 @@ def test_nightly_never_writes_over_files_it_did_not_write(
     assert sorted(p.name for p in trends.iterdir()) == sorted(
         [*(f"{f.name}.png" for f in FIGURES), "trends.json"]
     )
+
+
+def test_a_worse_front_is_flagged_as_a_quality_drop(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch
+) -> None:
+    """Three nights found the reference front (ratio 1, IGD+ 0); tonight's reference holds a
+    point the search cannot find (failure 0.01), so tonight's front scores worse on both."""
+    import io
+
+    from rich.console import Console
+
+    from runner.execute import run_sweep
+    from runner.report import efficiency
+    from runner.sweep import expand, load_sweep
+
+    monkeypatch.setenv("COLUMNS", "200")
+    better = tmp_path / "better.csv"
+    better.write_text("failure_probability,idle,travel\n0.01,0,30\n")
+    sweep = tmp_path / "night.yaml"
+    sweep.write_text(
+        f"name: night\nproblem: {ROOT / 'sweeps' / 'problems' / 'hospital.mydsl'}\n"
+        "search: {strategy: direct, population: 8, generations: 4}\n"
+        "variants:\n  - name: movers\n    reference: better.csv\n"
+        "    mission: [m1, m2]\n    robots: [r1, r2]\n"
+    )
+    folder = tmp_path / "run"
+    run_sweep(expand(load_sweep(sweep)), "night", folder, console=Console(file=io.StringIO()))
+    table = efficiency([folder]).table
+    assert table["hv_ratio"].iloc[0] < 0.8 and table["igd_plus"].iloc[0] > 0.2
+    tonight = history_rows(table, date="", commit="", host="")
+    assert {"hv_ratio", "igd_plus"} <= set(tonight.figure)
+    nights = []
+    for k in range(3):
+        rows = tonight.assign(date=f"2026-11-0{k + 1}T02:00:00+00:00", host="elsewhere")
+        perfect = rows.figure.map({"hv_ratio": 1.0, "igd_plus": 0.0})
+        nights.append(rows.assign(value=perfect.fillna(rows.value)))
+    history = tmp_path / "history.csv"
+    append_history(history, pd.concat(nights, ignore_index=True))
+    args = ["--no-run", "--results", str(folder), "--history", str(history)]
+    code, out, err = _run([*args, "--trends", str(tmp_path / "trends")], capsys)
+    assert (code, err) == (1, "")
+    flagged = {
+        figure
+        for line in out.splitlines()
+        if "regression" in line and "movers-s1" in line
+        for figure in ("hv_ratio", "igd_plus")
+        if figure in line
+    }
+    assert flagged == {"hv_ratio", "igd_plus"}, out

@@ -313,3 +313,14 @@ def test_a_variants_quality_against_its_reference_is_recorded_and_reported(tmp_p
     assert (planted_row["exact_points"], planted_row["reference_points"]) == (2, 3)
     assert planted_row["hv_ratio"] < 1.0 and planted_row["epsilon"] > 0
     assert pd.isna(none["hv_ratio"]) and pd.isna(none["exact_points"])
+    # every generation of a scored run carries its front's quality: the anytime curve
+    from runner.record import read_run
+
+    run = read_run(folder / "planted-s1.mcap")
+    ratios = [g["quality"]["hypervolume_ratio"] for g in run["/generation"]]
+    assert ratios and ratios == sorted(ratios)  # a front only gets better
+    assert ratios[-1] == pytest.approx(planted_row["hv_ratio"])
+    assert not any("quality" in g for g in read_run(folder / "none-s1.mcap")["/generation"])
+    written = write_report(efficiency([folder]), tmp_path / "report")
+    html = next(p for p in written if p.name == "report.html").read_text()
+    assert "Front quality against search time" in html
