@@ -45,6 +45,7 @@ from runner.sweep import Variant, process_address_space_mb
 from runner.sweep_folder import check_sweep_folder, open_sweep_folder, supersede
 
 ROOT = Path(__file__).resolve().parent.parent
+BEST_KNOWN = Path("results") / "best-known"  # runner/best_known.py
 PACKAGES = ("kanoa", "stormpy", "ompl", "pymoo", "mcap", "joblib", "numpy", "lark")
 
 Emit = Callable[[str, dict[str, Any]], None]
@@ -141,7 +142,7 @@ def pipeline(variant: Variant, emit: Emit) -> None:
         emit("/evaluation", evaluation_message(c))
 
     def on_generation(stats: Any) -> None:
-        judged = None if reference is None else quality(list(stats.front), reference).to_json()
+        judged = quality(list(stats.front), reference).to_json() if reference else None
         emit("/generation", generation_message(stats, judged))
 
     reference: list[Point] | None = None
@@ -152,6 +153,11 @@ def pipeline(variant: Variant, emit: Emit) -> None:
         exact = exact_front(problem, mission, table, semantics, builder=variant.settings.builder)
         reference = [p.vector for p in exact.points]
         emit("/timing", {"stage": "reference", "seconds": time.perf_counter() - t})
+    elif variant.reference == "best-known":  # what earlier runs found, if any
+        from runner.best_known import read_best_known
+
+        known = read_best_known(Path(variant.best_known or ""))
+        reference = known[0] if known else None
     elif variant.reference is not None:
         from runner.front_file import read_front
 
@@ -183,8 +189,10 @@ def pipeline(variant: Variant, emit: Emit) -> None:
         for c in result.front
     ]
     judged = None
-    if reference is not None:
-        found = [c.vector for c in result.front if c.vector is not None]
+    found = [c.vector for c in result.front if c.vector is not None]
+    if variant.reference == "best-known":  # this run's front counts as known too
+        reference = [*(reference or []), *found]
+    if reference:
         judged = {**quality(found, reference).to_json(), "reference": variant.reference}
     emit(
         "/front",
@@ -202,7 +210,11 @@ def pipeline(variant: Variant, emit: Emit) -> None:
     emit("/timing", {"stage": "total", "seconds": time.perf_counter() - start})
 
 
-def _child(variant: Variant, conn: Any) -> None:
+def _child(variant: Variant, conn: Any, reader: Any) -> None:
+    # The pipe's reading end came along with the fork: closed, so that a worker that dies
+    # leaves this process a broken pipe (it stops at its next message) rather than a pipe it
+    # can fill and then wait on forever, holding the sweep's stdout open.
+    reader.close()
     if variant.memory_limit_mb:
         # load_sweep refused limits below the parent's address space; a worker may have grown
         # since, and a limit already exceeded would only fail in some allocation later.
@@ -277,7 +289,7 @@ def run_isolated(variant: Variant, sink: Any = None) -> Outcome:
     start = time.perf_counter()
     ctx = multiprocessing.get_context("fork")
     parent, child = ctx.Pipe(duplex=False)
-    proc = ctx.Process(target=_child, args=(variant, child), daemon=True)
+    proc = ctx.Process(target=_child, args=(variant, child, parent), daemon=True)
     # dask's worker processes are daemonic, and multiprocessing refuses children of daemons;
     # the variant's process is killed and reaped below, so lift that guard for the start.
     current = multiprocessing.current_process()
@@ -348,6 +360,7 @@ class _Open:
     evaluations: int = 0
     feasible: int = 0
     best: tuple[float, float, float] | None = None
+    front: list[tuple[float, float, float]] | None = None  # once /front came
 
 
 class SweepRecorder:
@@ -420,6 +433,11 @@ class SweepRecorder:
                         o = message["objectives"]
                         v = (o["failure_probability"], o["idle"], o["travel"])
                         state.best = v if state.best is None else min(state.best, v)
+                elif topic == "/front":
+                    state.front = [
+                        tuple(p["objectives"][k] for k in ("failure_probability", "idle", "travel"))
+                        for p in message["points"]
+                    ]
             self.cpu_seconds += time.thread_time() - t
         if self.on_progress:
             self.on_progress(name, state)
@@ -463,6 +481,7 @@ def run_sweep(
     console: Any = None,
     record: bool = True,
     sweep_file: str | None = None,
+    best_known: Path = BEST_KNOWN,
 ) -> SweepSummary:
     """Run every variant not already done; record each into FOLDER/<variant>.mcap. FOLDER must
     be absent, empty or an earlier output of this sweep (ProblemError otherwise)."""
@@ -473,6 +492,7 @@ def run_sweep(
     start = time.perf_counter()
     if record:  # a folder of the sweep's own (see runner.sweep_folder), checked before any work
         folder = check_sweep_folder(folder, sweep_name)
+    variants = [_with_best_known(v, best_known) for v in variants]
     # Reach the cluster before anything is written: a wrong address leaves nothing behind.
     dask_client = connect_dask(scheduler, jobs) if backend == "dask" else None
     if record:
@@ -531,7 +551,10 @@ def run_sweep(
                     progress.variant_started(outcome.variant)
                 if outcome.messages:
                     recorder.write(outcome.variant, outcome.messages)
+                front = recorder.open[outcome.variant].front
                 recorder.finish(outcome)
+                if outcome.status == "ok" and front is not None:
+                    _merge_best_known(by_name[outcome.variant], front)
                 outcomes.append(outcome)
                 progress.variant_done(outcome)
     finally:
@@ -548,6 +571,25 @@ def run_sweep(
     return SweepSummary(
         folder, tuple(outcomes), skipped, time.perf_counter() - start, recorder.cpu_seconds
     )
+
+
+def _with_best_known(variant: Variant, folder: Path) -> Variant:
+    """A `reference: best-known` variant with its front file under `folder`, checked now: a
+    file there that is not a best-known front is bad input, before any work."""
+    if variant.reference != "best-known":
+        return variant
+    from runner.best_known import front_path, read_best_known
+
+    path = front_path(variant.problem, variant.semantics, folder)
+    read_best_known(path)
+    return replace(variant, best_known=str(path))
+
+
+def _merge_best_known(variant: Variant, front: list[tuple[float, float, float]]) -> None:
+    if variant.reference == "best-known" and variant.best_known and front:
+        from runner.best_known import merge_front
+
+        merge_front(Path(variant.best_known), front, variant.problem.name, variant.semantics)
 
 
 def connect_dask(scheduler: str | None, jobs: int) -> Any:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
@@ -168,8 +169,10 @@ def test_a_killed_sweep_resumes_with_only_what_is_missing(tmp_path) -> None:
     # a small variant's messages may all arrive at once, so a partial file need not be seen
     assert _wait_for(lambda: any(tmp_path.glob("*.mcap")))
     parent = psutil.Process(proc.pid)
-    for child in parent.children(recursive=True):
-        child.kill()
+    for _ in range(3):  # a worker may fork its next variant while the first round kills
+        for child in parent.children(recursive=True):
+            with contextlib.suppress(psutil.NoSuchProcess):
+                child.kill()
     os.kill(proc.pid, signal.SIGKILL)
     proc.communicate(timeout=60)
     complete = {p.name for p in tmp_path.glob("*.mcap")}
