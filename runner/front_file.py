@@ -22,7 +22,12 @@ def read_front(path: str | Path) -> list[Point]:
     except (OSError, UnicodeDecodeError) as e:
         reason = e.strerror if isinstance(e, OSError) and e.strerror else str(e)
         raise ProblemError(f"cannot read the reference front: {reason}", file) from None
-    rows = csv.reader(text.splitlines())
+    # comment lines (a best-known front's first line) are skipped, keeping line numbers
+    lines = ["" if line.startswith("#") else line for line in text.splitlines()]
+    while lines and not lines[0].strip():
+        lines.pop(0)
+    skipped = len(text.splitlines()) - len(lines)
+    rows = csv.reader(lines)
     try:
         header = next(rows, None)
         if header is None:
@@ -33,14 +38,14 @@ def read_front(path: str | Path) -> list[Point]:
             raise ProblemError(
                 f"missing column {', '.join(missing)} (the header needs {', '.join(COLUMNS)})",
                 file,
-                Pos(1, 1, ""),
+                Pos(1 + skipped, 1, ""),
             )
         where = [names.index(c) for c in COLUMNS]
         points: list[Point] = []
         for fields in rows:
             if not any(f.strip() for f in fields):
                 continue
-            line = rows.line_num
+            line = rows.line_num + skipped
             values = []
             for column, k in zip(COLUMNS, where, strict=True):
                 raw = fields[k].strip() if k < len(fields) else ""

@@ -219,8 +219,10 @@ class Variant:
     memory_limit_mb: int | None
     problem_file: str  # the base problem file as opened
     description: str | None = field(default=None, compare=False)
-    # the front the result is scored against: "exact" (enumerated first) or a front file
+    # the front the result is scored against: "exact" (enumerated first), "best-known" (every
+    # front recorded for the problem, runner/best_known.py) or a front file
     reference: str | None = field(default=None, compare=False)
+    best_known: str | None = field(default=None, compare=False)  # its file, set by the runner
 
     @cached_property
     def key(self) -> str:
@@ -781,13 +783,14 @@ def _subset_names(
 
 
 def _reference(doc: _Doc, spec: Mapping[str, Any], where: YamlPath, folder: Path) -> str | None:
-    """`reference: exact` (the front enumerated before the search, kanoa/exhaustive.py) or a
-    front file relative to the sweep file (read here: its defects before any work)."""
+    """`reference: exact` (the front enumerated before the search, kanoa/exhaustive.py),
+    `best-known` (every front recorded for the same problem, runner/best_known.py) or a front
+    file relative to the sweep file (read here: its defects before any work)."""
     if "reference" not in spec:
         return None
     here = (*where, "reference")
     value = doc.string(spec["reference"], here)
-    if value == "exact":
+    if value in ("exact", "best-known"):
         return value
     target = folder / value
     try:
@@ -799,7 +802,7 @@ def _reference(doc: _Doc, spec: Mapping[str, Any], where: YamlPath, folder: Path
 
 def _one_problem(doc: _Doc, spec: VariantSpec, where: YamlPath) -> VariantSpec:
     """A reference front file fits one problem: not a variant that axes expand."""
-    if spec.reference not in (None, "exact") and spec.axes.axes:
+    if spec.reference not in (None, "exact", "best-known") and spec.axes.axes:
         raise doc.error(
             "a reference front file fits one problem, not every combination of axes: "
             "give 'exact' or no axes",
@@ -1039,8 +1042,8 @@ def _expand_spec(doc: _Doc, sweep: Sweep, spec: VariantSpec) -> list[Variant]:
             }
             if spec.reference is not None:
                 params["reference"] = (
-                    "exact"
-                    if spec.reference == "exact"
+                    spec.reference
+                    if spec.reference in ("exact", "best-known")
                     else hashlib.sha256(Path(spec.reference).read_bytes()).hexdigest()
                 )
             settings = settings_of(search, seed)

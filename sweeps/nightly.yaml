@@ -10,6 +10,9 @@ problem: problems/hospital.mydsl
 search: {strategy: direct, population: 40, generations: 100, semantics: kanoa}
 seeds: [1]
 limits: {time: 300, memory: 4096}
+# Front quality (hv_ratio, igd_plus): v1 against its exact front, the rest against the
+# best-known front of every run so far.
+reference: best-known
 variants:
   # Scaling: large missions (wings with stall 0: every generation runs, a fixed amount of
   # search on 24 instances and 8 robots).
@@ -55,6 +58,7 @@ variants:
     description: "paper v1: two movers over rooms 1 and 6"
     mission: [m1, m2]
     robots: [r1, r2]
+    reference: exact
   # Obstacles (roadmap distances) and the paper's pool strategy.
   - name: warehouse
     description: the whole warehouse, distances on the roadmap around the racks, pool strategy

@@ -14,6 +14,9 @@ problem: problems/hospital.mydsl
 search: {strategy: direct, population: 20, generations: 20, semantics: kanoa}
 seeds: [1]
 limits: {time: 300, memory: 4096}
+# Front quality against the best-known front of each problem (every run recorded so far, under
+# results/best-known/): enumerating these missions exactly would take far too long.
+reference: best-known
 variants:
   - name: wings
     mission: [m3, m4]
