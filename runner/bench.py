@@ -136,11 +136,9 @@ def main() -> int:
         "<= 1 ms",
         explicit <= 1,
     )
-    row(
+    row(  # for comparison: the target of one model (< 20 ms) is the explicit builder's now
         f"hospital cluster models, mean build+check ({len(jobs)} models), PRISM builder",
         f"{prism:.1f} ms",
-        "< 20 ms",
-        prism < 20,
     )
 
     table = Table(title="kanoa bench", title_justify="left")
