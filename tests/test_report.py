@@ -159,7 +159,7 @@ def test_report_files_embed_the_plots(smoke_report) -> None:
     assert all(p.is_file() and p.stat().st_size > 0 for p in written)
     page = (out / "report.html").read_text()
     images = page.split("data:image/png;base64,")[1:]
-    assert len(images) == 3
+    assert len(images) == 4  # time per feasible, scaling, fronts, quality over time
     for image in images:
         assert base64.b64decode(image.split('"', 1)[0]).startswith(PNG_MAGIC)
     assert "<table" in page and "wings-tasks2-robots2-s1" in page
