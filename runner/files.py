@@ -40,6 +40,16 @@ def replacing(target: Path) -> Iterator[Path]:
         raise
 
 
+def read_input(path: str | Path, what: str) -> str:
+    """The text of an input file (a BOM dropped); one-line ProblemError naming the file and
+    its kind (`what`: "sweep file") when it cannot be read."""
+    try:
+        return Path(path).read_text(encoding="utf-8-sig")
+    except (OSError, UnicodeDecodeError) as e:
+        reason = e.strerror if isinstance(e, OSError) and e.strerror else str(e)
+        raise ProblemError(f"cannot read {what}: {reason}", str(path)) from None
+
+
 def write_text(target: Path, text: str) -> None:
     with replacing(target) as tmp:
         tmp.write_text(text)

@@ -10,6 +10,7 @@ from pathlib import Path
 
 from kanoa.problem import Pos, ProblemError
 from kanoa.quality import Point
+from runner.files import read_input
 
 COLUMNS = ("failure_probability", "idle", "travel")
 
@@ -17,11 +18,7 @@ COLUMNS = ("failure_probability", "idle", "travel")
 def read_front(path: str | Path) -> list[Point]:
     """Every point of the file, in file order (at least one)."""
     file = str(path)
-    try:
-        text = Path(path).read_text(encoding="utf-8-sig")
-    except (OSError, UnicodeDecodeError) as e:
-        reason = e.strerror if isinstance(e, OSError) and e.strerror else str(e)
-        raise ProblemError(f"cannot read the reference front: {reason}", file) from None
+    text = read_input(path, "the reference front")
     # comment lines (a best-known front's first line) are skipped, keeping line numbers
     lines = ["" if line.startswith("#") else line for line in text.splitlines()]
     while lines and not lines[0].strip():

@@ -14,6 +14,7 @@ from typing import Any
 import yaml
 
 from kanoa.problem import Pos, ProblemError
+from runner.files import read_input
 
 # Values that aliases may stand for in one file, beyond the file's own nodes (an alias of a
 # 20-value mapping stands for 20). A sweep's `<<: *defaults` merges use a few hundred at most;
@@ -93,11 +94,7 @@ def read_yaml(path: str | Path, what: str) -> tuple[Any, yaml.Node | None]:
     """The data (yaml.safe_load) and its node tree (for line and column of every key) of a
     file; `what` names the file's kind in errors ("sweep file")."""
     file = str(path)
-    try:
-        text = Path(path).read_text(encoding="utf-8-sig")
-    except (OSError, UnicodeDecodeError) as e:
-        reason = e.strerror if isinstance(e, OSError) and e.strerror else str(e)
-        raise ProblemError(f"cannot read {what}: {reason}", file) from None
+    text = read_input(path, what)
     loader = _CheckedLoader(text, file)
     try:
         root = loader.get_single_node()
