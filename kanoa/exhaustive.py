@@ -218,11 +218,17 @@ def _score(
     return (success, float(sum(idles)), job.travel_cost)
 
 
+def _key(success: float, idle: float, travel: float) -> tuple[float, float, float]:
+    """A point as compared: products of the same factors in another order differ in their
+    last bits, and must not make a dominated point look better (spec §9's tolerances)."""
+    return (round(-success, 12), round(idle, 9), round(travel, 9))
+
+
 def _non_dominated(points: Iterable[_Point]) -> list[_Point]:
     """Points no other dominates (more success, less idle, less travel), one per value."""
     unique: dict[tuple[float, float, float], _Point] = {}
     for p in points:
-        unique.setdefault((-p[0], p[1], p[2]), p)
+        unique.setdefault(_key(p[0], p[1], p[2]), p)
     keys = sorted(unique)
     kept: list[tuple[float, float, float]] = []
     for k in keys:  # sorted: a point can only be dominated by one before it
@@ -234,11 +240,12 @@ def _non_dominated(points: Iterable[_Point]) -> list[_Point]:
 def _non_dominated_vectors(
     vectors: Iterable[tuple[float, float, float]],
 ) -> list[tuple[float, float, float]]:
+    by_key = {_key(1.0 - v[0], v[1], v[2]): v for v in sorted(vectors, reverse=True)}
     kept: list[tuple[float, float, float]] = []
-    for v in sorted(vectors):
-        if not any(all(a <= b for a, b in zip(q, v, strict=True)) for q in kept):
-            kept.append(v)
-    return kept
+    for k in sorted(by_key):
+        if not any(all(a <= b for a, b in zip(q, k, strict=True)) for q in kept):
+            kept.append(k)
+    return [by_key[k] for k in kept]
 
 
 def _in_robot_order(orders: Orders, robot_order: tuple[str, ...]) -> Orders:

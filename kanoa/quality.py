@@ -56,14 +56,24 @@ class Quality:
         )
 
 
+_TOLERANCES = (FAILURE_TOLERANCE, TIME_TOLERANCE, TIME_TOLERANCE)
+
+
 def dominates(a: Point, b: Point) -> bool:
-    return all(x <= y for x, y in zip(a, b, strict=True)) and a != b
+    """a is no worse than b in every objective and better in one, beyond the tolerances (a
+    product of the same factors in another order differs in its last bits)."""
+    no_worse = all(x <= y + e for x, y, e in zip(a, b, _TOLERANCES, strict=True))
+    return no_worse and any(x < y - e for x, y, e in zip(a, b, _TOLERANCES, strict=True))
 
 
 def non_dominated(points: Iterable[Point]) -> list[Point]:
-    """The points no other point dominates, each once, sorted."""
-    unique = sorted(set(points))
-    return [p for p in unique if not any(dominates(q, p) for q in unique)]
+    """The points no other point dominates, each once (equal within the tolerances), sorted."""
+    kept: list[Point] = []
+    for p in sorted(set(points)):
+        if not any(dominates(q, p) or same_point(q, p) for q in kept):
+            kept = [q for q in kept if not dominates(p, q)]
+            kept.append(p)
+    return sorted(kept)
 
 
 def same_point(a: Point, b: Point) -> bool:
