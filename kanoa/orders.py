@@ -14,8 +14,10 @@ valid set of orders arises this way, and every generated one is valid by constru
 from __future__ import annotations
 
 import heapq
+import itertools
+import math
 import random
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from functools import cached_property
 from itertools import pairwise
@@ -322,18 +324,33 @@ def _deadlock(mission: Mission, orders: Orders) -> Verdict:
     return OK
 
 
-def robot_sequences(
-    mission: Mission,
-    allocation: Allocation,
-    robot: str,
-    *,
-    consecutive: bool = True,
-    limit: int | None = None,
-) -> list[tuple[str, ...]]:
-    """Every order of one robot's instances that keeps the ordered and consecutive rules among
-    them (in the order a depth-first search meets them): what a robot's order can be before the
-    other robots' orders are known (they add joint and deadlock constraints). With `limit`, the
-    search stops after limit + 1 orders (more than the caller wants)."""
+@dataclass(frozen=True)
+class _OwnRules:
+    """The rules among one robot's own instances: what it must do before each (as indices of
+    `mine`) and its consecutive groups."""
+
+    mine: tuple[str, ...]
+    preds: tuple[frozenset[int], ...]
+    groups: tuple[frozenset[int], ...]
+
+    def allowed(self, placed: frozenset[int]) -> Iterator[int]:
+        """The instances that may come next after `placed`."""
+        # a group that is begun but not finished must be continued: the smallest (laminar)
+        begun = [g for g in self.groups if g & placed and not g <= placed]
+        within = min(begun, key=len) if begun else None
+        for k in range(len(self.mine)):
+            if (
+                k in placed
+                or not self.preds[k] <= placed
+                or (within is not None and k not in within)
+            ):
+                continue
+            yield k
+
+
+def _own_rules(
+    mission: Mission, allocation: Allocation, robot: str, consecutive: bool
+) -> _OwnRules:
     mine = allocation.tasks.get(robot, ())
     index = {x: k for k, x in enumerate(mine)}
     # every instance that must come before, not only direct predecessors: one of those may be
@@ -353,6 +370,23 @@ def robot_sequences(
         part = frozenset(index[x] for x in group if x in index)
         if len(part) >= 2:
             groups.append(part)
+    return _OwnRules(mine, tuple(preds), tuple(groups))
+
+
+def robot_sequences(
+    mission: Mission,
+    allocation: Allocation,
+    robot: str,
+    *,
+    consecutive: bool = True,
+    limit: int | None = None,
+) -> list[tuple[str, ...]]:
+    """Every order of one robot's instances that keeps the ordered and consecutive rules among
+    them (in the order a depth-first search meets them): what a robot's order can be before the
+    other robots' orders are known (they add joint and deadlock constraints). With `limit`, the
+    search stops after limit + 1 orders (more than the caller wants)."""
+    rules = _own_rules(mission, allocation, robot, consecutive)
+    mine = rules.mine
     out: list[tuple[str, ...]] = []
     seq: list[int] = []
 
@@ -362,15 +396,102 @@ def robot_sequences(
         if len(seq) == len(mine):
             out.append(tuple(mine[k] for k in seq))
             return
-        # a group that is begun but not finished must be continued: the smallest (laminar)
-        begun = [g for g in groups if g & placed and not g <= placed]
-        allowed = min(begun, key=len) if begun else None
-        for k in range(len(mine)):
-            if k in placed or not preds[k] <= placed or (allowed is not None and k not in allowed):
-                continue
+        for k in rules.allowed(placed):
             seq.append(k)
             extend(placed | {k})
             seq.pop()
 
     extend(frozenset())
     return out
+
+
+class RouteCosts:
+    """One robot's own orders (those `robot_sequences` lists) by route cost: the sum of
+    `hop(from, to)` over its locations, from `start`.
+
+    What may come next depends only on the instances done, and the cost of the rest on those
+    and the current location: so the least cost to finish from each such state is a small
+    dynamic programme (memoised as asked), which gives the cheapest order at once and lets a
+    best-first search list every order cheapest first without a step into a dead end."""
+
+    def __init__(
+        self,
+        mission: Mission,
+        allocation: Allocation,
+        robot: str,
+        start: str,
+        hop: Callable[[str, str], float],
+        *,
+        consecutive: bool = True,
+        max_states: int | None = None,
+    ) -> None:
+        rules = _own_rules(mission, allocation, robot, consecutive)
+        self.mine = rules.mine
+        self.n = len(rules.mine)
+        self.full = (1 << self.n) - 1
+        self.preds = [sum(1 << j for j in p) for p in rules.preds]
+        self.groups = [sum(1 << j for j in g) for g in rules.groups]
+        self.sites = [start, *dict.fromkeys(mission.instance[x].location for x in rules.mine)]
+        where = {loc: k for k, loc in enumerate(self.sites)}
+        self.loc = [where[mission.instance[x].location] for x in rules.mine]
+        # to every site but the start (index 0: an instance there has its own index)
+        self.hop = [
+            [math.inf] + [0.0 if a == b else hop(a, b) for b in self.sites[1:]] for a in self.sites
+        ]
+        self.max_states = max_states
+        self.memo: dict[tuple[int, int], float] = {}
+
+    def _allowed(self, placed: int) -> list[int]:
+        # a group that is begun but not finished must be continued: the smallest (laminar)
+        begun = [g for g in self.groups if g & placed and g & placed != g]
+        within = min(begun, key=int.bit_count) if begun else self.full
+        return [
+            k
+            for k in range(self.n)
+            if not placed >> k & 1 and within >> k & 1 and self.preds[k] & placed == self.preds[k]
+        ]
+
+    def rest(self, placed: int, here: int) -> float:
+        """The least cost to finish from here with `placed` done (inf: no way to finish)."""
+        key = (placed, here)
+        got = self.memo.get(key)
+        if got is not None:
+            return got
+        if placed == self.full:
+            best = 0.0
+        else:
+            best = math.inf
+            for k in self._allowed(placed):
+                best = min(
+                    best, self.hop[here][self.loc[k]] + self.rest(placed | 1 << k, self.loc[k])
+                )
+        if self.max_states is not None and len(self.memo) >= self.max_states:
+            raise OverflowError(f"more than {self.max_states:,} states of a robot's own orders")
+        self.memo[key] = best
+        return best
+
+    def shortest(self) -> float | None:
+        """The cheapest order's cost, None if the robot has no valid order."""
+        best = self.rest(0, 0)
+        return None if best == math.inf else best
+
+    def sequences(self) -> Iterator[tuple[float, tuple[str, ...]]]:
+        """Every order with its cost, cheapest first (ties: in a fixed order)."""
+        if self.shortest() is None:
+            return
+        tie = itertools.count()
+        # (cost with the least rest, deeper first, tie, cost so far, placed, here, order)
+        frontier = [(self.rest(0, 0), 0, next(tie), 0.0, 0, 0, ())]
+        while frontier:
+            _, _, _, cost, placed, here, seq = heapq.heappop(frontier)
+            if placed == self.full:
+                yield cost, tuple(self.mine[k] for k in seq)
+                continue
+            for k in self._allowed(placed):
+                there = self.loc[k]
+                now = placed | 1 << k
+                step = cost + self.hop[here][there]
+                rest = self.rest(now, there)
+                if rest < math.inf:
+                    item = (step + rest, -len(seq) - 1, next(tie), step, now, there, (*seq, k))
+                    heapq.heappush(frontier, item)

@@ -59,11 +59,12 @@ from kanoa.instances import Mission
 from kanoa.orders import OrderRules, Orders, order_rules, orders_by_priority, random_orders
 from kanoa.plan import Objectives
 from kanoa.problem import Problem
-from kanoa.semantics import KANOA, Job, Semantics
+from kanoa.semantics import Job, Semantics
 from kanoa.world import Distances
 
 STRATEGIES = ("direct", "pool")
 _TOP = 1.0 - 1e-9  # genes live in [0, 1)
+MARGIN = 0.1  # of each objective's range, added to the nadir for the hypervolume reference
 
 
 @dataclass(frozen=True)
@@ -138,38 +139,20 @@ class SearchResult:
         return self.cache_hits / self.cache_lookups if self.cache_lookups else 0.0
 
 
-def reference_point(
-    problem: Problem, mission: Mission, distances: Distances, semantics: Semantics = KANOA
-) -> tuple[float, float, float]:
-    """The fixed hypervolume reference point of a problem: failure 1; idle: every robot idle
-    for the whole horizon; travel: every robot of every instance crossing the longest distance
-    of the table. Objectives are divided by it, so the hypervolume lies in [0, 1]."""
-    longest = max(distances.table.values(), default=1.0) or 1.0
-    hops = sum(i.robots_needed for i in mission.instances)
-    horizon = problem.constraints.time_available or fallback_horizon(
-        problem, mission, longest, semantics
-    )
-    return (1.0, float(len(problem.robots) * horizon), float(hops * longest))
+def reference_point(points: Sequence[tuple[float, float, float]]) -> tuple[float, float, float]:
+    """The hypervolume reference point of a search: the nadir of the feasible points it
+    evaluated plus a tenth of each objective's range (of 1 where every point has the same
+    value). It follows what the search saw, not the size of the world."""
+    if not points:
+        return (1.0, 1.0, 1.0)
+    low = np.min(points, axis=0)
+    high = np.max(points, axis=0)
+    span = np.where(high > low, high - low, 1.0)
+    return tuple(float(x) for x in high + MARGIN * span)  # type: ignore[return-value]
 
 
-def fallback_horizon(
-    problem: Problem, mission: Mission, longest: float, semantics: Semantics
-) -> int:
-    """With no time available, the semantics let a cluster run until the serial sum of its
-    robots' travel and task times (`kanoa.semantics.make_job`); this bounds that sum for any
-    plan: every robot of every instance travels the longest distance, at the slowest pace and
-    task time of the robots that may take it. No robot idles that long, so no feasible point
-    falls outside the reference box."""
-    rules = allocation_rules(problem, mission)
-    total = 0
-    for inst, need, eligible in zip(mission.instances, rules.needed, rules.eligible, strict=True):
-        worst = 0
-        for name in eligible:
-            robot = problem.robot[name]
-            travel = semantics.travel_time(longest, robot.velocity)
-            worst = max(worst, travel + semantics.duration(robot.skills[inst.type].time))
-        total += need * worst
-    return max(total, 1)
+def evaluated_reference(candidates: Sequence[Candidate]) -> tuple[float, float, float]:
+    return reference_point([c.vector for c in candidates if c.feasible and c.vector is not None])
 
 
 def non_dominated(points: Sequence[tuple[float, ...]]) -> list[int]:
@@ -201,11 +184,19 @@ def pareto_front(candidates: Sequence[Candidate]) -> tuple[Candidate, ...]:
 
 
 def hypervolume(front: Sequence[Candidate], ref: tuple[float, float, float]) -> float:
-    if not front:
+    """The hypervolume of the front in the box from its ideal point (the least value of each
+    objective, which the front attains) to `ref`, scaled so that the box is 1: in [0, 1]."""
+    vectors = [c.vector for c in front if c.vector is not None]
+    if not vectors:
         return 0.0
-    points = np.array([[v / r for v, r in zip(c.vector, ref, strict=True)] for c in front])
-    points = points[np.all(points < 1.0, axis=1)]
-    return float(HV(ref_point=np.ones(3))(points)) if len(points) else 0.0
+    points = np.array(vectors, dtype=float)
+    ideal = points.min(axis=0)
+    span = np.array(ref) - ideal
+    if np.any(span <= 0):
+        return 0.0
+    scaled = (points - ideal) / span
+    scaled = scaled[np.all(scaled < 1.0, axis=1)]
+    return float(HV(ref_point=np.ones(3))(scaled)) if len(scaled) else 0.0
 
 
 # ---- encodings
@@ -841,7 +832,6 @@ def _run(
     on_generation: Callable[[GenerationStats], None] | None,
     should_stop: Callable[[], bool] | None,
 ) -> SearchResult:
-    ref = reference_point(problem, mission, distances, target.semantics)
     algorithm.setup(
         target, termination=("n_gen", settings.generations), seed=settings.seed, verbose=False
     )
@@ -855,6 +845,7 @@ def _run(
             algorithm.next()
             front = pareto_front(target.archive)
             best = front[0].vector if front else None
+            ref = evaluated_reference(target.archive)
             stats.append(
                 GenerationStats(
                     len(stats) + 1,
@@ -888,6 +879,7 @@ def _run(
     except KeyboardInterrupt:
         interrupted = True
     front = pareto_front(target.archive)
+    ref = evaluated_reference(target.archive)
     return SearchResult(
         front,
         tuple(target.archive),

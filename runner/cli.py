@@ -72,7 +72,7 @@ def build_parser() -> argparse.ArgumentParser:
     sv.add_argument(
         "--max-candidates",
         type=_positive,
-        help="exhaustive: most allocations plus order sets to enumerate (default 1,000,000)",
+        help="exhaustive: most allocations plus order sets to enumerate (default 5,000,000)",
     )
     sv.add_argument("--population", type=_positive, help="population size (default 32)")
     sv.add_argument(

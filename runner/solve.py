@@ -28,6 +28,7 @@ from kanoa.search import (
     GenerationStats,
     SearchResult,
     Settings,
+    evaluated_reference,
     hypervolume,
     reference_point,
     search,
@@ -187,13 +188,12 @@ def _exhaustive(
         )
         for k, p in enumerate(exact.points)
     )
-    ref = reference_point(problem, mission, table, sem)
+    ref = evaluated_reference(front)
     return SearchResult(front, front, (), hypervolume(front, ref), ref, 0, 0, exact.seconds, False)
 
 
 def _empty_result(problem: Problem, mission: Mission, table: Distances) -> SearchResult:
-    ref = reference_point(problem, mission, table)
-    return SearchResult((), (), (), 0.0, ref, 0, 0, 0.0, False)
+    return SearchResult((), (), (), 0.0, reference_point([]), 0, 0, 0.0, False)
 
 
 def _search_with_progress(

@@ -117,6 +117,7 @@ from rich.table import Table
 from kanoa.evaluate import BUILDERS
 from kanoa.instances import expand_mission
 from kanoa.language import parse_file
+from kanoa.parts import sub_problem
 from kanoa.problem import (
     AtomicTask,
     CompoundTask,
@@ -1097,26 +1098,7 @@ def _resolved_search(base: Problem, search: Mapping[str, Any]) -> dict[str, Any]
 def _subset(doc: _Doc, base: Problem, spec: VariantSpec) -> Problem:
     if spec.mission is None and spec.robots is None:
         return base
-    keep_m = set(spec.mission) if spec.mission is not None else {m.name for m in base.mission}
-    keep_r = set(spec.robots) if spec.robots is not None else set(base.robot)
-    mission_names = {m.name for m in base.mission}
-    c = base.constraints
-    constraints = replace(
-        c,
-        assignments=tuple(
-            a
-            for a in c.assignments
-            if a.robot in keep_r and (a.task in keep_m or a.task not in mission_names)
-        ),
-        areas=tuple(a for a in c.areas if a.robot is None or a.robot in keep_r),
-        task_limits=tuple(t for t in c.task_limits if t.robot is None or t.robot in keep_r),
-    )
-    return replace(
-        base,
-        mission=tuple(m for m in base.mission if m.name in keep_m),
-        robots=tuple(r for r in base.robots if r.name in keep_r),
-        constraints=constraints,
-    )
+    return sub_problem(base, spec.mission, spec.robots)
 
 
 def _edit_constraints(doc: _Doc, problem: Problem, spec: VariantSpec) -> Problem:

@@ -132,3 +132,55 @@ def small_problems(
 
         reject()
     return problem
+
+
+@st.composite
+def trade_off_problems(draw: st.DrawFn, max_robots: int = 3, max_mission: int = 5) -> Problem:
+    """A valid problem whose front usually has several points: 2..max_robots robots that can
+    all do every type, with their own successes, speeds and starts, over atomic, joint and
+    ordered tasks at several locations."""
+    n_loc = draw(st.integers(3, 5))
+    locations = tuple(
+        Location(f"l{i}", float(draw(st.integers(0, 20))), float(draw(st.integers(0, 20))))
+        for i in range(n_loc)
+    )
+    n_robots = draw(st.integers(2, max_robots))
+    atomic = [AtomicTask(f"a{i}", 1, None) for i in range(2)]
+    atomic.append(AtomicTask("j", 2, None))
+    compound = [CompoundTask("c", ("a0", "a1"), ordered=True, consecutive=draw(st.booleans()))]
+    robots = tuple(
+        Robot(
+            f"r{r}",
+            f"l{draw(st.integers(0, n_loc - 1))}",
+            draw(st.sampled_from([1.0, 2.0])),
+            tuple(
+                Capability(
+                    t.name,
+                    float(draw(st.integers(1, 5))),
+                    draw(st.sampled_from([0.7, 0.8, 0.9, 0.95, 1.0])),
+                )
+                for t in atomic
+            ),
+        )
+        for r in range(n_robots)
+    )
+    mission = []
+    for i in range(draw(st.integers(2, max_mission))):
+        task = draw(st.sampled_from(["a0", "a1", "j", "c"]))
+        at = f"l{draw(st.integers(0, n_loc - 1))}"
+        if task == "c":
+            mission.append(MissionTask(f"m{i}", task, "compound_at", location=at))
+        else:
+            mission.append(MissionTask(f"m{i}", task, "atomic_at", location=at))
+    problem = Problem(
+        "trade-off",
+        locations,
+        (),
+        (),
+        (*atomic, *compound),
+        robots,
+        tuple(mission),
+        Constraints(time_available=draw(st.integers(30, 120))),
+    )
+    validate(problem)
+    return problem

@@ -10,16 +10,20 @@ import math
 import pytest
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
-from strategies import small_problems
+from oracle import oracle_objectives
+from strategies import small_problems, trade_off_problems
 
 from kanoa.allocate import all_allocations
-from kanoa.evaluate import Cache, evaluate
+from kanoa.cluster import cluster_robots
+from kanoa.copies import disjoint_copies
+from kanoa.evaluate import Cache, Limits, evaluate
 from kanoa.exhaustive import TooManyCandidates, exact_front
 from kanoa.instances import expand_mission
 from kanoa.language import parse_file
 from kanoa.orders import Orders, check_orders, robot_sequences
+from kanoa.parts import independent_parts
 from kanoa.problem import Problem
-from kanoa.semantics import KANOA, KANOA_2022
+from kanoa.semantics import KANOA, KANOA_2022, make_job
 from kanoa.world import distances, needed_pairs
 
 
@@ -47,10 +51,15 @@ def _dominates(a, b) -> bool:
 
 
 def _same(front_a, front_b) -> bool:
-    def key(v):
-        return (round(v[0], 8), round(v[1], 6), round(v[2], 6))
+    """The same points, each within spec §9's tolerances of one of the other (rounding to a
+    number of decimals would split values either side of a half)."""
 
-    return {key(v) for v in front_a} == {key(v) for v in front_b}
+    def close(v, w) -> bool:
+        return abs(v[0] - w[0]) <= 1e-9 and abs(v[1] - w[1]) <= 1e-6 and abs(v[2] - w[2]) <= 1e-6
+
+    return all(any(close(v, w) for w in front_b) for v in front_a) and all(
+        any(close(v, w) for w in front_a) for v in front_b
+    )
 
 
 @settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -80,6 +89,10 @@ def test_enumeration_equals_a_brute_force(problem, time, max_idle, semantics) ->
     [
         # the paper's v1: two movers over rooms 1 and 6 (failure 1 - 0.9^4)
         (("r1", "r2"), ("m1", "m2"), [(0.3439, 1.0, 33.0), (0.3439, 2.0, 32.0)]),
+        # v4 and v5: two and three cleaners over patient rooms 2-5 (4,096 and 531,441
+        # allocations; r5 is less reliable and never pays off)
+        (("r3", "r4"), ("m3", "m4", "m5", "m6"), [(1 - 0.99**12, 0.0, 24.0)]),
+        (("r3", "r4", "r5"), ("m3", "m4", "m5", "m6"), [(1 - 0.99**12, 0.0, 24.0)]),
     ],
 )
 def test_a_paper_variants_exact_front(hospital_file, robots, mission, front) -> None:
@@ -98,8 +111,130 @@ def test_a_paper_variants_exact_front(hospital_file, robots, mission, front) -> 
 def test_the_hospital_is_refused_quickly_with_the_count(hospital_file) -> None:
     p = parse_file(hospital_file)
     m = expand_mission(p)
-    with pytest.raises(TooManyCandidates, match="531,441 valid allocations, more than the limit"):
+    with pytest.raises(
+        TooManyCandidates,
+        match="531,442 valid allocations over 2 independent parts, more than the limit of 10,000",
+    ):
         exact_front(p, m, distances(p, needed_pairs(p, m.sites)), KANOA, max_candidates=10_000)
+
+
+def test_the_hospitals_exact_front(hospital_file) -> None:
+    """The full mission: the movers and the cleaners are independent parts; of the cleaners'
+    531,441 allocations the bound leaves one to examine."""
+    p = parse_file(hospital_file)
+    m = expand_mission(p)
+    exact = exact_front(p, m, distances(p, needed_pairs(p, m.sites)), KANOA)
+    want = [(1 - 0.581557114, 1.0, 57.0), (1 - 0.581557114, 2.0, 56.0)]
+    assert _same([pt.vector for pt in exact.points], want), [pt.vector for pt in exact.points]
+    assert [len(part.instances) for part in exact.parts] == [2, 12]
+    assert exact.allocations == 531_442
+    assert exact.expanded < 10 and exact.order_sets < 100
+
+
+def oracle_front(problem: Problem, limit: int) -> list[tuple[float, float, float]] | None:
+    """Every allocation with every permutation of each robot's instances that keeps the
+    order rules, scored by the test oracle's earliest schedule (no Storm); None when there are
+    more than `limit` plans."""
+    mission = expand_mission(problem)
+    table = distances(problem, needed_pairs(problem, mission.sites))
+    robot_order = tuple(r.name for r in problem.robots)
+    plans = 0
+    vectors = []
+    for a in all_allocations(problem):
+        robots = list(a.tasks)
+        plans += math.prod(math.factorial(len(a.tasks[r])) for r in robots)
+        if plans > limit:
+            return None
+        for perms in itertools.product(*(itertools.permutations(a.tasks[r]) for r in robots)):
+            orders = Orders(tuple(zip(robots, perms, strict=True)))
+            if not check_orders(mission, a, orders):
+                continue
+            jobs = [
+                make_job(problem, mission, table, a, c, orders.restrict(c.robots), KANOA)
+                for c in cluster_robots(mission, a, robot_order)
+            ]
+            failure, idle, travel, feasible = oracle_objectives(jobs)
+            if feasible:
+                vectors.append((failure, float(idle), travel))
+    return [v for v in vectors if not any(_dominates(w, v) for w in vectors)]
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    small_problems(max_robots=3, max_mission=4).filter(lambda p: len(p.robots) >= 2),
+    st.integers(20, 80),
+    st.one_of(st.none(), st.integers(0, 6)),
+)
+def test_the_bounds_keep_every_front_point(problem, time, max_idle) -> None:
+    """Larger problems than Storm's brute force can take, against the oracle's: the bounds and
+    the parts prune, and must never prune a front point."""
+    c = dataclasses.replace(problem.constraints, time_available=time, max_idle=max_idle)
+    problem = dataclasses.replace(problem, constraints=c)
+    want = oracle_front(problem, 5_000)
+    if want is None:
+        event("too many plans for the oracle")
+        return
+    mission = expand_mission(problem)
+    table = distances(problem, needed_pairs(problem, mission.sites))
+    exact = exact_front(problem, mission, table, KANOA)
+    found = [p.vector for p in exact.points]
+    assert _same(found, want), (found, want)
+    event(f"{len(found)} points, {len(exact.parts)} parts")
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(trade_off_problems())
+def test_the_bounds_keep_every_front_point_of_trade_offs(problem) -> None:
+    """Robots that all may do everything, with their own successes, speeds and starts: fronts
+    of several points, where the bounds prune the most."""
+    want = oracle_front(problem, 10_000)
+    if want is None:
+        event("too many plans for the oracle")
+        return
+    mission = expand_mission(problem)
+    table = distances(problem, needed_pairs(problem, mission.sites))
+    exact = exact_front(problem, mission, table, KANOA)
+    found = [p.vector for p in exact.points]
+    assert _same(found, want), (found, sorted(set(want)))
+    event(f"{min(len(found), 5)}{'+' if len(found) >= 5 else ''} points")
+    event(
+        f"{exact.expanded} of {exact.allocations} allocations expanded"
+        if exact.allocations > 50
+        else "few"
+    )
+
+
+@settings(max_examples=60, deadline=None)
+@given(small_problems(max_robots=4, max_mission=4))
+def test_both_ways_of_bounding_the_allocations_agree(problem) -> None:
+    """The product of the choices filtered by the global rules, and the valid allocations one
+    by one: the same allocations with the same bounds."""
+    from kanoa.exhaustive import _Budget, _Enumeration
+
+    mission = expand_mission(problem)
+    table = distances(problem, needed_pairs(problem, mission.sites))
+    e = _Enumeration(problem, table, KANOA, Cache(), Limits(), "explicit", _Budget(10**6, 0))
+    fast, slow = e._bounds(), e._bounds_one_by_one()
+
+    def rows(b):
+        return sorted((int(c), round(float(f), 12), float(t)) for c, f, t in zip(*b, strict=True))
+
+    assert rows(fast) == rows(slow)
+    assert {e._decode(int(c)) for c in slow[0]} <= set(all_allocations(problem))
+
+
+def test_independent_parts_of_copies(hospital_file) -> None:
+    """Far-apart copies are parts of their own; their front is the combination of one
+    hospital's (failures combine as 1 - prod(1 - f), idle and travel add). Without r5, which
+    never pays off, a copy has the hospital's front from 4,097 allocations."""
+    p = parse_file(hospital_file)
+    p = disjoint_copies(dataclasses.replace(p, robots=p.robots[:4]), 3)
+    m = expand_mission(p)
+    assert len(independent_parts(p, m)) == 6
+    exact = exact_front(p, m, distances(p, needed_pairs(p, m.sites)), KANOA)
+    want = [(1 - 0.581557114**3, 3.0 + j, 171.0 - j) for j in range(4)]
+    assert _same([pt.vector for pt in exact.points], want), [pt.vector for pt in exact.points]
+    assert exact.allocations == 3 * (4096 + 1)
 
 
 @settings(max_examples=80, deadline=None)

@@ -8,6 +8,7 @@ import math
 import random
 import time
 
+import pytest
 import reference_data as ref
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -16,7 +17,7 @@ from strategies import small_problems
 from kanoa.allocate import Allocation, allocations
 from kanoa.instances import Mission, expand_mission
 from kanoa.language import parse_file
-from kanoa.orders import Orders, canonical_orders, check_orders, random_orders
+from kanoa.orders import Orders, canonical_orders, check_orders, random_orders, robot_sequences
 from kanoa.problem import Problem
 
 
@@ -182,3 +183,38 @@ def test_decoding_by_priority_takes_the_least_placeable_instance(
     assert by_heap == by_scan
     decoded = orders_by_priority(mission, allocation, dict(zip(rules.ids, keys, strict=True)))
     assert check_orders(mission, allocation, decoded)
+
+
+@settings(max_examples=80, deadline=None)
+@given(small_problems(global_rules=False), st.integers(0, 1000), st.booleans())
+def test_route_costs_list_a_robots_orders_cheapest_first(problem, seed, consecutive) -> None:
+    """Every order `robot_sequences` lists, once, in order of route cost, the first the least."""
+    from kanoa.allocate import allocations
+    from kanoa.orders import RouteCosts
+    from kanoa.world import distances, needed_pairs
+
+    mission = expand_mission(problem)
+    table = distances(problem, needed_pairs(problem, mission.sites))
+    a = allocations(problem, 1, seed=seed)[0]
+    for r, mine in a.tasks.items():
+        if len(mine) > 6:
+            continue
+        start = problem.robot[r].start
+
+        def cost(seq, start=start):
+            here, total = start, 0.0
+            for x in seq:
+                total += table(here, mission.instance[x].location)
+                here = mission.instance[x].location
+            return total
+
+        routes = RouteCosts(mission, a, r, start, table, consecutive=consecutive)
+        listed = list(routes.sequences())
+        want = robot_sequences(mission, a, r, consecutive=consecutive)
+        assert sorted(s for _, s in listed) == sorted(want)
+        assert all(c == pytest.approx(cost(s)) for c, s in listed)
+        assert [c for c, _ in listed] == sorted(c for c, _ in listed)
+        best = routes.shortest()
+        assert (best is None) == (not want)
+        if want:
+            assert best == pytest.approx(min(cost(s) for s in want))

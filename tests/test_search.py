@@ -4,6 +4,7 @@ hypervolume."""
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections import Counter
 
@@ -26,6 +27,7 @@ from kanoa.instances import expand_mission
 from kanoa.language import parse_file
 from kanoa.orders import Orders, canonical_orders, check_orders
 from kanoa.plan import Objectives
+from kanoa.problem import Location
 from kanoa.search import (
     AllocationRepair,
     Candidate,
@@ -383,27 +385,27 @@ def candidate(vector):
 
 
 def test_hypervolume_exact_value() -> None:
-    """Normalised by (1, 10, 100): (0.5, 0.2, 0.5) and (0.25, 0.5, 0.8). Their boxes up to
-    (1, 1, 1): 0.5 * 0.8 * 0.5 = 0.2 and 0.75 * 0.5 * 0.2 = 0.075, overlapping in
-    0.5 * 0.5 * 0.2 = 0.05: 0.225. A point on the reference box adds nothing."""
-    front = [candidate((0.5, 2, 50)), candidate((0.25, 5, 80)), candidate((0.1, 10, 1))]
-    assert hypervolume(front, (1.0, 10.0, 100.0)) == pytest.approx(0.225, abs=1e-12)
-    assert hypervolume(front[:1], (1.0, 10.0, 100.0)) == pytest.approx(0.2, abs=1e-12)
+    """From the front's ideal (0, 0, 0) to (2, 2, 2), scaled to the unit box: (0, 0, 0.5) and
+    (0.5, 0.5, 0). Their boxes: 1 * 1 * 0.5 = 0.5 and 0.5 * 0.5 * 1 = 0.25, overlapping in
+    0.5 * 0.5 * 0.5: 0.625. A point on the reference box adds nothing."""
+    front = [candidate((0.0, 0, 1)), candidate((1.0, 1, 0)), candidate((0.5, 2, 0))]
+    assert hypervolume(front, (2.0, 2.0, 2.0)) == pytest.approx(0.625, abs=1e-12)
+    assert hypervolume(front[:1], (2.0, 2.0, 2.0)) == pytest.approx(1.0, abs=1e-12)
 
 
-def test_reference_point_without_time_available(tmp_path, hospital_file) -> None:
-    p, m, d = variant(tmp_path, hospital_file, "free", "")
-    assert p.constraints.time_available is None
-    # Per instance, its robots x the slowest robot that may do it over the longest distance
-    # (19, room3 to room1, at velocity 1) plus its task time: move 2 x (19 + 10) twice; four
-    # rooms of notify (19 + 1), floor (19 + 5), sanitise (19 + 4): 116 + 4 x 67 = 384.
-    longest = max(d.table.values())
-    assert longest == 19
-    assert reference_point(p, m, d, KANOA) == (1.0, 5 * 384.0, 16 * 19.0)
-    with_limit = setup(hospital_file)
-    assert reference_point(*with_limit)[1] == 5 * 100.0
-    # no feasible point falls outside the box (before: idle reference 5 x 1)
-    result = search(p, m, d, KANOA, Settings(population=8, generations=2, stall=0))
-    ref = result.reference_point
-    assert all(c.vector[1] < ref[1] for c in result.archive if c.feasible)
-    assert max(c.vector[1] for c in result.archive if c.feasible) >= 5
+def test_reference_point_follows_the_points_evaluated(tmp_path, hospital_file) -> None:
+    """The nadir of the feasible points evaluated plus a tenth of each range (of 1 where all
+    agree): not the size of the world."""
+    assert reference_point([(0.2, 1, 50), (0.4, 3, 40)]) == pytest.approx((0.42, 3.2, 51.0))
+    assert reference_point([(0.2, 1, 50)]) == pytest.approx((0.3, 1.1, 50.1))
+    p, m, d = setup(hospital_file)
+    settings = Settings(population=8, generations=2, stall=0, seed=3)
+    result = search(p, m, d, KANOA, settings)
+    feasible = [c.vector for c in result.archive if c.feasible]
+    assert result.reference_point == reference_point(feasible)
+    assert all(all(v < r for v, r in zip(x, result.reference_point, strict=True)) for x in feasible)
+    # a far corner of the world, which no plan visits, changes nothing
+    far = dataclasses.replace(p, locations=(*p.locations, Location("far", 5000.0, 5000.0)))
+    again = search(far, m, distances(far, needed_pairs(far, m.sites)), KANOA, settings)
+    assert again.reference_point == result.reference_point
+    assert again.hypervolume == result.hypervolume

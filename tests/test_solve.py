@@ -50,7 +50,11 @@ def test_solve_hospital_writes_front_plans_and_figures(tmp_path, hospital_file) 
         assert w >= min_w and h >= min_h, (name, w, h)
         assert image[..., :3].std() > 0.05  # not a blank canvas
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["hypervolume"] > 0.47 and summary["reference_point"][0] == 1.0
+    # the reference point: the nadir of the feasible points evaluated plus a margin, beyond
+    # the front and far inside what the world's longest distance gave (16 hops x 19)
+    ref = summary["reference_point"]
+    assert 0.9 < summary["hypervolume"] <= 1.0
+    assert ref[0] > 0.418442886 and ref[1] > 2 and 57 < ref[2] < 16 * 19
     assert not list(tmp_path.glob(".solve.*"))  # no temporary folder left
 
 
@@ -316,16 +320,34 @@ def test_a_bad_reference_front_fails_before_the_search(tmp_path, hospital_file) 
 
 
 def test_solve_exhaustive_writes_the_exact_front_or_refuses(tmp_path, hospital_file) -> None:
-    movers = tmp_path / "movers.mydsl"
-    text = hospital_file.read_text()
-    movers.write_text(text[: text.index("    m3: compound")] + "    time available: 100\n}\n")
+    """The hospital's exact front, enumerated (two parts; the bound leaves almost nothing of
+    the cleaners' 531,441 allocations), is what the search finds: as its reference, ratio 1,
+    IGD+ 0 and 2/2 for each seed. Over the limit, one line with the count."""
     out = tmp_path / "exact"
-    done = run("solve", str(movers), "--strategy", "exhaustive", "--out", str(out))
+    done = run("solve", str(hospital_file), "--strategy", "exhaustive", "--out", str(out))
     assert done.returncode == 0, done.stderr
     rows = list(csv.DictReader((out / "pareto.csv").open()))
-    assert len(rows) >= 1 and all(r["plan"] for r in rows)
+    assert [(r["idle"], r["travel"]) for r in rows] == [("1", "57"), ("2", "56")]
+    assert all(r["plan"] for r in rows)
     summary = json.loads((out / "summary.json").read_text())
     assert summary["candidates"] == len(rows) and summary["feasible"] == len(rows)
+    for seed in ("1", "2", "3"):
+        found = tmp_path / f"seed{seed}"
+        reference = str(out / "pareto.csv")
+        done = run(
+            "solve",
+            str(hospital_file),
+            "--seed",
+            seed,
+            "--out",
+            str(found),
+            "--reference",
+            reference,
+        )
+        assert done.returncode == 0, done.stderr
+        q = json.loads((found / "summary.json").read_text())["quality"]
+        assert (q["exact_points"], q["reference_points"]) == (2, 2), seed
+        assert abs(q["hypervolume_ratio"] - 1.0) < 1e-9 and abs(q["igd_plus"]) < 1e-12
     refused = tmp_path / "refused"
     done = run(
         "solve",
@@ -339,7 +361,7 @@ def test_solve_exhaustive_writes_the_exact_front_or_refuses(tmp_path, hospital_f
     )
     assert done.returncode == 2 and "Traceback" not in done.stderr
     assert done.stderr.splitlines() == [
-        "error: --strategy exhaustive: 531,441 valid allocations, more than the limit of 1,000 "
-        "candidates; raise --max-candidates or use another strategy"
+        "error: --strategy exhaustive: 531,442 valid allocations over 2 independent parts, more "
+        "than the limit of 1,000 candidates; raise --max-candidates or use another strategy"
     ]
     assert not refused.exists()
