@@ -205,7 +205,7 @@ class _Enumeration:
             return semantics.hop_cost(distances(a, b))
 
         self.hop = hop
-        self.routes = lru_cache(maxsize=256)(self._routes)
+        self.routes = lru_cache(maxsize=None)(self._routes)
         self.shortest = lru_cache(maxsize=None)(self._shortest)
         self.sequences = lru_cache(maxsize=256)(self._sequences)
 
@@ -214,11 +214,15 @@ class _Enumeration:
     def _own(self, robot: str, instances: tuple[str, ...]) -> Allocation:
         return Allocation(tuple((i, (robot,)) for i in instances))
 
-    def _routes(self, robot: str, instances: tuple[str, ...]) -> RouteCosts:
+    def _routes(self, robot: str) -> RouteCosts:
+        """The robot's orders of any set of the instances it may take."""
+        universe = [
+            i for i, e in zip(self.rules.instances, self.rules.eligible, strict=True) if robot in e
+        ]
         return RouteCosts(
             self.mission,
-            self._own(robot, instances),
             robot,
+            universe,
             self.problem.robot[robot].start,
             self.hop,
             consecutive=self.semantics.consecutive,
@@ -227,7 +231,7 @@ class _Enumeration:
 
     def _shortest(self, robot: str, instances: tuple[str, ...]) -> float:
         try:
-            cost = self.routes(robot, instances).shortest()
+            cost = self.routes(robot).shortest(instances)
         except OverflowError as e:
             raise TooManyCandidates(f"{robot}'s own orders: {e}") from None
         return math.inf if cost is None else cost
@@ -235,7 +239,7 @@ class _Enumeration:
     def _sequences(self, robot: str, instances: tuple[str, ...]) -> _Sorted:
         """The robot's own orders, cheapest route first, generated as asked."""
         return _Sorted(
-            (cost, ((robot, seq),)) for cost, seq in self.routes(robot, instances).sequences()
+            (cost, ((robot, seq),)) for cost, seq in self.routes(robot).sequences(instances)
         )
 
     def _joint_orders(self, robots: Sequence[str], part: Allocation) -> _Sorted:

@@ -406,34 +406,38 @@ def robot_sequences(
 
 
 class RouteCosts:
-    """One robot's own orders (those `robot_sequences` lists) by route cost: the sum of
-    `hop(from, to)` over its locations, from `start`.
+    """A robot's orders of any set of its instances (those `robot_sequences` lists for that
+    set) by route cost: the sum of `hop(from, to)` over the locations, from `start`.
 
-    What may come next depends only on the instances done, and the cost of the rest on those
-    and the current location: so the least cost to finish from each such state is a small
-    dynamic programme (memoised as asked), which gives the cheapest order at once and lets a
-    best-first search list every order cheapest first without a step into a dead end."""
+    Which instance may come next depends only on the instances still to do and the last one
+    done (its predecessors must be done; the smallest consecutive group of the last one that
+    still has instances to do must go on), and so does the cost of the rest. So the least
+    cost to finish from each such state is one dynamic programme per robot, shared by all
+    its instance sets and memoised as asked: it gives a set's cheapest order at once, and a
+    best-first search lists every order cheapest first without a step into a dead end."""
 
     def __init__(
         self,
         mission: Mission,
-        allocation: Allocation,
         robot: str,
+        universe: Sequence[str],
         start: str,
         hop: Callable[[str, str], float],
         *,
         consecutive: bool = True,
         max_states: int | None = None,
     ) -> None:
-        rules = _own_rules(mission, allocation, robot, consecutive)
-        self.mine = rules.mine
-        self.n = len(rules.mine)
-        self.full = (1 << self.n) - 1
+        self.universe = tuple(universe)
+        self.index = {x: k for k, x in enumerate(self.universe)}
+        everything = Allocation(tuple((x, (robot,)) for x in self.universe))
+        rules = _own_rules(mission, everything, robot, consecutive)
         self.preds = [sum(1 << j for j in p) for p in rules.preds]
-        self.groups = [sum(1 << j for j in g) for g in rules.groups]
-        self.sites = [start, *dict.fromkeys(mission.instance[x].location for x in rules.mine)]
+        # per instance, its consecutive groups, smallest first (they are laminar)
+        masks = sorted((sum(1 << j for j in g) for g in rules.groups), key=int.bit_count)
+        self.groups = [[g for g in masks if g >> k & 1] for k in range(len(self.universe))]
+        self.sites = [start, *dict.fromkeys(mission.instance[x].location for x in self.universe)]
         where = {loc: k for k, loc in enumerate(self.sites)}
-        self.loc = [where[mission.instance[x].location] for x in rules.mine]
+        self.loc = [where[mission.instance[x].location] for x in self.universe]
         # to every site but the start (index 0: an instance there has its own index)
         self.hop = [
             [math.inf] + [0.0 if a == b else hop(a, b) for b in self.sites[1:]] for a in self.sites
@@ -441,57 +445,65 @@ class RouteCosts:
         self.max_states = max_states
         self.memo: dict[tuple[int, int], float] = {}
 
-    def _allowed(self, placed: int) -> list[int]:
-        # a group that is begun but not finished must be continued: the smallest (laminar)
-        begun = [g for g in self.groups if g & placed and g & placed != g]
-        within = min(begun, key=int.bit_count) if begun else self.full
+    def _mask(self, instances: Sequence[str]) -> int:
+        return sum(1 << self.index[x] for x in instances)
+
+    def _next(self, left: int, last: int) -> list[int]:
+        """What may come next with `left` to do after `last` (-1: nothing done yet)."""
+        within = left
+        if last >= 0:
+            for g in self.groups[last]:
+                if g & left:
+                    within = g & left
+                    break
         return [
-            k
-            for k in range(self.n)
-            if not placed >> k & 1 and within >> k & 1 and self.preds[k] & placed == self.preds[k]
+            k for k in range(len(self.universe)) if within >> k & 1 and not self.preds[k] & left
         ]
 
-    def rest(self, placed: int, here: int) -> float:
-        """The least cost to finish from here with `placed` done (inf: no way to finish)."""
-        key = (placed, here)
+    def _here(self, last: int) -> int:
+        return 0 if last < 0 else self.loc[last]
+
+    def rest(self, left: int, last: int) -> float:
+        """The least cost to do `left` after `last` (inf: no order can)."""
+        key = (left, last)
         got = self.memo.get(key)
         if got is not None:
             return got
-        if placed == self.full:
+        if not left:
             best = 0.0
         else:
+            here = self.hop[self._here(last)]
             best = math.inf
-            for k in self._allowed(placed):
-                best = min(
-                    best, self.hop[here][self.loc[k]] + self.rest(placed | 1 << k, self.loc[k])
-                )
+            for k in self._next(left, last):
+                best = min(best, here[self.loc[k]] + self.rest(left & ~(1 << k), k))
         if self.max_states is not None and len(self.memo) >= self.max_states:
             raise OverflowError(f"more than {self.max_states:,} states of a robot's own orders")
         self.memo[key] = best
         return best
 
-    def shortest(self) -> float | None:
-        """The cheapest order's cost, None if the robot has no valid order."""
-        best = self.rest(0, 0)
+    def shortest(self, instances: Sequence[str]) -> float | None:
+        """The cheapest order's cost, None if the set has no valid order."""
+        best = self.rest(self._mask(instances), -1)
         return None if best == math.inf else best
 
-    def sequences(self) -> Iterator[tuple[float, tuple[str, ...]]]:
-        """Every order with its cost, cheapest first (ties: in a fixed order)."""
-        if self.shortest() is None:
+    def sequences(self, instances: Sequence[str]) -> Iterator[tuple[float, tuple[str, ...]]]:
+        """Every order of the set with its cost, cheapest first (ties: in a fixed order)."""
+        left = self._mask(instances)
+        if self.rest(left, -1) == math.inf:
             return
         tie = itertools.count()
-        # (cost with the least rest, deeper first, tie, cost so far, placed, here, order)
-        frontier = [(self.rest(0, 0), 0, next(tie), 0.0, 0, 0, ())]
+        # (cost with the least rest, deeper first, tie, cost so far, left, last, order)
+        frontier = [(self.rest(left, -1), 0, next(tie), 0.0, left, -1, ())]
         while frontier:
-            _, _, _, cost, placed, here, seq = heapq.heappop(frontier)
-            if placed == self.full:
-                yield cost, tuple(self.mine[k] for k in seq)
+            _, _, _, cost, left, last, seq = heapq.heappop(frontier)
+            if not left:
+                yield cost, tuple(self.universe[k] for k in seq)
                 continue
-            for k in self._allowed(placed):
-                there = self.loc[k]
-                now = placed | 1 << k
-                step = cost + self.hop[here][there]
-                rest = self.rest(now, there)
+            here = self.hop[self._here(last)]
+            for k in self._next(left, last):
+                now = left & ~(1 << k)
+                step = cost + here[self.loc[k]]
+                rest = self.rest(now, k)
                 if rest < math.inf:
-                    item = (step + rest, -len(seq) - 1, next(tie), step, now, there, (*seq, k))
+                    item = (step + rest, -len(seq) - 1, next(tie), step, now, k, (*seq, k))
                     heapq.heappush(frontier, item)

@@ -1,7 +1,7 @@
 """Independent parts of a problem, and the sub-problem of some of its robots and mission tasks.
 
 Robots and mission tasks are linked when the robot may do one of the task's instances (its
-capability, its work area and any `allocate` line: the allocation rules). Every other rule stays
+capability and its work area: the allocation rules) or an `allocate` line forces it on one. Every other rule stays
 inside these links: joint instances need robots that may each do them, ordered and consecutive
 compound tasks are inside one mission task, and the global rules (task limits, all robots
 deployed) are per robot, as are time available and max idle. So the connected parts can be
@@ -52,8 +52,12 @@ def independent_parts(
         parent.setdefault("m:" + m.name, "m:" + m.name)
     for r in problem.robots:
         parent.setdefault("r:" + r.name, "r:" + r.name)
-    for inst, eligible in zip(mission.instances, rules.eligible, strict=True):
-        for r in eligible:
+    # an `allocate` line links its robot even where the robot may not work: the rule stays in
+    # the part, which then has no allocation, as the problem has none
+    for inst, eligible, forced in zip(
+        mission.instances, rules.eligible, rules.required, strict=True
+    ):
+        for r in (*eligible, *sorted(forced)):
             union("m:" + inst.mission_task, "r:" + r)
     groups: dict[str, tuple[list[str], list[str]]] = {}
     for m in problem.mission:

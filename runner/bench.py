@@ -20,10 +20,12 @@ from rich.table import Table
 from kanoa.allocate import Allocation, allocation_rules, allocations, count_allocations
 from kanoa.cluster import Cluster, cluster_robots
 from kanoa.copies import disjoint_copies
-from kanoa.evaluate import BUILDERS, Limits, run_check
+from kanoa.evaluate import BUILDERS, Cache, Limits, run_check
+from kanoa.exhaustive import _Budget, _Enumeration, exact_front
 from kanoa.instances import expand_mission
 from kanoa.language import parse_file
 from kanoa.orders import canonical_orders, random_orders
+from kanoa.parts import sub_problem
 from kanoa.problem import (
     AtomicTask,
     Capability,
@@ -151,6 +153,7 @@ def main() -> int:
     console.print(_cluster_scaling(targets))
     console.print(_hospital_search(p, m, d, targets))
     console.print(_copies_search(p, targets))
+    console.print(_exact_fronts(p, targets))
     console.print(_paper_sweep(targets))
     if targets.missed:
         console.print(f"targets missed: {'; '.join(targets.missed)}", markup=False)
@@ -328,6 +331,63 @@ def _copies_search(hospital: Problem, targets: Targets) -> Table:
             f"{runs['prism'][1] / seconds:.1f}x" if builder != "prism" else "1",
             verdict,
         )
+    return t
+
+
+def _exact_fronts(hospital: Problem, targets: Targets) -> Table:
+    """The exhaustive strategy on the paper's variants, the whole hospital and four copies of
+    it, against their known fronts; and the allocations' bounds computed two ways."""
+    moves = parse_file(PROBLEMS / "hospital-moves.mydsl")
+    cleaning = ("m3", "m4", "m5", "m6")
+    cases = [
+        ("v1", sub_problem(hospital, ("m1", "m2"), ("r1", "r2")), 2),
+        ("v2", sub_problem(moves, None, ("r1", "r2")), 1),
+        ("v3", sub_problem(hospital, cleaning, ("r3",)), 1),
+        ("v4", sub_problem(hospital, cleaning, ("r3", "r4")), 1),
+        ("v5", sub_problem(hospital, cleaning, ("r3", "r4", "r5")), 1),
+        ("hospital", hospital, 2),
+        ("hospital x4", disjoint_copies(hospital, 4), 5),
+    ]
+    t = Table(
+        title="Exact fronts (--strategy exhaustive); targets: the known fronts, the hospital "
+        "<= 10 s",
+        title_justify="left",
+    )
+    for col in ("problem", "allocations", "parts", "examined", "order sets", "front", "time", ""):
+        t.add_column(col, justify="right")
+    for name, problem, points in cases:
+        m = expand_mission(problem)
+        d = distances(problem, needed_pairs(problem, m.sites))
+        start = time.perf_counter()
+        e = exact_front(problem, m, d, KANOA)
+        seconds = time.perf_counter() - start
+        met = len(e.points) == points and (name != "hospital" or seconds <= 10)
+        t.add_row(
+            name,
+            f"{e.allocations:,}",
+            str(len(e.parts)),
+            f"{e.expanded:,}",
+            f"{e.order_sets:,}",
+            f"{len(e.points)} points",
+            f"{seconds:.1f} s",
+            targets.mark(f"exact front of {name}", met),
+        )
+    # the bounds of v5's 531,441 allocations: numpy over the product, and one by one
+    v5 = cases[4][1]
+    m = expand_mission(v5)
+    d = distances(v5, needed_pairs(v5, m.sites))
+    times = {}
+    for way in ("_bounds", "_bounds_one_by_one"):
+        e = _Enumeration(v5, d, KANOA, Cache(), Limits(), "explicit", _Budget(10**7, 0))
+        e._bounds()  # the robots' route programmes, shared by both ways
+        start = time.perf_counter()
+        getattr(e, way)()
+        times[way] = time.perf_counter() - start
+    t.caption = (
+        f"v5's allocation bounds: {times['_bounds']:.2f} s over the product with numpy, "
+        f"{times['_bounds_one_by_one']:.2f} s one by one "
+        f"({times['_bounds_one_by_one'] / times['_bounds']:.1f}x)"
+    )
     return t
 
 

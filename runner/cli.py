@@ -68,6 +68,14 @@ def build_parser() -> argparse.ArgumentParser:
         "gantt.png and summary.json into DIR.",
     )
     sv.add_argument("problem", help="problem file (.mydsl)")
+    sv.add_argument(
+        "--copies",
+        type=_positive,
+        default=1,
+        metavar="N",
+        help="solve N disjoint copies of the problem, 300 apart in x (kanoa/copies.py): their "
+        "exact front follows from the problem's",
+    )
     sv.add_argument("--strategy", default="direct", choices=["direct", "pool", "exhaustive"])
     sv.add_argument(
         "--max-candidates",
@@ -290,6 +298,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 builder=args.builder,
                 reference=args.reference,
                 max_candidates=args.max_candidates,
+                copies=args.copies,
                 console=console,
                 errors=errors,
             )

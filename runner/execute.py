@@ -146,19 +146,27 @@ def pipeline(variant: Variant, emit: Emit) -> None:
         emit("/generation", generation_message(stats, judged))
 
     reference: list[Point] | None = None
-    if variant.reference == "exact":  # enumerated first: the search is scored against it
-        from kanoa.exhaustive import exact_front
+    used = variant.reference  # the kind of reference the result is scored against
+    if variant.reference in ("exact", "exact-or-best-known"):  # enumerated before the search
+        from kanoa.exhaustive import TooManyCandidates, exact_front
 
         t = time.perf_counter()
-        exact = exact_front(problem, mission, table, semantics, builder=variant.settings.builder)
-        reference = [p.vector for p in exact.points]
+        try:
+            exact = exact_front(
+                problem, mission, table, semantics, builder=variant.settings.builder
+            )
+            reference, used = [p.vector for p in exact.points], "exact"
+        except TooManyCandidates:
+            if variant.reference == "exact":
+                raise
+            used = "best-known"
         emit("/timing", {"stage": "reference", "seconds": time.perf_counter() - t})
-    elif variant.reference == "best-known":  # what earlier runs found, if any
+    if used == "best-known":  # what earlier runs found, if any
         from runner.best_known import read_best_known
 
         known = read_best_known(Path(variant.best_known or ""))
         reference = known[0] if known else None
-    elif variant.reference is not None:
+    elif variant.reference not in (None, "exact", "exact-or-best-known"):
         from runner.front_file import read_front
 
         reference = read_front(variant.reference)
@@ -190,10 +198,10 @@ def pipeline(variant: Variant, emit: Emit) -> None:
     ]
     judged = None
     found = [c.vector for c in result.front if c.vector is not None]
-    if variant.reference == "best-known":  # this run's front counts as known too
+    if used == "best-known":  # this run's front counts as known too
         reference = [*(reference or []), *found]
     if reference:
-        judged = {**quality(found, reference).to_json(), "reference": variant.reference}
+        judged = {**quality(found, reference).to_json(), "reference": used}
     emit(
         "/front",
         front_message(
@@ -576,7 +584,7 @@ def run_sweep(
 def _with_best_known(variant: Variant, folder: Path) -> Variant:
     """A `reference: best-known` variant with its front file under `folder`, checked now: a
     file there that is not a best-known front is bad input, before any work."""
-    if variant.reference != "best-known":
+    if variant.reference not in ("best-known", "exact-or-best-known"):
         return variant
     from runner.best_known import front_path, read_best_known
 
@@ -586,7 +594,7 @@ def _with_best_known(variant: Variant, folder: Path) -> Variant:
 
 
 def _merge_best_known(variant: Variant, front: list[tuple[float, float, float]]) -> None:
-    if variant.reference == "best-known" and variant.best_known and front:
+    if variant.best_known and front:
         from runner.best_known import merge_front
 
         merge_front(Path(variant.best_known), front, variant.problem.name, variant.semantics)

@@ -15,6 +15,7 @@ from rich.table import Table
 
 from kanoa.allocate import allocation_rules
 from kanoa.allocate import allocations as draw_allocations
+from kanoa.copies import disjoint_copies
 from kanoa.evaluate import Limits, evaluate
 from kanoa.exhaustive import DEFAULT_MAX_CANDIDATES, TooManyCandidates, exact_front
 from kanoa.instances import Mission, expand_mission
@@ -75,10 +76,16 @@ def solve_command(
     builder: str = "explicit",
     reference: str | None = None,
     max_candidates: int | None = None,
+    copies: int = 1,
     console: Console,
     errors: Console,
 ) -> int:
     problem = parse_file(problem_path)
+    if copies > 1:
+        try:
+            problem = disjoint_copies(problem, copies)
+        except ValueError as e:
+            raise ProblemError(f"{e}", "--copies") from None
     front_file = read_front(reference) if reference else None  # a bad file before the search
     mission = expand_mission(problem)
     sem = semantics_named(semantics)

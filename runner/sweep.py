@@ -206,6 +206,10 @@ MAX_REPEATS = 1000
 # ---- the public model
 
 
+# what a sweep's `reference:` may name besides a front file
+REFERENCE_KINDS = ("exact", "best-known", "exact-or-best-known")
+
+
 @dataclass(frozen=True)
 class Variant:
     """One run of a sweep: a validated problem, its search settings, seed and limits."""
@@ -221,7 +225,7 @@ class Variant:
     problem_file: str  # the base problem file as opened
     description: str | None = field(default=None, compare=False)
     # the front the result is scored against: "exact" (enumerated first), "best-known" (every
-    # front recorded for the problem, runner/best_known.py) or a front file
+    # front recorded for the problem, runner/best_known.py), "exact-or-best-known" or a file
     reference: str | None = field(default=None, compare=False)
     best_known: str | None = field(default=None, compare=False)  # its file, set by the runner
 
@@ -785,13 +789,15 @@ def _subset_names(
 
 def _reference(doc: _Doc, spec: Mapping[str, Any], where: YamlPath, folder: Path) -> str | None:
     """`reference: exact` (the front enumerated before the search, kanoa/exhaustive.py),
-    `best-known` (every front recorded for the same problem, runner/best_known.py) or a front
-    file relative to the sweep file (read here: its defects before any work)."""
+    `best-known` (every front recorded for the same problem, runner/best_known.py),
+    `exact-or-best-known` (exact where the enumeration is within its limit, else best-known:
+    for families whose small members can be enumerated) or a front file relative to the
+    sweep file (read here: its defects before any work)."""
     if "reference" not in spec:
         return None
     here = (*where, "reference")
     value = doc.string(spec["reference"], here)
-    if value in ("exact", "best-known"):
+    if value in REFERENCE_KINDS:
         return value
     target = folder / value
     try:
@@ -803,7 +809,7 @@ def _reference(doc: _Doc, spec: Mapping[str, Any], where: YamlPath, folder: Path
 
 def _one_problem(doc: _Doc, spec: VariantSpec, where: YamlPath) -> VariantSpec:
     """A reference front file fits one problem: not a variant that axes expand."""
-    if spec.reference not in (None, "exact", "best-known") and spec.axes.axes:
+    if spec.reference not in (None, *REFERENCE_KINDS) and spec.axes.axes:
         raise doc.error(
             "a reference front file fits one problem, not every combination of axes: "
             "give 'exact' or no axes",
@@ -1044,7 +1050,7 @@ def _expand_spec(doc: _Doc, sweep: Sweep, spec: VariantSpec) -> list[Variant]:
             if spec.reference is not None:
                 params["reference"] = (
                     spec.reference
-                    if spec.reference in ("exact", "best-known")
+                    if spec.reference in REFERENCE_KINDS
                     else hashlib.sha256(Path(spec.reference).read_bytes()).hexdigest()
                 )
             settings = settings_of(search, seed)

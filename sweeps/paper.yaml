@@ -6,25 +6,23 @@ problem: problems/hospital.mydsl
 search: {strategy: direct, population: 40, generations: 100, semantics: kanoa}
 seeds: [1, 2, 3]
 limits: {time: 600, memory: 4096}
-# Front quality: against the exact front where enumerating it takes seconds (v1: 4 order sets,
-# v2: 518,400, v3: 40,320), else against the best-known front of every run so far.
-reference: best-known
+# Front quality: against the exact front of each variant, enumerated before its search
+# (kanoa/exhaustive.py: measured 0.0-0.2 s for v1-v4, 2.0-2.2 s for v5 and the whole hospital,
+# whose 531,441 allocations the bound leaves one or two to examine).
+reference: exact
 variants:
   - name: v1
     description: two movers over rooms 1 and 6
     mission: [m1, m2]
     robots: [r1, r2]
-    reference: exact
   - name: v2
     description: two movers over all six rooms
     problem: problems/hospital-moves.mydsl
     robots: [r1, r2]
-    reference: exact
   - name: v3
     description: one cleaner over patient rooms 2-5
     mission: [m3, m4, m5, m6]
     robots: [r3]
-    reference: exact
   - name: v4
     description: two cleaners over patient rooms 2-5
     mission: [m3, m4, m5, m6]

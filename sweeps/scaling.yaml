@@ -14,9 +14,10 @@ problem: problems/hospital.mydsl
 search: {strategy: direct, population: 20, generations: 20, semantics: kanoa}
 seeds: [1]
 limits: {time: 300, memory: 4096}
-# Front quality against the best-known front of each problem (every run recorded so far, under
-# results/best-known/): enumerating these missions exactly would take far too long.
-reference: best-known
+# Front quality against the exact front where the enumeration is within its limit (the 6- and
+# 12-instance members with two robots: 64 and 4,096 allocations, under 3 s), else against the
+# best-known front of each problem (every run recorded so far, under results/best-known/).
+reference: exact-or-best-known
 variants:
   - name: wings
     mission: [m3, m4]

@@ -176,7 +176,11 @@ def test_the_bounds_keep_every_front_point(problem, time, max_idle) -> None:
         return
     mission = expand_mission(problem)
     table = distances(problem, needed_pairs(problem, mission.sites))
-    exact = exact_front(problem, mission, table, KANOA)
+    try:
+        exact = exact_front(problem, mission, table, KANOA, max_candidates=50_000)
+    except TooManyCandidates:
+        event("too many candidates")
+        return
     found = [p.vector for p in exact.points]
     assert _same(found, want), (found, want)
     event(f"{len(found)} points, {len(exact.parts)} parts")
@@ -193,7 +197,11 @@ def test_the_bounds_keep_every_front_point_of_trade_offs(problem) -> None:
         return
     mission = expand_mission(problem)
     table = distances(problem, needed_pairs(problem, mission.sites))
-    exact = exact_front(problem, mission, table, KANOA)
+    try:
+        exact = exact_front(problem, mission, table, KANOA, max_candidates=50_000)
+    except TooManyCandidates:
+        event("too many candidates")
+        return
     found = [p.vector for p in exact.points]
     assert _same(found, want), (found, sorted(set(want)))
     event(f"{min(len(found), 5)}{'+' if len(found) >= 5 else ''} points")

@@ -18,7 +18,9 @@ from plan_rules import plan_violations
 from kanoa.allocate import Allocation
 from kanoa.language import parse_file
 from kanoa.orders import Orders
+from kanoa.quality import quality
 from kanoa.search import Candidate, SearchResult
+from runner.front_file import read_front
 from runner.solve import tightest
 
 
@@ -365,3 +367,27 @@ def test_solve_exhaustive_writes_the_exact_front_or_refuses(tmp_path, hospital_f
         "than the limit of 1,000 candidates; raise --max-candidates or use another strategy"
     ]
     assert not refused.exists()
+
+
+def test_solve_copies_against_their_exact_front(tmp_path, hospital_file) -> None:
+    """`--copies 2`: two hospitals 300 apart, whose exact front follows from one hospital's
+    (failure 1 - 0.581557114^2, idle + travel = 116), written out as the reference; a wrong
+    front, one of its points, scores visibly worse."""
+    success = 0.581557114**2
+    exact = tmp_path / "x2.csv"
+    exact.write_text(
+        "failure_probability,idle,travel\n"
+        + "".join(f"{1 - success:.9f},{2 + j},{114 - j}\n" for j in range(3))
+    )
+    out = tmp_path / "x2"
+    done = run(
+        "solve", str(hospital_file), "--copies", "2", "--out", str(out), "--reference", str(exact)
+    )
+    assert done.returncode == 0, done.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["problem"] == "hospital-x2"
+    q = summary["quality"]
+    assert (q["exact_points"], q["reference_points"]) == (3, 3)
+    assert abs(q["hypervolume_ratio"] - 1.0) < 1e-9
+    one = quality([(1 - success, 2.0, 114.0)], read_front(exact))
+    assert one.exact_points == 1 and one.hypervolume_ratio < 0.7
