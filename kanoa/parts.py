@@ -1,13 +1,13 @@
 """Independent parts of a problem, and the sub-problem of some of its robots and mission tasks.
 
 Robots and mission tasks are linked when the robot may do one of the task's instances (its
-capability and its work area: the allocation rules) or an `allocate` line forces it on one. Every other rule stays
-inside these links: joint instances need robots that may each do them, ordered and consecutive
-compound tasks are inside one mission task, and the global rules (task limits, all robots
-deployed) are per robot, as are time available and max idle. So the connected parts can be
-planned apart: a plan of the problem is one plan per part, its success the product of theirs,
-its idle and travel their sums. Only a minimum success probability spans the parts; it applies
-to the combination, so a part's sub-problem leaves it out.
+capability and its work area: the allocation rules) or an `allocate` line forces it on one.
+Every other rule stays inside these links: joint instances need robots that may each do them,
+ordered and consecutive compound tasks are inside one mission task, and the global rules (task
+limits, all robots deployed) are per robot, as are time available and max idle. So the
+connected parts can be planned apart: a plan of the problem is one plan per part, its success
+the product of theirs, its idle and travel their sums. Only a minimum success probability
+spans the parts; it applies to the combination, so a part's sub-problem leaves it out.
 """
 
 from __future__ import annotations

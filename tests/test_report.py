@@ -301,9 +301,20 @@ def test_a_variants_quality_against_its_reference_is_recorded_and_reported(tmp_p
         f"  - name: exact\n    reference: exact\n{movers}"
         f"  - name: planted\n    reference: planted.csv\n{movers}"
         f"  - name: none\n{movers}"
+        f"  - name: either\n    reference: exact-or-best-known\n{movers}"
+        # four cleaners over the four rooms: 4^12 allocations, over the enumeration's limit
+        "  - name: fallback\n    reference: exact-or-best-known\n"
+        "    mission: [m3, m4, m5, m6]\n    robots: [r3, r4, r5]\n"
+        "    axes: {robots: {clone: [r3], times: [2]}}\n"
     )
     folder = tmp_path / "runs"
-    run_sweep(expand(load_sweep(sweep)), "quality", folder, console=Console(file=io.StringIO()))
+    run_sweep(
+        expand(load_sweep(sweep)),
+        "quality",
+        folder,
+        console=Console(file=io.StringIO()),
+        best_known=tmp_path / "best-known",
+    )
     for path in folder.glob("*.mcap"):
         assert validate_run(path) == [], path
     table = efficiency([folder]).table.set_index("variant")
@@ -321,6 +332,13 @@ def test_a_variants_quality_against_its_reference_is_recorded_and_reported(tmp_p
     assert ratios and ratios == sorted(ratios)  # a front only gets better
     assert ratios[-1] == pytest.approx(planted_row["hv_ratio"])
     assert not any("quality" in g for g in read_run(folder / "none-s1.mcap")["/generation"])
+    # exact-or-best-known: exact where the enumeration is within its limit, else best-known
+    (either,) = read_run(folder / "either-s1.mcap")["/front"]
+    assert either["quality"]["reference"] == "exact"
+    assert (either["quality"]["exact_points"], either["quality"]["reference_points"]) == (2, 2)
+    (fallback,) = read_run(next(folder.glob("fallback-*.mcap")))["/front"]
+    assert fallback["quality"]["reference"] == "best-known"
+    assert len(list((tmp_path / "best-known").glob("*.csv"))) == 2  # both merged their fronts
     written = write_report(efficiency([folder]), tmp_path / "report")
     html = next(p for p in written if p.name == "report.html").read_text()
     assert "Front quality against search time" in html
