@@ -159,6 +159,25 @@ def oracle_front(problem: Problem, limit: int) -> list[tuple[float, float, float
     return [v for v in vectors if not any(_dominates(w, v) for w in vectors)]
 
 
+def _against_the_oracle(problem: Problem, plans: int):
+    """The exact front, checked against the oracle's; None (an event) when either has too
+    much to do."""
+    want = oracle_front(problem, plans)
+    if want is None:
+        event("too many plans for the oracle")
+        return None
+    mission = expand_mission(problem)
+    table = distances(problem, needed_pairs(problem, mission.sites))
+    try:
+        exact = exact_front(problem, mission, table, KANOA, max_candidates=50_000)
+    except TooManyCandidates:
+        event("too many candidates")
+        return None
+    found = [p.vector for p in exact.points]
+    assert _same(found, want), (found, sorted(set(want)))
+    return exact
+
+
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     small_problems(max_robots=3, max_mission=4).filter(lambda p: len(p.robots) >= 2),
@@ -170,20 +189,9 @@ def test_the_bounds_keep_every_front_point(problem, time, max_idle) -> None:
     the parts prune, and must never prune a front point."""
     c = dataclasses.replace(problem.constraints, time_available=time, max_idle=max_idle)
     problem = dataclasses.replace(problem, constraints=c)
-    want = oracle_front(problem, 5_000)
-    if want is None:
-        event("too many plans for the oracle")
-        return
-    mission = expand_mission(problem)
-    table = distances(problem, needed_pairs(problem, mission.sites))
-    try:
-        exact = exact_front(problem, mission, table, KANOA, max_candidates=50_000)
-    except TooManyCandidates:
-        event("too many candidates")
-        return
-    found = [p.vector for p in exact.points]
-    assert _same(found, want), (found, want)
-    event(f"{len(found)} points, {len(exact.parts)} parts")
+    exact = _against_the_oracle(problem, 5_000)
+    if exact is not None:
+        event(f"{len(exact.points)} points, {len(exact.parts)} parts")
 
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -191,19 +199,10 @@ def test_the_bounds_keep_every_front_point(problem, time, max_idle) -> None:
 def test_the_bounds_keep_every_front_point_of_trade_offs(problem) -> None:
     """Robots that all may do everything, with their own successes, speeds and starts: fronts
     of several points, where the bounds prune the most."""
-    want = oracle_front(problem, 10_000)
-    if want is None:
-        event("too many plans for the oracle")
+    exact = _against_the_oracle(problem, 10_000)
+    if exact is None:
         return
-    mission = expand_mission(problem)
-    table = distances(problem, needed_pairs(problem, mission.sites))
-    try:
-        exact = exact_front(problem, mission, table, KANOA, max_candidates=50_000)
-    except TooManyCandidates:
-        event("too many candidates")
-        return
-    found = [p.vector for p in exact.points]
-    assert _same(found, want), (found, sorted(set(want)))
+    found = exact.points
     event(f"{min(len(found), 5)}{'+' if len(found) >= 5 else ''} points")
     event(
         f"{exact.expanded} of {exact.allocations} allocations expanded"
