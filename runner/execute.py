@@ -288,6 +288,7 @@ class Outcome:
     reason: str | None = None
     seconds: float = 0.0
     cpu_seconds: float | None = None  # of the variant's process, when it finished
+    front_points: int | None = None  # the front's size, once recorded
     messages: tuple[tuple[str, dict[str, Any]], ...] = ()  # when not streamed
 
 
@@ -561,6 +562,8 @@ def run_sweep(
                     recorder.write(outcome.variant, outcome.messages)
                 front = recorder.open[outcome.variant].front
                 recorder.finish(outcome)
+                if front is not None:
+                    outcome = replace(outcome, front_points=len(front))
                 if outcome.status == "ok" and front is not None:
                     _merge_best_known(by_name[outcome.variant], front)
                 outcomes.append(outcome)

@@ -111,6 +111,11 @@ def status_label(recording_status: str | None, errors: Sequence[str]) -> str:
     raise ValueError(f"unknown recording status {recording_status!r}")
 
 
+def _no_plan(status: str, feasible: int) -> str:
+    """A run that finished without one feasible candidate found no plan: not a plain ok."""
+    return "no plan" if status == "ok" and feasible == 0 else status
+
+
 def _variant_from_name(path: Path) -> str:
     name = path.name
     for suffix in _SUFFIXES:
@@ -153,7 +158,9 @@ def efficiency_row(run: Run) -> dict[str, Any]:
         "sweep": head.get("sweep"),
         "variant": head.get("variant") or _variant_from_name(run.path),
         "seed": head.get("seed"),
-        "status": status_label(run.status, [m["message"] for m in run["/error"]]),
+        "status": _no_plan(
+            status_label(run.status, [m["message"] for m in run["/error"]]), n_feasible
+        ),
         "instances": len(instance_ids) if allocations else None,
         "robots": len(problem["robots"]) if problem is not None else None,
         "clusters": _mean(pd.Series([len(a["clusters"]) for a in allocations], dtype=float)),
@@ -271,6 +278,7 @@ def _no_data(ax: Any, what: str) -> None:
 
 _STATUS_COLOURS = {
     "ok": "tab:blue",
+    "no plan": "tab:purple",
     "limit": "tab:orange",
     "failed": "tab:red",
     "interrupted": "tab:gray",
@@ -500,7 +508,13 @@ def write_report(eff: Efficiency, out: Path) -> list[Path]:
 # ---- the command
 
 
-_STATUS_STYLES = {"ok": "green", "limit": "yellow", "failed": "red", "interrupted": "magenta"}
+_STATUS_STYLES = {
+    "ok": "green",
+    "no plan": "yellow",
+    "limit": "yellow",
+    "failed": "red",
+    "interrupted": "magenta",
+}
 _SHOWN = (  # column, heading, format (kept narrow: the table should fit 80 columns)
     ("variant", "variant", ""),
     ("status", "status", ""),

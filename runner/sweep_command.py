@@ -14,7 +14,7 @@ from rich.console import Console
 from rich.table import Table
 
 from kanoa.problem import ProblemError
-from runner.execute import SweepSummary, run_sweep
+from runner.execute import Outcome, SweepSummary, run_sweep
 from runner.sweep import dry_run_table, expand, load_sweep, process_address_space_mb
 from runner.sweep_folder import check_sweep_folder, latest_sweep_folder
 
@@ -61,9 +61,11 @@ def sweep_command(args: argparse.Namespace, console: Console, errors: Console) -
     )
     console.print(_summary(summary))
     failed = [o for o in summary.outcomes if o.status != "ok"]
+    no_plan = [o for o in summary.outcomes if _status(o) == "no plan"]
     console.print(
-        f"{len(summary.outcomes)} run, {len(summary.skipped)} skipped, {len(failed)} failed "
-        f"in {summary.seconds:.1f} s; "
+        f"{len(summary.outcomes)} run, {len(summary.skipped)} skipped, {len(failed)} failed"
+        + (f", {len(no_plan)} found no plan" if no_plan else "")
+        + f" in {summary.seconds:.1f} s; "
         + (
             "not recorded"
             if args.no_record
@@ -74,12 +76,18 @@ def sweep_command(args: argparse.Namespace, console: Console, errors: Console) -
     return EXIT_FAILED if failed else 0
 
 
+def _status(o: Outcome) -> str:
+    """As the report says it: a variant that finished with an empty front found no plan."""
+    return "no plan" if o.status == "ok" and o.front_points == 0 else o.status
+
+
 def _summary(summary: SweepSummary) -> Table:
     t = Table(title="Sweep", title_justify="left")
-    for col in ("variant", "status", "seconds", "reason"):
-        t.add_column(col, justify="right" if col == "seconds" else "left")
+    for col in ("variant", "status", "front", "seconds", "reason"):
+        t.add_column(col, justify="right" if col in ("front", "seconds") else "left")
     for o in sorted(summary.outcomes, key=lambda o: o.variant):
-        t.add_row(o.variant, o.status, f"{o.seconds:.1f}", o.reason or "")
+        front = "" if o.front_points is None else str(o.front_points)
+        t.add_row(o.variant, _status(o), front, f"{o.seconds:.1f}", o.reason or "")
     for name in summary.skipped:
-        t.add_row(name, "skipped", "", "recorded before")
+        t.add_row(name, "skipped", "", "", "recorded before")
     return t

@@ -342,3 +342,34 @@ def test_a_variants_quality_against_its_reference_is_recorded_and_reported(tmp_p
     written = write_report(efficiency([folder]), tmp_path / "report")
     html = next(p for p in written if p.name == "report.html").read_text()
     assert "Front quality against search time" in html
+
+
+def test_a_run_that_finds_no_plan_says_so(tmp_path: Path) -> None:
+    """Movers with 5 time units: nothing is feasible. The run finishes (the sweep does not
+    fail), and the sweep's table and the report say `no plan`, not a plain ok."""
+    sweep = tmp_path / "none.yaml"
+    sweep.write_text(
+        f"name: none\nproblem: {HOSPITAL}\n"
+        "search: {strategy: direct, population: 4, generations: 2, semantics: kanoa}\n"
+        "variants:\n"
+        "  - name: tight\n    mission: [m1, m2]\n    robots: [r1, r2]\n"
+        "    constraints: {time_available: 5}\n"
+        "  - name: movers\n    mission: [m1, m2]\n    robots: [r1, r2]\n"
+    )
+    folder = tmp_path / "runs"
+    done = subprocess.run(
+        [sys.executable, "-m", "runner.cli", "sweep", str(sweep), "--out", str(folder)],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        env={**os.environ, "COLUMNS": "200"},
+    )
+    assert done.returncode == 0, done.stderr
+    rows = {line.split("│")[1].strip(): line for line in done.stdout.splitlines() if "│" in line}
+    assert "no plan" in rows["tight-s1"] and "no plan" not in rows["movers-s1"]
+    assert "2 run, 0 skipped, 0 failed, 1 found no plan" in done.stdout
+    table = efficiency([folder]).table.set_index("variant")
+    assert table.loc["tight-s1", "status"] == "no plan"
+    assert table.loc["movers-s1", "status"] == "ok"
+    written = write_report(efficiency([folder]), tmp_path / "report")
+    assert "no plan" in next(p for p in written if p.name == "efficiency.md").read_text()
