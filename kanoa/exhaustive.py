@@ -20,9 +20,10 @@ is what the compact model computes), without Storm; under `kanoa-2022`, whose sc
 the firing order, by checking each cluster model. Either way every point of the front is then
 checked by Storm as a whole plan (`kanoa.evaluate.evaluate`).
 
-The work is bounded: the valid allocations of the parts must be at most `max_candidates` before
-anything is scored, and those with the order sets scored must stay within it; otherwise
-`TooManyCandidates` says how many there are.
+Robots that cannot finish an instance within the time available under any plan are not
+considered for it (`kanoa.candidacy`). The work is bounded: the valid allocations of the parts
+must be at most `max_candidates` before anything is scored, and those with the order sets
+scored must stay within it; otherwise `TooManyCandidates` says how many there are.
 """
 
 from __future__ import annotations
@@ -36,7 +37,14 @@ from functools import cached_property, lru_cache
 
 import numpy as np
 
-from kanoa.allocate import Allocation, all_allocations, allocation_rules, count_allocations
+from kanoa.allocate import (
+    Allocation,
+    Rules,
+    all_allocations,
+    allocation_rules,
+    count_allocations,
+)
+from kanoa.candidacy import reachable_rules
 from kanoa.cluster import Cluster, cluster_robots
 from kanoa.evaluate import Cache, Evaluation, Limits, check_job, evaluate
 from kanoa.instances import Mission, expand_mission
@@ -123,9 +131,15 @@ def exact_front(
     builder: str = "explicit",
 ) -> ExactFront:
     start = time.perf_counter()
-    parts = independent_parts(problem, mission, allocation_rules(problem, mission))
+    # only robots that can finish an instance in time: the rest are in no feasible plan
+    rules = reachable_rules(problem, mission, distances, semantics)
+    parts = independent_parts(problem, mission, rules)
     subs = [part_problem(problem, p) for p in parts]
-    counts = [count_allocations(s) for s in subs]
+    part_rules = [
+        reachable_rules(s, m, distances, semantics)
+        for s, m in ((s, expand_mission(s)) for s in subs)
+    ]
+    counts = [count_allocations(s, r) for s, r in zip(subs, part_rules, strict=True)]
     total = sum(counts)
     split = f" over {len(parts)} independent parts" if len(parts) > 1 else ""
     if total > max_candidates:
@@ -136,10 +150,12 @@ def exact_front(
     budget = _Budget(max_candidates, total)
     cache = Cache()
     combined: list[_Plan] = [] if 0 in counts else [(1.0, 0.0, 0.0, (), ())]
-    for sub in subs:
+    for sub, sub_rules in zip(subs, part_rules, strict=True):
         if not combined:
             break
-        front = _Enumeration(sub, distances, semantics, cache, limits, builder, budget).front()
+        front = _Enumeration(
+            sub, distances, semantics, cache, limits, builder, budget, sub_rules
+        ).front()
         combined = _non_dominated(_sum(x, y) for x in combined for y in front)
     min_success = problem.constraints.min_success
     if min_success is not None:  # only success decides: it commutes with dominance
@@ -187,6 +203,7 @@ class _Enumeration:
         limits: Limits,
         builder: str,
         budget: _Budget,
+        rules: Rules | None = None,
     ) -> None:
         self.problem = problem
         self.mission = expand_mission(problem)
@@ -196,7 +213,7 @@ class _Enumeration:
         self.limits = limits
         self.builder = builder
         self.budget = budget
-        self.rules = allocation_rules(problem, self.mission)
+        self.rules = rules or allocation_rules(problem, self.mission)
         self.robot_order = tuple(r.name for r in problem.robots)
         self.archive = _Archive()
         self.clusters: dict[Allocation, _ClusterOrders] = {}

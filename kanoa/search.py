@@ -44,6 +44,7 @@ from pymoo.operators.repair.rounding import RoundingRepair
 from pymoo.operators.sampling.rnd import IntegerRandomSampling
 
 from kanoa.allocate import Allocation, Rules, allocation_rules, allocations, is_valid_allocation
+from kanoa.candidacy import reachable_rules
 from kanoa.check import CheckResult
 from kanoa.evaluate import (
     Cache,
@@ -778,6 +779,8 @@ def search(
         )
     else:
         allocations(problem, 1, settings.seed, rules)  # raises, naming the rule, if none exists
+        # the genes choose only among robots that can finish each instance in time
+        rules = reachable_rules(problem, mission, distances, semantics, rules)
         direct = DirectEncoding(mission, rules)
         encoding = direct
         algorithm = NSGA2(

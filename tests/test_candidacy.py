@@ -1,0 +1,70 @@
+"""Candidacy (kanoa/candidacy.py): robots that cannot finish an instance in time are not
+offered it, and no feasible plan ever needs one of them."""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+
+from hypothesis import HealthCheck, event, given, settings
+from hypothesis import strategies as st
+from oracle import oracle_objectives
+from strategies import small_problems
+
+from kanoa.allocate import all_allocations, allocation_rules, is_valid_allocation
+from kanoa.candidacy import earliest_arrivals, reachable_rules
+from kanoa.cluster import cluster_robots
+from kanoa.instances import expand_mission
+from kanoa.language import parse_file
+from kanoa.orders import Orders, check_orders
+from kanoa.semantics import KANOA, make_job
+from kanoa.world import distances, needed_pairs
+
+
+def test_the_hospital_with_little_time(hospital_file) -> None:
+    """With 18 time units r3 (dock3, velocity 1) reaches room3 at 15 at the earliest: it can
+    still notify (1) there, not floor (5) or sanitise (4); r5 (velocity 2) reaches it at 9 and
+    keeps all three. With the hospital's 100, nothing goes."""
+    p = parse_file(hospital_file)
+    m = expand_mission(p)
+    d = distances(p, needed_pairs(p, m.sites))
+    assert reachable_rules(p, m, d, KANOA) == allocation_rules(p, m)
+    assert earliest_arrivals(p, d, KANOA, "r3")["room3"] == 15
+    c = dataclasses.replace(p.constraints, time_available=18)
+    tight = dataclasses.replace(p, constraints=c)
+    rules = reachable_rules(tight, m, d, KANOA)
+    eligible = dict(zip(rules.instances, rules.eligible, strict=True))
+    assert "r3" in eligible["m4/0"] and "r3" not in eligible["m4/1/0"] + eligible["m4/1/1"]
+    assert "r5" in eligible["m4/1/0"] and "r5" in eligible["m4/1/1"]
+    assert "cannot finish m4/1/0 by the time available 18" in rules.why_not["m4/1/0", "r3"]
+
+
+@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(small_problems(max_robots=3, max_mission=3), st.integers(1, 20))
+def test_no_feasible_plan_needs_a_robot_taken_out(problem, time) -> None:
+    c = dataclasses.replace(problem.constraints, time_available=time)
+    problem = dataclasses.replace(problem, constraints=c)
+    mission = expand_mission(problem)
+    table = distances(problem, needed_pairs(problem, mission.sites))
+    full = allocation_rules(problem, mission)
+    narrow = reachable_rules(problem, mission, table, KANOA, full)
+    event("pruned" if narrow != full else "kept")
+    robot_order = tuple(r.name for r in problem.robots)
+    plans = 0
+    for a in all_allocations(problem, full):
+        plans += math.prod(math.factorial(len(t)) for t in a.tasks.values())
+        if plans > 3_000:
+            event("too many plans")
+            return
+        robots = list(a.tasks)
+        for perms in itertools.product(*(itertools.permutations(a.tasks[r]) for r in robots)):
+            orders = Orders(tuple(zip(robots, perms, strict=True)))
+            if not check_orders(mission, a, orders):
+                continue
+            jobs = [
+                make_job(problem, mission, table, a, cl, orders.restrict(cl.robots), KANOA)
+                for cl in cluster_robots(mission, a, robot_order)
+            ]
+            if oracle_objectives(jobs)[3]:
+                assert is_valid_allocation(problem, a, narrow), (a, narrow.eligible)
