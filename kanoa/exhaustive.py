@@ -46,6 +46,7 @@ from kanoa.allocate import (
 )
 from kanoa.candidacy import reachable_rules
 from kanoa.cluster import Cluster, cluster_robots
+from kanoa.combine import Point, combine, key
 from kanoa.evaluate import Cache, Evaluation, Limits, check_job, evaluate
 from kanoa.instances import Mission, expand_mission
 from kanoa.orders import Orders, RouteCosts
@@ -59,10 +60,8 @@ DEFAULT_LIMITS = Limits()
 _CHUNK = 512  # allocations between two vectorised filters of the rest by the plans found
 _BLOCK = 1 << 18  # allocations whose bounds are computed at once
 
-# A plan as enumerated: success (maximised), idle, travel (without the semantics' offset), and
-# its (instance, robots) and (robot, order) pairs.
+# (instance, robots) or (robot, order) pairs of a plan
 _Pairs = tuple[tuple[str, tuple[str, ...]], ...]
-_Plan = tuple[float, float, float, _Pairs, _Pairs]
 
 
 class TooManyCandidates(Exception):
@@ -149,23 +148,26 @@ def exact_front(
         )
     budget = _Budget(max_candidates, total)
     cache = Cache()
-    combined: list[_Plan] = [] if 0 in counts else [(1.0, 0.0, 0.0, (), ())]
+    fronts: list[list[Point]] = []
     for sub, sub_rules in zip(subs, part_rules, strict=True):
-        if not combined:
-            break
-        front = _Enumeration(
-            sub, distances, semantics, cache, limits, builder, budget, sub_rules
-        ).front()
-        combined = _non_dominated(_sum(x, y) for x in combined for y in front)
+        if 0 in counts or (fronts and not fronts[-1]):
+            break  # a part without a plan: the problem has none
+        fronts.append(
+            _Enumeration(
+                sub, distances, semantics, cache, limits, builder, budget, sub_rules
+            ).front()
+        )
+    combined = combine(fronts) if len(fronts) == len(subs) else []
     min_success = problem.constraints.min_success
     if min_success is not None:  # only success decides: it commutes with dominance
         combined = [p for p in combined if p[0] >= min_success - 1e-12]
     robot_order = tuple(r.name for r in problem.robots)
     instance_order = {i.id: k for k, i in enumerate(mission.instances)}
     points = []
-    for s, i, t, alloc, orders in sorted(combined, key=lambda p: _key(p[0], p[1], p[2])):
+    for s, i, t, pieces in sorted(combined, key=lambda p: key(p[0], p[1], p[2])):
+        alloc = [pair for part_alloc, _ in pieces for pair in part_alloc]
         a = Allocation(tuple(sorted(alloc, key=lambda x: instance_order[x[0]])))
-        o = _in_robot_order(Orders(orders), robot_order)
+        o = _in_robot_order(Orders(tuple(p for _, orders in pieces for p in orders)), robot_order)
         ev = evaluate(
             problem, mission, distances, a, o, semantics, limits=limits, cache=cache,
             builder=builder,
@@ -295,7 +297,8 @@ class _Enumeration:
 
     # ---- the part's allocations
 
-    def front(self) -> list[_Plan]:
+    def front(self) -> list[Point]:
+        """The part's front: each point carries ((its allocation pairs, its orders pairs),)."""
         codes, f, t = self._bounds()
         if not len(codes):
             return []
@@ -313,7 +316,7 @@ class _Enumeration:
                 failure, travel = float(f[k]), float(t[k])
                 if not self.archive.dominates(failure, 0.0, travel):
                     self._expand(self._decode(int(codes[k])), failure, travel)
-        return [(1.0 - fv, i, tv, alloc, orders) for fv, i, tv, alloc, orders in self.archive.plans]
+        return [(1.0 - fv, i, tv, ((a, o),)) for fv, i, tv, a, o in self.archive.plans]
 
     # ---- allocations as codes: the digits of the instances with a choice
 
@@ -585,7 +588,7 @@ class _Archive:
 
     def dominates(self, failure: float, idle: float, travel: float) -> bool:
         """Whether a plan found weakly dominates the point (within spec §9's tolerances)."""
-        k = _key(1.0 - failure, idle, travel)
+        k = key(1.0 - failure, idle, travel)
         return any(q[0] <= k[0] and q[1] <= k[1] and q[2] <= k[2] for q in self.keys)
 
     def dominates_all(self, points: np.ndarray) -> np.ndarray:
@@ -604,7 +607,7 @@ class _Archive:
 
     def least_travel(self, failure: float, idle: float) -> float | None:
         """The least travel of the plans found with at most this failure and idle."""
-        k = _key(1.0 - failure, idle, 0.0)
+        k = key(1.0 - failure, idle, 0.0)
         t = [q[2] for q in self.keys if q[0] <= k[0] and q[1] <= k[1]]
         return min(t) if t else None
 
@@ -613,7 +616,7 @@ class _Archive:
     ) -> None:
         if self.dominates(failure, idle, travel):
             return
-        k = _key(1.0 - failure, idle, travel)
+        k = key(1.0 - failure, idle, travel)
         kept = [
             (p, q)
             for p, q in zip(self.plans, self.keys, strict=True)
@@ -648,28 +651,6 @@ def _popcount(m: np.ndarray) -> np.ndarray:
         count += m & 1
         m = m >> 1
     return count
-
-
-def _sum(x: _Plan, y: _Plan) -> _Plan:
-    return (x[0] * y[0], x[1] + y[1], x[2] + y[2], x[3] + y[3], x[4] + y[4])
-
-
-def _key(success: float, idle: float, travel: float) -> tuple[float, float, float]:
-    """A point as compared: products of the same factors in another order differ in their
-    last bits, and must not make a dominated point look better (spec §9's tolerances)."""
-    return (round(-success, 12), round(idle, 9), round(travel, 9))
-
-
-def _non_dominated(points: Iterable[_Plan]) -> list[_Plan]:
-    """Plans no other dominates (more success, less idle, less travel), one per value."""
-    unique: dict[tuple[float, float, float], _Plan] = {}
-    for p in points:
-        unique.setdefault(_key(p[0], p[1], p[2]), p)
-    kept: list[tuple[float, float, float]] = []
-    for k in sorted(unique):  # sorted: a point can only be dominated by one before it
-        if not any(all(a <= b for a, b in zip(q, k, strict=True)) for q in kept):
-            kept.append(k)
-    return [unique[k] for k in kept]
 
 
 def _non_dominated_2d(
