@@ -26,7 +26,7 @@ import math
 import time
 from collections import deque
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -46,6 +46,8 @@ from pymoo.operators.sampling.rnd import IntegerRandomSampling
 from kanoa.allocate import Allocation, Rules, allocation_rules, allocations, is_valid_allocation
 from kanoa.candidacy import reachable_rules
 from kanoa.check import CheckResult
+from kanoa.combine import Point, combine
+from kanoa.combine import non_dominated as non_dominated_points
 from kanoa.evaluate import (
     Cache,
     Evaluation,
@@ -58,6 +60,7 @@ from kanoa.evaluate import (
 )
 from kanoa.instances import Mission
 from kanoa.orders import OrderRules, Orders, order_rules, orders_by_priority, random_orders
+from kanoa.parts import independent_parts
 from kanoa.plan import Objectives
 from kanoa.problem import Problem
 from kanoa.semantics import Job, Semantics
@@ -808,7 +811,7 @@ def search(
         target.pool = Parallel(n_jobs=settings.jobs, backend="loky")
         target.pool.__enter__()
     try:
-        return _run(
+        result = _run(
             algorithm,
             target,
             problem,
@@ -819,9 +822,63 @@ def search(
             on_generation,
             should_stop,
         )
+        if result.interrupted or not recombine_parts(target):
+            return result
+        front = pareto_front(target.archive)
+        ref = evaluated_reference(target.archive)
+        return replace(
+            result,
+            front=front,
+            archive=tuple(target.archive),
+            hypervolume=hypervolume(front, ref),
+            reference_point=ref,
+            cache_hits=target.cache_hits,
+            cache_lookups=target.cache_lookups,
+            seconds=time.perf_counter() - start,
+        )
     finally:
         if target.pool is not None:
             target.pool.__exit__(None, None, None)
+
+
+def recombine_parts(target: PlanSearch) -> int:
+    """Independent parts (kanoa.parts) that different candidates planned well, put together:
+    a candidate's clusters lie each in one part, so its objectives split into its parts'
+    (successes multiply, idle and travel add). Per part the non-dominated part plans of every
+    feasible candidate, then their exact combination (kanoa.combine); each combined plan is a
+    candidate whose genes are those of its parts' sources (a part's instances decode the same
+    whatever the other parts' genes), evaluated from the cache. Returns how many it added."""
+    enc = target.encoding
+    if not isinstance(enc, DirectEncoding):
+        return 0
+    parts = [
+        p for p in independent_parts(target.kanoa, target.mission, target.rules) if p.instances
+    ]
+    if len(parts) < 2:
+        return 0
+    part_of = {r: k for k, p in enumerate(parts) for r in p.robots}
+    plans: list[list[Point]] = [[] for _ in parts]
+    for c in target.archive:
+        if not c.feasible or c.evaluation is None or not c.genes:
+            continue
+        sums = [[1.0, 0.0, 0.0] for _ in parts]
+        for cl in c.evaluation.clusters:
+            s = sums[part_of[cl.cluster.robots[0]]]
+            s[0] *= cl.result.success
+            s[1] += cl.result.idle or 0.0
+            s[2] += cl.result.travel or 0.0
+        for k, (success, idle, travel) in enumerate(sums):
+            plans[k].append((success, idle, travel, (c.genes,)))
+    index = {i: k for k, i in enumerate(enc.ids)}
+    before = len(target.archive)
+    for _, _, _, sources in combine([non_dominated_points(p) for p in plans]):
+        x = np.empty(enc.n_var)
+        for part, genes in zip(parts, sources, strict=True):
+            for i in part.instances:
+                k = index[i]
+                x[k], x[enc.n + k] = genes[k], genes[enc.n + k]
+        target.candidate(x)  # a plan already seen costs nothing
+    return len(target.archive) - before
 
 
 def _run(

@@ -288,8 +288,8 @@ class Outcome:
     reason: str | None = None
     seconds: float = 0.0
     cpu_seconds: float | None = None  # of the variant's process, when it finished
-    front_points: int | None = None  # the front's size, once recorded
     messages: tuple[tuple[str, dict[str, Any]], ...] = ()  # when not streamed
+    front_points: int | None = None  # the front's size, once recorded
 
 
 def run_isolated(variant: Variant, sink: Any = None) -> Outcome:

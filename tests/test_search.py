@@ -22,6 +22,8 @@ from kanoa.allocate import (
     count_allocations,
     is_valid_allocation,
 )
+from kanoa.candidacy import reachable_rules
+from kanoa.copies import disjoint_copies
 from kanoa.evaluate import Cache, Limits, evaluate
 from kanoa.instances import expand_mission
 from kanoa.language import parse_file
@@ -409,3 +411,21 @@ def test_reference_point_follows_the_points_evaluated(tmp_path, hospital_file) -
     again = search(far, m, distances(far, needed_pairs(far, m.sites)), KANOA, settings)
     assert again.reference_point == result.reference_point
     assert again.hypervolume == result.hypervolume
+
+
+def test_independent_parts_planned_well_apart_are_put_together(hospital_file) -> None:
+    """Four far-apart hospitals: eight parts (each copy's movers and cleaners). Candidates
+    that plan different copies well are recombined part by part into the exact front (five
+    points: idle + travel = 232), each new candidate decoding from its genes to its plan."""
+    p = disjoint_copies(parse_file(hospital_file), 4)
+    m = expand_mission(p)
+    d = distances(p, needed_pairs(p, m.sites))
+    seen = []
+    result = search(p, m, d, KANOA, Settings(seed=5), on_candidate=seen.append)
+    got = sorted((c.vector[1], c.vector[2]) for c in result.front)
+    assert got == [(4.0 + j, 228.0 - j) for j in range(5)], got
+    assert all(abs(c.vector[0] - (1 - 0.581557114**4)) < 1e-9 for c in result.front)
+    assert len(seen) == len(result.archive)  # the recombined ones were reported too
+    direct = DirectEncoding(m, reachable_rules(p, m, d, KANOA))
+    for c in result.front:
+        assert direct.decode(np.array(c.genes)) == (c.allocation, c.orders)
