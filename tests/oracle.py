@@ -27,6 +27,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 from kanoa.problem import Problem
 from kanoa.semantics import Job
@@ -180,3 +181,40 @@ def plan_from_schedule(
         },
         "robots": robots,
     }
+
+
+def feasible_plans(problem: Problem, limit: int) -> list[tuple[Any, Any, tuple]] | None:
+    """Every allocation with every permutation of each robot's instances that keeps the order
+    rules, kept when the oracle's schedules are feasible: (allocation, orders, (failure, idle,
+    travel)). None when there are more than `limit` plans to try."""
+    import itertools
+
+    from kanoa.allocate import all_allocations
+    from kanoa.cluster import cluster_robots
+    from kanoa.instances import expand_mission
+    from kanoa.orders import Orders, check_orders
+    from kanoa.semantics import KANOA, make_job
+    from kanoa.world import distances, needed_pairs
+
+    mission = expand_mission(problem)
+    table = distances(problem, needed_pairs(problem, mission.sites))
+    robot_order = tuple(r.name for r in problem.robots)
+    plans = 0
+    out = []
+    for a in all_allocations(problem):
+        robots = list(a.tasks)
+        plans += math.prod(math.factorial(len(a.tasks[r])) for r in robots)
+        if plans > limit:
+            return None
+        for perms in itertools.product(*(itertools.permutations(a.tasks[r]) for r in robots)):
+            orders = Orders(tuple(zip(robots, perms, strict=True)))
+            if not check_orders(mission, a, orders):
+                continue
+            jobs = [
+                make_job(problem, mission, table, a, c, orders.restrict(c.robots), KANOA)
+                for c in cluster_robots(mission, a, robot_order)
+            ]
+            failure, idle, travel, feasible = oracle_objectives(jobs)
+            if feasible:
+                out.append((a, orders, (failure, float(idle), travel)))
+    return out

@@ -4,21 +4,17 @@ offered it, and no feasible plan ever needs one of them."""
 from __future__ import annotations
 
 import dataclasses
-import itertools
-import math
 
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
-from oracle import oracle_objectives
+from oracle import feasible_plans
 from strategies import small_problems
 
-from kanoa.allocate import all_allocations, allocation_rules, is_valid_allocation
+from kanoa.allocate import allocation_rules, is_valid_allocation
 from kanoa.candidacy import earliest_arrivals, reachable_rules
-from kanoa.cluster import cluster_robots
 from kanoa.instances import expand_mission
 from kanoa.language import parse_file
-from kanoa.orders import Orders, check_orders
-from kanoa.semantics import KANOA, make_job
+from kanoa.semantics import KANOA
 from kanoa.world import distances, needed_pairs
 
 
@@ -50,21 +46,9 @@ def test_no_feasible_plan_needs_a_robot_taken_out(problem, time) -> None:
     full = allocation_rules(problem, mission)
     narrow = reachable_rules(problem, mission, table, KANOA, full)
     event("pruned" if narrow != full else "kept")
-    robot_order = tuple(r.name for r in problem.robots)
-    plans = 0
-    for a in all_allocations(problem, full):
-        plans += math.prod(math.factorial(len(t)) for t in a.tasks.values())
-        if plans > 3_000:
-            event("too many plans")
-            return
-        robots = list(a.tasks)
-        for perms in itertools.product(*(itertools.permutations(a.tasks[r]) for r in robots)):
-            orders = Orders(tuple(zip(robots, perms, strict=True)))
-            if not check_orders(mission, a, orders):
-                continue
-            jobs = [
-                make_job(problem, mission, table, a, cl, orders.restrict(cl.robots), KANOA)
-                for cl in cluster_robots(mission, a, robot_order)
-            ]
-            if oracle_objectives(jobs)[3]:
-                assert is_valid_allocation(problem, a, narrow), (a, narrow.eligible)
+    plans = feasible_plans(problem, 3_000)
+    if plans is None:
+        event("too many plans")
+        return
+    for a, _, _ in plans:
+        assert is_valid_allocation(problem, a, narrow), (a, narrow.eligible)

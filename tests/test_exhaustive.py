@@ -10,11 +10,10 @@ import math
 import pytest
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
-from oracle import oracle_objectives
+from oracle import feasible_plans
 from strategies import small_problems, trade_off_problems
 
 from kanoa.allocate import all_allocations
-from kanoa.cluster import cluster_robots
 from kanoa.copies import disjoint_copies
 from kanoa.evaluate import Cache, Limits, evaluate
 from kanoa.exhaustive import TooManyCandidates, exact_front
@@ -23,7 +22,7 @@ from kanoa.language import parse_file
 from kanoa.orders import Orders, check_orders, robot_sequences
 from kanoa.parts import independent_parts
 from kanoa.problem import Problem
-from kanoa.semantics import KANOA, KANOA_2022, make_job
+from kanoa.semantics import KANOA, KANOA_2022
 from kanoa.world import distances, needed_pairs
 
 
@@ -132,30 +131,12 @@ def test_the_hospitals_exact_front(hospital_file) -> None:
 
 
 def oracle_front(problem: Problem, limit: int) -> list[tuple[float, float, float]] | None:
-    """Every allocation with every permutation of each robot's instances that keeps the
-    order rules, scored by the test oracle's earliest schedule (no Storm); None when there are
-    more than `limit` plans."""
-    mission = expand_mission(problem)
-    table = distances(problem, needed_pairs(problem, mission.sites))
-    robot_order = tuple(r.name for r in problem.robots)
-    plans = 0
-    vectors = []
-    for a in all_allocations(problem):
-        robots = list(a.tasks)
-        plans += math.prod(math.factorial(len(a.tasks[r])) for r in robots)
-        if plans > limit:
-            return None
-        for perms in itertools.product(*(itertools.permutations(a.tasks[r]) for r in robots)):
-            orders = Orders(tuple(zip(robots, perms, strict=True)))
-            if not check_orders(mission, a, orders):
-                continue
-            jobs = [
-                make_job(problem, mission, table, a, c, orders.restrict(c.robots), KANOA)
-                for c in cluster_robots(mission, a, robot_order)
-            ]
-            failure, idle, travel, feasible = oracle_objectives(jobs)
-            if feasible:
-                vectors.append((failure, float(idle), travel))
+    """The non-dominated values of every feasible plan by the test oracle (no Storm); None
+    when there are more than `limit` plans."""
+    plans = feasible_plans(problem, limit)
+    if plans is None:
+        return None
+    vectors = [v for _, _, v in plans]
     return [v for v in vectors if not any(_dominates(w, v) for w in vectors)]
 
 
