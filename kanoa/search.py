@@ -137,6 +137,9 @@ class SearchResult:
     cache_lookups: int
     seconds: float
     interrupted: bool
+    # the independent parts with instances, as (robots, instances), when there are several
+    parts: tuple[tuple[int, int], ...] = ()
+    recombined: int = 0  # candidates made by putting parts of others together
 
     @property
     def cache_hit_rate(self) -> float:
@@ -822,7 +825,16 @@ def search(
             on_generation,
             should_stop,
         )
-        if result.interrupted or not recombine_parts(target):
+        parts = tuple(
+            (len(p.robots), len(p.instances))
+            for p in independent_parts(problem, mission, target.rules)
+            if p.instances
+        )
+        result = replace(result, parts=parts if len(parts) > 1 else ())
+        if result.interrupted:
+            return result
+        added = recombine_parts(target)
+        if not added:
             return result
         front = pareto_front(target.archive)
         ref = evaluated_reference(target.archive)
@@ -835,6 +847,7 @@ def search(
             cache_hits=target.cache_hits,
             cache_lookups=target.cache_lookups,
             seconds=time.perf_counter() - start,
+            recombined=added,
         )
     finally:
         if target.pool is not None:

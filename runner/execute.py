@@ -212,6 +212,8 @@ def pipeline(variant: Variant, emit: Emit) -> None:
             evaluations=len(result.archive),
             interrupted=result.interrupted,
             quality=judged,
+            parts=[{"robots": r, "instances": i} for r, i in result.parts],
+            recombined=result.recombined,
         ),
     )
     emit("/timing", {"stage": "plans", "seconds": time.perf_counter() - t})

@@ -432,8 +432,14 @@ _TOPIC_SCHEMAS: dict[str, tuple[str, dict[str, Any]]] = {
                 "evaluations": _COUNT,
                 "interrupted": _BOOL,
                 "quality": _nullable(QUALITY),
+                # the independent parts searched together (kanoa.parts), when several
+                "parts": {
+                    "type": "array",
+                    "items": _object({"robots": _COUNT, "instances": _COUNT}),
+                },
+                "recombined": _COUNT,
             },
-            optional=("evaluations", "interrupted", "quality"),
+            optional=("evaluations", "interrupted", "quality", "parts", "recombined"),
         ),
     ),
     "/timing": ("kanoa.Timing", _object({"stage": _STR, "seconds": _SECONDS})),

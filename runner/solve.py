@@ -128,6 +128,13 @@ def solve_command(
         f"cache hit rate {result.cache_hit_rate:.0%}; {result.seconds:.1f} s",
         markup=False,
     )
+    if result.parts:
+        sizes = ", ".join(f"{r}/{i}" for r, i in result.parts)
+        console.print(
+            f"{len(result.parts)} independent parts (robots/instances: {sizes}); "
+            f"{result.recombined} candidates recombined from their parts",
+            markup=False,
+        )
     if result.interrupted:
         console.print("interrupted: wrote the best front found so far", markup=False)
     if judged is not None:
@@ -196,7 +203,19 @@ def _exhaustive(
         for k, p in enumerate(exact.points)
     )
     ref = evaluated_reference(front)
-    return SearchResult(front, front, (), hypervolume(front, ref), ref, 0, 0, exact.seconds, False)
+    parts = tuple((len(p.robots), len(p.instances)) for p in exact.parts if p.instances)
+    return SearchResult(
+        front,
+        front,
+        (),
+        hypervolume(front, ref),
+        ref,
+        0,
+        0,
+        exact.seconds,
+        False,
+        parts=parts if len(parts) > 1 else (),
+    )
 
 
 def _empty_result(problem: Problem, mission: Mission, table: Distances) -> SearchResult:
@@ -394,6 +413,8 @@ def summary(problem: Problem, result: SearchResult) -> dict[str, object]:
         "seconds": result.seconds,
         "interrupted": result.interrupted,
         "generations": len(result.generations),
+        "parts": [{"robots": r, "instances": i} for r, i in result.parts],
+        "recombined": result.recombined,
     }
 
 

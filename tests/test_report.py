@@ -346,7 +346,8 @@ def test_a_variants_quality_against_its_reference_is_recorded_and_reported(tmp_p
 
 def test_a_run_that_finds_no_plan_says_so(tmp_path: Path) -> None:
     """Movers with 5 time units: nothing is feasible. The run finishes (the sweep does not
-    fail), and the sweep's table and the report say `no plan`, not a plain ok."""
+    fail), and the sweep's table and the report say `no plan`, not a plain ok. The whole
+    hospital's recording names its two parts."""
     sweep = tmp_path / "none.yaml"
     sweep.write_text(
         f"name: none\nproblem: {HOSPITAL}\n"
@@ -355,6 +356,7 @@ def test_a_run_that_finds_no_plan_says_so(tmp_path: Path) -> None:
         "  - name: tight\n    mission: [m1, m2]\n    robots: [r1, r2]\n"
         "    constraints: {time_available: 5}\n"
         "  - name: movers\n    mission: [m1, m2]\n    robots: [r1, r2]\n"
+        "  - name: hospital\n"
     )
     folder = tmp_path / "runs"
     done = subprocess.run(
@@ -367,7 +369,13 @@ def test_a_run_that_finds_no_plan_says_so(tmp_path: Path) -> None:
     assert done.returncode == 0, done.stderr
     rows = {line.split("│")[1].strip(): line for line in done.stdout.splitlines() if "│" in line}
     assert "no plan" in rows["tight-s1"] and "no plan" not in rows["movers-s1"]
-    assert "2 run, 0 skipped, 0 failed, 1 found no plan" in done.stdout
+    assert "3 run, 0 skipped, 0 failed, 1 found no plan" in done.stdout
+    # the recording says which independent parts the search had (one: none listed)
+    from runner.record import read_run
+
+    (front,) = read_run(folder / "hospital-s1.mcap")["/front"]
+    assert front["parts"] == [{"robots": 2, "instances": 2}, {"robots": 3, "instances": 12}]
+    assert read_run(folder / "movers-s1.mcap")["/front"][0]["parts"] == []
     table = efficiency([folder]).table.set_index("variant")
     assert table.loc["tight-s1", "status"] == "no plan"
     assert table.loc["movers-s1", "status"] == "ok"

@@ -386,6 +386,8 @@ def test_solve_copies_against_their_exact_front(tmp_path, hospital_file) -> None
     assert done.returncode == 0, done.stderr
     summary = json.loads((out / "summary.json").read_text())
     assert summary["problem"] == "hospital-x2"
+    assert summary["parts"] == [{"robots": 2, "instances": 2}, {"robots": 3, "instances": 12}] * 2
+    assert "4 independent parts (robots/instances: 2/2, 3/12, 2/2, 3/12)" in done.stdout
     q = summary["quality"]
     assert (q["exact_points"], q["reference_points"]) == (3, 3)
     assert abs(q["hypervolume_ratio"] - 1.0) < 1e-9
