@@ -36,6 +36,7 @@ from kanoa.problem import (
     Problem,
     Robot,
 )
+from kanoa.quality import quality
 from kanoa.search import Settings, search
 from kanoa.semantics import KANOA, Job, make_job
 from kanoa.world import distances, needed_pairs
@@ -154,6 +155,7 @@ def main() -> int:
     console.print(_hospital_search(p, m, d, targets))
     console.print(_copies_search(p, targets))
     console.print(_exact_fronts(p, targets))
+    console.print(_copies_fronts(p, targets))
     console.print(_paper_sweep(targets))
     if targets.missed:
         console.print(f"targets missed: {'; '.join(targets.missed)}", markup=False)
@@ -330,6 +332,38 @@ def _copies_search(hospital: Problem, targets: Targets) -> Table:
             f"{seconds:.1f} s",
             f"{runs['prism'][1] / seconds:.1f}x" if builder != "prism" else "1",
             verdict,
+        )
+    return t
+
+
+def _copies_fronts(hospital: Problem, targets: Targets) -> Table:
+    """K disjoint hospital copies at default settings, seeds 1-5, against their exact front:
+    K + 1 points, failure 1 - 0.581557114^K, (idle, travel) = (K + j, 57K - j)."""
+    t = Table(
+        title="Hospital copies, default settings, seeds 1-5, against the exact front; targets: "
+        "exact for every seed, x8 <= 30 s, x16 <= 120 s",
+        title_justify="left",
+    )
+    for col in ("copies", "instances", "exact points per seed", "slowest search", ""):
+        t.add_column(col, justify="right")
+    for k, limit in ((4, None), (8, 30.0), (16, 120.0)):
+        p = disjoint_copies(hospital, k)
+        m = expand_mission(p)
+        d = distances(p, needed_pairs(p, m.sites))
+        exact = [(1 - 0.581557114**k, float(k + j), float(57 * k - j)) for j in range(k + 1)]
+        found, slowest = [], 0.0
+        for seed in range(1, 6):
+            start = time.perf_counter()
+            r = search(p, m, d, KANOA, Settings(seed=seed))
+            slowest = max(slowest, time.perf_counter() - start)
+            found.append(quality([c.vector for c in r.front], exact).exact_points)
+        met = all(n == k + 1 for n in found) and (limit is None or slowest <= limit)
+        t.add_row(
+            f"x{k}",
+            str(len(m.instances)),
+            " ".join(f"{n}/{k + 1}" for n in found),
+            f"{slowest:.1f} s",
+            targets.mark(f"hospital x{k} exact", met),
         )
     return t
 

@@ -14,6 +14,7 @@ from oracle import feasible_plans
 from strategies import small_problems, trade_off_problems
 
 from kanoa.allocate import all_allocations
+from kanoa.combine import combine
 from kanoa.copies import disjoint_copies
 from kanoa.evaluate import Cache, Limits, evaluate
 from kanoa.exhaustive import TooManyCandidates, exact_front
@@ -247,3 +248,30 @@ def test_a_robots_sequences_are_its_valid_permutations(problem, seed, consecutiv
         }
         assert set(got) == want
         assert math.factorial(len(mine)) >= len(got)
+
+
+@settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(trade_off_problems(max_robots=2, max_mission=3), st.integers(2, 4))
+def test_copies_front_is_the_combination_of_one_copys(problem, n) -> None:
+    """Disjoint copies of a random problem: their exact front is the exact combination of the
+    problem's own front taken n times (successes multiply, idle and travel add)."""
+    mission = expand_mission(problem)
+    table = distances(problem, needed_pairs(problem, mission.sites))
+    try:
+        one = exact_front(problem, mission, table, KANOA, max_candidates=20_000)
+        copies = disjoint_copies(problem, n)
+        m = expand_mission(copies)
+        many = exact_front(
+            copies,
+            m,
+            distances(copies, needed_pairs(copies, m.sites)),
+            KANOA,
+            max_candidates=80_000,
+        )
+    except TooManyCandidates:
+        event("too many candidates")
+        return
+    single = [(1 - v[0], v[1], v[2], ()) for v in (p.vector for p in one.points)]
+    want = [(1 - s, i, t) for s, i, t, _ in combine([single] * n)]
+    assert _same([p.vector for p in many.points], want), ([p.vector for p in many.points], want)
+    event(f"{len(one.points)} points each, {len(want)} combined")
