@@ -700,7 +700,8 @@ def greedy_seeds(
 ) -> list[np.ndarray]:
     """Constructions a person would try first, each in mission order: the nearest capable
     robots (each instance to the robots whose routes it extends least, so a robot keeps to
-    its neighbourhood), and the most reliable robots (nearest among equals)."""
+    its neighbourhood), the most reliable robots (nearest among equals), and each mission task
+    whole to the robot that would finish it first."""
     seeds = []
     for rank in ("nearest", "reliable"):
         here = {r.name: r.start for r in problem.robots}
@@ -724,7 +725,59 @@ def greedy_seeds(
         seeds.append(
             encoding.encode(allocation, route_priorities(problem, mission, distances, allocation))
         )
+    balanced = _whole_tasks_balanced(problem, mission, distances, encoding)
+    if balanced is not None:
+        seeds.append(encoding.encode(balanced))
+        seeds.append(
+            encoding.encode(balanced, route_priorities(problem, mission, distances, balanced))
+        )
     return seeds
+
+
+def _whole_tasks_balanced(
+    problem: Problem, mission: Mission, distances: Distances, encoding: DirectEncoding
+) -> Allocation | None:
+    """Each mission task whole to one robot, the one that would finish it first (list
+    scheduling by mission task): what a person does with long chains of work that must not
+    be split between robots. Joint instances go to their nearest robots. None when no robot
+    may take some mission task whole."""
+    busy = {r.name: 0.0 for r in problem.robots}  # a rough clock: travel and task times
+    here = {r.name: r.start for r in problem.robots}
+    options = dict(zip(encoding.ids, encoding.options, strict=True))
+    choice: dict[str, tuple[str, ...]] = {}
+    by_task: dict[str, list[str]] = {}
+    for inst in mission.instances:
+        by_task.setdefault(inst.mission_task, []).append(inst.id)
+    for ids in by_task.values():
+        solo = [i for i in ids if not mission.instance[i].joint]
+        for i in ids:
+            if mission.instance[i].joint:
+                choice[i] = min(
+                    options[i],
+                    key=lambda o, i=i: sum(
+                        distances(here[r], mission.instance[i].location) for r in o
+                    ),
+                )
+        if not solo:
+            continue
+        able = [r for r in busy if all((r,) in options[i] for i in solo)]
+        if not able:
+            return None
+
+        def finish(r: str, solo: list[str] = solo) -> float:
+            robot, at, t = problem.robot[r], here[r], busy[r]
+            for i in solo:
+                inst = mission.instance[i]
+                t += distances(at, inst.location) / robot.velocity + robot.skills[inst.type].time
+                at = inst.location
+            return t
+
+        best = min(able, key=finish)
+        busy[best] = finish(best)
+        here[best] = mission.instance[solo[-1]].location
+        for i in solo:
+            choice[i] = (best,)
+    return Allocation(tuple((i, choice[i]) for i in encoding.ids))
 
 
 def route_priorities(

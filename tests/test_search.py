@@ -429,3 +429,28 @@ def test_independent_parts_planned_well_apart_are_put_together(hospital_file) ->
     direct = DirectEncoding(m, reachable_rules(p, m, d, KANOA))
     for c in result.front:
         assert direct.decode(np.array(c.genes)) == (c.allocation, c.orders)
+
+
+def test_the_scaling_sweeps_largest_variants_get_a_front() -> None:
+    """48 instances: two cleaners over two rooms' chains of eight patient jobs (time 120),
+    and eight wings (time 40 and 100). Each has a feasible plan (for the chains: each cleaner
+    one room's whole chain, failure 0.383, idle 0, travel 30); the search must find one at the
+    sweep's own modest settings."""
+    from conftest import ROOT
+
+    from runner.sweep import expand, load_sweep
+
+    wanted = {
+        "chains-depth8-t120-s1",
+        "wings-tasks8-robots8-t40-s1",
+        "wings-tasks8-robots8-t100-s1",
+    }
+    variants = [v for v in expand(load_sweep(ROOT / "sweeps" / "scaling.yaml")) if v.name in wanted]
+    assert {v.name for v in variants} == wanted
+    for v in variants:
+        p = v.problem
+        m = expand_mission(p)
+        result = search(p, m, distances(p, needed_pairs(p, m.sites)), KANOA, v.settings)
+        assert result.front, v.name
+        if v.name.startswith("chains"):
+            assert [c.vector[1:] for c in result.front] == [(0.0, 30.0)]
