@@ -333,20 +333,6 @@ class _OwnRules:
     preds: tuple[frozenset[int], ...]
     groups: tuple[frozenset[int], ...]
 
-    def allowed(self, placed: frozenset[int]) -> Iterator[int]:
-        """The instances that may come next after `placed`."""
-        # a group that is begun but not finished must be continued: the smallest (laminar)
-        begun = [g for g in self.groups if g & placed and not g <= placed]
-        within = min(begun, key=len) if begun else None
-        for k in range(len(self.mine)):
-            if (
-                k in placed
-                or not self.preds[k] <= placed
-                or (within is not None and k not in within)
-            ):
-                continue
-            yield k
-
 
 def _own_rules(
     mission: Mission, allocation: Allocation, robot: str, consecutive: bool
@@ -382,27 +368,21 @@ def robot_sequences(
     limit: int | None = None,
 ) -> list[tuple[str, ...]]:
     """Every order of one robot's instances that keeps the ordered and consecutive rules among
-    them (in the order a depth-first search meets them): what a robot's order can be before the
+    them (in a fixed order): what a robot's order can be before the
     other robots' orders are known (they add joint and deadlock constraints). With `limit`, the
     search stops after limit + 1 orders (more than the caller wants)."""
-    rules = _own_rules(mission, allocation, robot, consecutive)
-    mine = rules.mine
-    out: list[tuple[str, ...]] = []
-    seq: list[int] = []
-
-    def extend(placed: frozenset[int]) -> None:
-        if limit is not None and len(out) > limit:
-            return
-        if len(seq) == len(mine):
-            out.append(tuple(mine[k] for k in seq))
-            return
-        for k in rules.allowed(placed):
-            seq.append(k)
-            extend(placed | {k})
-            seq.pop()
-
-    extend(frozenset())
-    return out
+    # every route costs nothing here: RouteCosts lists them all, by the same rules it prices
+    routes = RouteCosts(
+        mission,
+        robot,
+        allocation.tasks.get(robot, ()),
+        "\0start",
+        lambda a, b: 0.0,
+        consecutive=consecutive,
+    )
+    mine = allocation.tasks.get(robot, ())
+    listed = routes.sequences(mine)
+    return [seq for _, seq in itertools.islice(listed, None if limit is None else limit + 1)]
 
 
 class RouteCosts:
