@@ -428,7 +428,7 @@ class RouteCosts:
     def _mask(self, instances: Sequence[str]) -> int:
         return sum(1 << self.index[x] for x in instances)
 
-    def _next(self, left: int, last: int) -> list[int]:
+    def next_steps(self, left: int, last: int) -> list[int]:
         """What may come next with `left` to do after `last` (-1: nothing done yet)."""
         within = left
         if last >= 0:
@@ -454,7 +454,7 @@ class RouteCosts:
         else:
             here = self.hop[self._here(last)]
             best = math.inf
-            for k in self._next(left, last):
+            for k in self.next_steps(left, last):
                 best = min(best, here[self.loc[k]] + self.rest(left & ~(1 << k), k))
         if self.max_states is not None and len(self.memo) >= self.max_states:
             raise OverflowError(f"more than {self.max_states:,} states of a robot's own orders")
@@ -480,7 +480,7 @@ class RouteCosts:
                 yield cost, tuple(self.universe[k] for k in seq)
                 continue
             here = self.hop[self._here(last)]
-            for k in self._next(left, last):
+            for k in self.next_steps(left, last):
                 now = left & ~(1 << k)
                 step = cost + here[self.loc[k]]
                 rest = self.rest(now, k)

@@ -34,6 +34,7 @@ from pymoo.algorithms.moo.nsga2 import NSGA2
 from pymoo.core.crossover import Crossover
 from pymoo.core.duplicate import ElementwiseDuplicateElimination
 from pymoo.core.mutation import Mutation
+from pymoo.core.population import Population
 from pymoo.core.problem import Problem as PymooProblem
 from pymoo.core.repair import Repair
 from pymoo.core.sampling import Sampling
@@ -58,6 +59,7 @@ from kanoa.evaluate import (
     evaluate,
     run_check,
 )
+from kanoa.improve import OrderImprover, order_priorities
 from kanoa.instances import Mission
 from kanoa.orders import OrderRules, Orders, order_rules, orders_by_priority, random_orders
 from kanoa.parts import independent_parts
@@ -85,7 +87,9 @@ class Settings:
     # (under a millisecond each) most of a search is Python outside the checks: eight hospital
     # copies took 11.4 s with 2 processes against 7.5-8.1 s with 1, so 1 is the default.
     jobs: int = 1
-    stall: int = 8  # stop once the front has not changed for this many generations
+    stall: int = 8  # stop after this many generations without progress (see _Progress)
+    # direct: improve the orders of the candidates each generation keeps (kanoa/improve.py)
+    local_search: bool = True
     builder: str = "explicit"  # how cluster models reach Storm (kanoa.evaluate.BUILDERS)
 
 
@@ -144,6 +148,18 @@ class SearchResult:
     @property
     def cache_hit_rate(self) -> float:
         return self.cache_hits / self.cache_lookups if self.cache_lookups else 0.0
+
+
+def sized_settings(problem: Problem, mission: Mission) -> tuple[int, int]:
+    """The default population and most generations for a problem: from the size of its
+    largest independent part (kanoa/parts.py; parts are searched side by side, and combined),
+    32 and 100 up to 32 instances, then growing with the part: 48 at 64 instances, 80 at 128,
+    at most 96; generations one per instance from 100 on. The stall rule (_Progress) usually
+    ends a search well before."""
+    rules = allocation_rules(problem, mission)
+    n = max((len(p.instances) for p in independent_parts(problem, mission, rules)), default=0)
+    population = 32 if n <= 32 else min(96, 32 + 4 * ((n - 32) // 8))
+    return population, max(100, n)
 
 
 def reference_point(points: Sequence[tuple[float, float, float]]) -> tuple[float, float, float]:
@@ -947,6 +963,76 @@ def recombine_parts(target: PlanSearch) -> int:
     return len(target.archive) - before
 
 
+class _Progress:
+    """When a search has stopped learning: generations in a row in which its front (the
+    objective vectors, so also its hypervolume) did not change and the share of feasible
+    candidates in the population did not rise above its best. A search whose population is
+    still becoming feasible is learning even while its front stands still."""
+
+    def __init__(self) -> None:
+        self.front: list[tuple[float, float, float]] = []
+        self.feasible = -1.0
+        self.idle = 0  # generations without progress
+
+    def stalled(self, front: Sequence[Candidate], pop: Any, stall: int) -> bool:
+        vectors = [_rounded(c.vector) for c in front]  # type: ignore[arg-type]
+        share = float(np.mean([ind.CV[0] <= 0 for ind in pop])) if len(pop) else 0.0
+        if vectors != self.front or share > self.feasible + 1e-12:
+            self.front, self.idle = vectors, 0
+            self.feasible = max(self.feasible, share)
+        else:
+            self.idle += 1
+        return self.idle >= stall
+
+
+def improve_survivors(
+    algorithm: Any, target: PlanSearch, improver: OrderImprover, done: set[Any]
+) -> int:
+    """The memetic step: the orders of each candidate the generation kept, improved with its
+    allocation fixed (kanoa/improve.py), checked like any candidate, and put in its place in
+    the population (its genes too: what the population passes on) when no worse. Each plan is
+    improved once. Returns how many candidates were replaced."""
+    enc = target.encoding
+    if not isinstance(enc, DirectEncoding) or target.semantics.predecessor_clock:
+        return 0
+    pop = algorithm.pop
+    trials: list[tuple[int, np.ndarray]] = []
+    for k, ind in enumerate(pop):
+        allocation, orders = enc.decode(ind.X)
+        c = target.seen.get((allocation, orders))
+        if (allocation, orders) in done or c is None or c.evaluation is None:
+            continue
+        done.add((allocation, orders))
+        better = improver.improve(allocation, orders)
+        if better == orders:
+            continue
+        done.add((allocation, better))
+        rank = order_priorities(
+            target.kanoa, target.mission, target.distances, allocation, better, target.semantics
+        )
+        if rank is None:
+            continue
+        x = np.array(ind.X, dtype=float)
+        x[enc.n :] = [rank[i] for i in enc.ids]
+        if enc.decode(x) == (allocation, better):
+            trials.append((k, x))
+    if not trials:
+        return 0
+    new = Population.new("X", np.array([x for _, x in trials]))
+    algorithm.evaluator.eval(target, new, skip_already_evaluated=False)
+    replaced = 0
+    for (k, _), ind in zip(trials, new, strict=True):
+        old = pop[k]
+        if ind.CV[0] < old.CV[0] or (
+            ind.CV[0] == old.CV[0] == 0 and np.all(ind.F <= old.F) and np.any(ind.F < old.F)
+        ):
+            pop[k] = ind
+            replaced += 1
+    if replaced:  # rank and crowding again, which the next tournament reads
+        algorithm.pop = algorithm.survival.do(target, pop, n_survive=len(pop), algorithm=algorithm)
+    return replaced
+
+
 def _run(
     algorithm: Any,
     target: PlanSearch,
@@ -963,12 +1049,15 @@ def _run(
     )
     stats: list[GenerationStats] = []
     interrupted = False
-    last_front: list[tuple[float, float, float]] = []
-    unchanged = 0
+    progress = _Progress()
+    improved: set[Any] = set()
+    improver = OrderImprover(target.kanoa, mission, distances, target.semantics)
     try:
         while algorithm.has_next():
             target.generation = algorithm.n_gen or 0
             algorithm.next()
+            if settings.local_search:
+                improve_survivors(algorithm, target, improver, improved)
             front = pareto_front(target.archive)
             best = front[0].vector if front else None
             ref = evaluated_reference(target.archive)
@@ -995,13 +1084,8 @@ def _run(
                 break
             if should_stop is not None and should_stop():
                 break
-            vectors = [_rounded(c.vector) for c in front]  # type: ignore[arg-type]
-            if vectors != last_front:
-                last_front, unchanged = vectors, 0
-            else:
-                unchanged += 1
-                if settings.stall and unchanged >= settings.stall:
-                    break
+            if settings.stall and progress.stalled(front, algorithm.pop, settings.stall):
+                break
     except KeyboardInterrupt:
         interrupted = True
     front = pareto_front(target.archive)

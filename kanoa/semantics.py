@@ -15,7 +15,7 @@ same job, so they cannot disagree about times.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -136,29 +136,10 @@ def make_job(
     semantics: Semantics,
 ) -> Job:
     """The scheduling job of one cluster for the given robot orders."""
-    robots = []
-    for name in cluster.robots:
-        robot = problem.robot[name]
-        here = robot.start
-        steps = []
-        for inst_id in orders.of.get(name, ()):
-            inst = mission.instance[inst_id]
-            distance = distances(here, inst.location)
-            cap = robot.skills[inst.type]
-            steps.append(
-                Step(
-                    inst_id,
-                    inst.type,
-                    inst.location,
-                    here,
-                    semantics.hop_cost(distance),
-                    semantics.travel_time(distance, robot.velocity),
-                    semantics.duration(cap.time),
-                    cap.success,
-                )
-            )
-            here = inst.location
-        robots.append(RobotSteps(name, robot.start, tuple(steps)))
+    robots = [
+        robot_steps(problem, mission, distances, name, orders.of.get(name, ()), semantics)
+        for name in cluster.robots
+    ]
     inside = {i for r in robots for i in (s.instance for s in r.steps)}
     order = {r: k for k, r in enumerate(cluster.robots)}
     partners = {i: tuple(sorted(allocation.of[i], key=order.__getitem__)) for i in sorted(inside)}
@@ -175,6 +156,38 @@ def make_job(
         time_available,
         semantics.max_idle(problem),
     )
+
+
+def robot_steps(
+    problem: Problem,
+    mission: Mission,
+    distances: Distances,
+    name: str,
+    order: Sequence[str],
+    semantics: Semantics,
+) -> RobotSteps:
+    """One robot's steps along its order, from its start."""
+    robot = problem.robot[name]
+    here = robot.start
+    steps = []
+    for inst_id in order:
+        inst = mission.instance[inst_id]
+        distance = distances(here, inst.location)
+        cap = robot.skills[inst.type]
+        steps.append(
+            Step(
+                inst_id,
+                inst.type,
+                inst.location,
+                here,
+                semantics.hop_cost(distance),
+                semantics.travel_time(distance, robot.velocity),
+                semantics.duration(cap.time),
+                cap.success,
+            )
+        )
+        here = inst.location
+    return RobotSteps(name, robot.start, tuple(steps))
 
 
 @dataclass(frozen=True)

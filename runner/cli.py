@@ -82,18 +82,29 @@ def build_parser() -> argparse.ArgumentParser:
         type=_positive,
         help="exhaustive: most allocations plus order sets to enumerate (default 5,000,000)",
     )
-    sv.add_argument("--population", type=_positive, help="population size (default 32)")
+    sv.add_argument(
+        "--population",
+        type=_positive,
+        help="population size (default from the size of the largest independent part: 32 up "
+        "to 32 instances, 80 at 128, at most 96)",
+    )
     sv.add_argument(
         "--generations",
         type=_positive,
-        default=100,
-        help="most generations (the search stops earlier once the front is stable)",
+        help="most generations (default 100, or one per instance of the largest part); the "
+        "search stops earlier once it stops making progress",
     )
     sv.add_argument(
         "--stall",
         type=_count,
         default=8,
-        help="stop once the front is unchanged this many generations (0: never; default 8)",
+        help="stop after this many generations in which neither the front changed nor the "
+        "population's feasible share rose (0: never; default 8)",
+    )
+    sv.add_argument(
+        "--no-local-search",
+        action="store_true",
+        help="direct: do not improve the kept candidates' orders (the memetic step)",
     )
     sv.add_argument(
         "--seed", type=_search_seed, default=1, help="random seed, 0..2**32-1 (default 1)"
@@ -288,6 +299,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 population=args.population,
                 generations=args.generations,
                 stall=args.stall,
+                local_search=not args.no_local_search,
                 seed=args.seed,
                 time_limit=args.time_limit,
                 semantics=args.semantics,

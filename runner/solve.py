@@ -33,6 +33,7 @@ from kanoa.search import (
     hypervolume,
     reference_point,
     search,
+    sized_settings,
 )
 from kanoa.semantics import Semantics, semantics_named
 from kanoa.world import Distances, distances, needed_pairs
@@ -64,9 +65,10 @@ def solve_command(
     *,
     strategy: str,
     population: int | None,
-    generations: int,
+    generations: int | None,
     seed: int,
     stall: int = 8,
+    local_search: bool = True,
     time_limit: float | None,
     semantics: str,
     out: str | None,
@@ -91,11 +93,13 @@ def solve_command(
     sem = semantics_named(semantics)
     table = distances(problem, needed_pairs(problem, mission.sites))
     c = problem.constraints
+    sized_population, sized_generations = sized_settings(problem, mission)
     settings = Settings(
         strategy=strategy,
-        population=population or c.population or 32,
-        generations=generations,
+        population=population or c.population or sized_population,
+        generations=generations or sized_generations,
         stall=stall,
+        local_search=local_search,
         seed=seed,
         time_limit=time_limit,
         allocations=allocations or c.allocations or 30,

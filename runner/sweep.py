@@ -130,7 +130,7 @@ from kanoa.problem import (
     TaskLimit,
 )
 from kanoa.problem import Path as Edge
-from kanoa.search import STRATEGIES, Settings
+from kanoa.search import STRATEGIES, Settings, sized_settings
 from kanoa.semantics import SEMANTICS
 from kanoa.validate import validate
 from runner.front_file import read_front
@@ -172,6 +172,7 @@ SEARCH_KEYS = (
     "allocations",
     "orders",
     "stall",
+    "local_search",
     "time_limit",
     "jobs",
     "builder",
@@ -193,8 +194,6 @@ _TAG = {
 }
 _SAFE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]*\Z")
 _WING_COLUMNS = 4
-_DEFAULT_GENERATIONS = Settings().generations  # as `kanoa solve`
-_DEFAULT_POPULATION = Settings().population
 _DEFAULT_ALLOCATIONS = 30
 # numpy's generators (pymoo's search) take seeds in 0..2**32-1 only, as `kanoa solve --seed`.
 MAX_SEED = 2**32 - 1
@@ -354,6 +353,8 @@ def settings_of(search: Mapping[str, Any], seed: int) -> Settings:
         orders=search["orders"],
         jobs=search.get("jobs", 1),
         stall=search["stall"],
+        # recordings made before the memetic step have no "local_search": they had none
+        local_search=search.get("local_search", False),
         # recordings made before the explicit builder have no "builder": theirs was PRISM
         builder=search.get("builder", "prism"),
     )
@@ -835,6 +836,8 @@ def _search(doc: _Doc, value: Any, path: YamlPath) -> dict[str, Any]:
             out[key] = doc.integer(v, here, 2)  # NSGA-II needs two parents
         elif key == "stall":
             out[key] = doc.integer(v, here, 0)
+        elif key == "local_search":
+            out[key] = doc.boolean(v, here)
         else:
             out[key] = doc.integer(v, here, 1)
     return out
@@ -1014,7 +1017,6 @@ def _expand_spec(doc: _Doc, sweep: Sweep, spec: VariantSpec) -> list[Variant]:
     base = sweep.problems[spec.problem_path]
     start = _subset(doc, base, spec)
     start = _edit_constraints(doc, start, spec)
-    search = _resolved_search(base, spec.search)
     limits = dict(spec.limits)
     layout = _layout(base)
     out: list[Variant] = []
@@ -1029,6 +1031,7 @@ def _expand_spec(doc: _Doc, sweep: Sweep, spec: VariantSpec) -> list[Variant]:
         tags = [f"{_TAG[a.kind]}{a.values[k]}" for a, k in sorted(combo, key=_file_order(spec))]
         name = "-".join([spec.name, *tags])
         problem = _finish(doc, base, spec, work, name, combo)
+        search = _resolved_search(base, spec.search, problem)
         edits: dict[str, Any] = {}
         if spec.mission is not None:
             edits["mission"] = list(spec.mission)
@@ -1085,16 +1088,23 @@ def _combinations(axes: Axes) -> list[tuple[tuple[Axis, int], ...]]:
     return [sum(choice, ()) for choice in itertools.product(*steps)]
 
 
-def _resolved_search(base: Problem, search: Mapping[str, Any]) -> dict[str, Any]:
+def _resolved_search(base: Problem, search: Mapping[str, Any], problem: Problem) -> dict[str, Any]:
+    """Every search setting of a variant; population and generations, when the sweep does
+    not give them, as `kanoa solve` sizes them for the variant's problem."""
     c = base.constraints
+    if "population" in search and "generations" in search:
+        sized = (search["population"], search["generations"])
+    else:
+        sized = sized_settings(problem, expand_mission(problem))
     return {
         "strategy": search.get("strategy", "direct"),
-        "population": search.get("population", c.population or _DEFAULT_POPULATION),
-        "generations": search.get("generations", _DEFAULT_GENERATIONS),
+        "population": search.get("population", c.population or sized[0]),
+        "generations": search.get("generations", sized[1]),
         "semantics": search.get("semantics", "kanoa"),
         "allocations": search.get("allocations", c.allocations or _DEFAULT_ALLOCATIONS),
         "orders": search.get("orders", 10),
         "stall": search.get("stall", Settings().stall),
+        "local_search": search.get("local_search", Settings().local_search),
         "time_limit": search.get("time_limit"),
         "jobs": search.get("jobs", 1),  # sweeps run variants side by side
         "builder": search.get("builder", "explicit"),

@@ -453,4 +453,37 @@ def test_the_scaling_sweeps_largest_variants_get_a_front() -> None:
         result = search(p, m, distances(p, needed_pairs(p, m.sites)), KANOA, v.settings)
         assert result.front, v.name
         if v.name.startswith("chains"):
-            assert [c.vector[1:] for c in result.front] == [(0.0, 30.0)]
+            assert (0.0, 30.0) in [c.vector[1:] for c in result.front]
+
+
+def test_the_stall_rule_waits_while_the_feasible_share_rises() -> None:
+    """_Progress: generations in a row with the same front and no new best feasible share."""
+    from types import SimpleNamespace
+
+    from kanoa.search import _Progress
+
+    def pop(feasible: int, n: int = 4) -> list[SimpleNamespace]:
+        return [SimpleNamespace(CV=np.array([0.0 if k < feasible else 0.5])) for k in range(n)]
+
+    front = [SimpleNamespace(vector=(0.5, 1.0, 10.0))]
+    progress = _Progress()
+    seen = [progress.stalled(front, pop(share), stall=2) for share in (1, 1, 2, 2, 3, 3, 3, 2)]
+    # the front never changes; the share rises at generations 3 and 5 and resets the count
+    assert seen == [False, False, False, False, False, False, True, True]
+    moved = [SimpleNamespace(vector=(0.4, 1.0, 10.0))]
+    assert progress.stalled(moved, pop(1), stall=2) is False  # a new front is progress
+
+
+def test_default_settings_grow_with_the_largest_part(hospital_file) -> None:
+    from conftest import ROOT
+
+    from kanoa.search import sized_settings
+
+    hospital = parse_file(hospital_file)
+    for p, expected in (
+        (hospital, (32, 100)),
+        (disjoint_copies(hospital, 16), (32, 100)),  # 16 parts of 14 instances or fewer
+        (parse_file(ROOT / "sweeps" / "large" / "floor24.mydsl"), (48, 100)),
+        (parse_file(ROOT / "sweeps" / "large" / "floor48.mydsl"), (80, 128)),
+    ):
+        assert sized_settings(p, expand_mission(p)) == expected, p.name

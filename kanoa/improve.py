@@ -1,0 +1,265 @@
+"""Better robot orders for a fixed allocation: the search's local step (a memetic step).
+
+With the allocation fixed, every cluster's orders can be improved on their own: clusters share
+no robot and no rule. Under the `kanoa` semantics the earliest-start schedule (spec §4) gives a
+cluster's idle, travel and end exactly, so moves are scored without a model; whatever this
+module proposes is then checked by Storm like any other candidate.
+
+- A cluster of one robot has no idle: its best order is the cheapest route that keeps the
+  rules, found exactly by `RouteCosts` (a dynamic programme) when the robot's instances are
+  few enough, else by the moves below.
+- A larger cluster is improved by first-improvement local search: move one block of a robot's
+  order (its consecutive run of one mission task's instances) or one instance to another place
+  in the same order. A move is taken when it brings the cluster nearer to fitting the time
+  available and max idle, or, when the cluster fits, when it lowers idle or travel without
+  raising the other.
+
+Under `kanoa-2022`, whose schedules depend on the firing order, nothing is changed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from kanoa.allocate import Allocation
+from kanoa.cluster import Cluster, cluster_robots
+from kanoa.instances import Mission
+from kanoa.orders import Orders, RouteCosts
+from kanoa.problem import Problem
+from kanoa.semantics import Job, Semantics, earliest_schedule, make_job, robot_steps
+from kanoa.world import Distances
+
+EXACT_STATES = 20_000  # most states of a robot's route programme before moves take over
+EPS = 1e-9
+
+
+@dataclass(frozen=True)
+class Score:
+    """A cluster's orders as the earliest schedule has them."""
+
+    excess: float  # how far over the time available and max idle (0: fits)
+    idle: float
+    travel: float
+
+    def better_than(self, other: Score) -> bool:
+        if self.excess < other.excess - EPS:
+            return True
+        if self.excess > other.excess + EPS:
+            return False
+        return (
+            self.idle <= other.idle + EPS
+            and self.travel <= other.travel + EPS
+            and (self.idle < other.idle - EPS or self.travel < other.travel - EPS)
+        )
+
+
+def score(job: Job) -> Score | None:
+    """None when the orders wait on each other (a deadlock)."""
+    schedule = earliest_schedule(job)
+    if schedule is None:
+        return None
+    latest = max((t[-1].end for t in schedule.values() if t), default=0)
+    idles = [sum(t.start - t.arrive for t in steps) for steps in schedule.values()]
+    excess = max(latest - job.time_available, 0) / max(job.time_available, 1)
+    if job.max_idle is not None:
+        excess += max(max(idles, default=0) - job.max_idle, 0) / max(job.max_idle, 1)
+    return Score(excess, float(sum(idles)), job.travel_cost)
+
+
+class OrderImprover:
+    """Improves orders for one problem; keeps what repeats across candidates (each robot's
+    route programme per instance set, the steps of its hops)."""
+
+    def __init__(
+        self,
+        problem: Problem,
+        mission: Mission,
+        distances: Distances,
+        semantics: Semantics,
+        *,
+        budget: int = 60,
+    ) -> None:
+        self.problem, self.mission, self.distances = problem, mission, distances
+        self.semantics = semantics
+        self.budget = budget  # schedules computed per cluster
+        self._routes: dict[tuple[str, frozenset[str]], RouteCosts] = {}
+        self._hop: dict[tuple[str, str], float] = {}
+
+    def hop(self, a: str, b: str) -> float:
+        got = self._hop.get((a, b))
+        if got is None:
+            got = self._hop[a, b] = self.semantics.hop_cost(self.distances(a, b))
+        return got
+
+    def route_cost(self, robot: str, seq: Sequence[str]) -> float:
+        here, cost = self.problem.robot[robot].start, 0.0
+        for x in seq:
+            at = self.mission.instance[x].location
+            cost += self.hop(here, at)
+            here = at
+        return cost
+
+    def routes(self, robot: str, seq: Sequence[str]) -> RouteCosts:
+        key = (robot, frozenset(seq))
+        got = self._routes.get(key)
+        if got is None:
+            got = self._routes[key] = RouteCosts(
+                self.mission,
+                robot,
+                seq,
+                self.problem.robot[robot].start,
+                self.hop,
+                consecutive=self.semantics.consecutive,
+                max_states=EXACT_STATES,
+            )
+        return got
+
+    def improve(self, allocation: Allocation, orders: Orders) -> Orders:
+        """Orders at least as good as `orders` in every cluster (the same when none is
+        found)."""
+        if self.semantics.predecessor_clock:  # kanoa-2022: not the earliest schedule's
+            return orders
+        new = dict(orders.of)
+        for cluster in cluster_robots(self.mission, allocation):
+            new.update(self._cluster(allocation, cluster, new))
+        return Orders(tuple((r, tuple(new[r])) for r, _ in orders.sequences))
+
+    def _cluster(
+        self, allocation: Allocation, cluster: Cluster, orders: dict[str, tuple[str, ...]]
+    ) -> dict[str, tuple[str, ...]]:
+        mine = {r: orders[r] for r in cluster.robots if r in orders}
+        job = make_job(
+            self.problem,
+            self.mission,
+            self.distances,
+            allocation,
+            cluster,
+            Orders.of_mapping(mine),
+            self.semantics,
+        )
+        best = score(job)
+        if best is None:
+            return mine
+        if len(mine) == 1:  # no idle: the cheapest route that keeps the rules, if it is known
+            ((r, seq),) = mine.items()
+            try:
+                cheapest = next(self.routes(r, seq).sequences(seq), None)
+            except OverflowError:
+                self._routes.pop((r, frozenset(seq)), None)
+                cheapest = None
+            if cheapest is not None:
+                if cheapest[1] == seq:
+                    return mine
+                trial = self._with(job, r, cheapest[1])
+                s = score(trial)
+                return {r: cheapest[1]} if s is not None and s.better_than(best) else mine
+        # first improvement over moves that shorten a robot's route; the schedule decides
+        spent = 0
+        improved = True
+        while improved and spent < self.budget:
+            improved = False
+            for r in list(mine):
+                cost = self.route_cost(r, mine[r])
+                routes = self.routes(r, mine[r])
+                for seq in _moves(self.mission, mine[r]):
+                    if self.route_cost(r, seq) >= cost - EPS or not _keeps_rules(routes, seq):
+                        continue
+                    spent += 1
+                    trial_orders = {**mine, r: seq}
+                    trial = self._with(job, r, seq)
+                    s = score(trial)
+                    if s is not None and s.better_than(best):
+                        mine, best, job, improved = trial_orders, s, trial, True
+                        break
+                    if spent >= self.budget:
+                        break
+                if improved or spent >= self.budget:
+                    break
+        return mine
+
+    def _with(self, job: Job, robot: str, order: tuple[str, ...]) -> Job:
+        """`job` with `robot` doing the same instances in `order` (the same partners and
+        predecessors)."""
+        fresh = robot_steps(
+            self.problem, self.mission, self.distances, robot, order, self.semantics
+        )
+        robots = tuple(fresh if r.robot == robot else r for r in job.robots)
+        return dataclasses.replace(job, robots=robots)
+
+
+def improve_orders(
+    problem: Problem,
+    mission: Mission,
+    distances: Distances,
+    allocation: Allocation,
+    orders: Orders,
+    semantics: Semantics,
+) -> Orders:
+    """`OrderImprover(...).improve` once."""
+    return OrderImprover(problem, mission, distances, semantics).improve(allocation, orders)
+
+
+def _moves(mission: Mission, seq: tuple[str, ...]) -> list[tuple[str, ...]]:
+    """Every order made by moving one block (a run of one mission task's instances) or one
+    instance elsewhere in `seq`; blocks first."""
+    blocks: list[list[str]] = []
+    for x in seq:
+        task = mission.instance[x].mission_task
+        if blocks and mission.instance[blocks[-1][0]].mission_task == task:
+            blocks[-1].append(x)
+        else:
+            blocks.append([x])
+    out: list[tuple[str, ...]] = []
+    seen = {seq}
+    for units in ([tuple(b) for b in blocks], [(x,) for x in seq]):
+        for k, unit in enumerate(units):
+            rest = units[:k] + units[k + 1 :]
+            for p in range(len(rest) + 1):
+                if p == k:
+                    continue
+                new = tuple(x for u in (*rest[:p], unit, *rest[p:]) for x in u)
+                if new not in seen:
+                    seen.add(new)
+                    out.append(new)
+    return out
+
+
+def _keeps_rules(routes: RouteCosts, seq: Sequence[str]) -> bool:
+    """The robot's own rules (predecessors first, consecutive groups unbroken) hold."""
+    left = (1 << len(routes.universe)) - 1
+    last = -1
+    for x in seq:
+        k = routes.index[x]
+        if k not in routes.next_steps(left, last):
+            return False
+        left &= ~(1 << k)
+        last = k
+    return True
+
+
+def order_priorities(
+    problem: Problem,
+    mission: Mission,
+    distances: Distances,
+    allocation: Allocation,
+    orders: Orders,
+    semantics: Semantics,
+) -> dict[str, float] | None:
+    """Priority keys in [0, 1) under which `kanoa.orders.orders_by_priority` decodes `orders`
+    (instances by their start in the earliest schedule); None on a deadlock."""
+    start: dict[str, tuple[int, int]] = {}
+    for cluster in cluster_robots(mission, allocation):
+        job = make_job(problem, mission, distances, allocation, cluster, orders, semantics)
+        schedule = earliest_schedule(job)
+        if schedule is None:
+            return None
+        for r in job.robots:
+            for k, (step, t) in enumerate(zip(r.steps, schedule[r.robot], strict=True)):
+                got = start.get(step.instance, (t.start, k))
+                start[step.instance] = max(got, (t.start, k))
+    place = {inst.id: k for k, inst in enumerate(mission.instances)}
+    ranked = sorted(start, key=lambda i: (*start[i], place[i]))
+    n = max(len(ranked), 1)
+    return {i: (k + 0.5) / n for k, i in enumerate(ranked)}

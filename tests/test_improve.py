@@ -1,0 +1,127 @@
+"""kanoa/improve.py: the search's local step over robot orders, with the allocation fixed.
+
+Oracles: real Storm evaluations (kanoa.evaluate) of the orders before and after, and every
+valid order of a lone robot listed by kanoa.orders.robot_sequences."""
+
+from __future__ import annotations
+
+import dataclasses
+
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
+from strategies import small_problems
+
+from kanoa.allocate import Allocation, allocations
+from kanoa.cluster import cluster_robots
+from kanoa.evaluate import evaluate
+from kanoa.improve import OrderImprover, order_priorities, score
+from kanoa.instances import expand_mission
+from kanoa.language import parse_file
+from kanoa.orders import Orders, check_orders, orders_by_priority, random_orders, robot_sequences
+from kanoa.problem import Problem, ProblemError
+from kanoa.semantics import KANOA, KANOA_2022, make_job
+from kanoa.world import distances, needed_pairs
+
+SLOW = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+
+
+def _setup(problem: Problem, seed: int, time: int | None = None):
+    if time is not None:
+        c = dataclasses.replace(problem.constraints, time_available=time)
+        problem = dataclasses.replace(problem, constraints=c)
+    mission = expand_mission(problem)
+    table = distances(problem, needed_pairs(problem, mission.sites))
+    try:
+        allocation = allocations(problem, 1, seed)[0]
+    except ProblemError:  # no allocation keeps the problem's rules
+        assume(False)
+    orders = random_orders(mission, allocation, 1, seed=seed)[0]
+    return problem, mission, table, allocation, orders
+
+
+@SLOW
+@given(small_problems(max_robots=3, max_mission=4), st.integers(0, 1000), st.sampled_from([25, 60]))
+def test_improved_orders_keep_the_rules_and_are_no_worse_under_storm(
+    problem: Problem, seed: int, time: int
+) -> None:
+    problem, mission, table, allocation, orders = _setup(problem, seed, time)
+    better = OrderImprover(problem, mission, table, KANOA).improve(allocation, orders)
+    assert check_orders(mission, allocation, better)
+    before = evaluate(problem, mission, table, allocation, orders, KANOA)
+    after = evaluate(problem, mission, table, allocation, better, KANOA)
+    if before.feasible:
+        assert after.feasible
+        a, b = after.objectives, before.objectives
+        assert abs(a.failure_probability - b.failure_probability) < 1e-12
+        assert a.idle <= b.idle + 1e-9 and a.travel <= b.travel + 1e-9
+    if better != orders:  # some cluster got strictly better by the earliest schedule
+        gains = []
+        for cluster in cluster_robots(mission, allocation):
+            old = score(make_job(problem, mission, table, allocation, cluster, orders, KANOA))
+            new = score(make_job(problem, mission, table, allocation, cluster, better, KANOA))
+            assert new is not None and old is not None
+            assert not old.better_than(new)
+            gains.append(new.better_than(old))
+        assert any(gains)
+
+
+@SLOW
+@given(small_problems(max_robots=2, max_mission=3, global_rules=False), st.integers(0, 1000))
+def test_a_lone_robot_gets_its_cheapest_valid_route(problem: Problem, seed: int) -> None:
+    problem, mission, table, allocation, orders = _setup(problem, seed, time=10_000)
+    better = OrderImprover(problem, mission, table, KANOA).improve(allocation, orders)
+    for cluster in cluster_robots(mission, allocation):
+        if len(cluster.robots) != 1:
+            continue
+        (r,) = cluster.robots
+        start = problem.robot[r].start
+
+        def cost(seq: tuple[str, ...], start: str = start) -> float:
+            here, total = start, 0.0
+            for x in seq:
+                total += table(here, mission.instance[x].location)
+                here = mission.instance[x].location
+            return total
+
+        cheapest = min(cost(s) for s in robot_sequences(mission, allocation, r))
+        assert abs(cost(better.of[r]) - cheapest) < 1e-9
+
+
+@SLOW
+@given(small_problems(max_robots=3, max_mission=4), st.integers(0, 1000))
+def test_order_priorities_decode_to_the_orders(problem: Problem, seed: int) -> None:
+    problem, mission, table, allocation, orders = _setup(problem, seed)
+    rank = order_priorities(problem, mission, table, allocation, orders, KANOA)
+    assert rank is not None  # random_orders never deadlock
+    assert orders_by_priority(mission, allocation, rank) == orders
+
+
+def test_the_original_semantics_is_left_alone(hospital_file) -> None:
+    problem, mission, table, allocation, orders = _setup(parse_file(hospital_file), 3)
+    same = OrderImprover(problem, mission, table, KANOA_2022).improve(allocation, orders)
+    assert same == orders
+
+
+def test_a_long_way_round_is_shortened(hospital_file) -> None:
+    """r3 crossing the floor twice (rooms 2, 5, 3, 4: travel 56): from its dock the cheapest
+    way is rooms 5, 4, 2, 3 (26)."""
+    problem = parse_file(hospital_file)
+    mission = expand_mission(problem)
+    table = distances(problem, needed_pairs(problem, mission.sites))
+    seq = {
+        "r3": tuple(f"m{k}{s}" for k in (3, 6, 4, 5) for s in ("/0", "/1/0", "/1/1")),
+        "r1": ("m1", "m2"),
+        "r2": ("m1", "m2"),
+    }
+    allocation = Allocation(
+        tuple((i.id, tuple(r for r, s in seq.items() if i.id in s)) for i in mission.instances)
+    )
+    orders = Orders.of_mapping(seq)
+    before = evaluate(problem, mission, table, allocation, orders, KANOA)
+    better = OrderImprover(problem, mission, table, KANOA).improve(allocation, orders)
+    after = evaluate(problem, mission, table, allocation, better, KANOA)
+    assert before.feasible and after.feasible
+    assert (before.objectives.travel, after.objectives.travel) == (89.0, 59.0)
+    assert after.objectives.idle == before.objectives.idle == 1.0
+    rooms = [mission.instance[x].location for x in better.of["r3"][::3]]
+    assert rooms in (["room5", "room4", "room2", "room3"], ["room4", "room5", "room2", "room3"])
