@@ -14,19 +14,27 @@ module proposes is then checked by Storm like any other candidate.
   available and max idle, or, when the cluster fits, when it lowers idle or travel without
   raising the other.
 
+- `OrderImprover.relocate` changes the allocation too, as vehicle-routing local search does:
+  it moves a robot's whole share of one mission task (not joint) to another robot that may do
+  it, into the place in that robot's order where it adds least travel. The cheapest such moves
+  are scored on the whole plan (its failure probability from the robots' success
+  probabilities, its idle and travel from the earliest schedule) and one is taken when the
+  plan then dominates what it was, or comes nearer to fitting its limits.
+
 Under `kanoa-2022`, whose schedules depend on the firing order, nothing is changed.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from kanoa.allocate import Allocation
+from kanoa.allocate import Allocation, Rules, is_valid_allocation
 from kanoa.cluster import Cluster, cluster_robots
 from kanoa.instances import Mission
-from kanoa.orders import Orders, RouteCosts
+from kanoa.orders import Orders, RouteCosts, check_orders
 from kanoa.problem import Problem
 from kanoa.semantics import Job, Semantics, earliest_schedule, make_job, robot_steps
 from kanoa.world import Distances
@@ -179,6 +187,111 @@ class OrderImprover:
                     break
         return mine
 
+    def relocate(
+        self, allocation: Allocation, orders: Orders, rules: Rules, *, tries: int = 24
+    ) -> tuple[Allocation, Orders]:
+        """A plan at least as good, by moving robots' shares of mission tasks between robots
+        (first improvement, at most `tries` whole-plan schedules)."""
+        if self.semantics.predecessor_clock:
+            return allocation, orders
+        options = dict(zip(rules.instances, rules.options, strict=True))
+        best = self._plan_score(allocation, orders)
+        if best is None:
+            return allocation, orders
+        spent = 0
+        while spent < tries:
+            moved = False
+            for new_alloc, new_orders in self._relocations(allocation, orders, options):
+                if spent >= tries:
+                    break
+                if not is_valid_allocation(self.problem, new_alloc, rules):
+                    continue
+                if not check_orders(
+                    self.mission, new_alloc, new_orders, consecutive=self.semantics.consecutive
+                ):
+                    continue
+                spent += 1
+                s = self._plan_score(new_alloc, new_orders)
+                if s is not None and _plan_better(s, best):
+                    allocation, orders, best, moved = new_alloc, new_orders, s, True
+                    break
+            if not moved:
+                break
+        return allocation, orders
+
+    def _plan_score(
+        self, allocation: Allocation, orders: Orders
+    ) -> tuple[float, float, float, float] | None:
+        """(excess, failure probability, idle, travel) of a whole plan."""
+        robots = tuple(r for r in (x.name for x in self.problem.robots) if r in orders.of)
+        everything = Cluster(robots, tuple(i.id for i in self.mission.instances))
+        job = make_job(
+            self.problem,
+            self.mission,
+            self.distances,
+            allocation,
+            everything,
+            orders,
+            self.semantics,
+        )
+        s = score(job)
+        if s is None:
+            return None
+        success = 1.0
+        for r in job.robots:
+            for step in r.steps:
+                success *= step.success
+        return (s.excess, 1.0 - success, s.idle, s.travel)
+
+    def _relocations(
+        self,
+        allocation: Allocation,
+        orders: Orders,
+        options: dict[str, tuple[tuple[str, ...], ...]],
+    ) -> list[tuple[Allocation, Orders]]:
+        """Moves of one robot's share of one mission task to another robot, each at its
+        cheapest place there, those that save most travel (or gain most success) first."""
+        seqs = orders.of
+        moves: list[tuple[float, float, str, tuple[str, ...], str, int]] = []
+        for r, seq in seqs.items():
+            shares: dict[str, list[str]] = {}
+            for x in seq:
+                inst = self.mission.instance[x]
+                if not inst.joint:
+                    shares.setdefault(inst.mission_task, []).append(x)
+            for unit in shares.values():
+                rest = tuple(x for x in seq if x not in unit)
+                saved = self.route_cost(r, seq) - self.route_cost(r, rest)
+                lost = math.prod(self._success(r, x) for x in unit)
+                for q in self.problem.robots:
+                    if q.name == r or any((q.name,) not in options[x] for x in unit):
+                        continue
+                    gained = math.prod(self._success(q.name, x) for x in unit)
+                    there = seqs.get(q.name, ())
+                    for p in range(len(there) + 1):
+                        new = (*there[:p], *unit, *there[p:])
+                        added = self.route_cost(q.name, new) - self.route_cost(q.name, there)
+                        delta = added - saved
+                        if delta < -EPS or (delta <= EPS and gained > lost + EPS):
+                            moves.append((delta, lost - gained, r, tuple(unit), q.name, p))
+        moves.sort()
+        out = []
+        for _, _, r, unit, q, p in moves:
+            of = dict(allocation.of)
+            for x in unit:
+                of[x] = (q,)
+            new_alloc = Allocation(tuple((i, of[i]) for i, _ in allocation.robots))
+            new_seqs = dict(seqs)
+            new_seqs[r] = tuple(x for x in seqs[r] if x not in unit)
+            there = seqs.get(q, ())
+            new_seqs[q] = (*there[:p], *unit, *there[p:])
+            ordered = [x.name for x in self.problem.robots if new_seqs.get(x.name)]
+            out.append((new_alloc, Orders(tuple((x, new_seqs[x]) for x in ordered))))
+        return out
+
+    def _success(self, robot: str, instance: str) -> float:
+        return self.problem.robot[robot].skills[self.mission.instance[instance].type].success
+
     def _with(self, job: Job, robot: str, order: tuple[str, ...]) -> Job:
         """`job` with `robot` doing the same instances in `order` (the same partners and
         predecessors)."""
@@ -187,6 +300,16 @@ class OrderImprover:
         )
         robots = tuple(fresh if r.robot == robot else r for r in job.robots)
         return dataclasses.replace(job, robots=robots)
+
+
+def _plan_better(a: tuple[float, ...], b: tuple[float, ...]) -> bool:
+    """(excess, failure, idle, travel): nearer to fitting, or fitting and dominating."""
+    if a[0] < b[0] - EPS:
+        return True
+    if a[0] > b[0] + EPS or b[0] > EPS:
+        return False
+    rest = list(zip(a[1:], b[1:], strict=True))
+    return all(x <= y + EPS for x, y in rest) and any(x < y - EPS for x, y in rest)
 
 
 def improve_orders(

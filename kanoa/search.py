@@ -988,33 +988,39 @@ class _Progress:
 def improve_survivors(
     algorithm: Any, target: PlanSearch, improver: OrderImprover, done: set[Any]
 ) -> int:
-    """The memetic step: the orders of each candidate the generation kept, improved with its
-    allocation fixed (kanoa/improve.py), checked like any candidate, and put in its place in
-    the population (its genes too: what the population passes on) when no worse. Each plan is
-    improved once. Returns how many candidates were replaced."""
+    """The memetic step on the first front of the population the generation kept: each plan
+    improved by moving robots' shares of mission tasks between robots, then its orders with
+    the allocation fixed (kanoa/improve.py); checked like any candidate, and put in its place
+    in the population (its genes too: what the population passes on) when no worse. Each plan
+    is improved once. Returns how many candidates were replaced."""
     enc = target.encoding
     if not isinstance(enc, DirectEncoding) or target.semantics.predecessor_clock:
         return 0
     pop = algorithm.pop
     trials: list[tuple[int, np.ndarray]] = []
     for k, ind in enumerate(pop):
+        if ind.get("rank") != 0:  # the first front of the population (feasible or not)
+            continue
         allocation, orders = enc.decode(ind.X)
         c = target.seen.get((allocation, orders))
         if (allocation, orders) in done or c is None or c.evaluation is None:
             continue
         done.add((allocation, orders))
-        better = improver.improve(allocation, orders)
-        if better == orders:
+        moved, better = improver.relocate(allocation, orders, target.rules)
+        better = improver.improve(moved, better)
+        if (moved, better) == (allocation, orders) or (moved, better) in done:
             continue
-        done.add((allocation, better))
+        done.add((moved, better))
         rank = order_priorities(
-            target.kanoa, target.mission, target.distances, allocation, better, target.semantics
+            target.kanoa, target.mission, target.distances, moved, better, target.semantics
         )
         if rank is None:
             continue
         x = np.array(ind.X, dtype=float)
+        if moved != allocation:
+            x[: enc.n] = enc.encode(moved)[: enc.n]
         x[enc.n :] = [rank[i] for i in enc.ids]
-        if enc.decode(x) == (allocation, better):
+        if enc.decode(x) == (moved, better):
             trials.append((k, x))
     if not trials:
         return 0

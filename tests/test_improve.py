@@ -11,7 +11,7 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 from strategies import small_problems
 
-from kanoa.allocate import Allocation, allocations
+from kanoa.allocate import Allocation, allocation_rules, allocations, is_valid_allocation
 from kanoa.cluster import cluster_robots
 from kanoa.evaluate import evaluate
 from kanoa.improve import OrderImprover, order_priorities, score
@@ -83,7 +83,10 @@ def test_a_lone_robot_gets_its_cheapest_valid_route(problem: Problem, seed: int)
                 here = mission.instance[x].location
             return total
 
-        cheapest = min(cost(s) for s in robot_sequences(mission, allocation, r))
+        every = robot_sequences(mission, allocation, r, limit=720)
+        if len(every) > 720:  # too many orders to list here (RouteCosts has a state limit)
+            continue
+        cheapest = min(cost(s) for s in every)
         assert abs(cost(better.of[r]) - cheapest) < 1e-9
 
 
@@ -125,3 +128,59 @@ def test_a_long_way_round_is_shortened(hospital_file) -> None:
     assert after.objectives.idle == before.objectives.idle == 1.0
     rooms = [mission.instance[x].location for x in better.of["r3"][::3]]
     assert rooms in (["room5", "room4", "room2", "room3"], ["room4", "room5", "room2", "room3"])
+
+
+@SLOW
+@given(small_problems(max_robots=3, max_mission=4), st.integers(0, 1000), st.sampled_from([25, 60]))
+def test_relocated_plans_keep_every_rule_and_dominate_under_storm(
+    problem: Problem, seed: int, time: int
+) -> None:
+    """Moving shares of mission tasks between robots: the new plan obeys the allocation and
+    order rules, and when the old one was feasible Storm finds the new one no worse in any
+    objective (it is taken only when the earliest schedule says it dominates)."""
+    problem, mission, table, allocation, orders = _setup(problem, seed, time)
+    rules = allocation_rules(problem, mission)
+    improver = OrderImprover(problem, mission, table, KANOA)
+    moved, better = improver.relocate(allocation, orders, rules)
+    assert is_valid_allocation(problem, moved, rules)
+    assert check_orders(mission, moved, better)
+    before = evaluate(problem, mission, table, allocation, orders, KANOA)
+    after = evaluate(problem, mission, table, moved, better, KANOA)
+    if before.feasible:
+        assert after.feasible
+        a, b = after.objectives, before.objectives
+        assert a.failure_probability <= b.failure_probability + 1e-12
+        assert a.idle <= b.idle + 1e-9 and a.travel <= b.travel + 1e-9
+        if moved != allocation:
+            assert (a.failure_probability, a.idle, a.travel) != (
+                b.failure_probability,
+                b.idle,
+                b.travel,
+            )
+
+
+def test_a_share_moves_to_the_robot_beside_it(hospital_file) -> None:
+    """r3 cleaning rooms 2, 3 and 4 (travel 30), r4 room 5 (7): room 4 is beside room 5, so
+    moving that patient to r4 after room 5 saves 13 without raising failure (the same skills; r5 would be
+    as near but less reliable)."""
+    problem = parse_file(hospital_file)
+    mission = expand_mission(problem)
+    table = distances(problem, needed_pairs(problem, mission.sites))
+    def patients(*ks: int) -> tuple[str, ...]:
+        return tuple(f"m{k}{s}" for k in ks for s in ("/0", "/1/0", "/1/1"))
+
+    seq = {"r1": ("m1", "m2"), "r2": ("m1", "m2"), "r3": patients(3, 4, 5), "r4": patients(6)}
+    allocation = Allocation(
+        tuple((i.id, tuple(r for r, s in seq.items() if i.id in s)) for i in mission.instances)
+    )
+    orders = Orders.of_mapping(seq)
+    rules = allocation_rules(problem, mission)
+    moved, better = OrderImprover(problem, mission, table, KANOA).relocate(
+        allocation, orders, rules
+    )
+    assert moved.tasks["r4"] == tuple(sorted(patients(5, 6)))
+    assert moved.tasks["r3"] == patients(3, 4) and "r5" not in moved.tasks
+    before = evaluate(problem, mission, table, allocation, orders, KANOA).objectives
+    after = evaluate(problem, mission, table, moved, better, KANOA).objectives
+    assert after.failure_probability == before.failure_probability
+    assert (before.travel - after.travel, after.idle) == (13.0, before.idle)
