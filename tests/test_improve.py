@@ -161,11 +161,12 @@ def test_relocated_plans_keep_every_rule_and_dominate_under_storm(
 
 def test_a_share_moves_to_the_robot_beside_it(hospital_file) -> None:
     """r3 cleaning rooms 2, 3 and 4 (travel 30), r4 room 5 (7): room 4 is beside room 5, so
-    moving that patient to r4 after room 5 saves 13 without raising failure (the same skills; r5 would be
-    as near but less reliable)."""
+    moving that patient to r4 after room 5 saves 13 without raising failure (the same skills;
+    r5 would be as near but less reliable)."""
     problem = parse_file(hospital_file)
     mission = expand_mission(problem)
     table = distances(problem, needed_pairs(problem, mission.sites))
+
     def patients(*ks: int) -> tuple[str, ...]:
         return tuple(f"m{k}{s}" for k in ks for s in ("/0", "/1/0", "/1/1"))
 
