@@ -194,7 +194,7 @@ def _write(name: str, runs: int, points: list[tuple[float, float, float]]) -> No
     front = sorted(non_dominated(points))
     text = [
         f"# best-known front of {name}: merges {runs} searches (make.py fronts: twice the "
-        "default population, no stall rule, 600 s each; and default searches' fronts)",
+        "default population, no stall rule, 600 s each; and other searches' fronts, make.py merge)",
         "failure_probability,idle,travel",
         *(f"{f!r},{i:g},{t:g}" for f, i, t in front),
     ]

@@ -1,0 +1,23 @@
+# Large connected missions: the hospital's floor grown to 24, 36 and 48 rooms (sweeps/large/,
+# written by make.py): 64, 96 and 128 task instances, 10, 16 and 20 robots, joint moves and
+# ordered patient jobs, every room within reach of every robot. The search runs at its default
+# settings (population and generations sized from the mission), three seeds each, and is scored
+# against best-known fronts built from searches ten times as long (make.py fronts), committed
+# beside the problems.
+name: large
+search: {strategy: direct, semantics: kanoa}
+seeds: [1, 2, 3]
+limits: {time: 900, memory: 4096}
+variants:
+  - name: floor24
+    description: 24 rooms, 10 robots, 64 instances
+    problem: large/floor24.mydsl
+    reference: large/floor24-front.csv
+  - name: floor36
+    description: 36 rooms, 16 robots, 96 instances
+    problem: large/floor36.mydsl
+    reference: large/floor36-front.csv
+  - name: floor48
+    description: 48 rooms, 20 robots, 128 instances
+    problem: large/floor48.mydsl
+    reference: large/floor48-front.csv
