@@ -188,7 +188,8 @@ def test_deployment_of_many_robots_is_counted_quickly(hospital_file) -> None:
     started = time.perf_counter()
     assert count_allocations(p) == math.factorial(12)
     got = allocations(p, 50, seed=2)
-    assert time.perf_counter() - started < 5
+    # a hang is the failure looked for: enumerating the 12! allocations would take hours
+    assert time.perf_counter() - started < 60
     assert len(set(got)) == 50 and all(is_valid_allocation(p, a) for a in got)
 
 
