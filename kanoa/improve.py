@@ -191,17 +191,22 @@ class OrderImprover:
         self, allocation: Allocation, orders: Orders, rules: Rules, *, tries: int = 24
     ) -> tuple[Allocation, Orders]:
         """A plan at least as good, by moving robots' shares of mission tasks between robots
-        (first improvement, at most `tries` whole-plan schedules)."""
+        (first improvement, at most `tries` schedules). A move from robot r to robot q
+        changes only the clusters of r and q (what the moved share is linked to was in r's),
+        so the plan is compared on the robots of those two clusters."""
         if self.semantics.predecessor_clock:
             return allocation, orders
         options = dict(zip(rules.instances, rules.options, strict=True))
-        best = self._plan_score(allocation, orders)
-        if best is None:
-            return allocation, orders
         spent = 0
         while spent < tries:
             moved = False
-            for new_alloc, new_orders in self._relocations(allocation, orders, options):
+            cluster_of = {
+                r: frozenset(c.robots)
+                for c in cluster_robots(self.mission, allocation)
+                for r in c.robots
+            }
+            before: dict[frozenset[str], tuple[float, ...] | None] = {}
+            for new_alloc, new_orders, r, q in self._relocations(allocation, orders, options):
                 if spent >= tries:
                     break
                 if not is_valid_allocation(self.problem, new_alloc, rules):
@@ -211,20 +216,26 @@ class OrderImprover:
                 ):
                     continue
                 spent += 1
-                s = self._plan_score(new_alloc, new_orders)
-                if s is not None and _plan_better(s, best):
-                    allocation, orders, best, moved = new_alloc, new_orders, s, True
+                robots = cluster_of[r] | cluster_of.get(q, frozenset((q,)))
+                if robots not in before:
+                    before[robots] = self._plan_score(allocation, orders, robots)
+                old = before[robots]
+                s = self._plan_score(new_alloc, new_orders, robots)
+                if old is not None and s is not None and _plan_better(s, old):
+                    allocation, orders, moved = new_alloc, new_orders, True
                     break
             if not moved:
                 break
         return allocation, orders
 
     def _plan_score(
-        self, allocation: Allocation, orders: Orders
+        self, allocation: Allocation, orders: Orders, robots: frozenset[str]
     ) -> tuple[float, float, float, float] | None:
-        """(excess, failure probability, idle, travel) of a whole plan."""
-        robots = tuple(r for r in (x.name for x in self.problem.robots) if r in orders.of)
-        everything = Cluster(robots, tuple(i.id for i in self.mission.instances))
+        """(excess, failure probability, idle, travel) of the plan of some robots (clusters
+        whole)."""
+        names = tuple(x.name for x in self.problem.robots if x.name in robots)
+        mine = tuple(r for r in names if r in orders.of)
+        everything = Cluster(mine, tuple(i.id for i in self.mission.instances))
         job = make_job(
             self.problem,
             self.mission,
@@ -248,7 +259,7 @@ class OrderImprover:
         allocation: Allocation,
         orders: Orders,
         options: dict[str, tuple[tuple[str, ...], ...]],
-    ) -> list[tuple[Allocation, Orders]]:
+    ) -> list[tuple[Allocation, Orders, str, str]]:
         """Moves of one robot's share of one mission task to another robot, each at its
         cheapest place there, those that save most travel (or gain most success) first."""
         seqs = orders.of
@@ -286,7 +297,7 @@ class OrderImprover:
             there = seqs.get(q, ())
             new_seqs[q] = (*there[:p], *unit, *there[p:])
             ordered = [x.name for x in self.problem.robots if new_seqs.get(x.name)]
-            out.append((new_alloc, Orders(tuple((x, new_seqs[x]) for x in ordered))))
+            out.append((new_alloc, Orders(tuple((x, new_seqs[x]) for x in ordered)), r, q))
         return out
 
     def _success(self, robot: str, instance: str) -> float:
