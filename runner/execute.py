@@ -261,6 +261,8 @@ def _child(variant: Variant, conn: Any, reader: Any) -> None:
         emit("/usage", usage)
         conn.send(("messages", batch))
         conn.send(("done", usage["cpu_seconds"]))
+    except (BrokenPipeError, EOFError):  # the sweep is gone (stopped): nobody to tell
+        raise SystemExit(1) from None
     except MemoryError:
         conn.send(("messages", batch))
         conn.send(("failed", "out of memory (memory limit reached)"))
