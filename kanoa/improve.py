@@ -323,18 +323,6 @@ def _plan_better(a: tuple[float, ...], b: tuple[float, ...]) -> bool:
     return all(x <= y + EPS for x, y in rest) and any(x < y - EPS for x, y in rest)
 
 
-def improve_orders(
-    problem: Problem,
-    mission: Mission,
-    distances: Distances,
-    allocation: Allocation,
-    orders: Orders,
-    semantics: Semantics,
-) -> Orders:
-    """`OrderImprover(...).improve` once."""
-    return OrderImprover(problem, mission, distances, semantics).improve(allocation, orders)
-
-
 def _moves(mission: Mission, seq: tuple[str, ...]) -> list[tuple[str, ...]]:
     """Every order made by moving one block (a run of one mission task's instances) or one
     instance elsewhere in `seq`; blocks first."""
