@@ -6,10 +6,10 @@
     python sweeps/large/make.py merge NAME FRONT.csv ... # add other searches' fronts
 
 `fronts` builds the best-known reference fronts of the sweep: per floor, searches with twice
-the default population, no stall rule and SECONDS each (default 600, at least ten times a
-default search), seed 101, merged with the points the file already holds (so a rerun
-only adds); `merge` adds the points of other searches of the same problem (a `pareto.csv`
-of `kanoa solve`, say). The first line says how many searches the front merges.
+the default population, no stall rule and SECONDS each (default 600: one to two default
+searches of these floors, not yet ten), seed 101, merged with the points the file already
+holds (so a rerun only adds); `merge` adds the points of other searches of the same problem
+(a `pareto.csv` of `kanoa solve`, say). The first line says how many searches it merges.
 
 The floor is a grid of rooms, six to a row and 6 apart (5 between rows), with the robots' docks
 in a corridor across its middle; no distances are given, so travel is the straight line. The
