@@ -27,6 +27,8 @@ Under `kanoa-2022`, whose schedules depend on the firing order, nothing is chang
 from __future__ import annotations
 
 import dataclasses
+import heapq
+import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -369,19 +371,42 @@ def order_priorities(
     orders: Orders,
     semantics: Semantics,
 ) -> dict[str, float] | None:
-    """Priority keys in [0, 1) under which `kanoa.orders.orders_by_priority` decodes `orders`
-    (instances by their start in the earliest schedule); None on a deadlock."""
-    start: dict[str, tuple[int, int]] = {}
+    """Priority keys in [0, 1) under which `kanoa.orders.orders_by_priority` decodes `orders`:
+    an order of the instances that keeps every robot's order and every predecessor first
+    (instances that start alike, at no cost, would otherwise tie), earliest start first; None
+    on a deadlock."""
+    start: dict[str, int] = {}
     for cluster in cluster_robots(mission, allocation):
         job = make_job(problem, mission, distances, allocation, cluster, orders, semantics)
         schedule = earliest_schedule(job)
         if schedule is None:
             return None
         for r in job.robots:
-            for k, (step, t) in enumerate(zip(r.steps, schedule[r.robot], strict=True)):
-                got = start.get(step.instance, (t.start, k))
-                start[step.instance] = max(got, (t.start, k))
+            for step, t in zip(r.steps, schedule[r.robot], strict=True):
+                start[step.instance] = t.start
+    after: dict[str, set[str]] = {i: set() for i in start}  # what must come before each
+    for _, seq in orders.sequences:
+        for a, b in itertools.pairwise(seq):
+            after[b].add(a)
+    for i in start:
+        after[i] |= {p for p in mission.predecessors[i] if p in start}
     place = {inst.id: k for k, inst in enumerate(mission.instances)}
-    ranked = sorted(start, key=lambda i: (*start[i], place[i]))
+    waiting = {i: len(before) for i, before in after.items()}
+    then: dict[str, list[str]] = {i: [] for i in start}
+    for i, before in after.items():
+        for p in before:
+            then[p].append(i)
+    ready = [(start[i], place[i], i) for i, w in waiting.items() if w == 0]
+    heapq.heapify(ready)
+    ranked: list[str] = []
+    while ready:
+        _, _, i = heapq.heappop(ready)
+        ranked.append(i)
+        for j in then[i]:
+            waiting[j] -= 1
+            if waiting[j] == 0:
+                heapq.heappush(ready, (start[j], place[j], j))
+    if len(ranked) != len(start):  # the orders wait on each other
+        return None
     n = max(len(ranked), 1)
     return {i: (k + 0.5) / n for k, i in enumerate(ranked)}
