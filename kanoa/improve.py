@@ -266,6 +266,7 @@ class OrderImprover:
         cheapest place there, those that save most travel (or gain most success) first."""
         seqs = orders.of
         moves: list[tuple[float, float, str, tuple[str, ...], str, int]] = []
+        cost = {r: self.route_cost(r, seq) for r, seq in seqs.items()}  # once per robot
         for r, seq in seqs.items():
             shares: dict[str, list[str]] = {}
             for x in seq:
@@ -274,7 +275,7 @@ class OrderImprover:
                     shares.setdefault(inst.mission_task, []).append(x)
             for unit in shares.values():
                 rest = tuple(x for x in seq if x not in unit)
-                saved = self.route_cost(r, seq) - self.route_cost(r, rest)
+                saved = cost[r] - self.route_cost(r, rest)
                 lost = math.prod(self._success(r, x) for x in unit)
                 for q in self.problem.robots:
                     if q.name == r or any((q.name,) not in options[x] for x in unit):
@@ -283,7 +284,7 @@ class OrderImprover:
                     there = seqs.get(q.name, ())
                     for p in range(len(there) + 1):
                         new = (*there[:p], *unit, *there[p:])
-                        added = self.route_cost(q.name, new) - self.route_cost(q.name, there)
+                        added = self.route_cost(q.name, new) - cost.get(q.name, 0.0)
                         delta = added - saved
                         if delta < -EPS or (delta <= EPS and gained > lost + EPS):
                             moves.append((delta, lost - gained, r, tuple(unit), q.name, p))
