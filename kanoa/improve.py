@@ -30,7 +30,7 @@ import dataclasses
 import heapq
 import itertools
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 from kanoa.allocate import Allocation, Rules, is_valid_allocation
@@ -165,29 +165,110 @@ class OrderImprover:
                 trial = self._with(job, r, cheapest[1])
                 s = score(trial)
                 return {r: cheapest[1]} if s is not None and s.better_than(best) else mine
-        # first improvement over moves that shorten a robot's route; the schedule decides
+        # first improvement over moves of the cluster's joint order, cheapest first; the
+        # schedule decides
         spent = 0
         improved = True
         while improved and spent < self.budget:
             improved = False
-            for r in list(mine):
-                cost = self.route_cost(r, mine[r])
-                routes = self.routes(r, mine[r])
-                for seq in _moves(self.mission, mine[r]):
-                    if self.route_cost(r, seq) >= cost - EPS or not _keeps_rules(routes, seq):
-                        continue
-                    spent += 1
-                    trial_orders = {**mine, r: seq}
-                    trial = self._with(job, r, seq)
-                    s = score(trial)
-                    if s is not None and s.better_than(best):
-                        mine, best, job, improved = trial_orders, s, trial, True
-                        break
-                    if spent >= self.budget:
-                        break
-                if improved or spent >= self.budget:
+            for seqs in self._cluster_moves(job, mine):
+                spent += 1
+                trial = job
+                for r, seq in seqs.items():
+                    trial = self._with(trial, r, seq)
+                s = score(trial)
+                if s is not None and s.better_than(best):
+                    mine, best, job, improved = {**mine, **seqs}, s, trial, True
+                    break
+                if spent >= self.budget:
                     break
         return mine
+
+    def _cluster_moves(
+        self, job: Job, mine: dict[str, tuple[str, ...]]
+    ) -> list[dict[str, tuple[str, ...]]]:
+        """Orders made by moving one unit (one instance, or one mission task's run of
+        instances) elsewhere in the cluster's joint order (its instances by earliest start,
+        keeping every robot's order); each robot's order is its part of the joint order, so
+        a joint instance moves for all its robots at once and no move makes robots wait on
+        each other. Those that keep each robot's rules and do not lengthen the routes, most
+        travel saved first."""
+        schedule = earliest_schedule(job)
+        if schedule is None:
+            return []
+        start = {
+            step.instance: t.start
+            for r in job.robots
+            for step, t in zip(r.steps, schedule[r.robot], strict=True)
+        }
+        joint = joint_order(start, list(mine.values()), job.predecessors)
+        owners: dict[str, list[str]] = {}
+        for r, seq in mine.items():
+            for x in seq:
+                owners.setdefault(x, []).append(r)
+        runs: list[list[str]] = []
+        for x in joint:
+            task = self.mission.instance[x].mission_task
+            if runs and self.mission.instance[runs[-1][0]].mission_task == task:
+                runs[-1].append(x)
+            else:
+                runs.append([x])
+        units = [tuple(u) for u in runs if len(u) > 1] + [(x,) for x in joint]
+        found: dict[tuple[tuple[str, tuple[str, ...]], ...], float] = {}
+        for unit in units:
+            inside = set(unit)
+            robots = sorted({r for x in unit for r in owners[x]})
+            rests = {r: tuple(x for x in mine[r] if x not in inside) for r in robots}
+            parts = {r: tuple(x for x in mine[r] if x in inside) for r in robots}
+            rest = [x for x in joint if x not in inside]
+            base = sum(self.route_cost(r, mine[r]) for r in robots)
+            rest_cost = {r: self.route_cost(r, rests[r]) for r in robots}
+            inner = {r: self.route_cost(r, parts[r]) - self._first_hop(r, parts[r]) for r in robots}
+            # the place in each robot's remaining order that each place in the joint order gives
+            at = dict.fromkeys(robots, 0)
+            places: set[tuple[int, ...]] = set()
+            for p in range(len(rest) + 1):
+                places.add(tuple(at[r] for r in robots))
+                if p < len(rest):
+                    for r in owners[rest[p]]:
+                        if r in at:
+                            at[r] += 1
+            for place in places:
+                seqs = {
+                    r: (*rests[r][:k], *parts[r], *rests[r][k:])
+                    for r, k in zip(robots, place, strict=True)
+                }
+                if all(seqs[r] == mine[r] for r in robots):
+                    continue
+                key = tuple(sorted(seqs.items()))
+                if key in found:
+                    continue
+                delta = (
+                    sum(
+                        rest_cost[r] + inner[r] + self._insertion(r, rests[r], parts[r], k)
+                        for r, k in zip(robots, place, strict=True)
+                    )
+                    - base
+                )
+                if delta <= EPS and all(
+                    _keeps_rules(self.routes(r, mine[r]), seq) for r, seq in seqs.items()
+                ):
+                    found[key] = delta
+        return [dict(k) for k, _ in sorted(found.items(), key=lambda kv: kv[1])]
+
+    def _first_hop(self, robot: str, seq: Sequence[str]) -> float:
+        return self.hop(self.problem.robot[robot].start, self.mission.instance[seq[0]].location)
+
+    def _insertion(self, robot: str, rest: Sequence[str], part: Sequence[str], k: int) -> float:
+        """What inserting `part` at place `k` of `rest` adds to the route, its inner hops
+        aside."""
+        loc = self.mission.instance
+        before = loc[rest[k - 1]].location if k else self.problem.robot[robot].start
+        cost = self.hop(before, loc[part[0]].location)
+        if k < len(rest):
+            after = loc[rest[k]].location
+            cost += self.hop(loc[part[-1]].location, after) - self.hop(before, after)
+        return cost
 
     def relocate(
         self, allocation: Allocation, orders: Orders, rules: Rules, *, tries: int = 24
@@ -299,8 +380,9 @@ class OrderImprover:
             new_seqs[r] = tuple(x for x in seqs[r] if x not in unit)
             there = seqs.get(q, ())
             new_seqs[q] = (*there[:p], *unit, *there[p:])
-            ordered = [x.name for x in self.problem.robots if new_seqs.get(x.name)]
-            out.append((new_alloc, Orders(tuple((x, new_seqs[x]) for x in ordered)), r, q))
+            # robots listed as the allocation deploys them, as orders decoded from genes are
+            new_orders = Orders(tuple((x, new_seqs[x]) for x in new_alloc.deployed))
+            out.append((new_alloc, new_orders, r, q))
         return out
 
     def _success(self, robot: str, instance: str) -> float:
@@ -324,31 +406,6 @@ def _plan_better(a: tuple[float, ...], b: tuple[float, ...]) -> bool:
         return False
     rest = list(zip(a[1:], b[1:], strict=True))
     return all(x <= y + EPS for x, y in rest) and any(x < y - EPS for x, y in rest)
-
-
-def _moves(mission: Mission, seq: tuple[str, ...]) -> list[tuple[str, ...]]:
-    """Every order made by moving one block (a run of one mission task's instances) or one
-    instance elsewhere in `seq`; blocks first."""
-    blocks: list[list[str]] = []
-    for x in seq:
-        task = mission.instance[x].mission_task
-        if blocks and mission.instance[blocks[-1][0]].mission_task == task:
-            blocks[-1].append(x)
-        else:
-            blocks.append([x])
-    out: list[tuple[str, ...]] = []
-    seen = {seq}
-    for units in ([tuple(b) for b in blocks], [(x,) for x in seq]):
-        for k, unit in enumerate(units):
-            rest = units[:k] + units[k + 1 :]
-            for p in range(len(rest) + 1):
-                if p == k:
-                    continue
-                new = tuple(x for u in (*rest[:p], unit, *rest[p:]) for x in u)
-                if new not in seen:
-                    seen.add(new)
-                    out.append(new)
-    return out
 
 
 def _keeps_rules(routes: RouteCosts, seq: Sequence[str]) -> bool:
@@ -385,13 +442,29 @@ def order_priorities(
         for r in job.robots:
             for step, t in zip(r.steps, schedule[r.robot], strict=True):
                 start[step.instance] = t.start
+    start = {i.id: start[i.id] for i in mission.instances if i.id in start}  # ties: mission order
+    ranked = joint_order(start, [seq for _, seq in orders.sequences], mission.predecessors)
+    if ranked is None:  # the orders wait on each other
+        return None
+    n = max(len(ranked), 1)
+    return {i: (k + 0.5) / n for k, i in enumerate(ranked)}
+
+
+def joint_order(
+    start: dict[str, int],
+    sequences: Sequence[Sequence[str]],
+    predecessors: Mapping[str, frozenset[str]],
+) -> list[str] | None:
+    """The instances of `start` in one order that keeps every robot's order and every
+    predecessor first, earliest start first (instances that start alike, at no cost, would
+    otherwise tie); None when the orders wait on each other."""
     after: dict[str, set[str]] = {i: set() for i in start}  # what must come before each
-    for _, seq in orders.sequences:
+    for seq in sequences:
         for a, b in itertools.pairwise(seq):
             after[b].add(a)
     for i in start:
-        after[i] |= {p for p in mission.predecessors[i] if p in start}
-    place = {inst.id: k for k, inst in enumerate(mission.instances)}
+        after[i] |= {p for p in predecessors.get(i, ()) if p in start}
+    place = {i: k for k, i in enumerate(start)}
     waiting = {i: len(before) for i, before in after.items()}
     then: dict[str, list[str]] = {i: [] for i in start}
     for i, before in after.items():
@@ -407,7 +480,4 @@ def order_priorities(
             waiting[j] -= 1
             if waiting[j] == 0:
                 heapq.heappush(ready, (start[j], place[j], j))
-    if len(ranked) != len(start):  # the orders wait on each other
-        return None
-    n = max(len(ranked), 1)
-    return {i: (k + 0.5) / n for k, i in enumerate(ranked)}
+    return ranked if len(ranked) == len(start) else None

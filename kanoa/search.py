@@ -989,8 +989,9 @@ def improve_survivors(
     algorithm: Any, target: PlanSearch, improver: OrderImprover, done: set[Any]
 ) -> int:
     """The memetic step on the first front of the population the generation kept: each plan
-    improved by moving robots' shares of mission tasks between robots, then its orders with
-    the allocation fixed (kanoa/improve.py); checked like any candidate, and put in its place
+    improved (kanoa/improve.py: its orders with the allocation fixed, then moves of robots'
+    shares of mission tasks between robots, then its orders again); checked like any
+    candidate, and put in its place
     in the population (its genes too: what the population passes on) when no worse. Each plan
     is improved once. Returns how many candidates were replaced."""
     enc = target.encoding
@@ -1006,7 +1007,11 @@ def improve_survivors(
         if (allocation, orders) in done or c is None or c.evaluation is None:
             continue
         done.add((allocation, orders))
-        moved, better = improver.relocate(allocation, orders, target.rules)
+        # orders first: a plan over its limits because of its orders (joint moves in a poor
+        # order) takes no relocation, which must keep it within them
+        moved, better = improver.relocate(
+            allocation, improver.improve(allocation, orders), target.rules
+        )
         better = improver.improve(moved, better)
         if (moved, better) == (allocation, orders) or (moved, better) in done:
             continue

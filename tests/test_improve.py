@@ -6,6 +6,8 @@ valid order of a lone robot listed by kanoa.orders.robot_sequences."""
 from __future__ import annotations
 
 import dataclasses
+import itertools
+from pathlib import Path
 
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
@@ -22,6 +24,7 @@ from kanoa.problem import Problem, ProblemError
 from kanoa.semantics import KANOA, KANOA_2022, make_job
 from kanoa.world import distances, needed_pairs
 
+PROBLEMS = Path(__file__).parent.parent / "sweeps" / "problems"
 SLOW = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 
@@ -185,3 +188,53 @@ def test_a_share_moves_to_the_robot_beside_it(hospital_file) -> None:
     after = evaluate(problem, mission, table, moved, better, KANOA).objectives
     assert after.failure_probability == before.failure_probability
     assert (before.travel - after.travel, after.idle) == (13.0, before.idle)
+
+
+def test_joint_moves_are_reordered_for_both_robots() -> None:
+    """Two movers doing six joint moves in a zigzag that runs out of time: a joint instance
+    moves in both robots' orders at once (one robot's order alone would make them wait on
+    each other), and the local step reaches the best of all 720 shared orders."""
+    problem = parse_file(PROBLEMS / "hospital-moves.mydsl")
+    mission = expand_mission(problem)
+    table = distances(problem, needed_pairs(problem, mission.sites))
+    allocation = Allocation(tuple((i.id, ("r1", "r2")) for i in mission.instances))
+    zigzag = ("m1", "m5", "m2", "m6", "m3", "m4")
+    orders = Orders.of_mapping({"r1": zigzag, "r2": zigzag})
+    (cluster,) = cluster_robots(mission, allocation)
+
+    def scored(seq: tuple[str, ...]) -> tuple[float, float, float]:
+        job = make_job(
+            problem,
+            mission,
+            table,
+            allocation,
+            cluster,
+            Orders.of_mapping({"r1": seq, "r2": seq}),
+            KANOA,
+        )
+        s = score(job)
+        assert s is not None
+        return (s.excess, s.travel, s.idle)
+
+    best = min(scored(p) for p in itertools.permutations(zigzag))
+    assert not evaluate(problem, mission, table, allocation, orders, KANOA).feasible
+    better = OrderImprover(problem, mission, table, KANOA).improve(allocation, orders)
+    assert better.of["r1"] == better.of["r2"]
+    after = evaluate(problem, mission, table, allocation, better, KANOA)
+    assert after.feasible
+    assert (0.0, after.objectives.travel, after.objectives.idle) == best == (0.0, 71.0, 1.0)
+
+
+@SLOW
+@given(small_problems(max_robots=3, max_mission=4), st.integers(0, 1000))
+def test_improved_plans_decode_from_their_genes(problem: Problem, seed: int) -> None:
+    """What the memetic step writes back into a candidate's genes decodes to the plan it
+    made, robots listed as decoding lists them (the search compares plans whole)."""
+    problem, mission, table, allocation, orders = _setup(problem, seed, 60)
+    rules = allocation_rules(problem, mission)
+    improver = OrderImprover(problem, mission, table, KANOA)
+    moved, better = improver.relocate(allocation, improver.improve(allocation, orders), rules)
+    better = improver.improve(moved, better)
+    rank = order_priorities(problem, mission, table, moved, better, KANOA)
+    assert rank is not None
+    assert orders_by_priority(mission, moved, rank) == better
