@@ -8,11 +8,12 @@ module proposes is then checked by Storm like any other candidate.
 - A cluster of one robot has no idle: its best order is the cheapest route that keeps the
   rules, found exactly by `RouteCosts` (a dynamic programme) when the robot's instances are
   few enough, else by the moves below.
-- A larger cluster is improved by first-improvement local search: move one block of a robot's
-  order (its consecutive run of one mission task's instances) or one instance to another place
-  in the same order. A move is taken when it brings the cluster nearer to fitting the time
-  available and max idle, or, when the cluster fits, when it lowers idle or travel without
-  raising the other.
+- A larger cluster is improved by first-improvement local search over its joint order (its
+  instances by earliest start; each robot's order is its part of it, so a joint instance moves
+  for all its robots at once): move one unit (a run of one mission task's instances, or one
+  instance) to another place, cheapest routes first. A move is taken when it brings the
+  cluster nearer to fitting the time available and max idle, or, when the cluster fits, when
+  it lowers idle or travel without raising the other.
 
 - `OrderImprover.relocate` changes the allocation too, as vehicle-routing local search does:
   it moves a robot's whole share of one mission task (not joint) to another robot that may do
@@ -20,6 +21,11 @@ module proposes is then checked by Storm like any other candidate.
   are scored on the whole plan (its failure probability from the robots' success
   probabilities, its idle and travel from the earliest schedule) and one is taken when the
   plan then dominates what it was, or comes nearer to fitting its limits.
+
+- `OrderImprover.neighbours` draws plans one move away for a Pareto local search: a unit of a
+  robot's work (its share of a mission task, its part of a consecutive group, one instance)
+  handed to another robot, each with the whole plan's objectives by the earliest schedule, so
+  that the search checks only those that no plan found so far dominates.
 
 Under `kanoa-2022`, whose schedules depend on the firing order, nothing is changed.
 """
@@ -30,6 +36,7 @@ import dataclasses
 import heapq
 import itertools
 import math
+import random
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
@@ -96,6 +103,8 @@ class OrderImprover:
         self.budget = budget  # schedules computed per cluster
         self._routes: dict[tuple[str, frozenset[str]], RouteCosts] = {}
         self._hop: dict[tuple[str, str], float] = {}
+        # per robot, the fewest instances whose route programme grew past EXACT_STATES
+        self._too_many: dict[str, int] = {}
 
     def hop(self, a: str, b: str) -> float:
         got = self._hop.get((a, b))
@@ -154,17 +163,25 @@ class OrderImprover:
             return mine
         if len(mine) == 1:  # no idle: the cheapest route that keeps the rules, if it is known
             ((r, seq),) = mine.items()
-            try:
-                cheapest = next(self.routes(r, seq).sequences(seq), None)
-            except OverflowError:
-                self._routes.pop((r, frozenset(seq)), None)
-                cheapest = None
+            cheapest = None
+            if len(seq) < self._too_many.get(r, len(self.mission.instances) + 1):
+                try:
+                    cheapest = next(self.routes(r, seq).sequences(seq), None)
+                except OverflowError:  # sets as large as this one go to the moves below
+                    self._routes.pop((r, frozenset(seq)), None)
+                    self._too_many[r] = len(seq)
             if cheapest is not None:
                 if cheapest[1] == seq:
                     return mine
                 trial = self._with(job, r, cheapest[1])
                 s = score(trial)
                 return {r: cheapest[1]} if s is not None and s.better_than(best) else mine
+            shorter = self._block_route(r, seq)
+            if shorter != seq:  # then the moves below, from there
+                trial = self._with(job, r, shorter)
+                s = score(trial)
+                if s is not None and s.better_than(best):
+                    mine, best, job = {r: shorter}, s, trial
         # first improvement over moves of the cluster's joint order, cheapest first; the
         # schedule decides
         spent = 0
@@ -183,6 +200,56 @@ class OrderImprover:
                 if spent >= self.budget:
                     break
         return mine
+
+    def _block_route(self, robot: str, seq: tuple[str, ...]) -> tuple[str, ...]:
+        """A shorter route for a lone robot too large for its exact programme: its blocks (runs
+        of one mission task's instances, kept as they are) reordered by 2-opt (a run of
+        blocks reversed) and or-opt (one block moved), the two classic moves of travelling
+        salesman local search, until neither shortens the route; `seq` when they do not, or
+        when the result breaks the robot's rules."""
+        blocks: list[tuple[str, ...]] = []
+        for x in seq:
+            task = self.mission.instance[x].mission_task
+            if blocks and self.mission.instance[blocks[-1][0]].mission_task == task:
+                blocks[-1] = (*blocks[-1], x)
+            else:
+                blocks.append((x,))
+        if len(blocks) < 3:
+            return seq
+        loc = self.mission.instance
+        start = self.problem.robot[robot].start
+
+        def cost(order: Sequence[tuple[str, ...]]) -> float:
+            here, total = start, 0.0
+            for b in order:
+                total += self.hop(here, loc[b[0]].location)
+                here = loc[b[-1]].location
+            return total
+
+        best, best_cost = list(blocks), cost(blocks)
+        improved = True
+        while improved:
+            improved = False
+            n = len(best)
+            trials = [
+                best[:i] + best[i:j][::-1] + best[j:] for i in range(n) for j in range(i + 2, n + 1)
+            ]
+            trials += [
+                [*rest[:p], best[k], *rest[p:]]
+                for k in range(n)
+                for rest in [best[:k] + best[k + 1 :]]
+                for p in range(n)
+                if p != k
+            ]
+            for t in trials:
+                c = cost(t)
+                if c < best_cost - EPS:
+                    best, best_cost, improved = t, c, True
+                    break
+        shorter = tuple(x for b in best for x in b)
+        if shorter == seq or not _keeps_rules(self.routes(robot, seq), shorter):
+            return seq
+        return shorter
 
     def _cluster_moves(
         self, job: Job, mine: dict[str, tuple[str, ...]]
@@ -310,6 +377,122 @@ class OrderImprover:
             if not moved:
                 break
         return allocation, orders
+
+    def neighbours(
+        self,
+        allocation: Allocation,
+        orders: Orders,
+        rules: Rules,
+        rng: random.Random,
+        *,
+        tries: int = 16,
+    ) -> list[tuple[Allocation, Orders, tuple[float, float, float]]]:
+        """Plans one move away, for a Pareto local search: `tries` moves drawn at random, each
+        of one unit of a robot's work (its share of a mission task, its part of a consecutive
+        group, or one other instance; never a joint one) to another robot that may do it, at
+        the cheapest place in that robot's order. Each comes with the whole plan's objectives
+        (failure probability, idle, travel) by the earliest schedule; only plans that fit
+        their limits, and only when `orders` fits them."""
+        if self.semantics.predecessor_clock:
+            return []
+        everyone = frozenset(orders.of)
+        base = self._plan_score(allocation, orders, everyone)
+        if base is None or base[0] > EPS:
+            return []
+        options = dict(zip(rules.instances, rules.options, strict=True))
+        cluster_of = {
+            r: frozenset(c.robots)
+            for c in cluster_robots(self.mission, allocation)
+            for r in c.robots
+        }
+        moves = [
+            (r, unit, q.name)
+            for r, unit in self._units(orders)
+            for q in self.problem.robots
+            if q.name != r and all((q.name,) in options[x] for x in unit)
+        ]
+        out = []
+        before: dict[frozenset[str], tuple[float, ...] | None] = {}
+        for r, unit, q in rng.sample(moves, min(tries, len(moves))):
+            moved = self._moved(allocation, orders, r, unit, q)
+            if moved is None:
+                continue
+            new_alloc, new_orders = moved
+            if not is_valid_allocation(self.problem, new_alloc, rules):
+                continue
+            robots = cluster_of[r] | cluster_of.get(q, frozenset((q,)))
+            if robots not in before:
+                before[robots] = self._plan_score(allocation, orders, robots)
+            old, new = before[robots], self._plan_score(new_alloc, new_orders, robots)
+            if old is None or new is None or new[0] > EPS:
+                continue
+            kept = (1.0 - base[1]) / (1.0 - old[1]) if old[1] < 1.0 else 0.0
+            out.append(
+                (
+                    new_alloc,
+                    new_orders,
+                    (
+                        1.0 - kept * (1.0 - new[1]),
+                        base[2] - old[2] + new[2],
+                        base[3] - old[3] + new[3],
+                    ),
+                )
+            )
+        return out
+
+    def _units(self, orders: Orders) -> list[tuple[str, tuple[str, ...]]]:
+        """(robot, unit) for every unit of work a robot may hand on: its share of a mission
+        task, its part of a consecutive group, each other instance (none joint)."""
+        group_of = {x: k for k, g in enumerate(self.mission.consecutive_groups) for x in g}
+        out: list[tuple[str, tuple[str, ...]]] = []
+        for r, seq in orders.sequences:
+            shares: dict[str, list[str]] = {}
+            parts: dict[tuple[str, int], list[str]] = {}
+            for x in seq:
+                inst = self.mission.instance[x]
+                if inst.joint:
+                    continue
+                shares.setdefault(inst.mission_task, []).append(x)
+                parts.setdefault((x, -1) if x not in group_of else ("", group_of[x]), []).append(x)
+            units = dict.fromkeys(tuple(u) for u in (*shares.values(), *parts.values()))
+            out += [(r, u) for u in units]
+        return out
+
+    def _moved(
+        self, allocation: Allocation, orders: Orders, r: str, unit: tuple[str, ...], q: str
+    ) -> tuple[Allocation, Orders] | None:
+        """`unit` of r's work handed to q at the cheapest place in q's order that keeps q's
+        rules; None when there is none."""
+        seqs = orders.of
+        of = dict(allocation.of)
+        for x in unit:
+            of[x] = (q,)
+        new_alloc = Allocation(tuple((i, of[i]) for i, _ in allocation.robots))
+        there = seqs.get(q, ())
+        mine = (*there, *unit)
+        routes = RouteCosts(  # not kept: its rules only, for a set seen once
+            self.mission,
+            q,
+            mine,
+            self.problem.robot[q].start,
+            self.hop,
+            consecutive=self.semantics.consecutive,
+        )
+        best: tuple[float, tuple[str, ...]] | None = None
+        for p in range(len(there) + 1):
+            seq = (*there[:p], *unit, *there[p:])
+            cost = self.route_cost(q, seq)
+            if (best is None or cost < best[0] - EPS) and _keeps_rules(routes, seq):
+                best = (cost, seq)
+        if best is None:
+            return None
+        new_seqs = {**seqs, r: tuple(x for x in seqs[r] if x not in unit), q: best[1]}
+        new_orders = Orders(tuple((x, new_seqs[x]) for x in new_alloc.deployed))
+        if not check_orders(
+            self.mission, new_alloc, new_orders, consecutive=self.semantics.consecutive
+        ):
+            return None
+        return new_alloc, new_orders
 
     def _plan_score(
         self, allocation: Allocation, orders: Orders, robots: frozenset[str]

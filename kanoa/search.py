@@ -23,6 +23,7 @@ feasible candidates evaluated.
 from __future__ import annotations
 
 import math
+import random
 import time
 from collections import deque
 from collections.abc import Callable, Sequence
@@ -1044,6 +1045,65 @@ def improve_survivors(
     return replaced
 
 
+def explore_front(
+    algorithm: Any,
+    target: PlanSearch,
+    improver: OrderImprover,
+    rng: random.Random,
+    done: set[Any],
+    budget: int,
+) -> int:
+    """Pareto local search from the first front of the population: plans one move from
+    `budget` of its feasible members (`OrderImprover.neighbours`: a unit of work handed to
+    another robot)
+    that no plan found so far weakly dominates by the earliest schedule (exact under
+    `kanoa`) and no other such plan dominates, at most `budget` of them. Each gets its orders
+    improved, is checked like any candidate and is offered to the population, where NSGA-II's
+    survival (rank, then crowding) decides what stays. The memetic step only takes plans
+    that dominate; this one reaches the trade-offs beside them (a little more travel for
+    less idle, say). Returns how many it checked."""
+    enc = target.encoding
+    if not isinstance(enc, DirectEncoding) or target.semantics.predecessor_clock or budget < 1:
+        return 0
+    known = [_rounded(c.vector) for c in pareto_front(target.archive) if c.vector is not None]
+    offers: dict[tuple[Allocation, Orders], tuple[float, float, float]] = {}
+    starts = [ind for ind in algorithm.pop if ind.get("rank") == 0 and ind.CV[0] <= 0]
+    for ind in rng.sample(starts, min(budget, len(starts))):
+        allocation, orders = enc.decode(ind.X)
+        for plan in improver.neighbours(allocation, orders, target.rules, rng):
+            a, o, v = plan
+            v = _rounded(v)
+            if (a, o) in target.seen or (a, o) in done or (a, o) in offers:
+                continue
+            if any(all(x <= y for x, y in zip(k, v, strict=True)) for k in known):
+                continue
+            offers[a, o] = v
+    plans = list(offers)
+    keep = [plans[k] for k in non_dominated([offers[p] for p in plans])]
+    rng.shuffle(keep)
+    xs = []
+    for allocation, orders in keep[:budget]:
+        done.add((allocation, orders))
+        better = improver.improve(allocation, orders)
+        rank = order_priorities(
+            target.kanoa, target.mission, target.distances, allocation, better, target.semantics
+        )
+        if rank is None:
+            continue
+        x = enc.encode(allocation, rank)
+        if enc.decode(x) == (allocation, better):
+            xs.append(x)
+    if not xs:
+        return 0
+    new = Population.new("X", np.array(xs))
+    algorithm.evaluator.eval(target, new, skip_already_evaluated=False)
+    merged = Population.merge(algorithm.pop, new)
+    algorithm.pop = algorithm.survival.do(
+        target, merged, n_survive=len(algorithm.pop), algorithm=algorithm
+    )
+    return len(xs)
+
+
 def _run(
     algorithm: Any,
     target: PlanSearch,
@@ -1062,6 +1122,8 @@ def _run(
     interrupted = False
     progress = _Progress()
     improved: set[Any] = set()
+    explored: set[Any] = set()
+    rng = random.Random(settings.seed)  # the same moves again when a run is replayed
     improver = OrderImprover(target.kanoa, mission, distances, target.semantics)
     try:
         while algorithm.has_next():
@@ -1069,6 +1131,9 @@ def _run(
             algorithm.next()
             if settings.local_search:
                 improve_survivors(algorithm, target, improver, improved)
+                explore_front(
+                    algorithm, target, improver, rng, explored, max(2, settings.population // 8)
+                )
             front = pareto_front(target.archive)
             best = front[0].vector if front else None
             ref = evaluated_reference(target.archive)

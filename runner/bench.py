@@ -40,7 +40,7 @@ from kanoa.quality import quality
 from kanoa.search import Settings, search
 from kanoa.semantics import KANOA, Job, make_job
 from kanoa.world import distances, needed_pairs
-from runner.bench_scale import growing_missions, memetic_step
+from runner.bench_scale import growing_missions, memetic_step, parts_together
 
 ROOT = Path(__file__).resolve().parent.parent
 PROBLEMS = ROOT / "sweeps" / "problems"
@@ -159,6 +159,7 @@ def main() -> int:
     console.print(_copies_fronts(p, targets))
     console.print(growing_missions())
     console.print(memetic_step())
+    console.print(parts_together())
     console.print(_paper_sweep(targets))
     if targets.missed:
         console.print(f"targets missed: {'; '.join(targets.missed)}", markup=False)

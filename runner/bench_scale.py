@@ -7,7 +7,8 @@ the mission, kanoa.search.sized_settings) against fronts that are known.
 The floors of sweeps/large.yaml, against the best-known fronts committed beside them, are
 measured by running that sweep (`kanoa sweep sweeps/large.yaml`, then `kanoa report`).
 
-And the memetic step (kanoa/improve.py) on and off, on the same problem and seed.
+And the memetic step (kanoa/improve.py) on and off, on the same problem and seed; and
+independent parts searched together (then recombined) or each apart.
 """
 
 from __future__ import annotations
@@ -18,10 +19,12 @@ from typing import Any
 
 from rich.table import Table
 
+from kanoa.combine import combine, non_dominated
 from kanoa.copies import disjoint_copies
 from kanoa.exhaustive import exact_front
 from kanoa.instances import expand_mission
 from kanoa.language import parse_file
+from kanoa.parts import independent_parts, part_problem
 from kanoa.problem import Problem
 from kanoa.quality import Point, quality
 from kanoa.search import Settings, search, sized_settings
@@ -123,3 +126,37 @@ def memetic_step() -> Table:
         ratio = f"{ratios[0] / ratios[1]:.2f}x" if ratios[1] else "-"  # no ratio of nothing
         t.add_row(name, f"{len(reference)} points", *cells, ratio)
     return t
+
+
+def parts_together() -> Table:
+    """Independent parts searched together (one search over the whole mission, whose plans
+    are then recombined part by part: kanoa.search.recombine_parts) against each part searched
+    apart at its own sized settings, on hospital x16 (32 parts), seed 1."""
+    t = Table(
+        title="Independent parts: searched together and recombined, or each apart "
+        "(hospital x16, 32 parts, seed 1, default settings)",
+        title_justify="left",
+    )
+    for col in ("how", "front points (exact: 17)", "time", "ratio"):
+        t.add_column(col, justify="left" if col == "how" else "right")
+    p = disjoint_copies(parse_file(PROBLEMS / "hospital.mydsl"), 16)
+    m, d = _setup(p)
+    together, seconds = _default_search(p, m, d, 1)
+    start = time.perf_counter()
+    fronts = []
+    for part in independent_parts(p, m):
+        if part.instances:
+            sp = part_problem(p, part)
+            sm, sd = _setup(sp)
+            r, _ = _default_search(sp, sm, sd, 1)
+            # kanoa.combine's points: (success, idle, travel, sources)
+            fronts.append([(1 - v[0], v[1], v[2], ()) for v in _vectors(r.front)])
+    combined = combine([non_dominated(f) for f in fronts])
+    apart = time.perf_counter() - start
+    t.add_row("together, recombined", str(len(together.front)), f"{seconds:.1f} s", "1.00x")
+    t.add_row("apart, combined", str(len(combined)), f"{apart:.1f} s", f"{apart / seconds:.2f}x")
+    return t
+
+
+def _vectors(front: Any) -> list[tuple[float, float, float]]:
+    return [c.vector for c in front if c.vector is not None]

@@ -27,14 +27,16 @@ def small_problems(
     max_mission: int = 4,
     global_rules: bool = True,
     areas: bool = True,
+    min_robots: int = 1,
 ) -> Problem:
-    """A valid problem with 1..max_robots robots, joint, ordered and consecutive tasks."""
+    """A valid problem with min_robots..max_robots robots, joint, ordered and consecutive
+    tasks."""
     n_loc = draw(st.integers(2, 4))
     locations = tuple(
         Location(f"l{i}", float(draw(st.integers(0, 9))), float(draw(st.integers(0, 9))))
         for i in range(n_loc)
     )
-    n_robots = draw(st.integers(1, max_robots))
+    n_robots = draw(st.integers(min_robots, max_robots))
     atomic = []
     for i in range(draw(st.integers(1, 3))):
         needed = draw(st.integers(1, min(2, n_robots)))

@@ -9,7 +9,7 @@ import dataclasses
 import itertools
 from pathlib import Path
 
-from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import HealthCheck, assume, event, given, settings
 from hypothesis import strategies as st
 from strategies import small_problems
 
@@ -238,3 +238,31 @@ def test_improved_plans_decode_from_their_genes(problem: Problem, seed: int) -> 
     rank = order_priorities(problem, mission, table, moved, better, KANOA)
     assert rank is not None
     assert orders_by_priority(mission, moved, rank) == better
+
+
+@SLOW
+@given(small_problems(max_robots=4, max_mission=4, min_robots=3), st.integers(0, 1000), st.sampled_from([60, 1000]))
+def test_neighbours_keep_the_rules_and_their_objectives_are_storms(
+    problem: Problem, seed: int, time: int
+) -> None:
+    """Plans one move away (Pareto local search): each keeps the allocation and order rules,
+    and the objectives the earliest schedule gives it are those Storm finds (exact under
+    `kanoa`), feasible as it says."""
+    import random
+
+    problem, mission, table, allocation, orders = _setup(problem, seed, time)
+    rules = allocation_rules(problem, mission)
+    improver = OrderImprover(problem, mission, table, KANOA)
+    found = improver.neighbours(allocation, orders, rules, random.Random(seed), tries=8)
+    event(f"neighbours: {min(len(found), 3)}{'+' if len(found) >= 3 else ''}")
+    if found:  # only from a plan that fits its limits
+        assert evaluate(problem, mission, table, allocation, orders, KANOA).feasible
+    for moved, new_orders, vector in found:
+        assert is_valid_allocation(problem, moved, rules)
+        assert check_orders(mission, moved, new_orders)
+        assert moved != allocation
+        got = evaluate(problem, mission, table, moved, new_orders, KANOA)
+        assert got.feasible
+        o = got.objectives
+        assert abs(o.failure_probability - vector[0]) < 1e-9
+        assert abs(o.idle - vector[1]) < 1e-9 and abs(o.travel - vector[2]) < 1e-9

@@ -6,8 +6,8 @@
     python sweeps/large/make.py merge NAME FRONT.csv ... # add other searches' fronts
 
 `fronts` builds the best-known reference fronts of the sweep: per floor, searches with twice
-the default population, no stall rule and SECONDS each (default 600: one to two default
-searches of these floors, not yet ten), seed 101, merged with the points the file already
+the default population, no stall rule and SECONDS each (default 600: 6 to 40 times a default
+search of these floors), seed 101, merged with the points the file already
 holds (so a rerun only adds); `merge` adds the points of other searches of the same problem
 (a `pareto.csv` of `kanoa solve`, say). The first line says how many searches it merges.
 
@@ -172,7 +172,7 @@ def long_front(name: str, seconds: float, seeds: tuple[int, ...]) -> None:
             f"{time.perf_counter() - start:.0f} s",
             flush=True,
         )
-    _write(name, runs, points)
+    _write(name, runs, points, seconds)
 
 
 def _known(name: str) -> tuple[int, list[tuple[float, float, float]]]:
@@ -187,14 +187,17 @@ def _known(name: str) -> tuple[int, list[tuple[float, float, float]]]:
     return runs, [tuple(map(float, row)) for row in csv.reader(lines[2:])]  # type: ignore[misc]
 
 
-def _write(name: str, runs: int, points: list[tuple[float, float, float]]) -> None:
+def _write(
+    name: str, runs: int, points: list[tuple[float, float, float]], seconds: float = 600
+) -> None:
     from kanoa.quality import non_dominated
 
     out = HERE / f"{name}-front.csv"
     front = sorted(non_dominated(points))
     text = [
         f"# best-known front of {name}: merges {runs} searches (make.py fronts: twice the "
-        "default population, no stall rule, 600 s each; and other searches' fronts, make.py merge)",
+        f"default population, no stall rule, {seconds:g} s each; and other searches' fronts, "
+        "make.py merge)",
         "failure_probability,idle,travel",
         *(f"{f!r},{i:g},{t:g}" for f, i, t in front),
     ]
