@@ -241,7 +241,11 @@ def test_improved_plans_decode_from_their_genes(problem: Problem, seed: int) -> 
 
 
 @SLOW
-@given(small_problems(max_robots=4, max_mission=4, min_robots=3), st.integers(0, 1000), st.sampled_from([60, 1000]))
+@given(
+    small_problems(max_robots=4, max_mission=4, min_robots=3),
+    st.integers(0, 1000),
+    st.sampled_from([60, 1000]),
+)
 def test_neighbours_keep_the_rules_and_their_objectives_are_storms(
     problem: Problem, seed: int, time: int
 ) -> None:
