@@ -207,13 +207,7 @@ class OrderImprover:
         blocks reversed) and or-opt (one block moved), the two classic moves of travelling
         salesman local search, until neither shortens the route; `seq` when they do not, or
         when the result breaks the robot's rules."""
-        blocks: list[tuple[str, ...]] = []
-        for x in seq:
-            task = self.mission.instance[x].mission_task
-            if blocks and self.mission.instance[blocks[-1][0]].mission_task == task:
-                blocks[-1] = (*blocks[-1], x)
-            else:
-                blocks.append((x,))
+        blocks = self._blocks(seq)
         if len(blocks) < 3:
             return seq
         loc = self.mission.instance
@@ -336,6 +330,93 @@ class OrderImprover:
             after = loc[rest[k]].location
             cost += self.hop(loc[part[-1]].location, after) - self.hop(before, after)
         return cost
+
+    def exchange_tails(
+        self, allocation: Allocation, orders: Orders, rules: Rules, *, tries: int = 24
+    ) -> tuple[Allocation, Orders]:
+        """A plan at least as good, by the 2-opt* move of vehicle routing: two robots that
+        each work alone (clusters of one) swap the ends of their routes, cut between blocks
+        (runs of one mission task's instances, none joint), when each may do what it gets.
+        The swaps that save most travel come first, at most `tries` are scored (as
+        `relocate` does) and the first that makes the plan dominate is taken, again and
+        again."""
+        if self.semantics.predecessor_clock:
+            return allocation, orders
+        options = dict(zip(rules.instances, rules.options, strict=True))
+        spent = 0
+        while spent < tries:
+            alone = {
+                c.robots[0]
+                for c in cluster_robots(self.mission, allocation)
+                if len(c.robots) == 1 and c.robots[0] in orders.of
+            }
+            # and the robots doing nothing, which may take a tail
+            lone = [
+                x.name for x in self.problem.robots if x.name in alone or x.name not in orders.of
+            ]
+            moves = []
+            blocks = {r: self._blocks(orders.of.get(r, ())) for r in lone}
+            for a, b in itertools.combinations(lone, 2):
+                for i in range(len(blocks[a]) + 1):
+                    for j in range(len(blocks[b]) + 1):
+                        if (i, j) == (len(blocks[a]), len(blocks[b])) or (i, j) == (0, 0):
+                            continue
+                        new_a = (*blocks[a][:i], *blocks[b][j:])
+                        new_b = (*blocks[b][:j], *blocks[a][i:])
+                        if any((b,) not in options[x] for blk in blocks[a][i:] for x in blk):
+                            continue
+                        if any((a,) not in options[x] for blk in blocks[b][j:] for x in blk):
+                            continue
+                        sa = tuple(x for blk in new_a for x in blk)
+                        sb = tuple(x for blk in new_b for x in blk)
+                        delta = (
+                            self.route_cost(a, sa)
+                            + self.route_cost(b, sb)
+                            - self.route_cost(a, orders.of.get(a, ()))
+                            - self.route_cost(b, orders.of.get(b, ()))
+                        )
+                        if delta < -EPS:
+                            moves.append((delta, a, b, sa, sb))
+            moves.sort(key=lambda m: m[0])
+            moved = False
+            for _, a, b, sa, sb in moves:
+                if spent >= tries:
+                    break
+                of = dict(allocation.of)
+                for x in sa:
+                    of[x] = (a,)
+                for x in sb:
+                    of[x] = (b,)
+                new_alloc = Allocation(tuple((i, of[i]) for i, _ in allocation.robots))
+                seqs = {**orders.of, a: sa, b: sb}
+                new_orders = Orders(tuple((r, seqs[r]) for r in new_alloc.deployed))
+                if not is_valid_allocation(self.problem, new_alloc, rules):
+                    continue
+                if not check_orders(
+                    self.mission, new_alloc, new_orders, consecutive=self.semantics.consecutive
+                ):
+                    continue
+                spent += 1
+                robots = frozenset((a, b))
+                old = self._plan_score(allocation, orders, robots)
+                s = self._plan_score(new_alloc, new_orders, robots)
+                if old is not None and s is not None and _plan_better(s, old):
+                    allocation, orders, moved = new_alloc, new_orders, True
+                    break
+            if not moved:
+                break
+        return allocation, orders
+
+    def _blocks(self, seq: tuple[str, ...]) -> list[tuple[str, ...]]:
+        """A robot's order as runs of one mission task's instances."""
+        blocks: list[tuple[str, ...]] = []
+        for x in seq:
+            task = self.mission.instance[x].mission_task
+            if blocks and self.mission.instance[blocks[-1][0]].mission_task == task:
+                blocks[-1] = (*blocks[-1], x)
+            else:
+                blocks.append((x,))
+        return blocks
 
     def relocate(
         self, allocation: Allocation, orders: Orders, rules: Rules, *, tries: int = 24

@@ -1013,6 +1013,7 @@ def improve_survivors(
         moved, better = improver.relocate(
             allocation, improver.improve(allocation, orders), target.rules
         )
+        moved, better = improver.exchange_tails(moved, better, target.rules)
         better = improver.improve(moved, better)
         if (moved, better) == (allocation, orders) or (moved, better) in done:
             continue
