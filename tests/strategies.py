@@ -186,3 +186,38 @@ def trade_off_problems(draw: st.DrawFn, max_robots: int = 3, max_mission: int = 
     )
     validate(problem)
     return problem
+
+
+@st.composite
+def routing_problems(draw: st.DrawFn, max_robots: int = 3, max_mission: int = 6) -> Problem:
+    """Robots alike (the same skills, times and success), mission tasks at random places: what
+    moves between routes cost or save is travel alone, as in vehicle routing."""
+    n_loc = draw(st.integers(4, 7))
+    locations = tuple(
+        Location(f"l{i}", float(draw(st.integers(0, 20))), float(draw(st.integers(0, 20))))
+        for i in range(n_loc)
+    )
+    atomic = (AtomicTask("a0", 1, "l0"), AtomicTask("a1", 1, "l0"))
+    compound = (CompoundTask("c0", ("a0", "a1"), ordered=True, consecutive=draw(st.booleans())),)
+    caps = (Capability("a0", 1.0, 0.9), Capability("a1", 2.0, 0.95))
+    robots = tuple(
+        Robot(f"r{r}", f"l{draw(st.integers(0, n_loc - 1))}", 1.0, caps)
+        for r in range(draw(st.integers(2, max_robots)))
+    )
+    mission = []
+    for i in range(draw(st.integers(3, max_mission))):
+        task, at = draw(st.sampled_from(["a0", "c0"])), f"l{draw(st.integers(0, n_loc - 1))}"
+        form = "atomic_at" if task == "a0" else "compound_at"
+        mission.append(MissionTask(f"m{i}", task, form, location=at))
+    problem = Problem(
+        "routing",
+        locations,
+        (),
+        (),
+        (*atomic, *compound),
+        robots,
+        tuple(mission),
+        Constraints(1000),
+    )
+    validate(problem)
+    return problem

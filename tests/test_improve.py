@@ -11,7 +11,7 @@ from pathlib import Path
 
 from hypothesis import HealthCheck, assume, event, given, settings
 from hypothesis import strategies as st
-from strategies import small_problems
+from strategies import routing_problems, small_problems
 
 from kanoa.allocate import Allocation, allocation_rules, allocations, is_valid_allocation
 from kanoa.cluster import cluster_robots
@@ -270,3 +270,60 @@ def test_neighbours_keep_the_rules_and_their_objectives_are_storms(
         o = got.objectives
         assert abs(o.failure_probability - vector[0]) < 1e-9
         assert abs(o.idle - vector[1]) < 1e-9 and abs(o.travel - vector[2]) < 1e-9
+
+
+@SLOW
+@given(routing_problems(), st.integers(0, 1000), st.sampled_from([25, 40, 1000]))
+def test_exchanged_tails_keep_every_rule_and_dominate_under_storm(
+    problem: Problem, seed: int, time: int
+) -> None:
+    """2-opt* between robots that work alone, on robots alike (so a swap is judged on travel
+    and idle): the new plan obeys the allocation and order rules, and when the old one was
+    feasible Storm finds the new one dominating it (it is taken only when the earliest
+    schedule says so)."""
+    problem, mission, table, allocation, orders = _setup(problem, seed, time)
+    rules = allocation_rules(problem, mission)
+    improver = OrderImprover(problem, mission, table, KANOA)
+    moved, better = improver.exchange_tails(allocation, orders, rules)
+    event("changed" if moved != allocation else "unchanged")
+    assert is_valid_allocation(problem, moved, rules)
+    assert check_orders(mission, moved, better)
+    before = evaluate(problem, mission, table, allocation, orders, KANOA)
+    after = evaluate(problem, mission, table, moved, better, KANOA)
+    if before.feasible:
+        assert after.feasible
+        a, b = after.objectives, before.objectives
+        assert a.failure_probability <= b.failure_probability + 1e-12
+        assert a.idle <= b.idle + 1e-9 and a.travel <= b.travel + 1e-9
+        if moved != allocation:
+            assert a.travel < b.travel - 1e-9  # only moves that shorten the routes are tried
+
+
+def test_two_routes_swap_their_ends(hospital_file) -> None:
+    """r3 cleans room 5, then room 2; r4 room 4, then room 3: both climb from the lower rooms
+    to the upper ones. 2-opt* (the swap that saves most travel) gives one robot both lower
+    rooms and the other both upper ones: travel 79 -> 58, failure and idle unchanged (the
+    same skills)."""
+    problem = parse_file(hospital_file)
+    mission = expand_mission(problem)
+    table = distances(problem, needed_pairs(problem, mission.sites))
+
+    def patients(*ks: int) -> tuple[str, ...]:
+        return tuple(f"m{k}{s}" for k in ks for s in ("/0", "/1/0", "/1/1"))
+
+    seq = {"r1": ("m1", "m2"), "r2": ("m1", "m2"), "r3": patients(6, 3), "r4": patients(5, 4)}
+    allocation = Allocation(
+        tuple((i.id, tuple(r for r, s in seq.items() if i.id in s)) for i in mission.instances)
+    )
+    orders = Orders.of_mapping(seq)
+    rules = allocation_rules(problem, mission)
+    moved, better = OrderImprover(problem, mission, table, KANOA).exchange_tails(
+        allocation, orders, rules
+    )
+    before = evaluate(problem, mission, table, allocation, orders, KANOA).objectives
+    after = evaluate(problem, mission, table, moved, better, KANOA).objectives
+    assert set(moved.tasks["r3"]) == set(patients(5, 6))  # rooms 4 and 5
+    assert set(moved.tasks["r4"]) == set(patients(3, 4))  # rooms 2 and 3
+    assert (before.travel, after.travel) == (79.0, 58.0)
+    assert after.failure_probability == before.failure_probability
+    assert after.idle == before.idle == 1.0
