@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 from pymoo.algorithms.moo.nsga2 import NSGA2
 from pymoo.core.crossover import Crossover
-from pymoo.core.duplicate import ElementwiseDuplicateElimination
+from pymoo.core.duplicate import DuplicateElimination
 from pymoo.core.mutation import Mutation
 from pymoo.core.population import Population
 from pymoo.core.problem import Problem as PymooProblem
@@ -701,15 +701,27 @@ def _chain(
     return None
 
 
-class _SamePlan(ElementwiseDuplicateElimination):
-    """Two gene vectors are duplicates when they decode to the same plan."""
+class _SamePlan(DuplicateElimination):
+    """Two gene vectors are duplicates when they decode to the same plan. The same choice as
+    pymoo's element-wise elimination (of equal ones in a population the last stays; one
+    equal to any of `other` goes), by the plans' hashes rather than by comparing every pair:
+    at 128 instances and 80 candidates the pairs took an eighth of the search."""
 
     def __init__(self, encoding: DirectEncoding) -> None:
         super().__init__()
         self.encoding = encoding
 
-    def is_equal(self, a: Any, b: Any) -> bool:
-        return self.encoding.decode(a.X) == self.encoding.decode(b.X)
+    def _do(self, pop: Any, other: Any, is_duplicate: np.ndarray) -> np.ndarray:
+        plans = [self.encoding.decode(ind.X) for ind in pop]
+        if other is None:
+            last = {plan: k for k, plan in enumerate(plans)}
+            for k, plan in enumerate(plans):
+                is_duplicate[k] = last[plan] > k
+        else:
+            known = {self.encoding.decode(ind.X) for ind in other}
+            for k, plan in enumerate(plans):
+                is_duplicate[k] = plan in known
+        return is_duplicate
 
 
 def greedy_seeds(
