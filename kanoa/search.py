@@ -1081,11 +1081,9 @@ def explore_front(
     known = [_rounded(c.vector) for c in pareto_front(target.archive) if c.vector is not None]
     offers: dict[tuple[Allocation, Orders], tuple[float, float, float]] = {}
     starts = [ind for ind in algorithm.pop if ind.get("rank") == 0 and ind.CV[0] <= 0]
-    starts = rng.sample(starts, min(budget, len(starts)))
-    tries = 16 * budget // max(len(starts), 1)  # as many moves drawn when the front is small
-    for ind in starts:
+    for ind in rng.sample(starts, min(budget, len(starts))):
         allocation, orders = enc.decode(ind.X)
-        for plan in improver.neighbours(allocation, orders, target.rules, rng, tries=tries):
+        for plan in improver.neighbours(allocation, orders, target.rules, rng):
             a, o, v = plan
             v = _rounded(v)
             if (a, o) in target.seen or (a, o) in done or (a, o) in offers:
