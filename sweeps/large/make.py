@@ -172,7 +172,7 @@ def long_front(name: str, seconds: float, seeds: tuple[int, ...]) -> None:
             f"{time.perf_counter() - start:.0f} s",
             flush=True,
         )
-    _write(name, runs, points, seconds)
+    _write(name, runs, points)
 
 
 def _known(name: str) -> tuple[int, list[tuple[float, float, float]]]:
@@ -187,16 +187,14 @@ def _known(name: str) -> tuple[int, list[tuple[float, float, float]]]:
     return runs, [tuple(map(float, row)) for row in csv.reader(lines[2:])]  # type: ignore[misc]
 
 
-def _write(
-    name: str, runs: int, points: list[tuple[float, float, float]], seconds: float = 600
-) -> None:
+def _write(name: str, runs: int, points: list[tuple[float, float, float]]) -> None:
     from kanoa.quality import non_dominated
 
     out = HERE / f"{name}-front.csv"
     front = sorted(non_dominated(points))
     text = [
         f"# best-known front of {name}: merges {runs} searches (make.py fronts: twice the "
-        f"default population, no stall rule, {seconds:g} s each; and other searches' fronts, "
+        "default population, no stall rule, 300-1200 s each; and other searches' fronts, "
         "make.py merge)",
         "failure_probability,idle,travel",
         *(f"{f!r},{i:g},{t:g}" for f, i, t in front),
