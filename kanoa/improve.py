@@ -390,11 +390,7 @@ class OrderImprover:
                 new_alloc = Allocation(tuple((i, of[i]) for i, _ in allocation.robots))
                 seqs = {**orders.of, a: sa, b: sb}
                 new_orders = Orders(tuple((r, seqs[r]) for r in new_alloc.deployed))
-                if not is_valid_allocation(self.problem, new_alloc, rules):
-                    continue
-                if not check_orders(
-                    self.mission, new_alloc, new_orders, consecutive=self.semantics.consecutive
-                ):
+                if not self._keeps_rules(new_alloc, new_orders, rules):
                     continue
                 spent += 1
                 robots = frozenset((a, b))
@@ -406,6 +402,12 @@ class OrderImprover:
             if not moved:
                 break
         return allocation, orders
+
+    def _keeps_rules(self, allocation: Allocation, orders: Orders, rules: Rules) -> bool:
+        """The allocation rules and every robot's order rules hold."""
+        return bool(is_valid_allocation(self.problem, allocation, rules)) and check_orders(
+            self.mission, allocation, orders, consecutive=self.semantics.consecutive
+        )
 
     def _blocks(self, seq: tuple[str, ...]) -> list[tuple[str, ...]]:
         """A robot's order as runs of one mission task's instances."""
@@ -440,11 +442,7 @@ class OrderImprover:
             for new_alloc, new_orders, r, q in self._relocations(allocation, orders, options):
                 if spent >= tries:
                     break
-                if not is_valid_allocation(self.problem, new_alloc, rules):
-                    continue
-                if not check_orders(
-                    self.mission, new_alloc, new_orders, consecutive=self.semantics.consecutive
-                ):
+                if not self._keeps_rules(new_alloc, new_orders, rules):
                     continue
                 spent += 1
                 robots = cluster_of[r] | cluster_of.get(q, frozenset((q,)))

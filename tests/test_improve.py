@@ -13,16 +13,23 @@ from hypothesis import HealthCheck, assume, event, given, settings
 from hypothesis import strategies as st
 from strategies import routing_problems, small_problems
 
-from kanoa.allocate import Allocation, allocation_rules, allocations, is_valid_allocation
+from kanoa.allocate import (
+    Allocation,
+    Rules,
+    allocation_rules,
+    allocations,
+    is_valid_allocation,
+)
 from kanoa.cluster import cluster_robots
 from kanoa.evaluate import evaluate
 from kanoa.improve import OrderImprover, order_priorities, score
-from kanoa.instances import expand_mission
+from kanoa.instances import Mission, expand_mission
 from kanoa.language import parse_file
 from kanoa.orders import Orders, check_orders, orders_by_priority, random_orders, robot_sequences
+from kanoa.plan import Objectives
 from kanoa.problem import Problem, ProblemError
 from kanoa.semantics import KANOA, KANOA_2022, make_job
-from kanoa.world import distances, needed_pairs
+from kanoa.world import Distances, distances, needed_pairs
 
 PROBLEMS = Path(__file__).parent.parent / "sweeps" / "problems"
 SLOW = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -145,21 +152,39 @@ def test_relocated_plans_keep_every_rule_and_dominate_under_storm(
     rules = allocation_rules(problem, mission)
     improver = OrderImprover(problem, mission, table, KANOA)
     moved, better = improver.relocate(allocation, orders, rules)
-    assert is_valid_allocation(problem, moved, rules)
-    assert check_orders(mission, moved, better)
-    before = evaluate(problem, mission, table, allocation, orders, KANOA)
-    after = evaluate(problem, mission, table, moved, better, KANOA)
-    if before.feasible:
-        assert after.feasible
-        a, b = after.objectives, before.objectives
-        assert a.failure_probability <= b.failure_probability + 1e-12
-        assert a.idle <= b.idle + 1e-9 and a.travel <= b.travel + 1e-9
-        if moved != allocation:
-            assert (a.failure_probability, a.idle, a.travel) != (
-                b.failure_probability,
-                b.idle,
-                b.travel,
-            )
+    found = _kept_rules_and_no_worse(
+        problem, mission, table, rules, (allocation, orders), (moved, better)
+    )
+    if found is not None and moved != allocation:
+        a, b = found
+        assert (a.failure_probability, a.idle, a.travel) != (
+            b.failure_probability,
+            b.idle,
+            b.travel,
+        )
+
+
+def _kept_rules_and_no_worse(
+    problem: Problem,
+    mission: Mission,
+    table: Distances,
+    rules: Rules,
+    old: tuple[Allocation, Orders],
+    new: tuple[Allocation, Orders],
+) -> tuple[Objectives, Objectives] | None:
+    """The new plan keeps the allocation and order rules, and Storm finds it no worse in any
+    objective when the old one was feasible; (new objectives, old objectives) then."""
+    assert is_valid_allocation(problem, new[0], rules)
+    assert check_orders(mission, *new)
+    before = evaluate(problem, mission, table, *old, KANOA)
+    after = evaluate(problem, mission, table, *new, KANOA)
+    if not before.feasible:
+        return None
+    assert after.feasible
+    a, b = after.objectives, before.objectives
+    assert a.failure_probability <= b.failure_probability + 1e-12
+    assert a.idle <= b.idle + 1e-9 and a.travel <= b.travel + 1e-9
+    return a, b
 
 
 def test_a_share_moves_to_the_robot_beside_it(hospital_file) -> None:
@@ -286,17 +311,12 @@ def test_exchanged_tails_keep_every_rule_and_dominate_under_storm(
     improver = OrderImprover(problem, mission, table, KANOA)
     moved, better = improver.exchange_tails(allocation, orders, rules)
     event("changed" if moved != allocation else "unchanged")
-    assert is_valid_allocation(problem, moved, rules)
-    assert check_orders(mission, moved, better)
-    before = evaluate(problem, mission, table, allocation, orders, KANOA)
-    after = evaluate(problem, mission, table, moved, better, KANOA)
-    if before.feasible:
-        assert after.feasible
-        a, b = after.objectives, before.objectives
-        assert a.failure_probability <= b.failure_probability + 1e-12
-        assert a.idle <= b.idle + 1e-9 and a.travel <= b.travel + 1e-9
-        if moved != allocation:
-            assert a.travel < b.travel - 1e-9  # only moves that shorten the routes are tried
+    found = _kept_rules_and_no_worse(
+        problem, mission, table, rules, (allocation, orders), (moved, better)
+    )
+    if found is not None and moved != allocation:
+        a, b = found
+        assert a.travel < b.travel - 1e-9  # only moves that shorten the routes are tried
 
 
 def test_two_routes_swap_their_ends(hospital_file) -> None:
