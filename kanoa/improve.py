@@ -7,7 +7,7 @@ module proposes is then checked by Storm like any other candidate.
 
 - A cluster of one robot has no idle: its best order is the cheapest route that keeps the
   rules, found exactly by `RouteCosts` (a dynamic programme) when the robot's instances are
-  few enough, else by the moves below.
+  few enough, else by 2-opt and or-opt of its blocks, then the moves below.
 - A larger cluster is improved by first-improvement local search over its joint order (its
   instances by earliest start; each robot's order is its part of it, so a joint instance moves
   for all its robots at once): move one unit (a run of one mission task's instances, or one
@@ -15,17 +15,7 @@ module proposes is then checked by Storm like any other candidate.
   cluster nearer to fitting the time available and max idle, or, when the cluster fits, when
   it lowers idle or travel without raising the other.
 
-- `OrderImprover.relocate` changes the allocation too, as vehicle-routing local search does:
-  it moves a robot's whole share of one mission task (not joint) to another robot that may do
-  it, into the place in that robot's order where it adds least travel. The cheapest such moves
-  are scored on the whole plan (its failure probability from the robots' success
-  probabilities, its idle and travel from the earliest schedule) and one is taken when the
-  plan then dominates what it was, or comes nearer to fitting its limits.
-
-- `OrderImprover.neighbours` draws plans one move away for a Pareto local search: a unit of a
-  robot's work (its share of a mission task, its part of a consecutive group, one instance)
-  handed to another robot, each with the whole plan's objectives by the earliest schedule, so
-  that the search checks only those that no plan found so far dominates.
+Moves of work between robots, which change the allocation too, are in `kanoa.reassign`.
 
 Under `kanoa-2022`, whose schedules depend on the firing order, nothing is changed.
 """
@@ -35,15 +25,13 @@ from __future__ import annotations
 import dataclasses
 import heapq
 import itertools
-import math
-import random
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
-from kanoa.allocate import Allocation, Rules, is_valid_allocation
+from kanoa.allocate import Allocation
 from kanoa.cluster import Cluster, cluster_robots
 from kanoa.instances import Mission
-from kanoa.orders import Orders, RouteCosts, check_orders
+from kanoa.orders import Orders, RouteCosts
 from kanoa.problem import Problem
 from kanoa.semantics import Job, Semantics, earliest_schedule, make_job, robot_steps
 from kanoa.world import Distances
@@ -241,7 +229,7 @@ class OrderImprover:
                     best, best_cost, improved = t, c, True
                     break
         shorter = tuple(x for b in best for x in b)
-        if shorter == seq or not _keeps_rules(self.routes(robot, seq), shorter):
+        if shorter == seq or not keeps_own_rules(self.routes(robot, seq), shorter):
             return seq
         return shorter
 
@@ -312,7 +300,7 @@ class OrderImprover:
                     - base
                 )
                 if delta <= EPS and all(
-                    _keeps_rules(self.routes(r, mine[r]), seq) for r, seq in seqs.items()
+                    keeps_own_rules(self.routes(r, mine[r]), seq) for r, seq in seqs.items()
                 ):
                     found[key] = delta
         return [dict(k) for k, _ in sorted(found.items(), key=lambda kv: kv[1])]
@@ -331,84 +319,6 @@ class OrderImprover:
             cost += self.hop(loc[part[-1]].location, after) - self.hop(before, after)
         return cost
 
-    def exchange_tails(
-        self, allocation: Allocation, orders: Orders, rules: Rules, *, tries: int = 24
-    ) -> tuple[Allocation, Orders]:
-        """A plan at least as good, by the 2-opt* move of vehicle routing: two robots that
-        each work alone (clusters of one) swap the ends of their routes, cut between blocks
-        (runs of one mission task's instances, none joint), when each may do what it gets.
-        The swaps that save most travel come first, at most `tries` are scored (as
-        `relocate` does) and the first that makes the plan dominate is taken, again and
-        again."""
-        if self.semantics.predecessor_clock:
-            return allocation, orders
-        options = dict(zip(rules.instances, rules.options, strict=True))
-        spent = 0
-        while spent < tries:
-            alone = {
-                c.robots[0]
-                for c in cluster_robots(self.mission, allocation)
-                if len(c.robots) == 1 and c.robots[0] in orders.of
-            }
-            # and the robots doing nothing, which may take a tail
-            lone = [
-                x.name for x in self.problem.robots if x.name in alone or x.name not in orders.of
-            ]
-            moves = []
-            blocks = {r: self._blocks(orders.of.get(r, ())) for r in lone}
-            for a, b in itertools.combinations(lone, 2):
-                for i in range(len(blocks[a]) + 1):
-                    for j in range(len(blocks[b]) + 1):
-                        if (i, j) == (len(blocks[a]), len(blocks[b])) or (i, j) == (0, 0):
-                            continue
-                        new_a = (*blocks[a][:i], *blocks[b][j:])
-                        new_b = (*blocks[b][:j], *blocks[a][i:])
-                        if any((b,) not in options[x] for blk in blocks[a][i:] for x in blk):
-                            continue
-                        if any((a,) not in options[x] for blk in blocks[b][j:] for x in blk):
-                            continue
-                        sa = tuple(x for blk in new_a for x in blk)
-                        sb = tuple(x for blk in new_b for x in blk)
-                        delta = (
-                            self.route_cost(a, sa)
-                            + self.route_cost(b, sb)
-                            - self.route_cost(a, orders.of.get(a, ()))
-                            - self.route_cost(b, orders.of.get(b, ()))
-                        )
-                        if delta < -EPS:
-                            moves.append((delta, a, b, sa, sb))
-            moves.sort(key=lambda m: m[0])
-            moved = False
-            for _, a, b, sa, sb in moves:
-                if spent >= tries:
-                    break
-                of = dict(allocation.of)
-                for x in sa:
-                    of[x] = (a,)
-                for x in sb:
-                    of[x] = (b,)
-                new_alloc = Allocation(tuple((i, of[i]) for i, _ in allocation.robots))
-                seqs = {**orders.of, a: sa, b: sb}
-                new_orders = Orders(tuple((r, seqs[r]) for r in new_alloc.deployed))
-                if not self._keeps_rules(new_alloc, new_orders, rules):
-                    continue
-                spent += 1
-                robots = frozenset((a, b))
-                old = self._plan_score(allocation, orders, robots)
-                s = self._plan_score(new_alloc, new_orders, robots)
-                if old is not None and s is not None and _plan_better(s, old):
-                    allocation, orders, moved = new_alloc, new_orders, True
-                    break
-            if not moved:
-                break
-        return allocation, orders
-
-    def _keeps_rules(self, allocation: Allocation, orders: Orders, rules: Rules) -> bool:
-        """The allocation rules and every robot's order rules hold."""
-        return bool(is_valid_allocation(self.problem, allocation, rules)) and check_orders(
-            self.mission, allocation, orders, consecutive=self.semantics.consecutive
-        )
-
     def _blocks(self, seq: tuple[str, ...]) -> list[tuple[str, ...]]:
         """A robot's order as runs of one mission task's instances."""
         blocks: list[tuple[str, ...]] = []
@@ -420,236 +330,6 @@ class OrderImprover:
                 blocks.append((x,))
         return blocks
 
-    def relocate(
-        self, allocation: Allocation, orders: Orders, rules: Rules, *, tries: int = 24
-    ) -> tuple[Allocation, Orders]:
-        """A plan at least as good, by moving robots' shares of mission tasks between robots
-        (first improvement, at most `tries` schedules). A move from robot r to robot q
-        changes only the clusters of r and q (what the moved share is linked to was in r's),
-        so the plan is compared on the robots of those two clusters."""
-        if self.semantics.predecessor_clock:
-            return allocation, orders
-        options = dict(zip(rules.instances, rules.options, strict=True))
-        spent = 0
-        while spent < tries:
-            moved = False
-            cluster_of = {
-                r: frozenset(c.robots)
-                for c in cluster_robots(self.mission, allocation)
-                for r in c.robots
-            }
-            before: dict[frozenset[str], tuple[float, ...] | None] = {}
-            for new_alloc, new_orders, r, q in self._relocations(allocation, orders, options):
-                if spent >= tries:
-                    break
-                if not self._keeps_rules(new_alloc, new_orders, rules):
-                    continue
-                spent += 1
-                robots = cluster_of[r] | cluster_of.get(q, frozenset((q,)))
-                if robots not in before:
-                    before[robots] = self._plan_score(allocation, orders, robots)
-                old = before[robots]
-                s = self._plan_score(new_alloc, new_orders, robots)
-                if old is not None and s is not None and _plan_better(s, old):
-                    allocation, orders, moved = new_alloc, new_orders, True
-                    break
-            if not moved:
-                break
-        return allocation, orders
-
-    def neighbours(
-        self,
-        allocation: Allocation,
-        orders: Orders,
-        rules: Rules,
-        rng: random.Random,
-        *,
-        tries: int = 16,
-    ) -> list[tuple[Allocation, Orders, tuple[float, float, float]]]:
-        """Plans one move away, for a Pareto local search: `tries` moves drawn at random, each
-        of one unit of a robot's work (its share of a mission task, its part of a consecutive
-        group, or one other instance; never a joint one) to another robot that may do it, at
-        the cheapest place in that robot's order. Each comes with the whole plan's objectives
-        (failure probability, idle, travel) by the earliest schedule; only plans that fit
-        their limits, and only when `orders` fits them."""
-        if self.semantics.predecessor_clock:
-            return []
-        everyone = frozenset(orders.of)
-        base = self._plan_score(allocation, orders, everyone)
-        if base is None or base[0] > EPS:
-            return []
-        options = dict(zip(rules.instances, rules.options, strict=True))
-        cluster_of = {
-            r: frozenset(c.robots)
-            for c in cluster_robots(self.mission, allocation)
-            for r in c.robots
-        }
-        moves = [
-            (r, unit, q.name)
-            for r, unit in self._units(orders)
-            for q in self.problem.robots
-            if q.name != r and all((q.name,) in options[x] for x in unit)
-        ]
-        out = []
-        before: dict[frozenset[str], tuple[float, ...] | None] = {}
-        for r, unit, q in rng.sample(moves, min(tries, len(moves))):
-            moved = self._moved(allocation, orders, r, unit, q)
-            if moved is None:
-                continue
-            new_alloc, new_orders = moved
-            if not is_valid_allocation(self.problem, new_alloc, rules):
-                continue
-            robots = cluster_of[r] | cluster_of.get(q, frozenset((q,)))
-            if robots not in before:
-                before[robots] = self._plan_score(allocation, orders, robots)
-            old, new = before[robots], self._plan_score(new_alloc, new_orders, robots)
-            if old is None or new is None or new[0] > EPS:
-                continue
-            kept = (1.0 - base[1]) / (1.0 - old[1]) if old[1] < 1.0 else 0.0
-            out.append(
-                (
-                    new_alloc,
-                    new_orders,
-                    (
-                        1.0 - kept * (1.0 - new[1]),
-                        base[2] - old[2] + new[2],
-                        base[3] - old[3] + new[3],
-                    ),
-                )
-            )
-        return out
-
-    def _units(self, orders: Orders) -> list[tuple[str, tuple[str, ...]]]:
-        """(robot, unit) for every unit of work a robot may hand on: its share of a mission
-        task, its part of a consecutive group, each other instance (none joint)."""
-        group_of = {x: k for k, g in enumerate(self.mission.consecutive_groups) for x in g}
-        out: list[tuple[str, tuple[str, ...]]] = []
-        for r, seq in orders.sequences:
-            shares: dict[str, list[str]] = {}
-            parts: dict[tuple[str, int], list[str]] = {}
-            for x in seq:
-                inst = self.mission.instance[x]
-                if inst.joint:
-                    continue
-                shares.setdefault(inst.mission_task, []).append(x)
-                parts.setdefault((x, -1) if x not in group_of else ("", group_of[x]), []).append(x)
-            units = dict.fromkeys(tuple(u) for u in (*shares.values(), *parts.values()))
-            out += [(r, u) for u in units]
-        return out
-
-    def _moved(
-        self, allocation: Allocation, orders: Orders, r: str, unit: tuple[str, ...], q: str
-    ) -> tuple[Allocation, Orders] | None:
-        """`unit` of r's work handed to q at the cheapest place in q's order that keeps q's
-        rules; None when there is none."""
-        seqs = orders.of
-        of = dict(allocation.of)
-        for x in unit:
-            of[x] = (q,)
-        new_alloc = Allocation(tuple((i, of[i]) for i, _ in allocation.robots))
-        there = seqs.get(q, ())
-        mine = (*there, *unit)
-        routes = RouteCosts(  # not kept: its rules only, for a set seen once
-            self.mission,
-            q,
-            mine,
-            self.problem.robot[q].start,
-            self.hop,
-            consecutive=self.semantics.consecutive,
-        )
-        best: tuple[float, tuple[str, ...]] | None = None
-        for p in range(len(there) + 1):
-            seq = (*there[:p], *unit, *there[p:])
-            cost = self.route_cost(q, seq)
-            if (best is None or cost < best[0] - EPS) and _keeps_rules(routes, seq):
-                best = (cost, seq)
-        if best is None:
-            return None
-        new_seqs = {**seqs, r: tuple(x for x in seqs[r] if x not in unit), q: best[1]}
-        new_orders = Orders(tuple((x, new_seqs[x]) for x in new_alloc.deployed))
-        if not check_orders(
-            self.mission, new_alloc, new_orders, consecutive=self.semantics.consecutive
-        ):
-            return None
-        return new_alloc, new_orders
-
-    def _plan_score(
-        self, allocation: Allocation, orders: Orders, robots: frozenset[str]
-    ) -> tuple[float, float, float, float] | None:
-        """(excess, failure probability, idle, travel) of the plan of some robots (clusters
-        whole)."""
-        names = tuple(x.name for x in self.problem.robots if x.name in robots)
-        mine = tuple(r for r in names if r in orders.of)
-        everything = Cluster(mine, tuple(i.id for i in self.mission.instances))
-        job = make_job(
-            self.problem,
-            self.mission,
-            self.distances,
-            allocation,
-            everything,
-            orders,
-            self.semantics,
-        )
-        s = score(job)
-        if s is None:
-            return None
-        success = 1.0
-        for r in job.robots:
-            for step in r.steps:
-                success *= step.success
-        return (s.excess, 1.0 - success, s.idle, s.travel)
-
-    def _relocations(
-        self,
-        allocation: Allocation,
-        orders: Orders,
-        options: dict[str, tuple[tuple[str, ...], ...]],
-    ) -> list[tuple[Allocation, Orders, str, str]]:
-        """Moves of one robot's share of one mission task to another robot, each at its
-        cheapest place there, those that save most travel (or gain most success) first."""
-        seqs = orders.of
-        moves: list[tuple[float, float, str, tuple[str, ...], str, int]] = []
-        cost = {r: self.route_cost(r, seq) for r, seq in seqs.items()}  # once per robot
-        for r, seq in seqs.items():
-            shares: dict[str, list[str]] = {}
-            for x in seq:
-                inst = self.mission.instance[x]
-                if not inst.joint:
-                    shares.setdefault(inst.mission_task, []).append(x)
-            for unit in shares.values():
-                rest = tuple(x for x in seq if x not in unit)
-                saved = cost[r] - self.route_cost(r, rest)
-                lost = math.prod(self._success(r, x) for x in unit)
-                for q in self.problem.robots:
-                    if q.name == r or any((q.name,) not in options[x] for x in unit):
-                        continue
-                    gained = math.prod(self._success(q.name, x) for x in unit)
-                    there = seqs.get(q.name, ())
-                    for p in range(len(there) + 1):
-                        new = (*there[:p], *unit, *there[p:])
-                        added = self.route_cost(q.name, new) - cost.get(q.name, 0.0)
-                        delta = added - saved
-                        if delta < -EPS or (delta <= EPS and gained > lost + EPS):
-                            moves.append((delta, lost - gained, r, tuple(unit), q.name, p))
-        moves.sort()
-        out = []
-        for _, _, r, unit, q, p in moves:
-            of = dict(allocation.of)
-            for x in unit:
-                of[x] = (q,)
-            new_alloc = Allocation(tuple((i, of[i]) for i, _ in allocation.robots))
-            new_seqs = dict(seqs)
-            new_seqs[r] = tuple(x for x in seqs[r] if x not in unit)
-            there = seqs.get(q, ())
-            new_seqs[q] = (*there[:p], *unit, *there[p:])
-            # robots listed as the allocation deploys them, as orders decoded from genes are
-            new_orders = Orders(tuple((x, new_seqs[x]) for x in new_alloc.deployed))
-            out.append((new_alloc, new_orders, r, q))
-        return out
-
-    def _success(self, robot: str, instance: str) -> float:
-        return self.problem.robot[robot].skills[self.mission.instance[instance].type].success
-
     def _with(self, job: Job, robot: str, order: tuple[str, ...]) -> Job:
         """`job` with `robot` doing the same instances in `order` (the same partners and
         predecessors)."""
@@ -660,17 +340,7 @@ class OrderImprover:
         return dataclasses.replace(job, robots=robots)
 
 
-def _plan_better(a: tuple[float, ...], b: tuple[float, ...]) -> bool:
-    """(excess, failure, idle, travel): nearer to fitting, or fitting and dominating."""
-    if a[0] < b[0] - EPS:
-        return True
-    if a[0] > b[0] + EPS or b[0] > EPS:
-        return False
-    rest = list(zip(a[1:], b[1:], strict=True))
-    return all(x <= y + EPS for x, y in rest) and any(x < y - EPS for x, y in rest)
-
-
-def _keeps_rules(routes: RouteCosts, seq: Sequence[str]) -> bool:
+def keeps_own_rules(routes: RouteCosts, seq: Sequence[str]) -> bool:
     """The robot's own rules (predecessors first, consecutive groups unbroken) hold."""
     left = (1 << len(routes.universe)) - 1
     last = -1

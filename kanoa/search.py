@@ -60,12 +60,13 @@ from kanoa.evaluate import (
     evaluate,
     run_check,
 )
-from kanoa.improve import OrderImprover, order_priorities
+from kanoa.improve import order_priorities
 from kanoa.instances import Mission
 from kanoa.orders import OrderRules, Orders, order_rules, orders_by_priority, random_orders
 from kanoa.parts import independent_parts
 from kanoa.plan import Objectives
 from kanoa.problem import Problem
+from kanoa.reassign import PlanImprover
 from kanoa.semantics import Job, Semantics
 from kanoa.world import Distances
 
@@ -89,7 +90,7 @@ class Settings:
     # copies took 11.4 s with 2 processes against 7.5-8.1 s with 1, so 1 is the default.
     jobs: int = 1
     stall: int = 8  # stop after this many generations without progress (see _Progress)
-    # direct: improve the orders of the candidates each generation keeps (kanoa/improve.py)
+    # direct: local search after each generation (kanoa/improve.py, kanoa/reassign.py)
     local_search: bool = True
     builder: str = "explicit"  # how cluster models reach Storm (kanoa.evaluate.BUILDERS)
 
@@ -999,11 +1000,11 @@ class _Progress:
 
 
 def improve_survivors(
-    algorithm: Any, target: PlanSearch, improver: OrderImprover, done: set[Any]
+    algorithm: Any, target: PlanSearch, improver: PlanImprover, done: set[Any]
 ) -> int:
     """The memetic step on the first front of the population the generation kept: each plan
-    improved (kanoa/improve.py: its orders with the allocation fixed, then moves of robots'
-    shares of mission tasks between robots, then its orders again); checked like any
+    improved (its orders with the allocation fixed, kanoa/improve.py; then moves of work
+    between robots, kanoa/reassign.py; then its orders again); checked like any
     candidate, and put in its place
     in the population (its genes too: what the population passes on) when no worse. Each plan
     is improved once. Returns how many candidates were replaced."""
@@ -1061,13 +1062,13 @@ def improve_survivors(
 def explore_front(
     algorithm: Any,
     target: PlanSearch,
-    improver: OrderImprover,
+    improver: PlanImprover,
     rng: random.Random,
     done: set[Any],
     budget: int,
 ) -> int:
     """Pareto local search from the first front of the population: plans one move from
-    `budget` of its feasible members (`OrderImprover.neighbours`: a unit of work handed to
+    `budget` of its feasible members (`PlanImprover.neighbours`: a unit of work handed to
     another robot)
     that no plan found so far weakly dominates by the earliest schedule (exact under
     `kanoa`) and no other such plan dominates, at most `budget` of them. Each gets its orders
@@ -1137,7 +1138,7 @@ def _run(
     improved: set[Any] = set()
     explored: set[Any] = set()
     rng = random.Random(settings.seed)  # the same moves again when a run is replayed
-    improver = OrderImprover(target.kanoa, mission, distances, target.semantics)
+    improver = PlanImprover(target.kanoa, mission, distances, target.semantics)
     try:
         while algorithm.has_next():
             target.generation = algorithm.n_gen or 0

@@ -1,0 +1,34 @@
+"""A random plan of a random problem, for the local-search tests (test_improve, test_reassign)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+from hypothesis import HealthCheck, assume, settings
+
+from kanoa.allocate import Allocation, allocations
+from kanoa.instances import Mission, expand_mission
+from kanoa.orders import Orders, random_orders
+from kanoa.problem import Problem, ProblemError
+from kanoa.world import Distances, distances, needed_pairs
+
+SLOW = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+
+
+def random_plan(
+    problem: Problem, seed: int, time: int | None = None
+) -> tuple[Problem, Mission, Distances, Allocation, Orders]:
+    """The problem (with `time` available, if given), its mission and distances, and one
+    random allocation with random orders; the example is skipped when no allocation keeps
+    the problem's rules."""
+    if time is not None:
+        c = dataclasses.replace(problem.constraints, time_available=time)
+        problem = dataclasses.replace(problem, constraints=c)
+    mission = expand_mission(problem)
+    table = distances(problem, needed_pairs(problem, mission.sites))
+    try:
+        allocation = allocations(problem, 1, seed)[0]
+    except ProblemError:
+        assume(False)
+    orders = random_orders(mission, allocation, 1, seed=seed)[0]
+    return problem, mission, table, allocation, orders

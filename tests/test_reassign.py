@@ -1,0 +1,179 @@
+"""kanoa/reassign.py: moves of work between robots (relocation, 2-opt*, the Pareto local
+search's neighbours).
+
+Oracles: real Storm evaluations (kanoa.evaluate) of the plans before and after."""
+
+from __future__ import annotations
+
+import random
+
+from hypothesis import event, given
+from hypothesis import strategies as st
+from random_plans import SLOW, random_plan
+from strategies import routing_problems, small_problems
+
+from kanoa.allocate import Allocation, Rules, allocation_rules, is_valid_allocation
+from kanoa.evaluate import evaluate
+from kanoa.instances import Mission, expand_mission
+from kanoa.language import parse_file
+from kanoa.orders import Orders, check_orders
+from kanoa.plan import Objectives
+from kanoa.problem import Problem
+from kanoa.reassign import PlanImprover
+from kanoa.semantics import KANOA
+from kanoa.world import Distances, distances, needed_pairs
+
+
+@SLOW
+@given(small_problems(max_robots=3, max_mission=4), st.integers(0, 1000), st.sampled_from([25, 60]))
+def test_relocated_plans_keep_every_rule_and_dominate_under_storm(
+    problem: Problem, seed: int, time: int
+) -> None:
+    """Moving shares of mission tasks between robots: the new plan obeys the allocation and
+    order rules, and when the old one was feasible Storm finds the new one no worse in any
+    objective (it is taken only when the earliest schedule says it dominates)."""
+    problem, mission, table, allocation, orders = random_plan(problem, seed, time)
+    rules = allocation_rules(problem, mission)
+    improver = PlanImprover(problem, mission, table, KANOA)
+    moved, better = improver.relocate(allocation, orders, rules)
+    found = _kept_rules_and_no_worse(
+        problem, mission, table, rules, (allocation, orders), (moved, better)
+    )
+    if found is not None and moved != allocation:
+        a, b = found
+        assert (a.failure_probability, a.idle, a.travel) != (
+            b.failure_probability,
+            b.idle,
+            b.travel,
+        )
+
+
+def _kept_rules_and_no_worse(
+    problem: Problem,
+    mission: Mission,
+    table: Distances,
+    rules: Rules,
+    old: tuple[Allocation, Orders],
+    new: tuple[Allocation, Orders],
+) -> tuple[Objectives, Objectives] | None:
+    """The new plan keeps the allocation and order rules, and Storm finds it no worse in any
+    objective when the old one was feasible; (new objectives, old objectives) then."""
+    assert is_valid_allocation(problem, new[0], rules)
+    assert check_orders(mission, *new)
+    before = evaluate(problem, mission, table, *old, KANOA)
+    after = evaluate(problem, mission, table, *new, KANOA)
+    if not before.feasible:
+        return None
+    assert after.feasible
+    a, b = after.objectives, before.objectives
+    assert a.failure_probability <= b.failure_probability + 1e-12
+    assert a.idle <= b.idle + 1e-9 and a.travel <= b.travel + 1e-9
+    return a, b
+
+
+def test_a_share_moves_to_the_robot_beside_it(hospital_file) -> None:
+    """r3 cleaning rooms 2, 3 and 4 (travel 30), r4 room 5 (7): room 4 is beside room 5, so
+    moving that patient to r4 after room 5 saves 13 without raising failure (the same skills;
+    r5 would be as near but less reliable)."""
+    problem = parse_file(hospital_file)
+    mission = expand_mission(problem)
+    table = distances(problem, needed_pairs(problem, mission.sites))
+
+    def patients(*ks: int) -> tuple[str, ...]:
+        return tuple(f"m{k}{s}" for k in ks for s in ("/0", "/1/0", "/1/1"))
+
+    seq = {"r1": ("m1", "m2"), "r2": ("m1", "m2"), "r3": patients(3, 4, 5), "r4": patients(6)}
+    allocation = Allocation(
+        tuple((i.id, tuple(r for r, s in seq.items() if i.id in s)) for i in mission.instances)
+    )
+    orders = Orders.of_mapping(seq)
+    rules = allocation_rules(problem, mission)
+    moved, better = PlanImprover(problem, mission, table, KANOA).relocate(allocation, orders, rules)
+    assert moved.tasks["r4"] == tuple(sorted(patients(5, 6)))
+    assert moved.tasks["r3"] == patients(3, 4) and "r5" not in moved.tasks
+    before = evaluate(problem, mission, table, allocation, orders, KANOA).objectives
+    after = evaluate(problem, mission, table, moved, better, KANOA).objectives
+    assert after.failure_probability == before.failure_probability
+    assert (before.travel - after.travel, after.idle) == (13.0, before.idle)
+
+
+@SLOW
+@given(
+    small_problems(max_robots=4, max_mission=4, min_robots=3),
+    st.integers(0, 1000),
+    st.sampled_from([60, 1000]),
+)
+def test_neighbours_keep_the_rules_and_their_objectives_are_storms(
+    problem: Problem, seed: int, time: int
+) -> None:
+    """Plans one move away (Pareto local search): each keeps the allocation and order rules,
+    and the objectives the earliest schedule gives it are those Storm finds (exact under
+    `kanoa`), feasible as it says."""
+    problem, mission, table, allocation, orders = random_plan(problem, seed, time)
+    rules = allocation_rules(problem, mission)
+    improver = PlanImprover(problem, mission, table, KANOA)
+    found = improver.neighbours(allocation, orders, rules, random.Random(seed), tries=8)
+    event(f"neighbours: {min(len(found), 3)}{'+' if len(found) >= 3 else ''}")
+    if found:  # only from a plan that fits its limits
+        assert evaluate(problem, mission, table, allocation, orders, KANOA).feasible
+    for moved, new_orders, vector in found:
+        assert is_valid_allocation(problem, moved, rules)
+        assert check_orders(mission, moved, new_orders)
+        assert moved != allocation
+        got = evaluate(problem, mission, table, moved, new_orders, KANOA)
+        assert got.feasible
+        o = got.objectives
+        assert abs(o.failure_probability - vector[0]) < 1e-9
+        assert abs(o.idle - vector[1]) < 1e-9 and abs(o.travel - vector[2]) < 1e-9
+
+
+@SLOW
+@given(routing_problems(), st.integers(0, 1000), st.sampled_from([25, 40, 1000]))
+def test_exchanged_tails_keep_every_rule_and_dominate_under_storm(
+    problem: Problem, seed: int, time: int
+) -> None:
+    """2-opt* between robots that work alone, on robots alike (so a swap is judged on travel
+    and idle): the new plan obeys the allocation and order rules, and when the old one was
+    feasible Storm finds the new one dominating it (it is taken only when the earliest
+    schedule says so)."""
+    problem, mission, table, allocation, orders = random_plan(problem, seed, time)
+    rules = allocation_rules(problem, mission)
+    improver = PlanImprover(problem, mission, table, KANOA)
+    moved, better = improver.exchange_tails(allocation, orders, rules)
+    event("changed" if moved != allocation else "unchanged")
+    found = _kept_rules_and_no_worse(
+        problem, mission, table, rules, (allocation, orders), (moved, better)
+    )
+    if found is not None and moved != allocation:
+        a, b = found
+        assert a.travel < b.travel - 1e-9  # only moves that shorten the routes are tried
+
+
+def test_two_routes_swap_their_ends(hospital_file) -> None:
+    """r3 cleans room 5, then room 2; r4 room 4, then room 3: both climb from the lower rooms
+    to the upper ones. 2-opt* (the swap that saves most travel) gives one robot both lower
+    rooms and the other both upper ones: travel 79 -> 58, failure and idle unchanged (the
+    same skills)."""
+    problem = parse_file(hospital_file)
+    mission = expand_mission(problem)
+    table = distances(problem, needed_pairs(problem, mission.sites))
+
+    def patients(*ks: int) -> tuple[str, ...]:
+        return tuple(f"m{k}{s}" for k in ks for s in ("/0", "/1/0", "/1/1"))
+
+    seq = {"r1": ("m1", "m2"), "r2": ("m1", "m2"), "r3": patients(6, 3), "r4": patients(5, 4)}
+    allocation = Allocation(
+        tuple((i.id, tuple(r for r, s in seq.items() if i.id in s)) for i in mission.instances)
+    )
+    orders = Orders.of_mapping(seq)
+    rules = allocation_rules(problem, mission)
+    moved, better = PlanImprover(problem, mission, table, KANOA).exchange_tails(
+        allocation, orders, rules
+    )
+    before = evaluate(problem, mission, table, allocation, orders, KANOA).objectives
+    after = evaluate(problem, mission, table, moved, better, KANOA).objectives
+    assert set(moved.tasks["r3"]) == set(patients(5, 6))  # rooms 4 and 5
+    assert set(moved.tasks["r4"]) == set(patients(3, 4))  # rooms 2 and 3
+    assert (before.travel, after.travel) == (79.0, 58.0)
+    assert after.failure_probability == before.failure_probability
+    assert after.idle == before.idle == 1.0
