@@ -1055,7 +1055,13 @@ def improve_survivors(
             pop[k] = ind
             replaced += 1
     if replaced:  # rank and crowding again, which the next tournament reads
-        algorithm.pop = algorithm.survival.do(target, pop, n_survive=len(pop), algorithm=algorithm)
+        algorithm.pop = algorithm.survival.do(
+            target,
+            pop,
+            n_survive=len(pop),
+            random_state=algorithm.random_state,
+            algorithm=algorithm,
+        )
     return replaced
 
 
@@ -1112,8 +1118,14 @@ def explore_front(
     new = Population.new("X", np.array(xs))
     algorithm.evaluator.eval(target, new, skip_already_evaluated=False)
     merged = Population.merge(algorithm.pop, new)
+    # the algorithm's own random state breaks crowding ties, as pymoo's survival does: without
+    # it they are broken by numpy's unseeded generator, and a replay makes other candidates
     algorithm.pop = algorithm.survival.do(
-        target, merged, n_survive=len(algorithm.pop), algorithm=algorithm
+        target,
+        merged,
+        n_survive=len(algorithm.pop),
+        random_state=algorithm.random_state,
+        algorithm=algorithm,
     )
     return len(xs)
 

@@ -487,3 +487,23 @@ def test_default_settings_grow_with_the_largest_part(hospital_file) -> None:
         (parse_file(ROOT / "sweeps" / "large" / "floor48.mydsl"), (80, 128)),
     ):
         assert sized_settings(p, expand_mission(p)) == expected, p.name
+
+
+def test_the_local_search_gives_the_same_candidates_again() -> None:
+    """Two searches with one seed make the same candidates, whatever numpy's global generator
+    holds: the local search's survival breaks crowding ties with the algorithm's own random
+    state (a replay depends on it)."""
+    from conftest import ROOT
+
+    from kanoa.copies import disjoint_copies
+    from kanoa.language import parse_file
+
+    p = disjoint_copies(parse_file(ROOT / "sweeps" / "problems" / "lab.mydsl"), 2)
+    m = expand_mission(p)
+    d = distances(p, needed_pairs(p, m.sites))
+    runs = []
+    for noise in (1, 2):
+        np.random.seed(noise)
+        result = search(p, m, d, KANOA, Settings(seed=3, generations=12, stall=0))
+        runs.append([(c.allocation, c.orders, c.vector) for c in result.archive])
+    assert runs[0] == runs[1]
