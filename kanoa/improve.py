@@ -255,14 +255,8 @@ class OrderImprover:
         for r, seq in mine.items():
             for x in seq:
                 owners.setdefault(x, []).append(r)
-        runs: list[list[str]] = []
-        for x in joint:
-            task = self.mission.instance[x].mission_task
-            if runs and self.mission.instance[runs[-1][0]].mission_task == task:
-                runs[-1].append(x)
-            else:
-                runs.append([x])
-        units = [tuple(u) for u in runs if len(u) > 1] + [(x,) for x in joint]
+        runs = self._blocks(tuple(joint))
+        units = [u for u in runs if len(u) > 1] + [(x,) for x in joint]
         found: dict[tuple[tuple[str, tuple[str, ...]], ...], float] = {}
         for unit in units:
             inside = set(unit)

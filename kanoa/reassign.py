@@ -23,6 +23,7 @@ from __future__ import annotations
 import itertools
 import math
 import random
+from collections.abc import Iterable
 
 from kanoa.allocate import Allocation, Rules, is_valid_allocation
 from kanoa.cluster import Cluster, cluster_robots
@@ -57,54 +58,90 @@ class PlanImprover(OrderImprover):
             lone = [
                 x.name for x in self.problem.robots if x.name in alone or x.name not in orders.of
             ]
-            moves = []
             blocks = {r: self._blocks(orders.of.get(r, ())) for r in lone}
+            now = {r: self.route_cost(r, orders.of.get(r, ())) for r in lone}
+            moves = []
             for a, b in itertools.combinations(lone, 2):
+                # from which block on the other robot may take the whole tail
+                takes_a = self._may_take(b, blocks[a], options)
+                takes_b = self._may_take(a, blocks[b], options)
                 for i in range(len(blocks[a]) + 1):
                     for j in range(len(blocks[b]) + 1):
-                        if (i, j) == (len(blocks[a]), len(blocks[b])) or (i, j) == (0, 0):
+                        if not (takes_a[i] and takes_b[j]) or (i, j) in (
+                            (0, 0),
+                            (len(blocks[a]), len(blocks[b])),
+                        ):
                             continue
-                        new_a = (*blocks[a][:i], *blocks[b][j:])
-                        new_b = (*blocks[b][:j], *blocks[a][i:])
-                        if any((b,) not in options[x] for blk in blocks[a][i:] for x in blk):
-                            continue
-                        if any((a,) not in options[x] for blk in blocks[b][j:] for x in blk):
-                            continue
-                        sa = tuple(x for blk in new_a for x in blk)
-                        sb = tuple(x for blk in new_b for x in blk)
-                        delta = (
-                            self.route_cost(a, sa)
-                            + self.route_cost(b, sb)
-                            - self.route_cost(a, orders.of.get(a, ()))
-                            - self.route_cost(b, orders.of.get(b, ()))
-                        )
+                        sa = tuple(x for blk in (*blocks[a][:i], *blocks[b][j:]) for x in blk)
+                        sb = tuple(x for blk in (*blocks[b][:j], *blocks[a][i:]) for x in blk)
+                        delta = self.route_cost(a, sa) + self.route_cost(b, sb) - now[a] - now[b]
                         if delta < -EPS:
                             moves.append((delta, a, b, sa, sb))
             moves.sort(key=lambda m: m[0])
-            moved = False
-            for _, a, b, sa, sb in moves:
-                if spent >= tries:
-                    break
-                of = dict(allocation.of)
-                for x in sa:
-                    of[x] = (a,)
-                for x in sb:
-                    of[x] = (b,)
-                new_alloc = Allocation(tuple((i, of[i]) for i, _ in allocation.robots))
-                seqs = {**orders.of, a: sa, b: sb}
-                new_orders = Orders(tuple((r, seqs[r]) for r in new_alloc.deployed))
-                if not self._valid(new_alloc, new_orders, rules):
-                    continue
-                spent += 1
-                robots = frozenset((a, b))
-                old = self._plan_score(allocation, orders, robots)
-                s = self._plan_score(new_alloc, new_orders, robots)
-                if old is not None and s is not None and _plan_better(s, old):
-                    allocation, orders, moved = new_alloc, new_orders, True
-                    break
-            if not moved:
+            plans = (
+                (*self._handed(allocation, orders, {a: sa, b: sb}), frozenset((a, b)))
+                for _, a, b, sa, sb in moves
+            )
+            better, used = self._first_better(allocation, orders, plans, rules, tries - spent)
+            spent += used
+            if better is None:
                 break
+            allocation, orders = better
         return allocation, orders
+
+    @staticmethod
+    def _may_take(
+        robot: str,
+        blocks: list[tuple[str, ...]],
+        options: dict[str, tuple[tuple[str, ...], ...]],
+    ) -> list[bool]:
+        """Per cut 0..len(blocks): whether `robot` alone may do every block from there on."""
+        out = [True] * (len(blocks) + 1)
+        for k in range(len(blocks) - 1, -1, -1):
+            out[k] = out[k + 1] and all((robot,) in options[x] for x in blocks[k])
+        return out
+
+    def _handed(
+        self, allocation: Allocation, orders: Orders, seqs: dict[str, tuple[str, ...]]
+    ) -> tuple[Allocation, Orders]:
+        """The plan with these robots doing these orders, each instance in them that another
+        robot held handed to that robot alone; robots listed as the allocation deploys them,
+        as orders decoded from genes are."""
+        of = dict(allocation.of)
+        for r, seq in seqs.items():
+            for x in seq:
+                if r not in of[x]:
+                    of[x] = (r,)
+        new_alloc = Allocation(tuple((i, of[i]) for i, _ in allocation.robots))
+        new_seqs = {**orders.of, **seqs}
+        return new_alloc, Orders(tuple((r, new_seqs[r]) for r in new_alloc.deployed))
+
+    def _first_better(
+        self,
+        allocation: Allocation,
+        orders: Orders,
+        plans: Iterable[tuple[Allocation, Orders, frozenset[str]]],
+        rules: Rules,
+        tries: int,
+    ) -> tuple[tuple[Allocation, Orders] | None, int]:
+        """The first of `plans` (each with the robots whose plan it changes, clusters whole)
+        that keeps the rules and that `_plan_better` prefers to the plan now, scoring at most
+        `tries`; and how many it scored."""
+        before: dict[frozenset[str], tuple[float, ...] | None] = {}
+        spent = 0
+        for new_alloc, new_orders, robots in plans:
+            if spent >= tries:
+                break
+            if not self._valid(new_alloc, new_orders, rules):
+                continue
+            spent += 1
+            if robots not in before:
+                before[robots] = self._plan_score(allocation, orders, robots)
+            old = before[robots]
+            s = self._plan_score(new_alloc, new_orders, robots)
+            if old is not None and s is not None and _plan_better(s, old):
+                return (new_alloc, new_orders), spent
+        return None, spent
 
     def _valid(self, allocation: Allocation, orders: Orders, rules: Rules) -> bool:
         """The allocation rules and every robot's order rules hold."""
@@ -124,29 +161,20 @@ class PlanImprover(OrderImprover):
         options = dict(zip(rules.instances, rules.options, strict=True))
         spent = 0
         while spent < tries:
-            moved = False
             cluster_of = {
                 r: frozenset(c.robots)
                 for c in cluster_robots(self.mission, allocation)
                 for r in c.robots
             }
-            before: dict[frozenset[str], tuple[float, ...] | None] = {}
-            for new_alloc, new_orders, r, q in self._relocations(allocation, orders, options):
-                if spent >= tries:
-                    break
-                if not self._valid(new_alloc, new_orders, rules):
-                    continue
-                spent += 1
-                robots = cluster_of[r] | cluster_of.get(q, frozenset((q,)))
-                if robots not in before:
-                    before[robots] = self._plan_score(allocation, orders, robots)
-                old = before[robots]
-                s = self._plan_score(new_alloc, new_orders, robots)
-                if old is not None and s is not None and _plan_better(s, old):
-                    allocation, orders, moved = new_alloc, new_orders, True
-                    break
-            if not moved:
+            plans = (
+                (new_alloc, new_orders, cluster_of[r] | cluster_of.get(q, frozenset((q,))))
+                for new_alloc, new_orders, r, q in self._relocations(allocation, orders, options)
+            )
+            better, used = self._first_better(allocation, orders, plans, rules, tries - spent)
+            spent += used
+            if better is None:
                 break
+            allocation, orders = better
         return allocation, orders
 
     def neighbours(
@@ -235,10 +263,6 @@ class PlanImprover(OrderImprover):
         """`unit` of r's work handed to q at the cheapest place in q's order that keeps q's
         rules; None when there is none."""
         seqs = orders.of
-        of = dict(allocation.of)
-        for x in unit:
-            of[x] = (q,)
-        new_alloc = Allocation(tuple((i, of[i]) for i, _ in allocation.robots))
         there = seqs.get(q, ())
         mine = (*there, *unit)
         routes = RouteCosts(  # not kept: its rules only, for a set seen once
@@ -257,8 +281,8 @@ class PlanImprover(OrderImprover):
                 best = (cost, seq)
         if best is None:
             return None
-        new_seqs = {**seqs, r: tuple(x for x in seqs[r] if x not in unit), q: best[1]}
-        new_orders = Orders(tuple((x, new_seqs[x]) for x in new_alloc.deployed))
+        rest = tuple(x for x in seqs[r] if x not in unit)
+        new_alloc, new_orders = self._handed(allocation, orders, {r: rest, q: best[1]})
         if not check_orders(
             self.mission, new_alloc, new_orders, consecutive=self.semantics.consecutive
         ):
@@ -326,16 +350,11 @@ class PlanImprover(OrderImprover):
         moves.sort()
         out = []
         for _, _, r, unit, q, p in moves:
-            of = dict(allocation.of)
-            for x in unit:
-                of[x] = (q,)
-            new_alloc = Allocation(tuple((i, of[i]) for i, _ in allocation.robots))
-            new_seqs = dict(seqs)
-            new_seqs[r] = tuple(x for x in seqs[r] if x not in unit)
             there = seqs.get(q, ())
-            new_seqs[q] = (*there[:p], *unit, *there[p:])
-            # robots listed as the allocation deploys them, as orders decoded from genes are
-            new_orders = Orders(tuple((x, new_seqs[x]) for x in new_alloc.deployed))
+            rest = tuple(x for x in seqs[r] if x not in unit)
+            new_alloc, new_orders = self._handed(
+                allocation, orders, {r: rest, q: (*there[:p], *unit, *there[p:])}
+            )
             out.append((new_alloc, new_orders, r, q))
         return out
 
