@@ -202,6 +202,12 @@ def is_valid_allocation(
             return Verdict.broken(
                 "allocate task", f"{inst} must include {', '.join(sorted(missing))}"
             )
+    return global_rules_hold(allocation, rules)
+
+
+def global_rules_hold(allocation: Allocation, rules: Rules) -> Verdict:
+    """The rules over the whole allocation (task limits, all robots deployed), for
+    allocations whose every instance keeps its own rules."""
     counts = {r: len(t) for r, t in allocation.tasks.items()}
     for r, lim in rules.limits.items():
         if counts.get(r, 0) > lim:

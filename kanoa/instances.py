@@ -104,6 +104,33 @@ class Mission:
         )
 
     @cached_property
+    def groups_of(self) -> Mapping[str, tuple[int, ...]]:
+        """Per instance, the indices of the consecutive groups that hold it."""
+        out: dict[str, list[int]] = {i.id: [] for i in self.instances}
+        for k, group in enumerate(self.consecutive_groups):
+            for x in group:
+                out[x].append(k)
+        return {x: tuple(v) for x, v in out.items()}
+
+    @cached_property
+    def ancestors(self) -> Mapping[str, frozenset[str]]:
+        """Every instance an ordered task puts before each (predecessors, theirs, and so on)."""
+        out: dict[str, frozenset[str]] = {}
+
+        def up(x: str) -> frozenset[str]:
+            if x not in out:
+                acc: set[str] = set()
+                for p in self.predecessors[x]:
+                    acc.add(p)
+                    acc |= up(p)
+                out[x] = frozenset(acc)
+            return out[x]
+
+        for inst in self.instances:
+            up(inst.id)
+        return out
+
+    @cached_property
     def sites(self) -> tuple[str, ...]:
         """The distinct instance locations, in mission order."""
         return tuple(dict.fromkeys(i.location for i in self.instances))

@@ -238,17 +238,25 @@ def check_orders(
     for r in allocation.tasks:
         if r not in orders.of:
             return Verdict.broken("allocation", f"{r} has instances but no order")
-    if consecutive and not (verdict := _consecutive(mission, orders)):
-        return verdict
-    if not (verdict := _ordered(mission, orders)):
+    if not (verdict := check_robot_orders(mission, orders, consecutive=consecutive)):
         return verdict
     return _deadlock(mission, orders)
 
 
+def check_robot_orders(mission: Mission, orders: Orders, *, consecutive: bool = True) -> Verdict:
+    """The rules each robot's order must keep on its own (consecutive groups unbroken,
+    ordered tasks in order); not whether the robots wait on each other (`check_orders`)."""
+    if consecutive and not (verdict := _consecutive(mission, orders)):
+        return verdict
+    return _ordered(mission, orders)
+
+
 def _consecutive(mission: Mission, orders: Orders) -> Verdict:
+    groups = mission.consecutive_groups
     for r, seq in orders.sequences:
         where = {x: k for k, x in enumerate(seq)}
-        for group in mission.consecutive_groups:
+        touched = sorted({g for x in seq for g in mission.groups_of[x]})
+        for group in (groups[g] for g in touched):
             at = sorted(where[x] for x in group if x in where)
             if at and at[-1] - at[0] + 1 != len(at):
                 between = next(seq[k] for k in range(at[0], at[-1]) if seq[k] not in group)
@@ -260,32 +268,17 @@ def _consecutive(mission: Mission, orders: Orders) -> Verdict:
     return OK
 
 
-def _ancestors(mission: Mission) -> dict[str, set[str]]:
-    out: dict[str, set[str]] = {}
-
-    def up(x: str) -> set[str]:
-        if x not in out:
-            acc: set[str] = set()
-            for p in mission.predecessors[x]:
-                acc.add(p)
-                acc |= up(p)
-            out[x] = acc
-        return out[x]
-
-    for inst in mission.instances:
-        up(inst.id)
-    return out
-
-
 def _ordered(mission: Mission, orders: Orders) -> Verdict:
-    before = _ancestors(mission)
+    before = mission.ancestors
     for r, seq in orders.sequences:
+        where = {x: k for k, x in enumerate(seq)}
         for k, x in enumerate(seq):
-            for y in seq[k + 1 :]:
-                if y in before[x]:
-                    return Verdict.broken(
-                        "ordered", f"{r} does {x} before {y}, which an ordered task puts first"
-                    )
+            later = [y for y in before[x] if where.get(y, -1) > k]
+            if later:
+                y = min(later, key=where.__getitem__)
+                return Verdict.broken(
+                    "ordered", f"{r} does {x} before {y}, which an ordered task puts first"
+                )
     return OK
 
 
