@@ -63,6 +63,7 @@ from kanoa.evaluate import (
 from kanoa.improve import order_priorities
 from kanoa.instances import Mission
 from kanoa.orders import OrderRules, Orders, order_rules, orders_by_priority, random_orders
+from kanoa.pareto_local import FrontImprover, pareto_local_search
 from kanoa.parts import independent_parts
 from kanoa.plan import Objectives
 from kanoa.problem import Problem
@@ -72,6 +73,7 @@ from kanoa.world import Distances
 
 STRATEGIES = ("direct", "pool")
 _TOP = 1.0 - 1e-9  # genes live in [0, 1)
+POLISH_BUDGET = 200  # neighbours the last Pareto local search scores, per instance
 MARGIN = 0.1  # of each objective's range, added to the nadir for the hypervolume reference
 
 
@@ -92,6 +94,8 @@ class Settings:
     stall: int = 8  # stop after this many generations without progress (see _Progress)
     # direct: local search after each generation (kanoa/improve.py, kanoa/reassign.py)
     local_search: bool = True
+    # direct: most polishes of the front (polish_front) when the search would stop
+    polishes: int = 2
     builder: str = "explicit"  # how cluster models reach Storm (kanoa.evaluate.BUILDERS)
 
 
@@ -181,16 +185,18 @@ def evaluated_reference(candidates: Sequence[Candidate]) -> tuple[float, float, 
 
 
 def non_dominated(points: Sequence[tuple[float, ...]]) -> list[int]:
-    """Indices of the points no other point dominates (all objectives minimised)."""
+    """Indices of the points no other point dominates (all objectives minimised), in order.
+    In lexicographic order a point's dominators come before it, and whatever dominates it
+    is dominated by, or is, a point kept: so each point is compared with the kept ones only
+    (the archive of a search holds thousands of candidates; its front, a few dozen)."""
+    kept: list[tuple[float, ...]] = []
     keep = []
-    for i, p in enumerate(points):
-        if not any(
-            all(a <= b for a, b in zip(q, p, strict=True)) and q != p
-            for j, q in enumerate(points)
-            if j != i
-        ):
+    for i in sorted(range(len(points)), key=lambda k: points[k]):
+        p = points[i]
+        if not any(q != p and all(a <= b for a, b in zip(q, p, strict=True)) for q in kept):
+            kept.append(p)
             keep.append(i)
-    return keep
+    return sorted(keep)
 
 
 def _rounded(v: tuple[float, float, float]) -> tuple[float, float, float]:
@@ -1068,13 +1074,13 @@ def improve_survivors(
 def explore_front(
     algorithm: Any,
     target: PlanSearch,
-    improver: PlanImprover,
+    improver: FrontImprover,
     rng: random.Random,
     done: set[Any],
     budget: int,
 ) -> int:
     """Pareto local search from the first front of the population: plans one move from
-    `budget` of its feasible members (`PlanImprover.neighbours`: a unit of work handed to
+    `budget` of its feasible members (`FrontImprover.neighbours`: a unit of work handed to
     another robot)
     that no plan found so far weakly dominates by the earliest schedule (exact under
     `kanoa`) and no other such plan dominates, at most `budget` of them. Each gets its orders
@@ -1101,9 +1107,24 @@ def explore_front(
     plans = list(offers)
     keep = [plans[k] for k in non_dominated([offers[p] for p in plans])]
     rng.shuffle(keep)
+    for plan in keep[:budget]:
+        done.add(plan)
+    return _offer(algorithm, target, improver, keep[:budget])
+
+
+def _offer(
+    algorithm: Any,
+    target: PlanSearch,
+    improver: FrontImprover,
+    plans: Sequence[tuple[Allocation, Orders]],
+) -> int:
+    """Plans (their orders improved first) checked like any candidate and merged into the
+    population, where NSGA-II's survival (rank, then crowding) decides what stays. Returns
+    how many were checked."""
+    enc = target.encoding
+    assert isinstance(enc, DirectEncoding)
     xs = []
-    for allocation, orders in keep[:budget]:
-        done.add((allocation, orders))
+    for allocation, orders in plans:
         better = improver.improve(allocation, orders)
         rank = order_priorities(
             target.kanoa, target.mission, target.distances, allocation, better, target.semantics
@@ -1130,6 +1151,33 @@ def explore_front(
     return len(xs)
 
 
+def polish_front(
+    algorithm: Any,
+    target: PlanSearch,
+    improver: FrontImprover,
+    rng: random.Random,
+    polished: set[Any],
+) -> int:
+    """The first front of the population taken to a Pareto local optimum by the earliest
+    schedule (kanoa/pareto_local.py); the plans it finds that the archive has not seen are
+    checked and offered to the population as `explore_front`'s are. Returns how many of them
+    joined the front."""
+    enc = target.encoding
+    if not isinstance(enc, DirectEncoding) or target.semantics.predecessor_clock:
+        return 0
+    front = pareto_front(target.archive)
+    starts = [(c.allocation, c.orders) for c in front]
+    budget = POLISH_BUDGET * max(1, len(target.mission.instances))
+    found = pareto_local_search(
+        improver, starts, target.rules, budget=budget, rng=rng, explored=polished
+    )
+    fresh = [(a, o) for a, o, _ in found.plans if (a, o) not in target.seen]
+    before = {_rounded(c.vector) for c in front}  # type: ignore[arg-type]
+    _offer(algorithm, target, improver, fresh)
+    after = {_rounded(c.vector) for c in pareto_front(target.archive)}  # type: ignore[arg-type]
+    return len(after - before)
+
+
 def _run(
     algorithm: Any,
     target: PlanSearch,
@@ -1149,8 +1197,10 @@ def _run(
     progress = _Progress()
     improved: set[Any] = set()
     explored: set[Any] = set()
+    polished: set[Any] = set()  # plans whose neighbours the last local search saw
+    polishes = 0
     rng = random.Random(settings.seed)  # the same moves again when a run is replayed
-    improver = PlanImprover(target.kanoa, mission, distances, target.semantics)
+    improver = FrontImprover(target.kanoa, mission, distances, target.semantics)
     try:
         while algorithm.has_next():
             target.generation = algorithm.n_gen or 0
@@ -1161,6 +1211,19 @@ def _run(
                     algorithm, target, improver, rng, explored, max(2, settings.population // 8)
                 )
             front = pareto_front(target.archive)
+            last = not algorithm.has_next() or bool(
+                settings.stall and progress.stalled(front, algorithm.pop, settings.stall)
+            )
+            late = settings.time_limit is not None and (
+                time.perf_counter() - start > settings.time_limit
+            )
+            # before stopping, the front to a local optimum; if that moved it, the generations
+            # go on to pass the polished plans on, and the next stop polishes again
+            if last and not late and settings.local_search and polishes < settings.polishes:
+                polishes += 1
+                if polish_front(algorithm, target, improver, rng, polished):
+                    last, progress.idle = polishes >= settings.polishes, 0
+                    front = pareto_front(target.archive)
             best = front[0].vector if front else None
             ref = evaluated_reference(target.archive)
             stats.append(
@@ -1179,14 +1242,7 @@ def _run(
             )
             if on_generation:
                 on_generation(stats[-1])
-            if (
-                settings.time_limit is not None
-                and time.perf_counter() - start > settings.time_limit
-            ):
-                break
-            if should_stop is not None and should_stop():
-                break
-            if settings.stall and progress.stalled(front, algorithm.pop, settings.stall):
+            if last or late or (should_stop is not None and should_stop()):
                 break
     except KeyboardInterrupt:
         interrupted = True

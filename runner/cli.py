@@ -104,8 +104,8 @@ def build_parser() -> argparse.ArgumentParser:
     sv.add_argument(
         "--no-local-search",
         action="store_true",
-        help="direct: no local search after each generation (the memetic step and the Pareto "
-        "local search)",
+        help="direct: no local search (the memetic step and the Pareto local search after each "
+        "generation, the polish of the front before the search stops)",
     )
     sv.add_argument(
         "--seed", type=_search_seed, default=1, help="random seed, 0..2**32-1 (default 1)"

@@ -5,8 +5,6 @@ Oracles: real Storm evaluations (kanoa.evaluate) of the plans before and after."
 
 from __future__ import annotations
 
-import random
-
 from hypothesis import event, given
 from hypothesis import strategies as st
 from random_plans import SLOW, random_plan
@@ -18,7 +16,15 @@ from kanoa.instances import Mission, expand_mission
 from kanoa.language import parse_file
 from kanoa.orders import Orders, check_orders
 from kanoa.plan import Objectives
-from kanoa.problem import Problem
+from kanoa.problem import (
+    AtomicTask,
+    Capability,
+    Constraints,
+    Location,
+    MissionTask,
+    Problem,
+    Robot,
+)
 from kanoa.reassign import PlanImprover
 from kanoa.semantics import KANOA
 from kanoa.world import Distances, distances, needed_pairs
@@ -98,36 +104,6 @@ def test_a_share_moves_to_the_robot_beside_it(hospital_file) -> None:
 
 
 @SLOW
-@given(
-    small_problems(max_robots=4, max_mission=4, min_robots=3),
-    st.integers(0, 1000),
-    st.sampled_from([60, 1000]),
-)
-def test_neighbours_keep_the_rules_and_their_objectives_are_storms(
-    problem: Problem, seed: int, time: int
-) -> None:
-    """Plans one move away (Pareto local search): each keeps the allocation and order rules,
-    and the objectives the earliest schedule gives it are those Storm finds (exact under
-    `kanoa`), feasible as it says."""
-    problem, mission, table, allocation, orders = random_plan(problem, seed, time)
-    rules = allocation_rules(problem, mission)
-    improver = PlanImprover(problem, mission, table, KANOA)
-    found = improver.neighbours(allocation, orders, rules, random.Random(seed), tries=8)
-    event(f"neighbours: {min(len(found), 3)}{'+' if len(found) >= 3 else ''}")
-    if found:  # only from a plan that fits its limits
-        assert evaluate(problem, mission, table, allocation, orders, KANOA).feasible
-    for moved, new_orders, vector in found:
-        assert is_valid_allocation(problem, moved, rules)
-        assert check_orders(mission, moved, new_orders)
-        assert moved != allocation
-        got = evaluate(problem, mission, table, moved, new_orders, KANOA)
-        assert got.feasible
-        o = got.objectives
-        assert abs(o.failure_probability - vector[0]) < 1e-9
-        assert abs(o.idle - vector[1]) < 1e-9 and abs(o.travel - vector[2]) < 1e-9
-
-
-@SLOW
 @given(routing_problems(), st.integers(0, 1000), st.sampled_from([25, 40, 1000]))
 def test_exchanged_tails_keep_every_rule_and_dominate_under_storm(
     problem: Problem, seed: int, time: int
@@ -177,3 +153,35 @@ def test_two_routes_swap_their_ends(hospital_file) -> None:
     assert (before.travel, after.travel) == (79.0, 58.0)
     assert after.failure_probability == before.failure_probability
     assert after.idle == before.idle == 1.0
+
+
+def test_a_tail_goes_over_reversed() -> None:
+    """Robots alike on a line: a starts at 0 and does 1, 12, 20; b starts at 30 and does 29
+    (travel 20 + 1). Neither moving one task nor handing a's tail (12, 20) as it is saves
+    travel; handing it reversed (b: 29, 20, 12) does: 21 -> 19."""
+    at = {"s0": 0, "s30": 30, "l1": 1, "l12": 12, "l20": 20, "l29": 29}
+    caps = (Capability("a0", 1.0, 0.9),)
+    tasks = {"m1": "l1", "m12": "l12", "m20": "l20", "m29": "l29"}
+    problem = Problem(
+        "line",
+        tuple(Location(k, float(x), 0.0) for k, x in at.items()),
+        (),
+        (),
+        (AtomicTask("a0", 1, "s0"),),
+        (Robot("a", "s0", 1.0, caps), Robot("b", "s30", 1.0, caps)),
+        tuple(MissionTask(m, "a0", "atomic_at", location=loc) for m, loc in tasks.items()),
+        Constraints(1000),
+    )
+    mission = expand_mission(problem)
+    table = distances(problem, needed_pairs(problem, mission.sites))
+    seq = {"a": ("m1", "m12", "m20"), "b": ("m29",)}
+    allocation = Allocation(tuple((m, ("a",) if m in seq["a"] else ("b",)) for m in tasks))
+    orders = Orders.of_mapping(seq)
+    rules = allocation_rules(problem, mission)
+    improver = PlanImprover(problem, mission, table, KANOA)
+    assert improver.relocate(allocation, orders, rules) == (allocation, orders)
+    moved, better = improver.exchange_tails(allocation, orders, rules)
+    assert better.of == {"a": ("m1",), "b": ("m29", "m20", "m12")}
+    before = evaluate(problem, mission, table, allocation, orders, KANOA).objectives
+    after = evaluate(problem, mission, table, moved, better, KANOA).objectives
+    assert (before.travel, after.travel) == (21.0, 19.0)

@@ -1,0 +1,305 @@
+"""Pareto local search to a local optimum of the front: the search's last step before it stops.
+
+NSGA-II finds the region of the front; its last few units of travel are routing, which
+vehicle-routing local search does better than crossover. From the plans of the front, every
+neighbour (`FrontImprover.neighbours` with no random draw: each unit of work handed to each
+robot that may do it, and each 2-opt* exchange of route tails) is scored by the earliest
+schedule, which under `kanoa` gives the plan's objectives exactly (spec §4), with no model.
+A neighbour that no plan of the archive weakly dominates gets its orders improved and joins
+the archive, pushing out what it dominates; it is explored in its turn, until nothing new is
+found or the budget of scored neighbours is spent (Paquete, Chiarandini and Stützle's Pareto
+local search). At a local optimum, ruin and recreate (`FrontImprover.recreated`, the move of
+large neighbourhood search) perturbs a plan of the archive, and the search goes on from there
+while the budget lasts. What it returns is then checked by Storm like any candidate.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+from collections import deque
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+from kanoa.allocate import Allocation, Rules
+from kanoa.cluster import cluster_robots
+from kanoa.improve import EPS
+from kanoa.orders import Orders, check_robot_orders
+from kanoa.reassign import PlanImprover
+
+Vector = tuple[float, float, float]
+RECREATE_COST = 20  # a ruin and recreate counts as this many neighbours of the budget
+
+
+@dataclass(frozen=True)
+class LocalFront:
+    plans: tuple[tuple[Allocation, Orders, Vector], ...]  # non-dominated, by failure
+    scored: int  # neighbours scored
+    complete: bool  # every plan of the archive was explored: a Pareto local optimum
+
+
+class FrontImprover(PlanImprover):
+    """`PlanImprover` with the moves of a Pareto local search: plans one move away, each with
+    its objectives, and ruin and recreate."""
+
+    def neighbours(
+        self,
+        allocation: Allocation,
+        orders: Orders,
+        rules: Rules,
+        rng: random.Random | None,
+        *,
+        tries: int = 16,
+    ) -> list[tuple[Allocation, Orders, tuple[float, float, float]]]:
+        """Plans one move away, for a Pareto local search: `tries` moves drawn at random by
+        `rng`, each of one unit of a robot's work (its share of a mission task, its part of a
+        consecutive group, or one other instance; never a joint one) to another robot that
+        may do it, at the cheapest place in that robot's order. With no `rng`, every such
+        move and every 2-opt* move that shortens two routes (`exchange_tails`). Each comes
+        with the whole plan's objectives (failure probability, idle, travel) by the earliest
+        schedule; only plans that fit their limits, and only when `orders` fits them."""
+        if self.semantics.predecessor_clock:
+            return []
+        everyone = frozenset(orders.of)
+        base = self._plan_score(allocation, orders, everyone)
+        if base is None or base[0] > EPS:
+            return []
+        options = dict(zip(rules.instances, rules.options, strict=True))
+        cluster_of = {
+            r: frozenset(c.robots)
+            for c in cluster_robots(self.mission, allocation)
+            for r in c.robots
+        }
+        moves = [
+            (r, unit, q.name)
+            for r, unit in self._units(orders)
+            for q in self.problem.robots
+            if q.name != r and all((q.name,) in options[x] for x in unit)
+        ]
+        drawn = moves if rng is None else rng.sample(moves, min(tries, len(moves)))
+        # (plan, robots it changes, whether their own order rules still need a check: a
+        # moved unit went where they hold)
+        plans: list[tuple[Allocation, Orders, frozenset[str], bool]] = []
+        for r, unit, q in drawn:
+            moved = self._moved(allocation, orders, r, unit, q)
+            if moved is not None:
+                plans.append((*moved, cluster_of[r] | cluster_of.get(q, frozenset((q,))), False))
+        if rng is None:
+            plans += [
+                (*self._handed(allocation, orders, {a: sa, b: sb}), frozenset((a, b)), True)
+                for _, a, b, sa, sb in self._tail_exchanges(allocation, orders, options)
+            ]
+        out = []
+        before: dict[frozenset[str], tuple[float, ...] | None] = {}
+        for new_alloc, new_orders, robots, check in plans:
+            if not self._valid(new_alloc, new_orders, rules, robots if check else frozenset()):
+                continue
+            if robots not in before:
+                before[robots] = self._plan_score(allocation, orders, robots)
+            old, new = before[robots], self._plan_score(new_alloc, new_orders, robots)
+            if old is None or new is None or new[0] > EPS:
+                continue
+            kept = (1.0 - base[1]) / (1.0 - old[1]) if old[1] < 1.0 else 0.0
+            vector = (
+                1.0 - kept * (1.0 - new[1]),
+                base[2] - old[2] + new[2],
+                base[3] - old[3] + new[3],
+            )
+            out.append((new_alloc, new_orders, vector))
+        return out
+
+    def recreated(
+        self,
+        allocation: Allocation,
+        orders: Orders,
+        rules: Rules,
+        rng: random.Random,
+        *,
+        size: int,
+    ) -> tuple[Allocation, Orders] | None:
+        """A plan made by ruin and recreate (Schrimpf et al. 2000), the perturbation of large
+        neighbourhood search: `size` robots' shares of mission tasks (none joint) near one
+        drawn at random taken out, then put back one by one, in random order, each where it
+        adds least travel among the robots that may do it: between blocks of their orders,
+        and half the time only with robots as reliable for it as its robot was (so that the
+        plan's failure probability can stay). None when the plan breaks a rule."""
+        options = dict(zip(rules.instances, rules.options, strict=True))
+        partial = self._partial(orders)
+        size_of: dict[str, int] = {}
+        for i in self.mission.instances:
+            size_of[i.mission_task] = size_of.get(i.mission_task, 0) + 1
+        shares = [
+            (r, u)
+            for r, u in self._units(orders)
+            if self._task_of(u[0]) not in partial and len(u) == size_of[self._task_of(u[0])]
+        ]
+        if not shares:
+            return None
+        loc = self.mission.instance
+        seed = rng.choice(shares)
+        near = sorted(
+            shares, key=lambda ru: self.hop(loc[seed[1][0]].location, loc[ru[1][0]].location)
+        )[:size]
+        taken = {x for _, u in near for x in u}
+        seqs = {r: tuple(x for x in seq if x not in taken) for r, seq in orders.sequences}
+        rng.shuffle(near)
+        for r, unit in near:
+            success = math.prod(self._success(r, x) for x in unit)
+            alike = rng.random() < 0.5
+            best: tuple[float, str, tuple[str, ...]] | None = None
+            for q in self.problem.robots:
+                if any((q.name,) not in options[x] for x in unit):
+                    continue
+                if alike and abs(math.prod(self._success(q.name, x) for x in unit) - success) > EPS:
+                    continue
+                there = seqs.get(q.name, ())
+                cut = 0
+                for block in [(), *self._blocks(there)]:
+                    cut += len(block)
+                    added = self._insertion(q.name, there, unit, cut) + rng.random() * EPS
+                    if best is None or added < best[0]:
+                        best = (added, q.name, (*there[:cut], *unit, *there[cut:]))
+            if best is None:
+                return None
+            seqs[best[1]] = best[2]
+        new_alloc, new_orders = self._handed(allocation, orders, seqs)
+        if not self._valid(new_alloc, new_orders, rules):
+            return None
+        return new_alloc, new_orders
+
+    def _task_of(self, instance: str) -> str:
+        return self.mission.instance[instance].mission_task
+
+    def _partial(self, orders: Orders) -> set[str]:
+        """Mission tasks whose instances are shared by several robots, or joint."""
+        owners: dict[str, set[str]] = {}
+        for r, seq in orders.sequences:
+            for x in seq:
+                inst = self.mission.instance[x]
+                owners.setdefault(inst.mission_task, set()).add("*" if inst.joint else r)
+        return {t for t, rs in owners.items() if len(rs) > 1 or "*" in rs}
+
+    def objectives(
+        self, allocation: Allocation, orders: Orders
+    ) -> tuple[float, float, float] | None:
+        """The plan's (failure probability, idle, travel) by the earliest schedule; None when
+        it does not fit its limits."""
+        s = self._plan_score(allocation, orders, frozenset(orders.of))
+        return None if s is None or s[0] > EPS else (s[1], s[2], s[3])
+
+    def _units(self, orders: Orders) -> list[tuple[str, tuple[str, ...]]]:
+        """(robot, unit) for every unit of work a robot may hand on: its share of a mission
+        task, its part of a consecutive group, each other instance (none joint)."""
+        group_of = {x: k for k, g in enumerate(self.mission.consecutive_groups) for x in g}
+        out: list[tuple[str, tuple[str, ...]]] = []
+        for r, seq in orders.sequences:
+            shares: dict[str, list[str]] = {}
+            parts: dict[tuple[str, int], list[str]] = {}
+            for x in seq:
+                inst = self.mission.instance[x]
+                if inst.joint:
+                    continue
+                shares.setdefault(inst.mission_task, []).append(x)
+                parts.setdefault((x, -1) if x not in group_of else ("", group_of[x]), []).append(x)
+            units = dict.fromkeys(tuple(u) for u in (*shares.values(), *parts.values()))
+            out += [(r, u) for u in units]
+        return out
+
+    def _moved(
+        self, allocation: Allocation, orders: Orders, r: str, unit: tuple[str, ...], q: str
+    ) -> tuple[Allocation, Orders] | None:
+        """`unit` of r's work handed to q at the cheapest place in q's order that keeps q's
+        own rules; None when there is none. (r's order keeps its own: it only lost a unit.)"""
+        seqs = orders.of
+        there = seqs.get(q, ())
+        places = sorted(range(len(there) + 1), key=lambda p: self._insertion(q, there, unit, p))
+        best = None
+        for p in places:  # cheapest first; the rules checked only until one keeps them
+            seq = (*there[:p], *unit, *there[p:])
+            if check_robot_orders(
+                self.mission, Orders(((q, seq),)), consecutive=self.semantics.consecutive
+            ):
+                best = seq
+                break
+        if best is None:
+            return None
+        rest = tuple(x for x in seqs[r] if x not in unit)
+        return self._handed(allocation, orders, {r: rest, q: best})
+
+
+def pareto_local_search(
+    improver: FrontImprover,
+    plans: Iterable[tuple[Allocation, Orders]],
+    rules: Rules,
+    *,
+    budget: int,
+    rng: random.Random | None = None,
+    explored: set[tuple[Allocation, Orders]] | None = None,
+) -> LocalFront:
+    """The non-dominated plans reachable from `plans` one move at a time, each move to a plan
+    that nothing found so far weakly dominates; at most `budget` neighbours scored. Then, with
+    `rng`, ruin and recreate from the local optimum found, while the budget lasts. Plans in
+    `explored` (which gains those explored here) are not explored again."""
+    explored = set() if explored is None else explored
+    archive: dict[tuple[Allocation, Orders], Vector] = {}
+    todo: deque[tuple[Allocation, Orders]] = deque()
+
+    def offer(allocation: Allocation, orders: Orders, vector: Vector, ties: bool = False) -> None:
+        if (allocation, orders) in archive:
+            return
+        if any(
+            _weakly_dominates(v, vector) and (v != vector or not ties) for v in archive.values()
+        ):
+            return
+        for key in [k for k, v in archive.items() if _weakly_dominates(vector, v)]:
+            del archive[key]
+        archive[allocation, orders] = vector
+        todo.append((allocation, orders))
+
+    for allocation, orders in plans:
+        vector = improver.objectives(allocation, orders)
+        if vector is not None:
+            offer(allocation, orders, _rounded(vector))
+    scored = 0
+    while scored < budget:
+        if todo:
+            allocation, orders = todo.popleft()
+            if (allocation, orders) not in archive or (allocation, orders) in explored:
+                continue  # pushed out since, or its neighbours seen
+            explored.add((allocation, orders))
+            for new_alloc, new_orders, vector in improver.neighbours(
+                allocation, orders, rules, None
+            ):
+                scored += 1
+                vector = _rounded(vector)
+                if any(_weakly_dominates(v, vector) for v in archive.values()):
+                    continue
+                better = improver.improve(new_alloc, new_orders)
+                if better != new_orders:
+                    vector = _rounded(improver.objectives(new_alloc, better) or vector)
+                offer(new_alloc, better, vector)
+        elif rng is not None and archive:
+            # a local optimum: ruin and recreate a plan of the archive, and explore from there
+            # (a plan as good as the one it came from replaces it: ties are many in routing)
+            plans = list(archive)
+            allocation, orders = plans[rng.randrange(len(plans))]
+            scored += RECREATE_COST
+            made = improver.recreated(allocation, orders, rules, rng, size=rng.randint(2, 5))
+            if made is None:
+                continue
+            better = improver.improve(*made)
+            vector = improver.objectives(made[0], better)
+            if vector is not None:
+                offer(made[0], better, _rounded(vector), ties=True)
+        else:
+            break
+    front = sorted(((a, o, v) for (a, o), v in archive.items()), key=lambda p: p[2])
+    return LocalFront(tuple(front), scored, not todo)
+
+
+def _weakly_dominates(a: Vector, b: Vector) -> bool:
+    return all(x <= y for x, y in zip(a, b, strict=True))
+
+
+def _rounded(v: Vector) -> Vector:
+    return (round(v[0], 9), round(v[1], 6), round(v[2], 6))

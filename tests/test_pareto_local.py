@@ -1,0 +1,95 @@
+"""The Pareto local search that polishes a front (kanoa/pareto_local.py): what it returns keeps
+every rule, its objectives are Storm's, it is non-dominated, it is never worse than where it
+started, and no plan of it beats the exact front of the exhaustive strategy."""
+
+from __future__ import annotations
+
+import random
+
+from hypothesis import event, given
+from hypothesis import strategies as st
+from random_plans import SLOW, random_plan
+from strategies import small_problems
+
+from kanoa.allocate import allocation_rules, is_valid_allocation
+from kanoa.evaluate import evaluate
+from kanoa.exhaustive import TooManyCandidates, exact_front
+from kanoa.orders import check_orders
+from kanoa.pareto_local import FrontImprover, pareto_local_search
+from kanoa.problem import Problem
+from kanoa.semantics import KANOA
+
+
+@SLOW
+@given(
+    small_problems(max_robots=4, max_mission=4, min_robots=2),
+    st.integers(0, 1000),
+    st.sampled_from([40, 1000]),
+    st.booleans(),
+)
+def test_the_local_front_keeps_the_rules_and_never_beats_the_exact_front(
+    problem, seed, time, recreate
+) -> None:
+    problem, mission, table, allocation, orders = random_plan(problem, seed, time)
+    rules = allocation_rules(problem, mission)
+    improver = FrontImprover(problem, mission, table, KANOA)
+    start = improver.objectives(allocation, orders)
+    rng = random.Random(seed) if recreate else None
+    found = pareto_local_search(improver, [(allocation, orders)], rules, budget=400, rng=rng)
+    if start is None:  # over its limits: nothing to start from
+        assert found.plans == ()
+        return
+    event(f"{min(len(found.plans), 4)}{'+' if len(found.plans) >= 4 else ''} plans")
+    vectors = [v for _, _, v in found.plans]
+    assert any(all(a <= b + 1e-9 for a, b in zip(v, start, strict=True)) for v in vectors)
+    assert len(set(vectors)) == len(vectors)
+    for v in vectors:  # none dominates another
+        assert not any(w != v and all(a <= b for a, b in zip(w, v, strict=True)) for w in vectors)
+    for moved, new_orders, v in found.plans:
+        assert is_valid_allocation(problem, moved, rules)
+        assert check_orders(mission, moved, new_orders)
+        got = evaluate(problem, mission, table, moved, new_orders, KANOA)
+        assert got.feasible
+        o = got.objectives
+        assert abs(o.failure_probability - v[0]) < 1e-9
+        assert abs(o.idle - v[1]) < 1e-6 and abs(o.travel - v[2]) < 1e-6
+    try:
+        exact = exact_front(problem, mission, table, KANOA, max_candidates=3_000)
+    except TooManyCandidates:
+        event("no exact front (too many candidates)")
+        return
+    best = [p.vector for p in exact.points]
+    for v in vectors:  # every plan found is weakly dominated by an exact point
+        assert any(all(a <= b + 1e-9 for a, b in zip(e, v, strict=True)) for e in best)
+
+
+@SLOW
+@given(
+    small_problems(max_robots=4, max_mission=4, min_robots=3),
+    st.integers(0, 1000),
+    st.sampled_from([60, 1000]),
+    st.booleans(),
+)
+def test_neighbours_keep_the_rules_and_their_objectives_are_storms(
+    problem: Problem, seed: int, time: int, every: bool
+) -> None:
+    """Plans one move away (Pareto local search): each keeps the allocation and order rules,
+    and the objectives the earliest schedule gives it are those Storm finds (exact under
+    `kanoa`), feasible as it says; drawn at random, or every one (with 2-opt*)."""
+    problem, mission, table, allocation, orders = random_plan(problem, seed, time)
+    rules = allocation_rules(problem, mission)
+    improver = FrontImprover(problem, mission, table, KANOA)
+    rng = None if every else random.Random(seed)
+    found = improver.neighbours(allocation, orders, rules, rng, tries=8)
+    event(f"neighbours: {min(len(found), 3)}{'+' if len(found) >= 3 else ''}")
+    if found:  # only from a plan that fits its limits
+        assert evaluate(problem, mission, table, allocation, orders, KANOA).feasible
+    for moved, new_orders, vector in found:
+        assert is_valid_allocation(problem, moved, rules)
+        assert check_orders(mission, moved, new_orders)
+        assert moved != allocation
+        got = evaluate(problem, mission, table, moved, new_orders, KANOA)
+        assert got.feasible
+        o = got.objectives
+        assert abs(o.failure_probability - vector[0]) < 1e-9
+        assert abs(o.idle - vector[1]) < 1e-9 and abs(o.travel - vector[2]) < 1e-9
