@@ -2,8 +2,8 @@
 # written by make.py): 64, 96 and 128 task instances, 10, 16 and 20 robots, joint moves and
 # ordered patient jobs, every room within reach of every robot. The search runs at its default
 # settings (population and generations sized from the mission), three seeds each, and is scored
-# against best-known fronts (make.py fronts: 600 s searches, 6 to 40 times a default search's
-# time; merged with the fronts of other searches), committed beside the problems.
+# against best-known fronts (make.py fronts: searches of up to 600 s, 10 to 30 times a default
+# search's time, merged with the fronts of other searches), committed beside the problems.
 name: large
 search: {strategy: direct, semantics: kanoa}
 seeds: [1, 2, 3]

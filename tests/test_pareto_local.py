@@ -30,6 +30,9 @@ from kanoa.semantics import KANOA
 def test_the_local_front_keeps_the_rules_and_never_beats_the_exact_front(
     problem, seed, time, recreate
 ) -> None:
+    """From a random plan (with ruin and recreate, or without): plans no worse than it, none
+    dominating another, each keeping the rules with Storm's objectives, and none beating the
+    exact front of the exhaustive strategy where it is small enough to know."""
     problem, mission, table, allocation, orders = random_plan(problem, seed, time)
     rules = allocation_rules(problem, mission)
     improver = FrontImprover(problem, mission, table, KANOA)
@@ -46,13 +49,7 @@ def test_the_local_front_keeps_the_rules_and_never_beats_the_exact_front(
     for v in vectors:  # none dominates another
         assert not any(w != v and all(a <= b for a, b in zip(w, v, strict=True)) for w in vectors)
     for moved, new_orders, v in found.plans:
-        assert is_valid_allocation(problem, moved, rules)
-        assert check_orders(mission, moved, new_orders)
-        got = evaluate(problem, mission, table, moved, new_orders, KANOA)
-        assert got.feasible
-        o = got.objectives
-        assert abs(o.failure_probability - v[0]) < 1e-9
-        assert abs(o.idle - v[1]) < 1e-6 and abs(o.travel - v[2]) < 1e-6
+        _storm_agrees(problem, mission, table, rules, moved, new_orders, v)
     try:
         exact = exact_front(problem, mission, table, KANOA, max_candidates=3_000)
     except TooManyCandidates:
@@ -85,11 +82,17 @@ def test_neighbours_keep_the_rules_and_their_objectives_are_storms(
     if found:  # only from a plan that fits its limits
         assert evaluate(problem, mission, table, allocation, orders, KANOA).feasible
     for moved, new_orders, vector in found:
-        assert is_valid_allocation(problem, moved, rules)
-        assert check_orders(mission, moved, new_orders)
         assert moved != allocation
-        got = evaluate(problem, mission, table, moved, new_orders, KANOA)
-        assert got.feasible
-        o = got.objectives
-        assert abs(o.failure_probability - vector[0]) < 1e-9
-        assert abs(o.idle - vector[1]) < 1e-9 and abs(o.travel - vector[2]) < 1e-9
+        _storm_agrees(problem, mission, table, rules, moved, new_orders, vector)
+
+
+def _storm_agrees(problem, mission, table, rules, allocation, orders, vector) -> None:
+    """The plan keeps the allocation and order rules, and Storm finds it feasible with these
+    objectives."""
+    assert is_valid_allocation(problem, allocation, rules)
+    assert check_orders(mission, allocation, orders)
+    got = evaluate(problem, mission, table, allocation, orders, KANOA)
+    assert got.feasible
+    o = got.objectives
+    assert abs(o.failure_probability - vector[0]) < 1e-9
+    assert abs(o.idle - vector[1]) < 1e-9 and abs(o.travel - vector[2]) < 1e-9

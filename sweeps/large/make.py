@@ -5,11 +5,12 @@
 
     python sweeps/large/make.py merge NAME FRONT.csv ... # add other searches' fronts
 
-`fronts` builds the best-known reference fronts of the sweep: per floor, searches with twice
-the default population, no stall rule and SECONDS each (default 600: 6 to 40 times a default
-search of these floors), seed 101, merged with the points the file already
-holds (so a rerun only adds); `merge` adds the points of other searches of the same problem
-(a `pareto.csv` of `kanoa solve`, say). The first line says how many searches it merges.
+`fronts` builds the best-known reference fronts of the sweep: per floor, a search with twice
+the default population, a stall rule of 20 generations, up to 20 polishes of its front
+(kanoa/pareto_local.py) and at most SECONDS (default 600: 10 to 30 times a default search of
+these floors), seed 101, merged with the points the file already holds (so a rerun only adds);
+`merge` adds the points of other searches of the same problem (a `pareto.csv` of `kanoa
+solve`, say). The first line says how many searches it merges.
 
 The floor is a grid of rooms, six to a row and 6 apart (5 between rows), with the robots' docks
 in a corridor across its middle; no distances are given, so travel is the straight line. The
@@ -159,7 +160,8 @@ def long_front(name: str, seconds: float, seeds: tuple[int, ...]) -> None:
         settings = Settings(
             population=2 * population,
             generations=100 * generations,
-            stall=0,
+            stall=20,
+            polishes=20,
             seed=seed,
             time_limit=seconds,
         )
@@ -193,9 +195,8 @@ def _write(name: str, runs: int, points: list[tuple[float, float, float]]) -> No
     out = HERE / f"{name}-front.csv"
     front = sorted(non_dominated(points))
     text = [
-        f"# best-known front of {name}: merges {runs} searches (make.py fronts: twice the "
-        "default population, no stall rule, 300-1200 s each; and other searches' fronts, "
-        "make.py merge)",
+        f"# best-known front of {name}: merges {runs} searches (make.py fronts: long "
+        "searches; and other searches' fronts, make.py merge)",
         "failure_probability,idle,travel",
         *(f"{f!r},{i:g},{t:g}" for f, i, t in front),
     ]
