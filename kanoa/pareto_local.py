@@ -29,6 +29,7 @@ from kanoa.reassign import PlanImprover
 
 Vector = tuple[float, float, float]
 RECREATE_COST = 20  # a ruin and recreate counts as this many neighbours of the budget
+PATIENCE = 50  # ruin and recreate tries in a row that find nothing, at least, before it stops
 
 
 @dataclass(frozen=True)
@@ -238,7 +239,8 @@ def pareto_local_search(
 ) -> LocalFront:
     """The non-dominated plans reachable from `plans` one move at a time, each move to a plan
     that nothing found so far weakly dominates; at most `budget` neighbours scored. Then, with
-    `rng`, ruin and recreate from the local optimum found, while the budget lasts. Plans in
+    `rng`, ruin and recreate from the local optimum found, while the budget lasts and until
+    max(PATIENCE, instances) tries in a row leave the front's points as they were. Plans in
     `explored` (which gains those explored here) are not explored again."""
     explored = set() if explored is None else explored
     archive: dict[tuple[Allocation, Orders], Vector] = {}
@@ -261,6 +263,10 @@ def pareto_local_search(
         if vector is not None:
             offer(allocation, orders, _rounded(vector))
     scored = 0
+    # ruin and recreate stops after `patience` tries in a row that left the front as it was
+    patience = max(PATIENCE, len(improver.mission.instances))
+    seen: set[Vector] = set()
+    idle = 0
     while scored < budget:
         if todo:
             allocation, orders = todo.popleft()
@@ -278,9 +284,12 @@ def pareto_local_search(
                 if better != new_orders:
                     vector = _rounded(improver.objectives(new_alloc, better) or vector)
                 offer(new_alloc, better, vector)
-        elif rng is not None and archive:
+        elif rng is not None and archive and idle < patience:
             # a local optimum: ruin and recreate a plan of the archive, and explore from there
             # (a plan as good as the one it came from replaces it: ties are many in routing)
+            if set(archive.values()) != seen:
+                seen, idle = set(archive.values()), 0
+            idle += 1
             plans = list(archive)
             allocation, orders = plans[rng.randrange(len(plans))]
             scored += RECREATE_COST
