@@ -22,7 +22,6 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 
 from kanoa.allocate import Allocation, Rules
-from kanoa.cluster import cluster_robots
 from kanoa.improve import EPS
 from kanoa.orders import Orders, check_robot_orders
 from kanoa.reassign import PlanImprover
@@ -66,11 +65,7 @@ class FrontImprover(PlanImprover):
         if base is None or base[0] > EPS:
             return []
         options = dict(zip(rules.instances, rules.options, strict=True))
-        cluster_of = {
-            r: frozenset(c.robots)
-            for c in cluster_robots(self.mission, allocation)
-            for r in c.robots
-        }
+        cluster_of = self._cluster_of(allocation)
         moves = [
             (r, unit, q.name)
             for r, unit in self._units(orders)
@@ -78,22 +73,22 @@ class FrontImprover(PlanImprover):
             if q.name != r and all((q.name,) in options[x] for x in unit)
         ]
         drawn = moves if rng is None else rng.sample(moves, min(tries, len(moves)))
-        # (plan, robots it changes, whether their own order rules still need a check: a
-        # moved unit went where they hold)
-        plans: list[tuple[Allocation, Orders, frozenset[str], bool]] = []
+        # (plan, robots it changes, those whose own order rules are still to check: a moved
+        # unit went where they hold, swapped tails were not checked)
+        plans: list[tuple[Allocation, Orders, frozenset[str], frozenset[str]]] = []
         for r, unit, q in drawn:
             moved = self._moved(allocation, orders, r, unit, q)
             if moved is not None:
-                plans.append((*moved, cluster_of[r] | cluster_of.get(q, frozenset((q,))), False))
+                robots = cluster_of[r] | cluster_of.get(q, frozenset((q,)))
+                plans.append((*moved, robots, frozenset()))
         if rng is None:
-            plans += [
-                (*self._handed(allocation, orders, {a: sa, b: sb}), frozenset((a, b)), True)
-                for _, a, b, sa, sb in self._tail_exchanges(allocation, orders, options)
-            ]
+            for _, a, b, sa, sb in self._tail_exchanges(allocation, orders, options):
+                swapped = frozenset((a, b))
+                plans.append((*self._handed(allocation, orders, {a: sa, b: sb}), swapped, swapped))
         out = []
         before: dict[frozenset[str], tuple[float, ...] | None] = {}
-        for new_alloc, new_orders, robots, check in plans:
-            if not self._valid(new_alloc, new_orders, rules, robots if check else frozenset()):
+        for new_alloc, new_orders, robots, unchecked in plans:
+            if not self._valid(new_alloc, new_orders, rules, unchecked):
                 continue
             if robots not in before:
                 before[robots] = self._plan_score(allocation, orders, robots)
@@ -261,7 +256,7 @@ def pareto_local_search(
     for allocation, orders in plans:
         vector = improver.objectives(allocation, orders)
         if vector is not None:
-            offer(allocation, orders, _rounded(vector))
+            offer(allocation, orders, rounded(vector))
     scored = 0
     # ruin and recreate stops after `patience` tries in a row that left the front as it was
     patience = max(PATIENCE, len(improver.mission.instances))
@@ -277,12 +272,12 @@ def pareto_local_search(
                 allocation, orders, rules, None
             ):
                 scored += 1
-                vector = _rounded(vector)
+                vector = rounded(vector)
                 if any(_weakly_dominates(v, vector) for v in archive.values()):
                     continue
                 better = improver.improve(new_alloc, new_orders)
                 if better != new_orders:
-                    vector = _rounded(improver.objectives(new_alloc, better) or vector)
+                    vector = rounded(improver.objectives(new_alloc, better) or vector)
                 offer(new_alloc, better, vector)
         elif rng is not None and archive and idle < patience:
             # a local optimum: ruin and recreate a plan of the archive, and explore from there
@@ -299,7 +294,7 @@ def pareto_local_search(
             better = improver.improve(*made)
             vector = improver.objectives(made[0], better)
             if vector is not None:
-                offer(made[0], better, _rounded(vector), ties=True)
+                offer(made[0], better, rounded(vector), ties=True)
         else:
             break
     front = sorted(((a, o, v) for (a, o), v in archive.items()), key=lambda p: p[2])
@@ -310,5 +305,7 @@ def _weakly_dominates(a: Vector, b: Vector) -> bool:
     return all(x <= y for x, y in zip(a, b, strict=True))
 
 
-def _rounded(v: Vector) -> Vector:
+def rounded(v: Vector) -> Vector:
+    """An objective vector rounded as plans are compared (failure 1e-9, idle and travel
+    1e-6)."""
     return (round(v[0], 9), round(v[1], 6), round(v[2], 6))

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from typing import Any
 
 from kanoa.allocate import Allocation, Rules, global_rules_hold, is_valid_allocation
@@ -55,19 +55,16 @@ class PlanImprover(OrderImprover):
         if self.semantics.predecessor_clock:
             return allocation, orders
         options = dict(zip(rules.instances, rules.options, strict=True))
-        spent = 0
-        while spent < tries:
-            moves = self._tail_exchanges(allocation, orders, options)
-            plans = (
+
+        def swaps(
+            allocation: Allocation, orders: Orders
+        ) -> Iterable[tuple[Allocation, Orders, frozenset[str]]]:
+            return (
                 (*self._handed(allocation, orders, {a: sa, b: sb}), frozenset((a, b)))
-                for _, a, b, sa, sb in moves
+                for _, a, b, sa, sb in self._tail_exchanges(allocation, orders, options)
             )
-            better, used = self._first_better(allocation, orders, plans, rules, tries - spent)
-            spent += used
-            if better is None:
-                break
-            allocation, orders = better
-        return allocation, orders
+
+        return self._descend(allocation, orders, rules, tries, swaps)
 
     def _tail_exchanges(
         self,
@@ -246,23 +243,46 @@ class PlanImprover(OrderImprover):
         if self.semantics.predecessor_clock:
             return allocation, orders
         options = dict(zip(rules.instances, rules.options, strict=True))
-        spent = 0
-        while spent < tries:
-            cluster_of = {
-                r: frozenset(c.robots)
-                for c in cluster_robots(self.mission, allocation)
-                for r in c.robots
-            }
-            plans = (
+
+        def moves(
+            allocation: Allocation, orders: Orders
+        ) -> Iterable[tuple[Allocation, Orders, frozenset[str]]]:
+            cluster_of = self._cluster_of(allocation)
+            return (
                 (new_alloc, new_orders, cluster_of[r] | cluster_of.get(q, frozenset((q,))))
                 for new_alloc, new_orders, r, q in self._relocations(allocation, orders, options)
             )
+
+        return self._descend(allocation, orders, rules, tries, moves)
+
+    def _descend(
+        self,
+        allocation: Allocation,
+        orders: Orders,
+        rules: Rules,
+        tries: int,
+        moves: Callable[[Allocation, Orders], Iterable[tuple[Allocation, Orders, frozenset[str]]]],
+    ) -> tuple[Allocation, Orders]:
+        """First improvement: the first of the plan's `moves` that `_first_better` takes,
+        again and again from the plan it gives, until one round takes none or `tries` plans
+        were scored in all."""
+        spent = 0
+        while spent < tries:
+            plans = moves(allocation, orders)
             better, used = self._first_better(allocation, orders, plans, rules, tries - spent)
             spent += used
             if better is None:
                 break
             allocation, orders = better
         return allocation, orders
+
+    def _cluster_of(self, allocation: Allocation) -> dict[str, frozenset[str]]:
+        """Each deployed robot's cluster, as the set of its robots."""
+        return {
+            r: frozenset(c.robots)
+            for c in cluster_robots(self.mission, allocation)
+            for r in c.robots
+        }
 
     def _plan_score(
         self, allocation: Allocation, orders: Orders, robots: frozenset[str]

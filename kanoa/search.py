@@ -63,7 +63,7 @@ from kanoa.evaluate import (
 from kanoa.improve import order_priorities
 from kanoa.instances import Mission
 from kanoa.orders import OrderRules, Orders, order_rules, orders_by_priority, random_orders
-from kanoa.pareto_local import FrontImprover, pareto_local_search
+from kanoa.pareto_local import FrontImprover, pareto_local_search, rounded
 from kanoa.parts import independent_parts
 from kanoa.plan import Objectives
 from kanoa.problem import Problem
@@ -199,19 +199,15 @@ def non_dominated(points: Sequence[tuple[float, ...]]) -> list[int]:
     return sorted(keep)
 
 
-def _rounded(v: tuple[float, float, float]) -> tuple[float, float, float]:
-    return (round(v[0], 9), round(v[1], 6), round(v[2], 6))
-
-
 def pareto_front(candidates: Sequence[Candidate]) -> tuple[Candidate, ...]:
     """The non-dominated feasible candidates, one per distinct objective vector, by failure."""
     best: dict[tuple[float, float, float], Candidate] = {}
     for c in candidates:
         if c.feasible and c.vector is not None:
-            best.setdefault(_rounded(c.vector), c)
+            best.setdefault(rounded(c.vector), c)
     keys = list(best)
     front = [best[keys[i]] for i in non_dominated(keys)]
-    return tuple(sorted(front, key=lambda c: _rounded(c.vector)))  # type: ignore[arg-type]
+    return tuple(sorted(front, key=lambda c: rounded(c.vector)))  # type: ignore[arg-type]
 
 
 def hypervolume(front: Sequence[Candidate], ref: tuple[float, float, float]) -> float:
@@ -995,7 +991,7 @@ class _Progress:
         self.idle = 0  # generations without progress
 
     def stalled(self, front: Sequence[Candidate], pop: Any, stall: int) -> bool:
-        vectors = [_rounded(c.vector) for c in front]  # type: ignore[arg-type]
+        vectors = [rounded(c.vector) for c in front]  # type: ignore[arg-type]
         share = float(np.mean([ind.CV[0] <= 0 for ind in pop])) if len(pop) else 0.0
         if vectors != self.front or share > self.feasible + 1e-12:
             self.front, self.idle = vectors, 0
@@ -1091,14 +1087,14 @@ def explore_front(
     enc = target.encoding
     if not isinstance(enc, DirectEncoding) or target.semantics.predecessor_clock or budget < 1:
         return 0
-    known = [_rounded(c.vector) for c in pareto_front(target.archive) if c.vector is not None]
+    known = [rounded(c.vector) for c in pareto_front(target.archive) if c.vector is not None]
     offers: dict[tuple[Allocation, Orders], tuple[float, float, float]] = {}
     starts = [ind for ind in algorithm.pop if ind.get("rank") == 0 and ind.CV[0] <= 0]
     for ind in rng.sample(starts, min(budget, len(starts))):
         allocation, orders = enc.decode(ind.X)
         for plan in improver.neighbours(allocation, orders, target.rules, rng):
             a, o, v = plan
-            v = _rounded(v)
+            v = rounded(v)
             if (a, o) in target.seen or (a, o) in done or (a, o) in offers:
                 continue
             if any(all(x <= y for x, y in zip(k, v, strict=True)) for k in known):
@@ -1117,15 +1113,17 @@ def _offer(
     target: PlanSearch,
     improver: FrontImprover,
     plans: Sequence[tuple[Allocation, Orders]],
+    *,
+    improve: bool = True,
 ) -> int:
-    """Plans (their orders improved first) checked like any candidate and merged into the
-    population, where NSGA-II's survival (rank, then crowding) decides what stays. Returns
-    how many were checked."""
+    """Plans (their orders improved first, unless they were) checked like any candidate and
+    merged into the population, where NSGA-II's survival (rank, then crowding) decides what
+    stays. Returns how many were checked."""
     enc = target.encoding
     assert isinstance(enc, DirectEncoding)
     xs = []
     for allocation, orders in plans:
-        better = improver.improve(allocation, orders)
+        better = improver.improve(allocation, orders) if improve else orders
         rank = order_priorities(
             target.kanoa, target.mission, target.distances, allocation, better, target.semantics
         )
@@ -1172,9 +1170,9 @@ def polish_front(
         improver, starts, target.rules, budget=budget, rng=rng, explored=polished
     )
     fresh = [(a, o) for a, o, _ in found.plans if (a, o) not in target.seen]
-    before = {_rounded(c.vector) for c in front}  # type: ignore[arg-type]
-    _offer(algorithm, target, improver, fresh)
-    after = {_rounded(c.vector) for c in pareto_front(target.archive)}  # type: ignore[arg-type]
+    before = {rounded(c.vector) for c in front}  # type: ignore[arg-type]
+    _offer(algorithm, target, improver, fresh, improve=False)  # the local search improved them
+    after = {rounded(c.vector) for c in pareto_front(target.archive)}  # type: ignore[arg-type]
     return len(after - before)
 
 
@@ -1214,8 +1212,10 @@ def _run(
             last = not algorithm.has_next() or bool(
                 settings.stall and progress.stalled(front, algorithm.pop, settings.stall)
             )
-            late = settings.time_limit is not None and (
-                time.perf_counter() - start > settings.time_limit
+            # stopped from outside, or out of time: no polish
+            late = (should_stop is not None and should_stop()) or (
+                settings.time_limit is not None
+                and time.perf_counter() - start > settings.time_limit
             )
             # before stopping, the front to a local optimum; if that moved it, the generations
             # go on to pass the polished plans on, and the next stop polishes again
@@ -1242,7 +1242,7 @@ def _run(
             )
             if on_generation:
                 on_generation(stats[-1])
-            if last or late or (should_stop is not None and should_stop()):
+            if last or late:
                 break
     except KeyboardInterrupt:
         interrupted = True
