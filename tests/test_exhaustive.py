@@ -8,12 +8,12 @@ import itertools
 import math
 
 import pytest
-from hypothesis import HealthCheck, event, given, settings
+from hypothesis import HealthCheck, assume, event, given, settings
 from hypothesis import strategies as st
 from oracle import feasible_plans
 from strategies import small_problems, trade_off_problems
 
-from kanoa.allocate import all_allocations
+from kanoa.allocate import all_allocations, count_allocations
 from kanoa.combine import combine
 from kanoa.copies import disjoint_copies
 from kanoa.evaluate import Cache, Limits, evaluate
@@ -203,6 +203,11 @@ def test_both_ways_of_bounding_the_allocations_agree(problem) -> None:
     mission = expand_mission(problem)
     table = distances(problem, needed_pairs(problem, mission.sites))
     e = _Enumeration(problem, table, KANOA, Cache(), Limits(), "explicit", _Budget(10**6, 0))
+    # one by one is Python per allocation: a drawn problem with millions of them ran for
+    # more than ten minutes
+    allocations = count_allocations(problem, e.rules)
+    event(f"{'over' if allocations > 20_000 else 'at most'} 20,000 allocations")
+    assume(allocations <= 20_000)
     fast, slow = e._bounds(), e._bounds_one_by_one()
 
     def rows(b):
