@@ -79,6 +79,14 @@ def test_enumeration_equals_a_brute_force(problem, time, max_idle, semantics) ->
     except TooManyCandidates:
         event("too many candidates")
         return
+    # the brute force tries every permutation of every robot's instances: a drawn problem
+    # with a robot of ten instances ran for more than five minutes in a fresh clone
+    orders = sum(
+        math.prod(math.factorial(len(t)) for t in a.tasks.values())
+        for a in all_allocations(problem)
+    )
+    event(f"{'over' if orders > 100_000 else 'at most'} 100,000 order sets to brute-force")
+    assume(orders <= 100_000)
     found = [p.vector for p in exact.points]
     assert _same(found, brute_force(problem, semantics)), (found, brute_force(problem, semantics))
     event(f"{len(found)} points")
