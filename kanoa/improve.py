@@ -234,14 +234,14 @@ class OrderImprover:
         return shorter
 
     def _cluster_moves(
-        self, job: Job, mine: dict[str, tuple[str, ...]]
+        self, job: Job, mine: dict[str, tuple[str, ...]], *, longer: bool = False
     ) -> list[dict[str, tuple[str, ...]]]:
         """Orders made by moving one unit (one instance, or one mission task's run of
         instances) elsewhere in the cluster's joint order (its instances by earliest start,
         keeping every robot's order); each robot's order is its part of the joint order, so
         a joint instance moves for all its robots at once and no move makes robots wait on
-        each other. Those that keep each robot's rules and do not lengthen the routes, most
-        travel saved first."""
+        each other. Those that keep each robot's rules and do not lengthen the routes (with
+        `longer`, also those that do: they may wait less), most travel saved first."""
         schedule = earliest_schedule(job)
         if schedule is None:
             return []
@@ -293,7 +293,7 @@ class OrderImprover:
                     )
                     - base
                 )
-                if delta <= EPS and all(
+                if (longer or delta <= EPS) and all(
                     keeps_own_rules(self.routes(r, mine[r]), seq) for r, seq in seqs.items()
                 ):
                     found[key] = delta

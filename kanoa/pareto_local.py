@@ -3,31 +3,42 @@
 NSGA-II finds the region of the front; its last few units of travel are routing, which
 vehicle-routing local search does better than crossover. From the plans of the front, every
 neighbour (`FrontImprover.neighbours` with no random draw: each unit of work handed to each
-robot that may do it, and each 2-opt* exchange of route tails) is scored by the earliest
-schedule, which under `kanoa` gives the plan's objectives exactly (spec §4), with no model.
-A neighbour that no plan of the archive weakly dominates gets its orders improved and joins
-the archive, pushing out what it dominates; it is explored in its turn, until nothing new is
-found or the budget of scored neighbours is spent (Paquete, Chiarandini and Stützle's Pareto
-local search). At a local optimum, ruin and recreate (`FrontImprover.recreated`, the move of
-large neighbourhood search) perturbs a plan of the archive, and the search goes on from there
-while the budget lasts. What it returns is then checked by Storm like any candidate.
+robot that may do it, each 2-opt* exchange of route tails, and each unit moved in the joint
+order of a cluster of several robots, where waiting trades against travel) is scored by the
+earliest schedule, which under `kanoa` gives the plan's objectives exactly (spec §4), with no
+model. A neighbour that no plan of the archive weakly dominates gets its orders improved and
+joins the archive, pushing out what it dominates; it is explored in its turn, until nothing
+new is found or the budget of scored neighbours is spent (Paquete, Chiarandini and Stützle's
+Pareto local search). Before a plan is explored, the routes of its lone robots are shortened
+as a vehicle routing problem (`FrontImprover.rerouted`, `kanoa.routing`): what neighbours
+cannot do one move at a time (three routes exchanging rooms at once) would otherwise cost
+travel on every point of the front. At a local optimum, ruin and recreate
+(`FrontImprover.recreated`, the move of large neighbourhood search) perturbs a plan of the
+archive, and the search goes on from there while the budget lasts. What it returns is then
+checked by Storm like any candidate.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 import random
 from collections import deque
 from collections.abc import Iterable
 from dataclasses import dataclass
+from typing import Any
 
 from kanoa.allocate import Allocation, Rules
+from kanoa.cluster import cluster_robots
 from kanoa.improve import EPS
 from kanoa.orders import Orders, check_robot_orders
 from kanoa.reassign import PlanImprover
+from kanoa.routing import Fleet, shorter_routes
+from kanoa.semantics import make_job
 
 Vector = tuple[float, float, float]
 RECREATE_COST = 20  # a ruin and recreate counts as this many neighbours of the budget
+REROUTE_PER_UNIT = 4  # ruins of the lone robots' routes per instance, before a plan is explored
 PATIENCE = 50  # ruin and recreate tries in a row that find nothing, at least, before it stops
 
 
@@ -55,7 +66,8 @@ class FrontImprover(PlanImprover):
         `rng`, each of one unit of a robot's work (its share of a mission task, its part of a
         consecutive group, or one other instance; never a joint one) to another robot that
         may do it, at the cheapest place in that robot's order. With no `rng`, every such
-        move and every 2-opt* move that shortens two routes (`exchange_tails`). Each comes
+        move, every 2-opt* move that shortens two routes (`exchange_tails`) and every move
+        of a unit in the joint order of a cluster of several robots (`_reorders`). Each comes
         with the whole plan's objectives (failure probability, idle, travel) by the earliest
         schedule; only plans that fit their limits, and only when `orders` fits them."""
         if self.semantics.predecessor_clock:
@@ -85,6 +97,8 @@ class FrontImprover(PlanImprover):
             for _, a, b, sa, sb in self._tail_exchanges(allocation, orders, options):
                 swapped = frozenset((a, b))
                 plans.append((*self._handed(allocation, orders, {a: sa, b: sb}), swapped, swapped))
+            for seqs, robots in self._reorders(allocation, orders):
+                plans.append((allocation, Orders.of_mapping({**orders.of, **seqs}), robots, robots))
         out = []
         before: dict[frozenset[str], tuple[float, ...] | None] = {}
         for new_alloc, new_orders, robots, unchecked in plans:
@@ -102,6 +116,31 @@ class FrontImprover(PlanImprover):
                 base[3] - old[3] + new[3],
             )
             out.append((new_alloc, new_orders, vector))
+        return out
+
+    def _reorders(
+        self, allocation: Allocation, orders: Orders
+    ) -> list[tuple[dict[str, tuple[str, ...]], frozenset[str]]]:
+        """The same allocation with one unit moved in the joint order of a cluster of several
+        robots (`_cluster_moves`, routes lengthened or not): the orders in which robots wait
+        more and travel less, or the other way round, are trade-offs of the front. Each with
+        the cluster's robots."""
+        out = []
+        for cluster in cluster_robots(self.mission, allocation):
+            mine = {r: orders.of[r] for r in cluster.robots if r in orders.of}
+            if len(mine) < 2:
+                continue
+            job = make_job(
+                self.problem,
+                self.mission,
+                self.distances,
+                allocation,
+                cluster,
+                Orders.of_mapping(mine),
+                self.semantics,
+            )
+            robots = frozenset(cluster.robots)
+            out += [(seqs, robots) for seqs in self._cluster_moves(job, mine, longer=True)]
         return out
 
     def recreated(
@@ -162,6 +201,110 @@ class FrontImprover(PlanImprover):
         if not self._valid(new_alloc, new_orders, rules):
             return None
         return new_alloc, new_orders
+
+    def rerouted(
+        self,
+        allocation: Allocation,
+        orders: Orders,
+        rules: Rules,
+        rng: random.Random,
+        *,
+        iterations: int,
+        memo: dict[Any, dict[str, tuple[str, ...]] | None] | None = None,
+    ) -> tuple[Allocation, Orders] | None:
+        """The plan with the routes of its lone robots (and of the robots it leaves idle)
+        shortened as a vehicle routing problem (`kanoa.routing`): each lone robot's share of
+        a mission task is a unit that may go to any of those robots exactly as likely to
+        succeed at it. The failure probability and idle stay; None when no shorter routes
+        were found, or when they break a rule. `memo` keeps what was found per lone part (its
+        robots and their orders), so that plans that differ only elsewhere take the same
+        routes at no cost."""
+        if self.semantics.predecessor_clock:
+            return None
+        memo = {} if memo is None else memo
+        lone = {
+            c.robots[0]
+            for c in cluster_robots(self.mission, allocation)
+            if len(c.robots) == 1 and c.robots[0] in orders.of
+        }
+        robots = [x.name for x in self.problem.robots if x.name in lone or x.name not in orders.of]
+        key = tuple((r, orders.of.get(r, ())) for r in robots)
+        if key not in memo:
+            memo[key] = self._shorter_lone_routes(orders, rules, robots, rng, iterations)
+        seqs = memo[key]
+        if seqs is None:
+            return None
+        new_alloc, new_orders = self._handed(allocation, orders, seqs)
+        if not self._valid(new_alloc, new_orders, rules, frozenset(robots)):
+            return None
+        return new_alloc, new_orders
+
+    def _shorter_lone_routes(
+        self,
+        orders: Orders,
+        rules: Rules,
+        robots: list[str],
+        rng: random.Random,
+        iterations: int,
+    ) -> dict[str, tuple[str, ...]] | None:
+        """`rerouted`'s routing problem, solved: the robots' new orders, or None."""
+        options = dict(zip(rules.instances, rules.options, strict=True))
+        units: list[tuple[str, ...]] = []
+        routes: list[list[int]] = []
+        for r in robots:
+            shares: dict[str, list[str]] = {}
+            for x in orders.of.get(r, ()):
+                shares.setdefault(self._task_of(x), []).append(x)
+            routes.append(list(range(len(units), len(units) + len(shares))))
+            units += [tuple(u) for u in shares.values()]
+        if len(units) < 2:
+            return None
+        holder = {u: robots[r] for r, route in enumerate(routes) for u in route}
+        loc = self.mission.instance
+        hop_times: dict[tuple[int, str, str], int] = {}
+
+        def hop_time(r: int, a: str, b: str) -> int:
+            got = hop_times.get((r, a, b))
+            if got is None:
+                robot = self.problem.robot[robots[r]]
+                got = (
+                    0
+                    if a == b
+                    else self.semantics.travel_time(self.distances(a, b), robot.velocity)
+                )
+                hop_times[r, a, b] = got
+            return got
+
+        def time(r: int, u: int) -> int | None:
+            unit, q = units[u], robots[r]
+            if any((q,) not in options[x] for x in unit):
+                return None
+            was = math.prod(self._success(holder[u], x) for x in unit)
+            if abs(math.prod(self._success(q, x) for x in unit) - was) > EPS:
+                return None
+            skills = self.problem.robot[q].skills
+            spent = sum(self.semantics.duration(skills[loc[x].type].time) for x in unit)
+            return spent + sum(
+                hop_time(r, loc[a].location, loc[b].location) for a, b in itertools.pairwise(unit)
+            )
+
+        limit = self.problem.constraints.time_available
+        fleet = Fleet.build(
+            tuple(loc[u[0]].location for u in units),
+            tuple(loc[u[-1]].location for u in units),
+            tuple(self.problem.robot[r].start for r in robots),
+            tuple(tuple(time(r, u) for u in range(len(units))) for r in range(len(robots))),
+            self.hop,
+            hop_time,
+            math.inf if limit is None else float(limit),
+        )
+        shorter = shorter_routes(fleet, routes, rng, iterations)
+        if shorter is None:
+            return None
+        return {
+            r: tuple(x for u in route for x in units[u])
+            for r, route in zip(robots, shorter, strict=True)
+        }
 
     def _task_of(self, instance: str) -> str:
         return self.mission.instance[instance].mission_task
@@ -258,6 +401,8 @@ def pareto_local_search(
         if vector is not None:
             offer(allocation, orders, rounded(vector))
     scored = 0
+    routes: dict[Any, Any] = {}  # the lone parts rerouted, and what they became
+    reroute = REROUTE_PER_UNIT * len(improver.mission.instances)
     # ruin and recreate stops after `patience` tries in a row that left the front as it was
     patience = max(PATIENCE, len(improver.mission.instances))
     seen: set[Vector] = set()
@@ -268,6 +413,22 @@ def pareto_local_search(
             if (allocation, orders) not in archive or (allocation, orders) in explored:
                 continue  # pushed out since, or its neighbours seen
             explored.add((allocation, orders))
+            # its lone robots' routes first: a shorter one dominates it, and is explored instead
+            scored += reroute
+            shorter = improver.rerouted(
+                allocation,
+                orders,
+                rules,
+                random.Random(len(explored)),
+                iterations=reroute,
+                memo=routes,
+            )
+            if shorter is not None:
+                vector = improver.objectives(*shorter)
+                if vector is not None:
+                    offer(*shorter, rounded(vector))
+                    if shorter in archive:
+                        continue
             for new_alloc, new_orders, vector in improver.neighbours(
                 allocation, orders, rules, None
             ):

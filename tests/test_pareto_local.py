@@ -6,18 +6,21 @@ from __future__ import annotations
 
 import random
 
-from hypothesis import event, given
+from hypothesis import assume, event, given
 from hypothesis import strategies as st
 from random_plans import SLOW, random_plan
 from strategies import small_problems
 
-from kanoa.allocate import allocation_rules, is_valid_allocation
+from kanoa.allocate import Allocation, allocation_rules, is_valid_allocation
 from kanoa.evaluate import evaluate
 from kanoa.exhaustive import TooManyCandidates, exact_front
-from kanoa.orders import check_orders
-from kanoa.pareto_local import FrontImprover, pareto_local_search
+from kanoa.instances import expand_mission
+from kanoa.language import parse
+from kanoa.orders import Orders, check_orders
+from kanoa.pareto_local import FrontImprover, pareto_local_search, rounded
 from kanoa.problem import Problem
 from kanoa.semantics import KANOA
+from kanoa.world import distances, needed_pairs
 
 
 @SLOW
@@ -82,8 +85,74 @@ def test_neighbours_keep_the_rules_and_their_objectives_are_storms(
     if found:  # only from a plan that fits its limits
         assert evaluate(problem, mission, table, allocation, orders, KANOA).feasible
     for moved, new_orders, vector in found:
-        assert moved != allocation
+        assert (moved, new_orders) != (allocation, orders)
         _storm_agrees(problem, mission, table, rules, moved, new_orders, vector)
+
+
+@SLOW
+@given(
+    small_problems(max_robots=4, max_mission=5, min_robots=2),
+    st.integers(0, 1000),
+    st.sampled_from([40, 1000]),
+)
+def test_rerouted_plans_travel_less_and_keep_everything_else(problem, seed, time) -> None:
+    """The lone robots' routes rerouted (kanoa/routing.py): the plan keeps the rules, Storm
+    finds it feasible with the objectives the earliest schedule gives, the same failure
+    probability and idle, and strictly less travel."""
+    problem, mission, table, allocation, orders = random_plan(problem, seed, time)
+    rules = allocation_rules(problem, mission)
+    improver = FrontImprover(problem, mission, table, KANOA)
+    start = improver.objectives(allocation, orders)
+    assume(start is not None)
+    got = improver.rerouted(allocation, orders, rules, random.Random(seed), iterations=200)
+    event("shorter" if got is not None else "none shorter")
+    if got is None:
+        return
+    vector = improver.objectives(*got)
+    assert vector is not None
+    _storm_agrees(problem, mission, table, rules, *got, vector)
+    assert abs(vector[0] - start[0]) < 1e-9 and abs(vector[1] - start[1]) < 1e-9
+    assert vector[2] < start[2] - 1e-9
+
+
+def test_rerouting_finds_the_shortest_routes_of_two_robots_on_a_line() -> None:
+    """Two robots at either end of a corridor of rooms, each sent to the rooms at the other
+    end: rerouting gives each the rooms on its side, in order (travel 2 x 4 = 8, from 2 x 12
+    = 24)."""
+    rooms = "\n".join(f"    room{k} : (x {k}.0 y 0.0)" for k in range(1, 10))
+    wipes = "\n".join(f"    w{k} : atomic task wipe at room{k}" for k in (1, 2, 3, 4, 6, 7, 8, 9))
+    text = f"""ProblemSpecification {{
+WorldModel:
+{rooms}
+    west : (x 0.0 y 0.0)
+    east : (x 10.0 y 0.0)
+TasksModel:
+    wipe : 1 robots needed
+RobotsModel:
+  robots:
+    a: at initial location west has velocity 1.0
+        can do (wipe - time required: 1.0, success probability: 0.9)
+    b: at initial location east has velocity 1.0
+        can do (wipe - time required: 1.0, success probability: 0.9)
+Mission:
+{wipes}
+    time available: 100
+}}"""
+    problem = parse(text, "line.mydsl")
+    mission = expand_mission(problem)
+    table = distances(problem, needed_pairs(problem, mission.sites))
+    rules = allocation_rules(problem, mission)
+    far = {"a": ("w9", "w8", "w7", "w6"), "b": ("w1", "w2", "w3", "w4")}
+    allocation = Allocation(
+        tuple((i.id, (next(r for r, s in far.items() if i.id in s),)) for i in mission.instances)
+    )
+    orders = Orders.of_mapping(far)
+    improver = FrontImprover(problem, mission, table, KANOA)
+    assert rounded(improver.objectives(allocation, orders)) == rounded((1 - 0.9**8, 0.0, 24.0))
+    got = improver.rerouted(allocation, orders, rules, random.Random(1), iterations=200)
+    assert got is not None
+    assert got[1].of == {"a": ("w1", "w2", "w3", "w4"), "b": ("w9", "w8", "w7", "w6")}
+    assert rounded(improver.objectives(*got)) == rounded((1 - 0.9**8, 0.0, 8.0))
 
 
 def _storm_agrees(problem, mission, table, rules, allocation, orders, vector) -> None:
