@@ -73,7 +73,7 @@ from kanoa.world import Distances
 
 STRATEGIES = ("direct", "pool")
 _TOP = 1.0 - 1e-9  # genes live in [0, 1)
-POLISH_BUDGET = 200  # neighbours the last Pareto local search scores, per instance
+POLISH_BUDGET = 400  # neighbours a polish (Pareto local search) scores, per instance
 MARGIN = 0.1  # of each objective's range, added to the nadir for the hypervolume reference
 
 
@@ -1197,6 +1197,7 @@ def _run(
     explored: set[Any] = set()
     polished: set[Any] = set()  # plans whose neighbours the last local search saw
     polishes = 0
+    first_polished = False
     rng = random.Random(settings.seed)  # the same moves again when a run is replayed
     improver = FrontImprover(target.kanoa, mission, distances, target.semantics)
     try:
@@ -1223,6 +1224,13 @@ def _run(
                 polishes += 1
                 if polish_front(algorithm, target, improver, rng, polished):
                     last, progress.idle = polishes >= settings.polishes, 0
+                    front = pareto_front(target.archive)
+            # and once as soon as there is a feasible front: on a large mission most
+            # generations go to making the population feasible, while the polish finds most
+            # of the front from the first feasible plans and gives the generations its plans
+            elif front and not first_polished and not late and settings.local_search:
+                first_polished = True
+                if polish_front(algorithm, target, improver, rng, polished):
                     front = pareto_front(target.archive)
             best = front[0].vector if front else None
             ref = evaluated_reference(target.archive)

@@ -1,0 +1,113 @@
+"""Shorter routes for lone robots (kanoa/routing.py): what SISR returns is a set of routes that
+does every unit once, each by a robot that may take it, within the time available, and travels
+strictly less than where it started; on a tiny fleet it finds the shortest routes that brute
+force finds."""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+import random
+
+from hypothesis import assume, event, given, settings
+from hypothesis import strategies as st
+
+from kanoa.routing import Fleet, shorter_routes
+
+
+def _fleet(draw: st.DrawFn, units: int, robots: int) -> tuple[Fleet, list[list[int]]]:
+    places = [f"p{k}" for k in range(units + robots)]
+    xy = {p: (draw(st.integers(0, 20)), draw(st.integers(0, 20))) for p in places}
+    velocity = [draw(st.sampled_from([1.0, 2.0])) for _ in range(robots)]
+    time = [
+        [
+            draw(st.one_of(st.none(), st.integers(0, 5))) if r else draw(st.integers(0, 5))
+            for _ in range(units)
+        ]
+        for r in range(robots)
+    ]  # robot 0 may take every unit: some routes always exist
+
+    def hop(a: str, b: str) -> float:
+        return math.dist(xy[a], xy[b])
+
+    def hop_time(r: int, a: str, b: str) -> int:
+        return math.ceil(round(hop(a, b) / velocity[r], 9))
+
+    first = places[:units]
+    last = [draw(st.sampled_from(places[:units])) for _ in range(units)]
+    fleet = Fleet.build(first, last, places[units:], time, hop, hop_time, 1000.0)
+    # a random start: each unit to a robot that may take it
+    routes: list[list[int]] = [[] for _ in range(robots)]
+    for u in draw(st.permutations(range(units))):
+        able = [r for r in range(robots) if time[r][u] is not None]
+        routes[draw(st.sampled_from(able))].append(u)
+    # no limit that matters, or the longest of the start's routes: then some moves do not fit
+    longest = max(fleet.route_time(r, x) for r, x in enumerate(routes))
+    return dataclasses.replace(fleet, limit=draw(st.sampled_from([1000.0, longest]))), routes
+
+
+@st.composite
+def fleets(
+    draw: st.DrawFn, max_units: int = 8, max_robots: int = 3
+) -> tuple[Fleet, list[list[int]]]:
+    return _fleet(draw, draw(st.integers(2, max_units)), draw(st.integers(1, max_robots)))
+
+
+def _valid(fleet: Fleet, routes: list[list[int]], units: int) -> bool:
+    done = sorted(u for route in routes for u in route)
+    return done == list(range(units)) and all(
+        fleet.route_time(r, route) <= fleet.limit + 1e-9 for r, route in enumerate(routes)
+    )
+
+
+def _travel(fleet: Fleet, routes: list[list[int]]) -> float:
+    return sum(fleet.route_travel(r, route) for r, route in enumerate(routes))
+
+
+@settings(max_examples=60, deadline=None)
+@given(fleets(), st.integers(0, 1000))
+def test_shorter_routes_do_every_unit_in_time_and_travel_less(drawn, seed) -> None:
+    fleet, start = drawn
+    units = sum(map(len, start))
+    got = shorter_routes(fleet, start, random.Random(seed), 100)
+    event("shorter" if got is not None else "none shorter")
+    if got is None:
+        return
+    assert _valid(fleet, got, units)
+    assert _travel(fleet, got) < _travel(fleet, start) - 1e-9
+
+
+def _shortest(fleet: Fleet, units: int, robots: int) -> float:
+    """Brute force: every assignment of units to robots, every order of each robot's units."""
+    best = math.inf
+    for owners in itertools.product(range(robots), repeat=units):
+        mine = [[u for u in range(units) if owners[u] == r] for r in range(robots)]
+        if any(fleet.time[r][u] is None for r in range(robots) for u in mine[r]):
+            continue
+        total = 0.0
+        for r, us in enumerate(mine):
+            options = [
+                fleet.route_travel(r, p)
+                for p in itertools.permutations(us)
+                if fleet.route_time(r, p) <= fleet.limit + 1e-9
+            ]
+            if not options:
+                break
+            total += min(options)
+        else:
+            best = min(best, total)
+    return best
+
+
+@settings(max_examples=30, deadline=None)
+@given(fleets(max_units=5, max_robots=2))
+def test_shorter_routes_find_the_shortest_on_tiny_fleets(drawn) -> None:
+    fleet, start = drawn
+    units, robots = sum(map(len, start)), len(start)
+    shortest = _shortest(fleet, units, robots)
+    now = _travel(fleet, start)
+    assume(now > shortest + 1e-9)  # there is something to find
+    got = shorter_routes(fleet, start, random.Random(1), 2000)
+    assert got is not None and _valid(fleet, got, units)
+    assert _travel(fleet, got) <= shortest + 1e-9
