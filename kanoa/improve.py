@@ -137,15 +137,7 @@ class OrderImprover:
         self, allocation: Allocation, cluster: Cluster, orders: dict[str, tuple[str, ...]]
     ) -> dict[str, tuple[str, ...]]:
         mine = {r: orders[r] for r in cluster.robots if r in orders}
-        job = make_job(
-            self.problem,
-            self.mission,
-            self.distances,
-            allocation,
-            cluster,
-            Orders.of_mapping(mine),
-            self.semantics,
-        )
+        job = self._cluster_job(allocation, cluster, mine)
         best = score(job)
         if best is None:
             return mine
@@ -188,6 +180,20 @@ class OrderImprover:
                 if spent >= self.budget:
                     break
         return mine
+
+    def _cluster_job(
+        self, allocation: Allocation, cluster: Cluster, mine: Mapping[str, tuple[str, ...]]
+    ) -> Job:
+        """The cluster with its robots doing these orders, as the earliest schedule takes it."""
+        return make_job(
+            self.problem,
+            self.mission,
+            self.distances,
+            allocation,
+            cluster,
+            Orders.of_mapping(mine),
+            self.semantics,
+        )
 
     def _block_route(self, robot: str, seq: tuple[str, ...]) -> tuple[str, ...]:
         """A shorter route for a lone robot too large for its exact programme: its blocks (runs

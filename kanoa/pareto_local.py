@@ -34,7 +34,6 @@ from kanoa.improve import EPS
 from kanoa.orders import Orders, check_robot_orders
 from kanoa.reassign import PlanImprover
 from kanoa.routing import Fleet, shorter_routes
-from kanoa.semantics import make_job
 
 Vector = tuple[float, float, float]
 RECREATE_COST = 20  # a ruin and recreate counts as this many neighbours of the budget
@@ -130,15 +129,7 @@ class FrontImprover(PlanImprover):
             mine = {r: orders.of[r] for r in cluster.robots if r in orders.of}
             if len(mine) < 2:
                 continue
-            job = make_job(
-                self.problem,
-                self.mission,
-                self.distances,
-                allocation,
-                cluster,
-                Orders.of_mapping(mine),
-                self.semantics,
-            )
+            job = self._cluster_job(allocation, cluster, mine)
             robots = frozenset(cluster.robots)
             out += [(seqs, robots) for seqs in self._cluster_moves(job, mine, longer=True)]
         return out
