@@ -7,8 +7,9 @@
 
 `fronts` builds the best-known reference fronts of the sweep: per floor, a search with twice
 the default population, a stall rule of 20 generations, up to 20 polishes of its front
-(kanoa/pareto_local.py) and at most SECONDS (default 600: 10 to 30 times a default search of
-these floors), seed 101, merged with the points the file already holds (so a rerun only adds);
+(kanoa/pareto_local.py) and at most SECONDS (default 600; such searches now end by their stall
+rule after 40-160 s, 2-4 times a default search), seed 101, merged with the points the file
+already holds (so a rerun only adds);
 `merge` adds the points of other searches of the same problem (a `pareto.csv` of `kanoa
 solve`, say). The first line says how many searches it merges.
 
