@@ -94,8 +94,9 @@ class Settings:
     stall: int = 8  # stop after this many generations without progress (see _Progress)
     # direct: local search after each generation (kanoa/improve.py, kanoa/reassign.py)
     local_search: bool = True
-    # direct: most polishes of the front (polish_front) when the search would stop
-    polishes: int = 2
+    # direct: most polishes of the front (polish_front) when the search would stop; after
+    # one that moved the front the generations go on (besides the early polish, see _run)
+    polishes: int = 1
     builder: str = "explicit"  # how cluster models reach Storm (kanoa.evaluate.BUILDERS)
 
 
@@ -1198,6 +1199,7 @@ def _run(
     polished: set[Any] = set()  # plans whose neighbours the last local search saw
     polishes = 0
     first_polished = False
+    previous: list[tuple[float, float, float]] = []  # the last generation's front
     rng = random.Random(settings.seed)  # the same moves again when a run is replayed
     improver = FrontImprover(target.kanoa, mission, distances, target.semantics)
     try:
@@ -1210,6 +1212,8 @@ def _run(
                     algorithm, target, improver, rng, explored, max(2, settings.population // 8)
                 )
             front = pareto_front(target.archive)
+            vectors = [rounded(c.vector) for c in front]  # type: ignore[arg-type]
+            stood, previous = bool(front) and vectors == previous, vectors
             last = not algorithm.has_next() or bool(
                 settings.stall and progress.stalled(front, algorithm.pop, settings.stall)
             )
@@ -1218,17 +1222,18 @@ def _run(
                 settings.time_limit is not None
                 and time.perf_counter() - start > settings.time_limit
             )
-            # before stopping, the front to a local optimum; if that moved it, the generations
-            # go on to pass the polished plans on, and the next stop polishes again
+            # before stopping, the front to a local optimum; if that moved it and more
+            # polishes are allowed (Settings.polishes), the generations go on
             if last and not late and settings.local_search and polishes < settings.polishes:
                 polishes += 1
                 if polish_front(algorithm, target, improver, rng, polished):
                     last, progress.idle = polishes >= settings.polishes, 0
                     front = pareto_front(target.archive)
-            # and once as soon as there is a feasible front: on a large mission most
-            # generations go to making the population feasible, while the polish finds most
-            # of the front from the first feasible plans and gives the generations its plans
-            elif front and not first_polished and not late and settings.local_search:
+            # and once early, when a feasible front first stands still for a generation: on a
+            # large mission most generations go to making the population feasible, while the
+            # polish finds most of the front from the first feasible plans and gives the
+            # generations its plans
+            elif stood and not first_polished and not late and settings.local_search:
                 first_polished = True
                 if polish_front(algorithm, target, improver, rng, polished):
                     front = pareto_front(target.archive)

@@ -105,7 +105,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--no-local-search",
         action="store_true",
         help="direct: no local search (the memetic step and the Pareto local search after each "
-        "generation, the polishes of the front once it is feasible and before the search stops)",
+        "generation, the polishes of the front early and before the search stops)",
     )
     sv.add_argument(
         "--seed", type=_search_seed, default=1, help="random seed, 0..2**32-1 (default 1)"
