@@ -102,8 +102,11 @@ def shorter_routes(
     best: list[list[int]] | None = None
     n = sum(map(len, current))
     near = _neighbours(fleet, n)
-    removed_mean = min(MEAN_REMOVED, max(1, n // 4))
-    hot = _temperature(fleet, near)
+    # at least two units a ruin: one unit taken out and put back cheapest is where it was
+    removed_mean = min(MEAN_REMOVED, max(2, n // 4))
+    # the starting temperature, half the start's travel per unit: a route a hop or so longer
+    # is often accepted at first and hardly ever at the end (a nearest hop can be 0)
+    hot = max(EPS, 0.5 * start_total / n)
     for k in range(iterations):
         temperature = hot * COOLING ** (-k / max(1, iterations))
         trial = [list(r) for r in current]
@@ -128,13 +131,6 @@ def _neighbours(fleet: Fleet, n: int) -> list[list[int]]:
         )
         for u in range(n)
     ]
-
-
-def _temperature(fleet: Fleet, near: list[list[int]]) -> float:
-    """The starting temperature: half the mean hop to a unit's nearest neighbour, so that a
-    route a hop or so longer is often accepted at first and hardly ever at the end."""
-    hops = [fleet.link[u][vs[0]] for u, vs in enumerate(near) if vs]
-    return max(EPS, 0.5 * sum(hops) / max(1, len(hops)))
 
 
 def _ruin(

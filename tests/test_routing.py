@@ -111,3 +111,22 @@ def test_shorter_routes_find_the_shortest_on_tiny_fleets(drawn) -> None:
     got = shorter_routes(fleet, start, random.Random(1), 2000)
     assert got is not None and _valid(fleet, got, units)
     assert _travel(fleet, got) <= shortest + 1e-9
+
+
+def test_a_ruin_takes_out_units_of_two_routes_even_on_a_tiny_fleet() -> None:
+    """Drawn by the test above: robot 0 reaches travel 0 by doing unit 1 first and unit 0 last,
+    which needs units of both routes taken out at once (a ruin of one unit at a time stopped at
+    travel 1), and a temperature that is not 0 because many hops are."""
+    d = 2.23606797749979
+    fleet = Fleet(
+        enter=((1.0, 0.0, d, 1.0), (1.0, 0.0, d, 1.0)),
+        link=((2.0, d, 0.0, 2.0), (2.0, d, 0.0, 2.0), (0.0, 1.0, 2.0, 0.0), (0.0, 1.0, 2.0, 0.0)),
+        enter_time=((1, 0, 3, 1), (1, 0, 3, 1)),
+        link_time=(((2, 3, 0, 2), (2, 3, 0, 2), (0, 1, 2, 0), (0, 1, 2, 0)),) * 2,
+        time=((0, 0, 0, 0), (None, 0, None, None)),
+        limit=1000.0,
+    )
+    start = [[0, 1, 2, 3], []]
+    assert _shortest(fleet, 4, 2) == 0.0
+    got = shorter_routes(fleet, start, random.Random(1), 2000)
+    assert got is not None and _valid(fleet, got, 4) and _travel(fleet, got) == 0.0
