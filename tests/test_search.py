@@ -435,7 +435,7 @@ def test_the_scaling_sweeps_largest_variants_get_a_front() -> None:
     """48 instances: two cleaners over two rooms' chains of eight patient jobs (time 120),
     and eight wings (time 40 and 100). Each has a feasible plan (for the chains: each cleaner
     one room's whole chain, failure 0.383, idle 0, travel 30); the search must find one at the
-    sweep's own modest settings."""
+    sweep's own modest settings, and for the chains one at least as good as that plan."""
     from conftest import ROOT
 
     from runner.sweep import expand, load_sweep
@@ -453,7 +453,11 @@ def test_the_scaling_sweeps_largest_variants_get_a_front() -> None:
         result = search(p, m, distances(p, needed_pairs(p, m.sites)), KANOA, v.settings)
         assert result.front, v.name
         if v.name.startswith("chains"):
-            assert (0.0, 30.0) in [c.vector[1:] for c in result.front]
+            obvious = (1 - 0.99**48, 0.0, 30.0)  # 48 instances by careful cleaners (p 0.99)
+            assert any(
+                all(a <= b + 1e-9 for a, b in zip(c.vector, obvious, strict=True))
+                for c in result.front
+            ), [c.vector for c in result.front]
 
 
 def test_the_stall_rule_waits_while_the_feasible_share_rises() -> None:
