@@ -213,12 +213,7 @@ class FrontImprover(PlanImprover):
         if self.semantics.predecessor_clock:
             return None
         memo = {} if memo is None else memo
-        lone = {
-            c.robots[0]
-            for c in cluster_robots(self.mission, allocation)
-            if len(c.robots) == 1 and c.robots[0] in orders.of
-        }
-        robots = [x.name for x in self.problem.robots if x.name in lone or x.name not in orders.of]
+        robots = self._unlinked(allocation, orders)
         key = tuple((r, orders.of.get(r, ())) for r in robots)
         if key not in memo:
             memo[key] = self._shorter_lone_routes(orders, rules, robots, rng, iterations)

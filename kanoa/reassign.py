@@ -76,13 +76,7 @@ class PlanImprover(OrderImprover):
         robot a, robot b, a's new order, b's new order), most saved first. Each robot keeps
         its route up to a cut between blocks and takes the other's tail, as it was or
         reversed (blocks kept as they are)."""
-        alone = {
-            c.robots[0]
-            for c in cluster_robots(self.mission, allocation)
-            if len(c.robots) == 1 and c.robots[0] in orders.of
-        }
-        # and the robots doing nothing, which may take a tail
-        lone = [x.name for x in self.problem.robots if x.name in alone or x.name not in orders.of]
+        lone = self._unlinked(allocation, orders)
         blocks = {r: self._blocks(orders.of.get(r, ())) for r in lone}
         ways = {r: self._tails(r, blocks[r]) for r in lone}
         moves = []
@@ -114,6 +108,16 @@ class PlanImprover(OrderImprover):
                             moves.append((delta, a, b, sa, sb))
         moves.sort(key=lambda m: m[0])
         return moves
+
+    def _unlinked(self, allocation: Allocation, orders: Orders) -> list[str]:
+        """The robots that work alone (clusters of one) and those doing nothing, which may
+        take their work, in problem order: their routes change nobody else's schedule."""
+        alone = {
+            c.robots[0]
+            for c in cluster_robots(self.mission, allocation)
+            if len(c.robots) == 1 and c.robots[0] in orders.of
+        }
+        return [x.name for x in self.problem.robots if x.name in alone or x.name not in orders.of]
 
     def _tails(
         self, robot: str, blocks: list[tuple[str, ...]]

@@ -92,7 +92,7 @@ def shorter_routes(
     """Routes (per robot, the units in order) that travel less than `routes` and fit the time
     available, by SISR for `iterations` ruins; None when none was found."""
     current = [list(r) for r in routes]
-    if len(current) < 1 or sum(map(len, current)) < 2:
+    if sum(map(len, current)) < 2:
         return None
     cost = [fleet.route_travel(r, route) for r, route in enumerate(current)]
     span = [fleet.route_time(r, route) for r, route in enumerate(current)]
