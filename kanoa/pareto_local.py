@@ -9,10 +9,12 @@ earliest schedule, which under `kanoa` gives the plan's objectives exactly (spec
 model. A neighbour that no plan of the archive weakly dominates gets its orders improved and
 joins the archive, pushing out what it dominates; it is explored in its turn, until nothing
 new is found or the budget of scored neighbours is spent (Paquete, Chiarandini and Stützle's
-Pareto local search). Before a plan is explored, the routes of its lone robots are shortened
-as a vehicle routing problem (`FrontImprover.rerouted`, `kanoa.routing`): what neighbours
-cannot do one move at a time (three routes exchanging rooms at once) would otherwise cost
-travel on every point of the front. At a local optimum, ruin and recreate
+Pareto local search). Exchanges of two lone robots' whole routes that change no objective
+(robots better at one task and worse at another) are explored too, once: from there a move
+that was a loss can be a gain. Before a plan is explored, the routes of its lone robots are
+shortened as a vehicle routing problem (`FrontImprover.rerouted`, `kanoa.routing`): what
+neighbours cannot do one move at a time (three routes exchanging rooms at once) would
+otherwise cost travel on every point of the front. At a local optimum, ruin and recreate
 (`FrontImprover.recreated`, the move of large neighbourhood search) perturbs a plan of the
 archive, and the search goes on from there while the budget lasts. What it returns is then
 checked by Storm like any candidate.
@@ -32,6 +34,7 @@ from kanoa.allocate import Allocation, Rules
 from kanoa.cluster import cluster_robots
 from kanoa.improve import EPS
 from kanoa.orders import Orders, check_robot_orders
+from kanoa.problem import Robot
 from kanoa.reassign import PlanImprover
 from kanoa.routing import Fleet, shorter_routes
 
@@ -60,6 +63,7 @@ class FrontImprover(PlanImprover):
         rng: random.Random | None,
         *,
         tries: int = 16,
+        touching: frozenset[str] | None = None,
     ) -> list[tuple[Allocation, Orders, tuple[float, float, float]]]:
         """Plans one move away, for a Pareto local search: `tries` moves drawn at random by
         `rng`, each of one unit of a robot's work (its share of a mission task, its part of a
@@ -82,6 +86,7 @@ class FrontImprover(PlanImprover):
             for r, unit in self._units(orders)
             for q in self.problem.robots
             if q.name != r and all((q.name,) in options[x] for x in unit)
+            if touching is None or r in touching or q.name in touching
         ]
         drawn = moves if rng is None else rng.sample(moves, min(tries, len(moves)))
         # (plan, robots it changes, those whose own order rules are still to check: a moved
@@ -95,8 +100,10 @@ class FrontImprover(PlanImprover):
         if rng is None:
             for _, a, b, sa, sb in self._tail_exchanges(allocation, orders, options):
                 swapped = frozenset((a, b))
+                if touching is not None and not swapped & touching:
+                    continue
                 plans.append((*self._handed(allocation, orders, {a: sa, b: sb}), swapped, swapped))
-            for seqs, robots in self._reorders(allocation, orders):
+            for seqs, robots in self._reorders(allocation, orders) if touching is None else ():
                 plans.append((allocation, Orders.of_mapping({**orders.of, **seqs}), robots, robots))
         out = []
         before: dict[frozenset[str], tuple[float, ...] | None] = {}
@@ -106,6 +113,50 @@ class FrontImprover(PlanImprover):
             if robots not in before:
                 before[robots] = self._plan_score(allocation, orders, robots)
             old, new = before[robots], self._plan_score(new_alloc, new_orders, robots)
+            if old is None or new is None or new[0] > EPS:
+                continue
+            kept = (1.0 - base[1]) / (1.0 - old[1]) if old[1] < 1.0 else 0.0
+            vector = (
+                1.0 - kept * (1.0 - new[1]),
+                base[2] - old[2] + new[2],
+                base[3] - old[3] + new[3],
+            )
+            out.append((new_alloc, new_orders, vector))
+        return out
+
+    def route_swaps(
+        self, allocation: Allocation, orders: Orders, rules: Rules
+    ) -> list[tuple[Allocation, Orders, tuple[float, float, float]]]:
+        """Plans with two lone robots' whole routes exchanged (one may have none), where each
+        may do the other's: the vehicle exchange of heterogeneous fleets. With their
+        objectives, as `neighbours` gives them. Many exchanges leave every objective as it
+        was (robots that differ in success on one task and make up for it on another), and
+        from such a plan a move that was a loss becomes a gain: the Pareto local search takes
+        these ties."""
+        if self.semantics.predecessor_clock:
+            return []
+        everyone = frozenset(orders.of)
+        base = self._plan_score(allocation, orders, everyone)
+        if base is None or base[0] > EPS:
+            return []
+        options = dict(zip(rules.instances, rules.options, strict=True))
+        lone = self._unlinked(allocation, orders)
+        out = []
+        robot = self.problem.robot
+        for a, b in itertools.combinations(lone, 2):
+            sa, sb = orders.of.get(a, ()), orders.of.get(b, ())
+            if not (sa or sb):
+                continue
+            if _ability(robot[a]) == _ability(robot[b]):
+                continue  # alike but for the start: only travel can change
+            if not (self._may_take(b, [sa], options)[0] and self._may_take(a, [sb], options)[0]):
+                continue
+            swapped = frozenset((a, b))
+            new_alloc, new_orders = self._handed(allocation, orders, {a: sb, b: sa})
+            if not self._valid(new_alloc, new_orders, rules, swapped):
+                continue
+            old = self._plan_score(allocation, orders, swapped)
+            new = self._plan_score(new_alloc, new_orders, swapped)
             if old is None or new is None or new[0] > EPS:
                 continue
             kept = (1.0 - base[1]) / (1.0 - old[1]) if old[1] < 1.0 else 0.0
@@ -387,6 +438,7 @@ def pareto_local_search(
         if vector is not None:
             offer(allocation, orders, rounded(vector))
     scored = 0
+    tied: dict[tuple[Allocation, Orders], frozenset[str]] = {}
     routes: dict[Any, Any] = {}  # the lone parts rerouted, and what they became
     reroute = REROUTE_PER_UNIT * len(improver.mission.instances)
     # ruin and recreate stops after `patience` tries in a row that left the front as it was
@@ -399,24 +451,28 @@ def pareto_local_search(
             if (allocation, orders) not in archive or (allocation, orders) in explored:
                 continue  # pushed out since, or its neighbours seen
             explored.add((allocation, orders))
-            # its lone robots' routes first: a shorter one dominates it, and is explored instead
-            scored += reroute
-            shorter = improver.rerouted(
-                allocation,
-                orders,
-                rules,
-                random.Random(len(explored)),
-                iterations=reroute,
-                memo=routes,
-            )
-            if shorter is not None:
-                vector = improver.objectives(*shorter)
-                if vector is not None:
-                    offer(*shorter, rounded(vector))
-                    if shorter in archive:
-                        continue
+            # a tie's neighbours worth seeing are the moves of the two robots exchanged
+            swapped = tied.get((allocation, orders))
+            if swapped is None:
+                # its lone robots' routes first: a shorter one dominates it, and is explored
+                # instead
+                scored += reroute
+                shorter = improver.rerouted(
+                    allocation,
+                    orders,
+                    rules,
+                    random.Random(len(explored)),
+                    iterations=reroute,
+                    memo=routes,
+                )
+                if shorter is not None:
+                    vector = improver.objectives(*shorter)
+                    if vector is not None:
+                        offer(*shorter, rounded(vector))
+                        if shorter in archive:
+                            continue
             for new_alloc, new_orders, vector in improver.neighbours(
-                allocation, orders, rules, None
+                allocation, orders, rules, None, touching=swapped
             ):
                 scored += 1
                 vector = rounded(vector)
@@ -426,6 +482,21 @@ def pareto_local_search(
                 if better != new_orders:
                     vector = rounded(improver.objectives(new_alloc, better) or vector)
                 offer(new_alloc, better, vector)
+            if swapped is None:
+                # exchanges of whole routes; one that changes no objective is explored too
+                # (not pushing out the plan it came from), but not exchanged again
+                here = archive.get((allocation, orders))
+                for new_alloc, new_orders, vector in improver.route_swaps(
+                    allocation, orders, rules
+                ):
+                    scored += 1
+                    vector = rounded(vector)
+                    if vector == here and (new_alloc, new_orders) not in explored:
+                        archive[new_alloc, new_orders] = vector
+                        tied[new_alloc, new_orders] = _changed(orders, new_orders)
+                        todo.append((new_alloc, new_orders))
+                    else:
+                        offer(new_alloc, new_orders, vector)
         elif rng is not None and archive and idle < patience:
             # a local optimum: ruin and recreate a plan of the archive, and explore from there
             # (a plan as good as the one it came from replaces it: ties are many in routing)
@@ -444,8 +515,19 @@ def pareto_local_search(
                 offer(made[0], better, rounded(vector), ties=True)
         else:
             break
-    front = sorted(((a, o, v) for (a, o), v in archive.items()), key=lambda p: p[2])
+    one: dict[Vector, tuple[Allocation, Orders]] = {}
+    for plan, v in archive.items():
+        one.setdefault(v, plan)
+    front = sorted(((a, o, v) for v, (a, o) in one.items()), key=lambda p: p[2])
     return LocalFront(tuple(front), scored, not todo)
+
+
+def _ability(robot: Robot) -> tuple[float, frozenset[tuple[str, float, float]]]:
+    return robot.velocity, frozenset((c.task, c.time, c.success) for c in robot.capabilities)
+
+
+def _changed(a: Orders, b: Orders) -> frozenset[str]:
+    return frozenset(r for r in {*a.of, *b.of} if a.of.get(r) != b.of.get(r))
 
 
 def _weakly_dominates(a: Vector, b: Vector) -> bool:

@@ -75,12 +75,17 @@ def test_neighbours_keep_the_rules_and_their_objectives_are_storms(
 ) -> None:
     """Plans one move away (Pareto local search): each keeps the allocation and order rules,
     and the objectives the earliest schedule gives it are those Storm finds (exact under
-    `kanoa`), feasible as it says; drawn at random, or every one (with 2-opt*)."""
+    `kanoa`), feasible as it says; drawn at random, or every one (with 2-opt* and the
+    exchanges of whole routes)."""
     problem, mission, table, allocation, orders = random_plan(problem, seed, time)
     rules = allocation_rules(problem, mission)
     improver = FrontImprover(problem, mission, table, KANOA)
     rng = None if every else random.Random(seed)
     found = improver.neighbours(allocation, orders, rules, rng, tries=8)
+    if every:
+        swaps = improver.route_swaps(allocation, orders, rules)
+        event(f"route swaps: {min(len(swaps), 2)}{'+' if len(swaps) >= 2 else ''}")
+        found += swaps
     event(f"neighbours: {min(len(found), 3)}{'+' if len(found) >= 3 else ''}")
     if found:  # only from a plan that fits its limits
         assert evaluate(problem, mission, table, allocation, orders, KANOA).feasible
@@ -153,6 +158,62 @@ Mission:
     assert got is not None
     assert got[1].of == {"a": ("w1", "w2", "w3", "w4"), "b": ("w9", "w8", "w7", "w6")}
     assert rounded(improver.objectives(*got)) == rounded((1 - 0.9**8, 0.0, 8.0))
+
+
+def test_a_route_exchange_that_changes_nothing_opens_the_way_to_a_better_plan() -> None:
+    """Cleaner a notifies well and wipes badly, b the other way round; each can reach one
+    room in the time available, and notifier m waits at room x. From a doing x and b doing y,
+    every single move is worse or breaks the time available, and exchanging a's and b's
+    routes changes no objective; after it, m can take the notification b would have done
+    badly. The Pareto local search takes that tie and ends at the exact front (the exhaustive
+    strategy's), where without it it stays where it started."""
+    text = """ProblemSpecification {
+WorldModel:
+    roomx : (x 0.0 y 0.0)
+    roomy : (x 100.0 y 0.0)
+    dock : (x 50.0 y 0.0)
+TasksModel:
+    notify : 1 robots needed
+    wipe : 1 robots needed
+    patient : subtasks [notify, wipe] ordered: true consecutive: false
+RobotsModel:
+  robots:
+    m: at initial location roomx has velocity 1.0
+        can do (notify - time required: 1.0, success probability: 0.98)
+    a: at initial location dock has velocity 1.0
+        can do (notify - time required: 1.0, success probability: 0.99,
+                wipe - time required: 1.0, success probability: 0.95)
+    b: at initial location dock has velocity 1.0
+        can do (notify - time required: 1.0, success probability: 0.95,
+                wipe - time required: 1.0, success probability: 0.99)
+Mission:
+    x: compound task patient at roomx
+    y: compound task patient at roomy
+    time available: 60
+}"""
+    problem = parse(text, "exchange.mydsl")
+    mission = expand_mission(problem)
+    table = distances(problem, needed_pairs(problem, mission.sites))
+    rules = allocation_rules(problem, mission)
+    mine = {"a": ("x/0", "x/1"), "b": ("y/0", "y/1")}
+    allocation = Allocation(
+        tuple((i.id, (next(r for r, s in mine.items() if i.id in s),)) for i in mission.instances)
+    )
+    orders = Orders.of_mapping(mine)
+    improver = FrontImprover(problem, mission, table, KANOA)
+    start = (1 - 0.99 * 0.95 * 0.95 * 0.99, 0.0, 100.0)
+    assert rounded(improver.objectives(allocation, orders)) == rounded(start)
+    swaps = improver.route_swaps(allocation, orders, rules)
+    assert [(o.of, rounded(v)) for _, o, v in swaps] == [
+        ({"a": ("y/0", "y/1"), "b": ("x/0", "x/1")}, rounded(start))
+    ]
+    found = pareto_local_search(improver, [(allocation, orders)], rules, budget=1_000)
+    best = (1 - 0.98 * 0.99 * 0.99 * 0.95, 0.0, 100.0)
+    assert [(o.of, v) for _, o, v in found.plans] == [
+        ({"m": ("x/0",), "b": ("x/1",), "a": ("y/0", "y/1")}, rounded(best))
+    ]
+    exact = exact_front(problem, mission, table, KANOA)
+    assert [rounded(p.vector) for p in exact.points] == [rounded(best)]
 
 
 def _storm_agrees(problem, mission, table, rules, allocation, orders, vector) -> None:
