@@ -24,9 +24,10 @@ lint: $(STAMP)
 	$(BIN)/ruff check kanoa runner tests
 	$(BIN)/ruff format --check kanoa runner tests
 
-# The main job: `make sweep` runs sweeps/scaling.yaml; `make sweep SWEEP=smoke.yaml` another.
+# The main job: `make sweep` runs sweeps/scaling.yaml; `make sweep SWEEP=smoke.yaml` another;
+# `make sweep ONLY='chains-* hospital'` only the variants matching these globs.
 sweep: $(STAMP)
-	$(BIN)/kanoa sweep sweeps/$(SWEEP)
+	$(BIN)/kanoa sweep sweeps/$(SWEEP) $(foreach p,$(ONLY),--only '$(p)')
 
 # `make report` reads the latest run of $(SWEEP); `make report RESULTS=dir-or-files` others.
 RESULTS ?= $(lastword $(sort $(wildcard results/$(basename $(SWEEP))/*/)))

@@ -135,6 +135,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sw.add_argument("sweep", help="sweep file (.yaml)")
     sw.add_argument("--dry-run", action="store_true", help="list the variants, run nothing")
+    sw.add_argument(
+        "--only",
+        action="append",
+        metavar="PATTERN",
+        help="run only the variants whose name matches this glob, with its seed or without "
+        "(floor36, 'chains-*', hospital-s2); repeatable",
+    )
     sw.add_argument("--jobs", type=_positive, default=2, help="worker processes (default 2)")
     sw.add_argument("--out", metavar="DIR", help="output folder; an existing one is resumed")
     sw.add_argument(

@@ -100,6 +100,7 @@ given twice in one mapping is an error, and so are aliases standing for more tha
 
 from __future__ import annotations
 
+import fnmatch
 import hashlib
 import itertools
 import json
@@ -360,6 +361,29 @@ def settings_of(search: Mapping[str, Any], seed: int) -> Settings:
     )
 
 
+def select_variants(variants: Sequence[Variant], patterns: Sequence[str]) -> list[Variant]:
+    """The variants whose name (with its seed, `floor36-s2`, or without, `floor36`) matches
+    one of the glob patterns (fnmatch, as `pytest -k` selects tests by name); all of them when
+    there are no patterns. A pattern that matches nothing is an error: a typo would
+    otherwise run an empty sweep."""
+    if not patterns:
+        return list(variants)
+    for pattern in patterns:
+        if not any(_selected(v, pattern) for v in variants):
+            names = ", ".join(sorted({_family(v) for v in variants}))
+            raise ProblemError(f"matches no variant (the variants: {names})", f"--only {pattern}")
+    return [v for v in variants if any(_selected(v, p) for p in patterns)]
+
+
+def _family(v: Variant) -> str:
+    """The variant's name without its seed."""
+    return v.name.removesuffix(f"-s{v.seed}")
+
+
+def _selected(v: Variant, pattern: str) -> bool:
+    return fnmatch.fnmatchcase(v.name, pattern) or fnmatch.fnmatchcase(_family(v), pattern)
+
+
 def dry_run_table(variants: Sequence[Variant]) -> Table:
     """The expanded variants, one row each, as `kanoa sweep FILE --dry-run` shows them."""
     table = Table(title=f"{len(variants)} variants")
@@ -377,7 +401,15 @@ def dry_run_table(variants: Sequence[Variant]) -> Table:
         ("time limit", "right"),
         ("memory", "right"),
     ):
-        table.add_column(column, justify=justify)  # type: ignore[arg-type]
+        # the variant's name whole: it is what --only selects by
+        table.add_column(
+            column,
+            justify=justify,  # type: ignore[arg-type]
+            no_wrap=column == "variant",
+            min_width=max((len(v.name) for v in variants), default=0)
+            if column == "variant"
+            else None,
+        )
     for v in variants:
         c = v.problem.constraints
         s = v.settings

@@ -7,6 +7,7 @@ all), 2 bad input (the sweep file, the arguments, the output folder), 130 interr
 from __future__ import annotations
 
 import argparse
+import os
 import time
 from pathlib import Path
 
@@ -15,7 +16,13 @@ from rich.table import Table
 
 from kanoa.problem import ProblemError
 from runner.execute import Outcome, SweepSummary, run_sweep
-from runner.sweep import dry_run_table, expand, load_sweep, process_address_space_mb
+from runner.sweep import (
+    dry_run_table,
+    expand,
+    load_sweep,
+    process_address_space_mb,
+    select_variants,
+)
 from runner.sweep_folder import check_sweep_folder, latest_sweep_folder
 
 EXIT_FAILED = 1
@@ -31,7 +38,7 @@ def sweep_command(args: argparse.Namespace, console: Console, errors: Console) -
     # (forked from a worker holding the runner's modules, as this process does) already
     # exceeds could never be met.
     sweep = load_sweep(args.sweep, memory_floor_mb=process_address_space_mb())
-    variants = expand(sweep)
+    variants = select_variants(expand(sweep), args.only or ())
     if args.dry_run:
         console.print(dry_run_table(variants))
         console.print(f"{len(variants)} variants", markup=False)
@@ -73,7 +80,17 @@ def sweep_command(args: argparse.Namespace, console: Console, errors: Console) -
         ),
         markup=False,
     )
+    if not args.no_record:
+        # one line whatever the width: it is to be copied
+        console.print(f"report: {_report_command(summary.folder)}", markup=False, soft_wrap=True)
     return EXIT_FAILED if failed else 0
+
+
+def _report_command(folder: Path) -> str:
+    """How to report this run: through make when the sweep was run by make."""
+    if os.environ.get("MAKELEVEL"):
+        return f"make report RESULTS={folder}"
+    return f"kanoa report {folder}"
 
 
 def _status(o: Outcome) -> str:

@@ -187,6 +187,36 @@ def test_a_killed_sweep_resumes_with_only_what_is_missing(tmp_path) -> None:
         assert validate_run(recovered) == []
 
 
+def test_only_runs_the_variants_it_names_and_dry_run_shows_them(tmp_path) -> None:
+    """`--only` selects by glob on the variant's name, with its seed or without; the dry run
+    lists what it selects, a real run records just those, and a pattern that matches nothing
+    is one line naming it, before any work."""
+    shown = sweep(str(SMOKE), "--dry-run", "--only", "wings-*", "--only", "cleaner-s1")
+    assert shown.returncode == 0, shown.stderr
+    assert "2 variants" in shown.stdout
+    assert "wings-tasks2-robots2-s1" in shown.stdout and "cleaner-s1" in shown.stdout
+    assert "movers-s1" not in shown.stdout and "warehouse-s1" not in shown.stdout
+    done = sweep(str(SMOKE), "--only", "cleaner", "--out", str(tmp_path / "one"))
+    assert done.returncode == 0, done.stderr
+    assert [p.name.split("-")[0] for p in (tmp_path / "one").glob("*.mcap")] == ["cleaner"]
+    assert "1 run, 0 skipped, 0 failed" in done.stdout
+    assert f"report: kanoa report {(tmp_path / 'one').resolve()}" in done.stdout
+    made = subprocess.run(
+        ["make", "-n", "sweep", "SWEEP=smoke.yaml", "ONLY=cleaner wings-*"],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+    )
+    assert ".venv/bin/kanoa sweep sweeps/smoke.yaml --only 'cleaner' --only 'wings-*'" in (
+        made.stdout
+    )
+    bad = sweep(str(SMOKE), "--only", "cleanr", "--out", str(tmp_path / "none"))
+    assert bad.returncode == 2
+    lines = [x for x in bad.stderr.splitlines() if x.strip()]
+    assert len(lines) == 1 and "--only cleanr: matches no variant" in lines[0], lines
+    assert "cleaner" in lines[0] and not (tmp_path / "none").exists()
+
+
 def test_bad_sweep_file_fails_before_any_work(tmp_path) -> None:
     bad = tmp_path / "bad.yaml"
     bad.write_text(SMOKE.read_text().replace("population: 8", "populaton: 8"))
