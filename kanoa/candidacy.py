@@ -15,7 +15,7 @@ a search still evaluates candidates and says which rule they miss.
 from __future__ import annotations
 
 import heapq
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 from kanoa.allocate import Rules, allocation_rules, count_allocations
 from kanoa.instances import Mission
@@ -87,3 +87,47 @@ def reachable_rules(
         return rules
     narrower = replace(rules, eligible=tuple(eligible), why_not=why_not)
     return narrower if count_allocations(problem, narrower) else rules
+
+
+@dataclass(frozen=True)
+class Late:
+    """An instance that too few robots can finish within the time available."""
+
+    instance: str
+    needed: int  # robots it needs
+    in_time: int  # eligible robots that can finish it in time (< needed, or missing a forced one)
+    first: str | None  # the eligible robot that could finish it first (None: none reaches it)
+    end: int | None  # that robot's earliest end
+
+
+def out_of_time(
+    problem: Problem,
+    mission: Mission,
+    distances: Distances,
+    semantics: Semantics,
+    rules: Rules | None = None,
+) -> list[Late]:
+    """The instances that too few of their eligible robots can finish within the time
+    available (the module's bound), so that no plan exists; empty when there is no time
+    available or when every instance can be done in time."""
+    rules = rules or allocation_rules(problem, mission)
+    limit = problem.constraints.time_available
+    if limit is None:
+        return []
+    arrivals = {r: earliest_arrivals(problem, distances, semantics, r) for r in rules.robots}
+    out = []
+    for k, inst_id in enumerate(rules.instances):
+        inst = mission.instance[inst_id]
+        ends = []
+        for r in rules.eligible[k]:
+            arrive = arrivals[r].get(inst.location)
+            if arrive is not None:
+                duration = semantics.duration(problem.robot[r].skills[inst.type].time)
+                ends.append((arrive + duration, r))
+        in_time = {r for end, r in ends if end <= limit}
+        if rules.eligible[k] and (
+            len(in_time) < rules.needed[k] or not rules.required[k] <= in_time
+        ):
+            end, first = min(ends) if ends else (None, None)
+            out.append(Late(inst_id, rules.needed[k], len(in_time), first, end))
+    return out

@@ -8,10 +8,12 @@ from rich.console import Console
 from rich.table import Table
 
 from kanoa.allocate import allocation_rules, allocations, count_allocations
+from kanoa.candidacy import out_of_time
 from kanoa.cluster import cluster_robots
 from kanoa.instances import Mission, expand_mission
 from kanoa.language import parse_file
 from kanoa.problem import AtomicTask, Problem
+from kanoa.semantics import SEMANTICS
 from kanoa.world import Distances, distances, needed_pairs
 
 # One letter per distance source, explained under the table.
@@ -22,6 +24,7 @@ def check_summary(path: str, console: Console, *, seed: int = 1) -> None:
     problem = parse_file(path)
     mission = expand_mission(problem)
     table = distances(problem, needed_pairs(problem, mission.sites), seed=seed)
+    _check_time_available(problem, mission, table)
     for part in (
         _locations(problem),
         _robots(problem),
@@ -36,6 +39,35 @@ def check_summary(path: str, console: Console, *, seed: int = 1) -> None:
         f"[bold green]ok[/]: {problem.file}: {len(problem.locations)} locations, "
         f"{len(problem.robots)} robots, {len(problem.tasks)} task types, "
         f"{len(mission.instances)} instances ({len(mission.joint)} joint)"
+    )
+
+
+def _check_time_available(problem: Problem, mission: Mission, table: Distances) -> None:
+    """A time available that no plan can meet is an error at its line: some instance that too
+    few robots can reach and finish by then, under every semantics (kanoa.candidacy's bound)."""
+    rules = allocation_rules(problem, mission)
+    late = [
+        {x.instance: x for x in out_of_time(problem, mission, table, s, rules)}
+        for s in SEMANTICS.values()
+    ]
+    everywhere = [x for x in late[0].values() if all(x.instance in other for other in late[1:])]
+    if not everywhere:
+        return
+    x, c = everywhere[0], problem.constraints
+    needs = f"{x.needed} robots" if x.needed > 1 else "a robot"
+    why = (
+        f"no robot that may do it can reach {mission.instance[x.instance].location}"
+        if x.first is None
+        else f"{x.in_time} can (the first to finish is {x.first}, at {x.end})"
+        if x.needed > 1
+        else f"the first to finish is {x.first}, at {x.end}"
+    )
+    n = len(everywhere) - 1
+    more = f" (and {n} more instance{'s' if n > 1 else ''})" if n else ""
+    raise problem.error(
+        f"time available {c.time_available}: no plan can meet it: {x.instance} needs {needs} "
+        f"finishing by then; {why}{more}",
+        c.pos.get("time_available"),
     )
 
 

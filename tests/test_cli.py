@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import re
 import subprocess
 import sys
 import time
@@ -39,6 +40,36 @@ def test_check_hospital_summary_under_two_seconds() -> None:
     rows = [x for x in out.stdout.splitlines() if x.startswith("│") and ":r" in x]
     assert "r1, r2" in rows[0] and "m1:r1+r2 m2:r1+r2" in rows[0]
     assert all(name in out.stdout.split("m1:r1+r2 m2:r1+r2")[1] for name in ("m3/0:", "m6/1/1:"))
+
+
+def test_check_rejects_a_time_available_no_plan_can_meet(tmp_path) -> None:
+    """`time available: 0`, and any bound under which some instance has too few robots able
+    to reach and finish it (the candidacy bound): an error at the constraint's line. The
+    hospital's joint move m1 ends at 21 at the earliest for r1 and 22 for r2, so 21 is
+    refused and 22 accepted."""
+    text = (PROBLEMS / "hospital.mydsl").read_text()
+    line = next(k for k, x in enumerate(text.splitlines(), 1) if "time available" in x)
+    for limit, expected in (
+        (
+            0,
+            "time available 0: no plan can meet it: m1 needs 2 robots finishing by then; 0 can "
+            "(the first to finish is r1, at 21) (and 13 more instances)",
+        ),
+        (
+            21,
+            "time available 21: no plan can meet it: m1 needs 2 robots finishing by then; 1 "
+            "can (the first to finish is r1, at 21) (and 1 more instance)",
+        ),
+        (22, None),
+    ):
+        path = tmp_path / f"hospital-{limit}.mydsl"
+        path.write_text(re.sub(r"time available: \d+", f"time available: {limit}", text))
+        out = run("check", str(path))
+        if expected is None:
+            assert out.returncode == 0, out.stderr
+            continue
+        assert out.returncode == 2 and out.stdout == ""
+        assert out.stderr.strip() == f"error: {path}:{line}:21: {expected}"
 
 
 def test_check_warehouse_marks_roadmap_distances() -> None:
