@@ -9,10 +9,9 @@ variant, scaling of wall time and model size with instances and robots, and the 
 from __future__ import annotations
 
 import argparse
-import base64
-import html
 import io
 import json
+import math
 import re
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
@@ -33,8 +32,22 @@ from rich.console import Console
 from rich.table import Table
 from rich.text import Text
 
+from runner.compare import (
+    COMPARED,
+    FIGURES,
+    axis_family,
+    axis_values,
+    comparison,
+    configuration_labels,
+    fmt,
+    problem_key,
+    search_text,
+    spread,
+    summary,
+)
 from runner.files import OutputFolder, OutputKind, check_output
 from runner.record import RecordError, Run, read_recording
+from runner.report_html import comparison_html, page, runs_html, summary_html
 from runner.sweep_folder import REPORT, SUPERSEDED
 
 EXIT_BAD_INPUT = 2
@@ -79,6 +92,12 @@ COLUMNS = (
     "exact_points",
     "reference_points",
     "file",
+    # what compares (runner/compare.py): the results argument the file was found under, the
+    # problem solved (a hash), the search settings, and the configuration's label
+    "source",
+    "problem",
+    "search",
+    "config",
 )
 # Counts that may be unknown (a run stopped before its problem or allocations were recorded).
 _NULLABLE_INTS = ("seed", "instances", "robots", "states_max", "exact_points", "reference_points")
@@ -182,6 +201,8 @@ def efficiency_row(run: Run) -> dict[str, Any]:
         "cache_hit_rate": last_generation["cache_hits"] / lookups if lookups else NAN,
         **_quality(front),
         "file": str(run.path),
+        "problem": problem_key(head.get("params"), str(head.get("variant") or run.path.stem)),
+        "search": search_text(head.get("params")),
     }
 
 
@@ -201,12 +222,13 @@ def _quality(front: dict[str, Any] | None) -> dict[str, Any]:
     }
 
 
-def _mcap_files(paths: Iterable[Path | str]) -> Iterator[tuple[Path, str | None]]:
-    """Each file to read with None, or a path that gives none with the reason. Folders are
-    searched recursively for *.mcap (finished, failed and recovered; never *.mcap.partial),
-    except in the superseded/ folders below them: a folder given is read whole."""
+def _mcap_files(paths: Iterable[Path | str]) -> Iterator[tuple[int, Path, str | None]]:
+    """Each file to read with None, or a path that gives none with the reason; each with the
+    index of the path given it came from. Folders are searched recursively for *.mcap
+    (finished, failed and recovered; never *.mcap.partial), except in the superseded/ folders
+    below them: a folder given is read whole."""
     seen: set[Path] = set()
-    for given in map(Path, paths):
+    for source, given in enumerate(map(Path, paths)):
         if given.is_dir():
             found = sorted(
                 p
@@ -214,17 +236,17 @@ def _mcap_files(paths: Iterable[Path | str]) -> Iterator[tuple[Path, str | None]
                 if p.is_file() and SUPERSEDED not in p.relative_to(given).parts[:-1]
             )
             if not found:
-                yield given, "no .mcap files in this folder"
+                yield source, given, "no .mcap files in this folder"
         elif given.exists():
             found = [given]
         else:
-            yield given, "no such file or folder"
+            yield source, given, "no such file or folder"
             continue
         for path in found:
             key = path.resolve()
             if key not in seen:
                 seen.add(key)
-                yield path, None
+                yield source, path, None
 
 
 def efficiency(paths: Iterable[Path | str]) -> Efficiency:
@@ -232,7 +254,8 @@ def efficiency(paths: Iterable[Path | str]) -> Efficiency:
     rows: list[dict[str, Any]] = []
     runs: list[Run] = []
     skipped: list[tuple[str, str]] = []
-    for path, unusable in _mcap_files(paths):
+    paths = [Path(p) for p in paths]
+    for source, path, unusable in _mcap_files(paths):
         if unusable is not None:
             skipped.append((str(path), unusable))
             continue
@@ -245,10 +268,11 @@ def efficiency(paths: Iterable[Path | str]) -> Efficiency:
         except (KeyError, TypeError, ValueError, IndexError) as e:  # a valid MCAP, odd content
             skipped.append((str(path), f"unexpected content ({type(e).__name__}: {e})"))
             continue
-        rows.append(row)
+        rows.append(row | {"source": source})
         runs.append(run)
     table = pd.DataFrame(rows, columns=list(COLUMNS))
     table = table.astype({c: "Int64" for c in _NULLABLE_INTS} | {c: "int64" for c in _COUNTS})
+    table["config"] = configuration_labels(table, paths)
     return Efficiency(table, tuple(skipped), tuple(runs))
 
 
@@ -256,10 +280,13 @@ def efficiency(paths: Iterable[Path | str]) -> Efficiency:
 
 
 def _labels(table: pd.DataFrame) -> list[str]:
-    """A distinct label per row: the variant, with its sweep when several sweeps are mixed."""
+    """A distinct label per row: the variant, with its sweep when several sweeps are mixed,
+    and its configuration when several run the same variant."""
     names = table["variant"].astype(str)
     if table["sweep"].nunique(dropna=False) > 1:
         names = table["sweep"].fillna("?").astype(str) + "/" + names
+    if names.duplicated(keep=False).any() and table["config"].nunique() > 1:
+        names = names + " [" + table["config"].astype(str) + "]"
     repeated = names.duplicated(keep=False)
     numbers = pd.Series(range(1, len(names) + 1), index=names.index).astype(str)
     return list(names.where(~repeated, names + " #" + numbers))
@@ -313,29 +340,52 @@ def time_per_feasible_figure(table: pd.DataFrame) -> bytes:
 
 
 def scaling_figure(table: pd.DataFrame) -> bytes:
-    """Wall time and mean model states against instances and robots (log y), one curve (the
-    mean per x) per sweep over the individual runs."""
+    """Wall time and mean model states against instances and robots (log y): one line per
+    variant family (the variant's name before its axis tags, per sweep and configuration,
+    and per value of the constraint axes: `wings t40`) through the means of its seeds, each
+    point labelled with its size axes (`tasks4 robots4`); the runs themselves as dots."""
     fig, axes = plt.subplots(2, 2, figsize=(11, 8), constrained_layout=True)
+    names = table["variant"].astype(str)
+    tags = names.map(axis_values)
+    named = table.assign(
+        values=tags.map(lambda t: t[0]),
+        line=names.map(axis_family) + tags.map(lambda t: f" {t[1]}" if t[1] else ""),
+    )
+    if named["sweep"].nunique(dropna=False) > 1:
+        named["line"] = named["sweep"].fillna("?").astype(str) + "/" + named["line"]
+    if named["config"].nunique() > 1:
+        named["line"] = named["line"] + " [" + named["config"].astype(str) + "]"
     for row, (y, y_label) in enumerate((("wall_s", "wall time (s)"), ("states_mean", "states"))):
         for col, x in enumerate(("instances", "robots")):
             ax = axes[row][col]
-            data = table[["sweep", x, y]].dropna()
+            data = named[["line", "values", x, y]].dropna(subset=[x, y])
             data = data.assign(**{x: data[x].astype(float), y: data[y].astype(float)})
             data = data[data[y] > 0]  # a log axis has no room for zero
-            for sweep, runs in data.groupby(data["sweep"].astype(str)):
-                curve = runs.groupby(x)[y].mean()
-                (line,) = ax.plot(curve.index, curve.to_numpy(), marker="o", label=sweep)
-                ax.scatter(runs[x], runs[y], s=12, alpha=0.35, color=line.get_color())
+            for line, runs in data.groupby("line", sort=True):
+                points = runs.groupby([x, "values"], sort=True)[y].mean().reset_index()
+                points = points.sort_values([x, "values"])
+                (drawn,) = ax.plot(points[x], points[y], marker="o", label=line)
+                ax.scatter(runs[x], runs[y], s=10, alpha=0.3, color=drawn.get_color())
+                for _, p in points.iterrows():
+                    if p["values"]:
+                        ax.annotate(
+                            p["values"],
+                            (p[x], p[y]),
+                            textcoords="offset points",
+                            xytext=(4, 3),
+                            fontsize=6,
+                            color=drawn.get_color(),
+                        )
             if len(data):
                 ax.set_yscale("log")
-                ax.legend(fontsize=8, loc="best")
+                ax.legend(fontsize=7, loc="best")
             else:
                 _no_data(ax, "data")
             ax.xaxis.set_major_locator(MaxNLocator(integer=True))  # counts of things
             ax.set_xlabel(x)
             ax.set_ylabel(y_label)
             ax.grid(alpha=0.3)
-    fig.suptitle("Scaling")
+    fig.suptitle("Scaling (one line per variant family)")
     return _png(fig)
 
 
@@ -422,8 +472,19 @@ def _for_display(table: pd.DataFrame) -> pd.DataFrame:
 
 
 def _markdown(eff: Efficiency) -> str:
+    summarised = summary(eff.table)
+    compared = comparison(summarised)
     parts = [
         "# kanoa efficiency report",
+        "",
+        "## Summary per variant (median, min, max over seeds)",
+    ]
+    parts += ["", _for_display(summarised).to_markdown(index=False, floatfmt=".6g"), ""]
+    if compared is not None:
+        parts += ["## Configurations compared (medians, and ratios to the first)", ""]
+        parts += [_for_display(compared).to_markdown(index=False, floatfmt=".6g"), ""]
+    parts += [
+        "## Runs",
         "",
         _for_display(eff.table).to_markdown(index=False, floatfmt=".6g", missingval=""),
         "",
@@ -435,50 +496,46 @@ def _markdown(eff: Efficiency) -> str:
     return "\n".join(parts)
 
 
-_CSS = """
-body { font-family: sans-serif; margin: 2em; color: #222; }
-table.efficiency { border-collapse: collapse; font-size: 0.85em; }
-table.efficiency th, table.efficiency td { border: 1px solid #ccc; padding: 0.2em 0.5em; }
-table.efficiency td { text-align: right; }
-table.efficiency tbody tr:nth-child(even) { background: #f5f5f5; }
-figure { margin: 1.5em 0; }
-img { max-width: 100%; }
-"""
+_HTML_RUNS = (  # the runs' columns in the page (the CSV has them all)
+    ("variant", "variant", ""),
+    ("config", "configuration", ""),
+    ("seed", "seed", "count"),
+    ("status", "status", ""),
+    ("instances", "inst", ""),
+    ("robots", "rob", ""),
+    ("candidates", "cand", ""),
+    ("feasible", "feas", ""),
+    ("pareto_size", "front", ""),
+    ("hypervolume", "hv", "ratio"),
+    ("hv_ratio", "hv/ref", "ratio"),
+    ("igd_plus", "IGD+", "ratio"),
+    ("epsilon", "eps+", "ratio"),
+    ("exact_points", "exact", ""),
+    ("reference_points", "ref pts", ""),
+    ("first_feasible_s", "1st feas s", ""),
+    ("per_feasible_s", "s/feas", ""),
+    ("wall_s", "wall s", ""),
+    ("cpu_s", "cpu s", ""),
+    ("peak_memory_mb", "MiB", ""),
+    ("states_max", "states", ""),
+    ("cache_hit_rate", "cache", "ratio"),
+)
 
 
 def _html(eff: Efficiency, figures: Sequence[tuple[str, bytes]]) -> str:
-    table = eff.table.to_html(
-        index=False, na_rep="", float_format=lambda v: f"{v:.6g}", border=0, classes="efficiency"
-    )
-    images = "\n".join(
-        f'<figure><img alt="{html.escape(title)}" '
-        f'src="data:image/png;base64,{base64.b64encode(png).decode("ascii")}">'
-        f"<figcaption>{html.escape(title)}</figcaption></figure>"
-        for title, png in figures
-    )
-    if eff.skipped:
-        items = "".join(
-            f"<li><code>{html.escape(path)}</code>: {html.escape(reason)}</li>"
-            for path, reason in eff.skipped
+    summarised = summary(eff.table)
+    compared = comparison(summarised)
+    sections = [("Summary per variant (median [min-max] over seeds)", summary_html(summarised))]
+    if compared is not None:
+        configs = list(dict.fromkeys(summarised["config"]))
+        sections.append(
+            (
+                f"Configurations compared (ratios to {configs[0]})",
+                comparison_html(compared, configs),
+            )
         )
-        skipped = f"<ul>{items}</ul>"
-    else:
-        skipped = "<p>none</p>"
-    return f"""<!DOCTYPE html>
-<html lang="en">
-<head><meta charset="utf-8"><title>kanoa efficiency report</title><style>{_CSS}</style></head>
-<body>
-<h1>kanoa efficiency report</h1>
-<p>{len(eff.table)} runs read, {len(eff.skipped)} skipped.</p>
-<h2>Efficiency</h2>
-{table}
-<h2>Figures</h2>
-{images}
-<h2>Skipped files</h2>
-{skipped}
-</body>
-</html>
-"""
+    sections.append(("Runs", runs_html(eff.table, _HTML_RUNS)))
+    return page(len(eff.table), eff.skipped, sections, figures)
 
 
 def write_report(eff: Efficiency, out: Path) -> list[Path]:
@@ -565,6 +622,56 @@ def efficiency_table(eff: Efficiency) -> Table:
     return t
 
 
+def summary_table(summarised: pd.DataFrame) -> Table:
+    """Per variant and configuration, the median of its seeds and their range."""
+    t = Table(
+        title="Summary per variant (median \\[min-max] over seeds)",
+        title_justify="left",
+        box=None,
+        header_style="bold underline",
+        padding=(0, 1, 0, 0),
+    )
+    shown = [f for f in FIGURES if f[0] in ("pareto_size", "hv_ratio", "wall_s", "feasible")]
+    several = summarised["config"].nunique() > 1
+    for heading in ("variant", *(("config",) if several else ()), "runs"):
+        t.add_column(heading, overflow="fold")
+    for _, heading, _, _ in shown:
+        t.add_column(heading, justify="right")
+    for _, r in summarised.iterrows():
+        cells = [str(r["variant"]), *((str(r["config"]),) if several else ()), str(r["runs"])]
+        for column, _, kind, _ in shown:
+            low, high = float(r[f"{column}_min"]), float(r[f"{column}_max"])
+            cells.append(spread(float(r[column]), low, high, kind) or "-")
+        cells = [Text(c) for c in cells]  # values, not markup
+        t.add_row(*cells)
+    return t
+
+
+def comparison_table(compared: pd.DataFrame, configs: Sequence[str]) -> Table:
+    """The configurations one under another per variant: medians, and ratios to the first's."""
+    t = Table(
+        title=f"Configurations compared (medians; ratios to {configs[0]})",
+        title_justify="left",
+        box=None,
+        header_style="bold underline",
+        padding=(0, 1, 0, 0),
+    )
+    kinds = {c: (h, kind) for c, h, kind, _ in FIGURES}
+    t.add_column("variant", overflow="fold")
+    t.add_column("config", overflow="fold")
+    for column in COMPARED:
+        t.add_column(kinds[column][0], justify="right")
+    for _, r in compared.iterrows():
+        for k, config in enumerate(configs):
+            cells = [Text(str(r["variant"]) if k == 0 else ""), Text(config)]
+            for column in COMPARED:
+                text = fmt(float(r[f"{config}: {column}"]), kinds[column][1]) or "-"
+                ratio = float(r[f"{config}: {column} ratio"]) if k else math.nan
+                cells.append(Text(text if math.isnan(ratio) else f"{text} ({ratio:.2f}x)"))
+            t.add_row(*cells, end_section=k == len(configs) - 1)
+    return t
+
+
 def _default_out(results: Sequence[Path]) -> Path:
     """FOLDER/report for one folder (a sweep's output has room for it), else results/report."""
     return results[0] / REPORT if len(results) == 1 and results[0].is_dir() else DEFAULT_OUT
@@ -586,6 +693,11 @@ def report_command(args: argparse.Namespace, console: Console, errors: Console) 
         errors.print(f"error: {line}", markup=False)
         return EXIT_BAD_INPUT
     console.print(efficiency_table(eff))
+    summarised = summary(eff.table)
+    console.print(summary_table(summarised))
+    compared = comparison(summarised)
+    if compared is not None:
+        console.print(comparison_table(compared, list(dict.fromkeys(summarised["config"]))))
     for path, reason in eff.skipped:
         errors.print(f"skipped {path}: {reason}", markup=False)
     try:

@@ -57,6 +57,10 @@ EXPECTED_COLUMNS = [
     "exact_points",
     "reference_points",
     "file",
+    "source",
+    "problem",
+    "search",
+    "config",
 ]
 
 
