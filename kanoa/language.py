@@ -14,6 +14,7 @@ from pathlib import Path as FilePath
 import lark
 from lark import Lark, Token, Tree
 
+from kanoa.dialects import dialect_parser, rewrite
 from kanoa.problem import (
     Area,
     Assignment,
@@ -43,28 +44,76 @@ def _parser() -> Lark:
     return Lark(grammar, parser="lalr", lexer="contextual", propagate_positions=True)
 
 
-def parse_file(path: str | FilePath) -> Problem:
-    """Read, parse and validate a problem file."""
+def parse_file(
+    path: str | FilePath, *, notes: list[str] | None = None, check: bool = True
+) -> Problem:
+    """Read, parse and validate a problem file (see `parse`)."""
     path = FilePath(path)
     try:
         text = path.read_text(encoding="utf-8-sig")  # tolerate a byte-order mark
     except (OSError, UnicodeDecodeError) as e:
         reason = e.strerror if isinstance(e, OSError) and e.strerror else str(e)
         raise ProblemError(f"cannot read problem file: {reason}", str(path)) from None
-    return parse(text, str(path), name=path.stem)
+    return parse(text, str(path), name=path.stem, notes=notes, check=check)
 
 
-def parse(text: str, file: str = "<problem>", name: str | None = None) -> Problem:
-    """Parse and validate problem text; `file` is only used in error messages."""
-    tree = parse_tree(text, file)
+def parse(
+    text: str,
+    file: str = "<problem>",
+    name: str | None = None,
+    *,
+    notes: list[str] | None = None,
+    check: bool = True,
+) -> Problem:
+    """Parse and (with `check`) validate problem text; `file` is only used in error messages.
+    A file in an earlier dialect of the language (kanoa/dialects.py) is read too: `notes`, when
+    given, then gains what was read differently."""
+    tree, read = read_tree(text, file)
+    if notes is not None:
+        notes.extend(read)
     problem = _Builder(file).build(tree, name or FilePath(file).stem or "problem")
-    validate(problem)
+    if check:
+        validate(problem)
     return problem
+
+
+def read_tree(text: str, file: str = "<problem>") -> tuple[Tree, list[str]]:
+    """Today's syntax tree of problem text, and notes when it came from an earlier dialect;
+    a ProblemError for the first syntax error (of today's language, or of the dialects' when
+    they read further into the file)."""
+    try:
+        return parse_tree(text, file), []
+    except ProblemError as today:
+        try:
+            old = _syntax_tree(dialect_parser(), text, file)
+        except ProblemError as earlier:
+            raise (earlier if _in_a_dialect(text, today) else today) from None
+        return rewrite(old, file)
+
+
+# Words only the earlier dialects use: a file that has one before today's grammar fails on
+# it was written in a dialect, and the dialects' error is the one that helps.
+_DIALECT_WORDS = re.compile(
+    r"\b(capabilities|position|Missions|QoS|objectives|parameters|rate|robot\s+needed)\b"
+    r"|\bconstraint\s*:|\)\s*,"  # and a comma after a location's coordinates
+)
+
+
+def _in_a_dialect(text: str, today: ProblemError) -> bool:
+    if today.pos is None:
+        return False
+    lines = text.split("\n")
+    before = "\n".join([*lines[: today.line - 1], lines[today.line - 1][: today.column + 40]])
+    before = re.sub(r"//[^\n]*|/\*.*?\*/", " ", before, flags=re.S)  # words in comments: no
+    return _DIALECT_WORDS.search(before) is not None
 
 
 def parse_tree(text: str, file: str = "<problem>") -> Tree:
     """The syntax tree of problem text, or a ProblemError for the first syntax error."""
-    parser = _parser()
+    return _syntax_tree(_parser(), text, file)
+
+
+def _syntax_tree(parser: Lark, text: str, file: str) -> Tree:
     try:
         return parser.parse(text)
     except lark.exceptions.UnexpectedCharacters as e:

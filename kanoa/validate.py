@@ -142,12 +142,11 @@ def _mission_task_names(
 
 
 def _compound_shape(problem: Problem) -> Iterator[ProblemError]:
+    # One subtask is allowed, as the language's grammar allows it (spec §1): the original
+    # tool's files wrap single tasks so. None cannot be written.
     for t in problem.tasks:
-        if isinstance(t, CompoundTask) and len(t.subtasks) < 2:
-            yield problem.error(
-                f"compound task {t.name!r} needs at least two subtasks, has {len(t.subtasks)}",
-                t.pos.get("subtasks"),
-            )
+        if isinstance(t, CompoundTask) and not t.subtasks:
+            yield problem.error(f"compound task {t.name!r} has no subtasks", t.pos.get("name"))
 
 
 MAX_NESTING = 64  # compound tasks deeper than this are a mistake, and recursion has limits

@@ -284,7 +284,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command == "check":
             from runner.summary import check_summary
 
-            check_summary(args.problem, console, seed=args.seed)
+            check_summary(args.problem, console, seed=args.seed, errors=errors)
         elif args.command == "evaluate":
             from runner.evaluate import evaluate_command
 

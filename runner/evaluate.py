@@ -11,11 +11,11 @@ from rich.table import Table
 from kanoa.check import PROPERTIES_TEXT
 from kanoa.evaluate import Evaluation, evaluate
 from kanoa.instances import expand_mission
-from kanoa.language import parse_file
 from kanoa.semantics import semantics_named
 from kanoa.world import distances, needed_pairs
 from runner.files import OutputFolder, OutputKind
 from runner.orders_file import read_orders
+from runner.problem_file import read_problem
 
 EXIT_INFEASIBLE = 3
 # evaluation.json marks a folder as an earlier result, which a new run may replace whole.
@@ -37,7 +37,7 @@ def evaluate_command(
     console: Console,
     errors: Console,
 ) -> int:
-    problem = parse_file(problem_path)
+    problem = read_problem(problem_path, errors)
     mission = expand_mission(problem)
     sem = semantics_named(semantics)
     allocation, orders = read_orders(orders_path, problem, mission, sem)

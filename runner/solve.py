@@ -19,7 +19,6 @@ from kanoa.copies import disjoint_copies
 from kanoa.evaluate import Limits, evaluate
 from kanoa.exhaustive import DEFAULT_MAX_CANDIDATES, TooManyCandidates, exact_front
 from kanoa.instances import Mission, expand_mission
-from kanoa.language import parse_file
 from kanoa.plan import Plan
 from kanoa.plots import gantt_figure, pareto_figure
 from kanoa.problem import Problem, ProblemError
@@ -39,6 +38,7 @@ from kanoa.semantics import Semantics, semantics_named
 from kanoa.world import Distances, distances, needed_pairs
 from runner.files import OutputFolder, OutputKind
 from runner.front_file import read_front
+from runner.problem_file import read_problem
 
 EXIT_NO_PLAN = 3
 EXIT_INTERRUPTED = 130  # as the shell reports a process ended by Ctrl-C
@@ -82,7 +82,7 @@ def solve_command(
     console: Console,
     errors: Console,
 ) -> int:
-    problem = parse_file(problem_path)
+    problem = read_problem(problem_path, errors)
     if copies > 1:
         try:
             problem = disjoint_copies(problem, copies)

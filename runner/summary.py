@@ -11,17 +11,19 @@ from kanoa.allocate import allocation_rules, allocations, count_allocations
 from kanoa.candidacy import out_of_time
 from kanoa.cluster import cluster_robots
 from kanoa.instances import Mission, expand_mission
-from kanoa.language import parse_file
 from kanoa.problem import AtomicTask, Problem
 from kanoa.semantics import SEMANTICS
 from kanoa.world import Distances, distances, needed_pairs
+from runner.problem_file import read_problem
 
 # One letter per distance source, explained under the table.
 _SOURCE_MARK = {"given": "", "reverse": "r", "roadmap": "*", "euclidean": "e", "same": ""}
 
 
-def check_summary(path: str, console: Console, *, seed: int = 1) -> None:
-    problem = parse_file(path)
+def check_summary(
+    path: str, console: Console, *, seed: int = 1, errors: Console | None = None
+) -> None:
+    problem = read_problem(path, errors or console)
     mission = expand_mission(problem)
     table = distances(problem, needed_pairs(problem, mission.sites), seed=seed)
     _check_time_available(problem, mission, table)

@@ -231,14 +231,6 @@ CASES = [
         "contains itself",
     ),
     Case(
-        "compound-one-subtask",
-        *_insert_after(
-            "    visit : subtasks [check, wipe] at room2 consecutive: true",
-            "solo : subtasks [«wipe»]",
-        ),
-        "needs at least two subtasks",
-    ),
-    Case(
         "capability-of-compound-task",
         "can do (wipe - time required: 3.0",
         "can do («tidy» - time required: 3.0",
