@@ -13,6 +13,7 @@ from kanoa.problem import (
     AtomicTask,
     CompoundTask,
     MissionTask,
+    Path,
     Pos,
     Problem,
     ProblemError,
@@ -61,11 +62,18 @@ def _unique_names(problem: Problem) -> Iterator[ProblemError]:
                 f"mission task name {m.name!r} contains '/', which separates instance ids",
                 m.pos.get("name"),
             )
-    yield from _duplicates(
-        problem,
-        "path",
-        ((f"{p.source} to {p.target}", p.pos.get("source")) for p in problem.paths),
-    )
+    # A path given again with the same distance is harmless (one of the original tool's
+    # files repeats 225 of them); with another distance it is a contradiction.
+    first: dict[tuple[str, str], Path] = {}
+    for p in problem.paths:
+        was = first.setdefault((p.source, p.target), p)
+        if was is not p and was.distance != p.distance:
+            where = was.pos.get("source")
+            yield problem.error(
+                f"path '{p.source} to {p.target}' given again with distance {p.distance:g}"
+                + (f" (line {where.line} says {was.distance:g})" if where else ""),
+                p.pos.get("distance") or p.pos.get("source"),
+            )
     for robot in problem.robots:
         yield from _duplicates(
             problem,

@@ -206,3 +206,13 @@ def test_todays_files_are_read_as_before_with_todays_errors() -> None:
         with pytest.raises(ProblemError) as e:
             parse(broken, "h.mydsl")
         assert str(e.value) == str(today.value)
+
+
+def test_a_path_given_again_with_the_same_distance_is_accepted() -> None:
+    """One of the original tool's files repeats its paths with the same distances: accepted;
+    another distance for the same path stays an error (tests/test_language_errors.py)."""
+    text = (PROBLEMS / "hospital.mydsl").read_text()
+    line = next(x for x in text.splitlines() if x.strip().startswith("room1 to room2"))
+    again = text.replace(line, f"{line}\n{line}", 1)
+    problem = parse(again, "again.mydsl")
+    assert [(p.source, p.target) for p in problem.paths].count(("room1", "room2")) == 2

@@ -217,9 +217,9 @@ CASES = [
         "duplicate mission task 'm2'",
     ),
     Case(
-        "duplicate-path",
-        *_insert_after("    room1 to room2, distance 6.0", "«room1» to room2, distance 7.0"),
-        "duplicate path 'room1 to room2'",
+        "path-given-again-with-another-distance",
+        *_insert_after("    room1 to room2, distance 6.0", "room1 to room2, distance «7.0»"),
+        "path 'room1 to room2' given again with distance 7 (line 9 says 6)",
     ),
     # ---- structure of compound tasks
     Case(
