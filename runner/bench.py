@@ -40,6 +40,7 @@ from kanoa.quality import quality
 from kanoa.search import Settings, search
 from kanoa.semantics import KANOA, Job, make_job
 from kanoa.world import distances, needed_pairs
+from runner.bench_backends import backends
 from runner.bench_scale import growing_missions, memetic_step, parts_together
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -161,6 +162,7 @@ def main() -> int:
     console.print(memetic_step())
     console.print(parts_together())
     console.print(_paper_sweep(targets))
+    console.print(backends(targets.mark))
     if targets.missed:
         console.print(f"targets missed: {'; '.join(targets.missed)}", markup=False)
         return 1
