@@ -105,6 +105,19 @@ class FrontImprover(PlanImprover):
                 plans.append((*self._handed(allocation, orders, {a: sa, b: sb}), swapped, swapped))
             for seqs, robots in self._reorders(allocation, orders) if touching is None else ():
                 plans.append((allocation, Orders.of_mapping({**orders.of, **seqs}), robots, robots))
+        return self._scored(allocation, orders, rules, base, plans)
+
+    def _scored(
+        self,
+        allocation: Allocation,
+        orders: Orders,
+        rules: Rules,
+        base: tuple[float, ...],
+        plans: list[tuple[Allocation, Orders, frozenset[str], frozenset[str]]],
+    ) -> list[tuple[Allocation, Orders, tuple[float, float, float]]]:
+        """The plans that keep the rules and fit their limits, each with the whole plan's
+        objectives: the plan now (`base`, from `_plan_score`) with the robots it changes
+        scored again (the other robots' successes, idle and travel stay)."""
         out = []
         before: dict[frozenset[str], tuple[float, ...] | None] = {}
         for new_alloc, new_orders, robots, unchecked in plans:
@@ -141,8 +154,8 @@ class FrontImprover(PlanImprover):
             return []
         options = dict(zip(rules.instances, rules.options, strict=True))
         lone = self._unlinked(allocation, orders)
-        out = []
         robot = self.problem.robot
+        plans = []
         for a, b in itertools.combinations(lone, 2):
             sa, sb = orders.of.get(a, ()), orders.of.get(b, ())
             if not (sa or sb):
@@ -152,21 +165,8 @@ class FrontImprover(PlanImprover):
             if not (self._may_take(b, [sa], options)[0] and self._may_take(a, [sb], options)[0]):
                 continue
             swapped = frozenset((a, b))
-            new_alloc, new_orders = self._handed(allocation, orders, {a: sb, b: sa})
-            if not self._valid(new_alloc, new_orders, rules, swapped):
-                continue
-            old = self._plan_score(allocation, orders, swapped)
-            new = self._plan_score(new_alloc, new_orders, swapped)
-            if old is None or new is None or new[0] > EPS:
-                continue
-            kept = (1.0 - base[1]) / (1.0 - old[1]) if old[1] < 1.0 else 0.0
-            vector = (
-                1.0 - kept * (1.0 - new[1]),
-                base[2] - old[2] + new[2],
-                base[3] - old[3] + new[3],
-            )
-            out.append((new_alloc, new_orders, vector))
-        return out
+            plans.append((*self._handed(allocation, orders, {a: sb, b: sa}), swapped, swapped))
+        return self._scored(allocation, orders, rules, base, plans)
 
     def _reorders(
         self, allocation: Allocation, orders: Orders
