@@ -19,13 +19,21 @@ ROOT = Path(__file__).resolve().parent.parent
 SMOKE = ROOT / "sweeps" / "smoke.yaml"
 
 
-def sweep(*args: str, timeout: float = 300) -> subprocess.CompletedProcess[str]:
+def sweep(
+    *args: str, timeout: float = 300, under_make: bool = False
+) -> subprocess.CompletedProcess[str]:
+    """`kanoa sweep` as a user runs it: from a shell, or (`under_make`) from make, which the
+    command tells by MAKELEVEL (the test suite itself may run under `make test`)."""
+    env = {k: v for k, v in os.environ.items() if k != "MAKELEVEL"}
+    if under_make:
+        env["MAKELEVEL"] = "1"
     return subprocess.run(
         [sys.executable, "-m", "runner.cli", "sweep", *args],
         capture_output=True,
         text=True,
         timeout=timeout,
         cwd=ROOT,
+        env=env,
     )
 
 
@@ -201,14 +209,16 @@ def test_only_runs_the_variants_it_names_and_dry_run_shows_them(tmp_path) -> Non
     assert [p.name.split("-")[0] for p in (tmp_path / "one").glob("*.mcap")] == ["cleaner"]
     assert "1 run, 0 skipped, 0 failed" in done.stdout
     assert f"report: kanoa report {(tmp_path / 'one').resolve()}" in done.stdout
-    made = subprocess.run(
+    made = sweep(str(SMOKE), "--only", "cleaner", "--out", str(tmp_path / "one"), under_make=True)
+    assert f"report: make report RESULTS={(tmp_path / 'one').resolve()}" in made.stdout
+    dry = subprocess.run(
         ["make", "-n", "sweep", "SWEEP=smoke.yaml", "ONLY=cleaner wings-*"],
         capture_output=True,
         text=True,
         cwd=ROOT,
     )
     assert ".venv/bin/kanoa sweep sweeps/smoke.yaml --only 'cleaner' --only 'wings-*'" in (
-        made.stdout
+        dry.stdout
     )
     bad = sweep(str(SMOKE), "--only", "cleanr", "--out", str(tmp_path / "none"))
     assert bad.returncode == 2
