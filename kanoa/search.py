@@ -98,6 +98,9 @@ class Settings:
     # one that moved the front the generations go on (besides the early polish, see _run)
     polishes: int = 1
     builder: str = "explicit"  # how cluster models reach Storm (kanoa.evaluate.BUILDERS)
+    # direct: the greedy constructions in the first population (off: all of it random, to
+    # see what the search does on its own)
+    greedy_seeds: bool = True
 
 
 @dataclass(frozen=True)
@@ -877,7 +880,9 @@ def search(
         encoding = direct
         algorithm = NSGA2(
             pop_size=settings.population,
-            sampling=_Seeded(greedy_seeds(problem, mission, distances, direct)),
+            sampling=_Seeded(
+                greedy_seeds(problem, mission, distances, direct) if settings.greedy_seeds else []
+            ),
             crossover=InstanceCrossover(direct.n),
             mutation=InstanceMutation(direct),
             repair=AllocationRepair(direct),

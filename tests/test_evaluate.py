@@ -162,7 +162,8 @@ def test_orders_breaking_a_rule_name_it(tmp_path, hospital_file) -> None:
     )
     out = run("evaluate", str(hospital_file), str(orders), "--out", str(tmp_path / "o"))
     assert out.returncode == 2 and "consecutive" in out.stderr
-    # the original tool's semantics did not enforce consecutive groups
+    # the original tool's semantics did not enforce consecutive groups: the same orders are
+    # a feasible plan there (r3 goes to room 4 between floor and sanitising of room 3)
     out = run(
         "evaluate",
         str(hospital_file),
@@ -172,7 +173,11 @@ def test_orders_breaking_a_rule_name_it(tmp_path, hospital_file) -> None:
         "--semantics",
         "kanoa-2022",
     )
-    assert "consecutive" not in out.stderr
+    assert out.returncode == 0, out.stderr
+    assert "feasible: failure probability 0.418442886, idle 1, travel 62" in out.stdout
+    written = json.loads((tmp_path / "o" / "evaluation.json").read_text())["objectives"]
+    assert written["idle"] == 1 and written["travel"] == 62
+    assert abs(written["failure_probability"] - (1 - 0.9**4 * 0.99**12)) < 1e-9
 
 
 def test_a_rule_of_the_problem_points_at_the_robot_breaking_it(tmp_path, hospital_file) -> None:

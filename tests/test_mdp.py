@@ -128,10 +128,11 @@ def test_reduction_2_compact_equals_blocked_and_the_oracle(
         assert compact == values(job, "blocked")
         oracle = earliest_schedule(job)
         assert (compact[0] == 1.0) == oracle.feasible, oracle
-        assert (
-            math.isclose(compact[1], oracle.success if oracle.feasible else 0.0, abs_tol=1e-9)
-            or not oracle.feasible
-        )
+        # success: the schedule's product of step successes when feasible; when not, no
+        # path reaches the end within the limits, and Storm's probability is 0
+        expected = oracle.success if oracle.feasible else 0.0
+        assert math.isclose(compact[1], expected, abs_tol=1e-9), (compact, oracle)
+        event("feasible" if oracle.feasible else "infeasible (success 0)")
         if oracle.feasible:
             assert compact[2] == oracle.idle and math.isclose(
                 compact[3], oracle.travel, abs_tol=1e-6

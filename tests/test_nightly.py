@@ -179,9 +179,11 @@ def test_the_baseline_comes_from_the_same_host() -> None:
     assert flagged(compare(history, current, host="fast")) == {
         (v, "wall_s", "regression") for v in VARIANTS
     }
-    # a host with no runs of its own: the baseline is every host's
+    # a host with no runs of its own: the baseline is every host's (wall 1 on one, 2 on the
+    # other), within whose spread the current 2.0 is steady; judged, not left to build one
     other = judge(history, current, host="new")
-    assert {f.kind for f in other} != {"building baseline"}
+    assert len(other) == 3 * 11 and {f.kind for f in other} == {"steady"}
+    assert {(f.variant, f.figure) for f in other} >= {(v, "wall_s") for v in VARIANTS}
 
 
 def test_a_variant_that_did_not_finish_is_a_regression() -> None:

@@ -10,7 +10,7 @@ import time
 
 import pytest
 import reference_data as ref
-from hypothesis import given, settings
+from hypothesis import assume, event, given, settings
 from hypothesis import strategies as st
 from strategies import small_problems
 
@@ -147,20 +147,23 @@ def test_generated_orders_are_valid_and_checks_match_oracle(problem: Problem, se
 
 
 @settings(max_examples=40, deadline=None)
-@given(small_problems(max_robots=3, max_mission=3, global_rules=False))
-def test_generation_reaches_every_valid_order(problem: Problem) -> None:
+@given(small_problems(max_robots=3, max_mission=3, global_rules=False), st.integers(0, 20))
+def test_generation_reaches_every_valid_order(problem: Problem, seed: int) -> None:
+    """Random order generation reaches every valid set of orders, the valid ones found by
+    the simulation oracle over every permutation of each robot's instances; only problems
+    where there is a choice (more than one valid set) count, and those small enough to
+    enumerate."""
     mission = expand_mission(problem)
-    a = allocations(problem, 1, seed=0)[0]
-    if math.prod(math.factorial(len(seq)) for seq in a.tasks.values()) > 5000:
-        return  # too many to enumerate
+    a = allocations(problem, 1, seed=seed)[0]
+    assume(math.prod(math.factorial(len(seq)) for seq in a.tasks.values()) <= 5000)
     per_robot = [itertools.permutations(seq) for seq in a.tasks.values()]
     everything = set()
     for combo in itertools.product(*per_robot):
         o = Orders(tuple(zip(a.tasks, combo, strict=True)))
-        if check_orders(mission, a, o):
+        if oracle_valid(mission, a, o):
             everything.add(o)
-    if len(everything) > 40:
-        return  # too many to reach reliably by sampling
+    assume(1 < len(everything) <= 40)  # a choice, and few enough to reach by sampling
+    event(f"valid order sets: {len(everything) if len(everything) < 6 else '6-40'}")
     generated = set(random_orders(mission, a, len(everything) + 1, seed=1, attempts=3000))
     assert generated == everything
 

@@ -10,7 +10,7 @@ from collections import Counter
 
 import numpy as np
 import pytest
-from conftest import reference
+from conftest import PROBLEMS, reference
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -73,11 +73,33 @@ def test_hospital_front_with_default_settings(hospital_file) -> None:
     assert elapsed < 60  # the 10 s figure is measured by `make bench`
 
 
+@pytest.mark.parametrize(("name", "seed"), [("hospital", 1), ("hospital", 2), ("warehouse", 1)])
+def test_with_no_greedy_seeds_the_search_finds_the_exact_front(name: str, seed: int) -> None:
+    """The first population all random (no greedy construction, which on the hospital lands
+    on a front point by itself): the default search still ends at the exact front, which the
+    exhaustive strategy enumerates independently (2 points for the hospital, 4 for the
+    warehouse, whose distances go around racks)."""
+    from kanoa.exhaustive import exact_front
+
+    p, m, d = setup(PROBLEMS / f"{name}.mydsl")
+    exact = sorted(
+        (round(x.vector[0], 9), x.vector[1], x.vector[2])
+        for x in exact_front(p, m, d, KANOA).points
+    )
+    assert len(exact) == {"hospital": 2, "warehouse": 4}[name]
+    result = search(p, m, d, KANOA, Settings(seed=seed, greedy_seeds=False))
+    assert sorted(rounded(result.front)) == exact
+
+
 def _dominates(a: tuple[float, ...], b: tuple[float, ...]) -> bool:
     return all(x <= y + 1e-9 for x, y in zip(a, b, strict=True)) and a != b
 
 
 def test_the_front_dominates_the_papers_table_1() -> None:
+    """The paper's own problem under its semantics (kanoa-2022), searched at default settings:
+    the front found is the exact one of that semantics, and each of its points dominates
+    every plan of the paper's Table 1 (its published front, which never bred a generation)
+    but one."""
     import csv
 
     with reference("hospital", "optimalData.csv").open() as f:
@@ -85,12 +107,15 @@ def test_the_front_dominates_the_papers_table_1() -> None:
             (float(r["prob"]), float(r["idle"]), float(r["travel"])) for r in csv.DictReader(f)
         ]
     assert len(table_1) == 10
-    best_idle, best_travel = FRONT  # idle 1 / travel 57 and idle 2 / travel 56
-    assert all(_dominates(best_idle, t) for t in table_1)
-    beaten = [t for t in table_1 if _dominates(best_travel, t)]
+    p, m, d = setup(reference("hospital", "hospital.mydsl"))
+    result = search(p, m, d, KANOA_2022, Settings(seed=1))
+    assert rounded(result.front) == [(0.418442886, 1.0, 58.0), (0.418442886, 2.0, 57.0)]
+    least_idle, least_travel = (c.vector for c in result.front)
+    assert all(_dominates(least_idle, t) for t in table_1)
+    beaten = [t for t in table_1 if _dominates(least_travel, t)]
     assert len(beaten) == 9
     [left] = set(table_1) - set(beaten)
-    assert left[1] < best_travel[1]  # the only one with less idle than the second point
+    assert left[1] < least_travel[1]  # the only one with less idle than the second point
 
 
 def test_front_is_the_exact_non_dominated_subset_of_the_archive(hospital_file) -> None:
