@@ -25,9 +25,9 @@ from typing import Any
 import pandas as pd
 
 # The figures summarised and compared: column, heading, format ("ratio": 3 decimals, "count":
-# an integer, "": 3 significant digits), and whether a higher value is better.
-FIGURES: tuple[tuple[str, str, str, bool], ...] = (
-    ("pareto_size", "front", "count", True),
+# an integer, "": 3 significant digits), and whether a higher value is better (None: neither).
+FIGURES: tuple[tuple[str, str, str, bool | None], ...] = (
+    ("pareto_size", "front", "count", None),
     ("hv_ratio", "hv/ref", "ratio", True),
     ("hypervolume", "hv", "ratio", True),
     ("feasible", "feasible", "count", True),

@@ -82,12 +82,12 @@ document.querySelectorAll("div.scroll").forEach(function (box) {
   var view = new URLSearchParams(location.hash.slice(1));
   view.getAll("sort").forEach(function (spec) {
     var p = spec.split(":");
-    document.querySelectorAll("#" + p[0] + " thead th[data-column]").forEach(function (th) {
-      if (th.textContent === p[1]) {
-        th.click();
-        if (p[2] === "desc") { th.click(); }
-      }
-    });
+    var heads = document.querySelectorAll("#" + p[0] + " thead th[data-column]");
+    var th = Array.prototype.find.call(heads, function (h) { return h.textContent === p[1]; });
+    if (th) {  // the first column of that heading
+      th.click();
+      if (p[2] === "desc") { th.click(); }
+    }
   });
   view.getAll("filter").forEach(function (spec) {
     var k = spec.indexOf(":");
@@ -176,8 +176,10 @@ def comparison_html(compared: pd.DataFrame, configs: Sequence[str]) -> str:
                 text = html.escape(fmt(value, kind))
                 ratio = _number(r.get(f"{config}: {column} ratio")) if k else math.nan
                 if not math.isnan(ratio) and text:
-                    # coloured only where the ratio shown is not 1.00
-                    better = (ratio > 1) == higher if f"{ratio:.2f}" != "1.00" else None
+                    # coloured where the ratio shown is not 1.00 and more is better or worse
+                    # (a front of more points is neither: they may all be worse)
+                    plain = higher is None or f"{ratio:.2f}" == "1.00"
+                    better = None if plain else (ratio > 1) == higher
                     style = (
                         ""
                         if better is None
