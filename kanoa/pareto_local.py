@@ -73,11 +73,8 @@ class FrontImprover(PlanImprover):
         of a unit in the joint order of a cluster of several robots (`_reorders`). Each comes
         with the whole plan's objectives (failure probability, idle, travel) by the earliest
         schedule; only plans that fit their limits, and only when `orders` fits them."""
-        if self.semantics.predecessor_clock:
-            return []
-        everyone = frozenset(orders.of)
-        base = self._plan_score(allocation, orders, everyone)
-        if base is None or base[0] > EPS:
+        base = self._base_score(allocation, orders)
+        if base is None:
             return []
         options = dict(zip(rules.instances, rules.options, strict=True))
         cluster_of = self._cluster_of(allocation)
@@ -106,6 +103,14 @@ class FrontImprover(PlanImprover):
             for seqs, robots in self._reorders(allocation, orders) if touching is None else ():
                 plans.append((allocation, Orders.of_mapping({**orders.of, **seqs}), robots, robots))
         return self._scored(allocation, orders, rules, base, plans)
+
+    def _base_score(self, allocation: Allocation, orders: Orders) -> tuple[float, ...] | None:
+        """The whole plan's score, to move from: None when it breaks its limits, or under a
+        semantics whose schedule the earliest one does not give (kanoa-2022's clocks)."""
+        if self.semantics.predecessor_clock:
+            return None
+        base = self._plan_score(allocation, orders, frozenset(orders.of))
+        return None if base is None or base[0] > EPS else base
 
     def _scored(
         self,
@@ -146,11 +151,8 @@ class FrontImprover(PlanImprover):
         was (robots that differ in success on one task and make up for it on another), and
         from such a plan a move that was a loss becomes a gain: the Pareto local search takes
         these ties."""
-        if self.semantics.predecessor_clock:
-            return []
-        everyone = frozenset(orders.of)
-        base = self._plan_score(allocation, orders, everyone)
-        if base is None or base[0] > EPS:
+        base = self._base_score(allocation, orders)
+        if base is None:
             return []
         options = dict(zip(rules.instances, rules.options, strict=True))
         lone = self._unlinked(allocation, orders)
