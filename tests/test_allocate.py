@@ -34,9 +34,7 @@ def test_hospital_count(hospital_file) -> None:
 
 def test_hospital_samples_are_valid_distinct_and_reproducible(hospital_file) -> None:
     p = parse_file(hospital_file)
-    start = time.perf_counter()
-    first = allocations(p, 1000, seed=7)
-    assert time.perf_counter() - start < 1.0
+    first = allocations(p, 1000, seed=7)  # its speed is measured by `make bench`
     assert len(first) == len(set(first)) == 1000
     assert all(is_valid_allocation(p, a) for a in first)
     assert allocations(p, 1000, seed=7) == first

@@ -7,7 +7,6 @@ import json
 import re
 import subprocess
 import sys
-import time
 
 from conftest import PROBLEMS
 
@@ -18,12 +17,10 @@ def run(*args: str) -> subprocess.CompletedProcess[str]:
     )
 
 
-def test_check_hospital_summary_under_two_seconds() -> None:
-    start = time.perf_counter()
+def test_check_hospital_summary() -> None:
+    # its speed (the target: under 2 s with start-up) is measured by `make bench`
     out = run("check", str(PROBLEMS / "hospital.mydsl"))
-    elapsed = time.perf_counter() - start
     assert out.returncode == 0, out.stderr
-    assert elapsed < 2.0, f"kanoa check took {elapsed:.2f} s"
     for heading in (
         "Locations",
         "Robots",

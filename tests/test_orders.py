@@ -6,7 +6,6 @@ import collections
 import itertools
 import math
 import random
-import time
 
 import pytest
 import reference_data as ref
@@ -41,16 +40,9 @@ def test_reference_permutations_are_valid_except_for_consecutive() -> None:
 def test_hospital_generation_speed_and_validity(hospital_file) -> None:
     p = parse_file(hospital_file)
     mission = expand_mission(p)
-    times = []
-    for _ in range(3):  # the best of three: one run can meet a busy machine
-        start = time.perf_counter()
-        allocs = allocations(p, 1000, seed=5)
-        generated = [random_orders(mission, a, 20, seed=k) for k, a in enumerate(allocs)]
-        times.append(time.perf_counter() - start)
-    elapsed = min(times)
-    # `make bench` measures about 0.5 s on a quiet machine, and this one has measured the
-    # best of three at 1.07 s under load: a regression shows as several times that
-    assert elapsed < 2.0, f"1000 allocations x 20 orders took {elapsed:.2f} s at best"
+    # the speed (target: under 1 s) is measured by `make bench`, not here
+    allocs = allocations(p, 1000, seed=5)
+    generated = [random_orders(mission, a, 20, seed=k) for k, a in enumerate(allocs)]
     assert sum(map(len, generated)) == 20000
     for a, orders in zip(allocs[:100], generated[:100], strict=True):
         assert len(set(orders)) == 20

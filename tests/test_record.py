@@ -18,7 +18,6 @@ import shutil
 import subprocess
 import sys
 import tempfile
-import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -891,13 +890,12 @@ def test_fast_validator_agrees_with_jsonschema(data: st.DataObject) -> None:
     assert fast(msg) == Draft202012Validator(TOPICS[topic]).is_valid(msg), (topic, msg)
 
 
-def test_write_throughput_is_reasonable(tmp_path: Path) -> None:
+def test_many_messages_are_written_compressed(tmp_path: Path) -> None:
+    # what recording costs is measured by `make bench` (overhead on sweeps/paper.yaml)
     stream = synthetic_evaluations(2000)
     rec = Recorder.create(tmp_path / "speed.mcap")
-    start = time.perf_counter()
     for topic, msg in stream:
         rec.write(topic, msg)
-    rate = len(stream) / (time.perf_counter() - start)
     rec.finish()
-    assert rate > 2000, rate  # measured ~25000/s; jsonschema alone would give ~3500/s
     assert os.path.getsize(tmp_path / "speed.mcap") < 2000 * 800  # zstd chunks
+    assert read_run(tmp_path / "speed.mcap").counts() == {"/evaluation": 2000}

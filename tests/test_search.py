@@ -130,7 +130,8 @@ def test_front_is_the_exact_non_dominated_subset_of_the_archive(hospital_file) -
 
 
 def test_pool_strategy_front_and_direct_dominates_it(hospital_file) -> None:
-    pytest.importorskip("kanoa.mdp_2022")
+    import kanoa.mdp_2022  # noqa: F401  (an import error is a failure, not a skip)
+
     p, m, d = setup(hospital_file)
     pool = search(
         p,
