@@ -172,9 +172,10 @@ def main() -> int:
 
 def _paper_sweep(targets: Targets) -> Table:
     """The runner's two figures on sweeps/paper.yaml: what recording costs and what the second
-    worker gains. On and off runs alternate so that drifts in the machine's speed hit both; the
-    wall figures take the best run of each kind, and the CPU figure (the parent's recording time
-    over the variants' own CPU time) is what the wall times would show on a quiet machine."""
+    worker gains. The three configurations (2 workers recording or not, 1 worker recording)
+    alternate, three runs each, so that drifts in the machine's speed hit all; the wall figures
+    compare medians, and the CPU figure (the parent's recording time over the variants' own CPU
+    time) is what the wall times would show on a quiet machine."""
     import io
     import tempfile
 
@@ -186,7 +187,7 @@ def _paper_sweep(targets: Targets) -> Table:
     walls: dict[tuple[int, bool], list[float]] = {}
     recording: list[float] = []
     variant_cpu: list[float] = []
-    plan = [(2, False), (2, True)] * 3 + [(1, True)]
+    plan = [(2, False), (2, True), (1, True)] * 3
     with tempfile.TemporaryDirectory() as tmp:
         for k, (jobs, record) in enumerate(plan):
             summary = run_sweep(
@@ -204,7 +205,7 @@ def _paper_sweep(targets: Targets) -> Table:
             if record:
                 recording.append(summary.recording_seconds)
                 variant_cpu.append(sum(o.cpu_seconds or 0.0 for o in summary.outcomes))
-    off, on, one = (min(walls[key]) for key in ((2, False), (2, True), (1, True)))
+    off, on, one = (statistics.median(walls[key]) for key in ((2, False), (2, True), (1, True)))
     t = Table(
         title=f"sweeps/paper.yaml ({len(variants)} variants): recording and workers",
         title_justify="left",
@@ -219,10 +220,10 @@ def _paper_sweep(targets: Targets) -> Table:
 
     t.add_row("2 workers, recording off: wall of each run", runs((2, False)), "", "")
     t.add_row("2 workers, recording on: wall of each run", runs((2, True)), "", "")
-    t.add_row("1 worker, recording on: wall", runs((1, True)), "", "")
+    t.add_row("1 worker, recording on: wall of each run", runs((1, True)), "", "")
     wall_overhead = on / off - 1
     t.add_row(
-        "recording overhead, wall (best on / best off - 1)",
+        "recording overhead, wall (median on / median off - 1)",
         f"{wall_overhead:+.1%}",
         "<= 10%",
         targets.mark("recording overhead, wall", wall_overhead <= 0.10),
@@ -236,7 +237,7 @@ def _paper_sweep(targets: Targets) -> Table:
         targets.mark("recording overhead, CPU", cpu_overhead <= 0.10),
     )
     t.add_row(
-        "2 workers / 1 worker, wall (best runs)",
+        "2 workers / 1 worker, wall (medians)",
         f"{on / one:.2f}",
         "<= 0.65",
         targets.mark("2 workers / 1 worker", on / one <= 0.65),
