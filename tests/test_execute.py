@@ -66,17 +66,15 @@ def test_smoke_sweep_records_valid_files_and_resumes(tmp_path) -> None:
         run = read_run(path)
         assert run.status == "finished"
         counts = run.counts()
-        for topic in (
-            "/run",
-            "/problem",
-            "/distances",
-            "/evaluation",
-            "/model",
-            "/generation",
-            "/front",
-            "/timing",
-        ):
-            assert counts.get(topic, 0) >= 1, (path.name, topic)
+        for topic in ("/run", "/problem", "/distances", "/front", "/usage"):
+            assert counts.get(topic) == 1, (path.name, topic)
+        # no reference front in the smoke sweep: four stages, then the total
+        assert [m["stage"] for m in run["/timing"]] == ["distances", "search", "plans", "total"]
+        last = run["/generation"][-1]
+        assert counts["/generation"] == last["generation"]  # one per generation, numbered
+        assert counts["/evaluation"] == last["evaluations"]  # one per candidate evaluated
+        # one /model per distinct cluster model (the cache answers the others)
+        assert counts["/model"] == len({m["hash"] for m in run["/model"]}) >= 1
         assert run.attachments  # the problem file
     assert not list(tmp_path.glob("*.partial"))
     again = sweep(str(SMOKE), "--out", str(tmp_path))

@@ -84,6 +84,8 @@ def expected_figures(path: Path) -> dict[str, float]:
             first = elapsed
             break
     timing = {t["stage"]: t["seconds"] for t in m["/timing"]}
+    models = m["/model"]
+    last = m["/generation"][-1]
     return {
         "candidates": len(evaluations),
         "feasible": feasible,
@@ -95,6 +97,10 @@ def expected_figures(path: Path) -> dict[str, float]:
         "first_feasible_s": first,
         "per_feasible_s": timing["search"] / feasible,
         "robots": len(m["/problem"][0]["problem"]["robots"]),
+        "states_mean": sum(x["states"] for x in models) / len(models),
+        "build_s": sum(x["build_time"] for x in models) / len(models),
+        "check_s": sum(x["check_time"] for x in models) / len(models),
+        "cache_hit_rate": last["cache_hits"] / last["cache_lookups"],
     }
 
 
@@ -140,7 +146,15 @@ def test_csv_figures_equal_the_recorded_messages(smoke_results: Path, smoke_repo
             assert int(row[key]) == expected[key], (row["variant"], key)
         assert int(row["states_max"]) == expected["states_max"], row["variant"]
         assert int(row["robots"]) == expected["robots"], row["variant"]
-        for key in ("wall_s", "first_feasible_s", "per_feasible_s"):
+        for key in (
+            "wall_s",
+            "first_feasible_s",
+            "per_feasible_s",
+            "states_mean",
+            "build_s",
+            "check_s",
+            "cache_hit_rate",
+        ):
             assert float(row[key]) == pytest.approx(expected[key], rel=1e-12), (row["variant"], key)
         assert row["status"] == "ok"
         assert row["sweep"] == "smoke"
