@@ -225,6 +225,14 @@ def test_only_runs_the_variants_it_names_and_dry_run_shows_them(tmp_path) -> Non
     assert "cleaner" in lines[0] and not (tmp_path / "none").exists()
 
 
+def test_no_record_runs_the_variants_and_writes_nothing(tmp_path) -> None:
+    done = sweep(str(SMOKE), "--only", "cleaner", "--no-record", "--out", str(tmp_path / "no"))
+    assert done.returncode == 0, done.stderr
+    assert "cleaner-s1" in done.stdout and "1 run, 0 skipped, 0 failed" in done.stdout
+    assert "not recorded" in done.stdout and "report:" not in done.stdout
+    assert not (tmp_path / "no").exists()
+
+
 def test_bad_sweep_file_fails_before_any_work(tmp_path) -> None:
     bad = tmp_path / "bad.yaml"
     bad.write_text(SMOKE.read_text().replace("population: 8", "populaton: 8"))

@@ -13,6 +13,7 @@ import sys
 import time
 
 import matplotlib.image as mpimg
+from conftest import ROOT
 from plan_rules import plan_violations
 
 from kanoa.allocate import Allocation
@@ -393,3 +394,34 @@ def test_solve_copies_against_their_exact_front(tmp_path, hospital_file) -> None
     assert abs(q["hypervolume_ratio"] - 1.0) < 1e-9
     one = quality([(1 - success, 2.0, 114.0)], read_front(exact))
     assert one.exact_points == 1 and one.hypervolume_ratio < 0.7
+
+
+def test_jobs_2_checks_in_two_processes_and_finds_the_same_front(tmp_path, hospital_file) -> None:
+    """`--jobs 2`: the cluster models are checked by two processes; the search and its
+    candidates are the same as with one."""
+    fronts = {}
+    for jobs in ("1", "2"):
+        out = tmp_path / f"jobs{jobs}"
+        done = run("solve", str(hospital_file), "--jobs", jobs, "--seed", "3", "--out", str(out))
+        assert done.returncode == 0, done.stderr
+        summary = json.loads((out / "summary.json").read_text())
+        rows = list(csv.DictReader((out / "pareto.csv").open()))
+        fronts[jobs] = (summary["candidates"], [(r["idle"], r["travel"]) for r in rows])
+    assert fronts["1"] == fronts["2"]
+    assert fronts["1"][1] == [("1", "57"), ("2", "56")]
+
+
+def test_a_time_limit_stops_the_search_with_the_front_it_has(tmp_path) -> None:
+    """`--time-limit 2` on floor24 (a default search takes 15-40 s): it stops after about 2 s
+    of search with a front whose plans keep every rule (10 s bounds a hang, not a speed)."""
+    problem = ROOT / "sweeps" / "large" / "floor24.mydsl"
+    out = tmp_path / "limited"
+    done = run("solve", str(problem), "--time-limit", "2", "--out", str(out))
+    assert done.returncode == 0, done.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["seconds"] < 10 and summary["interrupted"] is False
+    rows = list(csv.DictReader((out / "pareto.csv").open()))
+    assert rows and len(rows) == len(summary["front"])
+    parsed = parse_file(problem)
+    for r in rows:
+        assert plan_violations(parsed, json.loads((out / r["plan"]).read_text())) == []
