@@ -4,6 +4,7 @@ command on real recordings (the `smoke_results` run)."""
 from __future__ import annotations
 
 import math
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -462,3 +463,37 @@ def test_a_worse_front_is_flagged_as_a_quality_drop(
         if figure in line
     }
     assert flagged == {"hv_ratio", "igd_plus"}, out
+
+
+def test_a_real_nightly_run_of_part_of_the_nightly_sweep(tmp_path: Path) -> None:
+    """`python -m runner.nightly` as make runs it, on sweeps/nightly.yaml cut to its two
+    quickest variants (the whole takes minutes): the variants run and are recorded, the
+    history gets their rows, the first night builds baselines, and it exits 0. The file
+    itself loads and expands into the 23 variants its header counts."""
+    import yaml
+
+    from runner.sweep import expand, load_sweep
+
+    nightly_file = ROOT / "sweeps" / "nightly.yaml"
+    assert len(expand(load_sweep(nightly_file))) == 23
+    doc = yaml.safe_load(nightly_file.read_text())
+    doc["problem"] = str((nightly_file.parent / doc["problem"]).resolve())
+    doc["variants"] = [v for v in doc["variants"] if v["name"] in ("v1", "v4")]
+    part = tmp_path / "nightly.yaml"
+    part.write_text(yaml.safe_dump(doc))
+    history, results = tmp_path / "history.csv", tmp_path / "run"
+    args = ["--sweep", str(part), "--history", str(history), "--results", str(results)]
+    done = subprocess.run(
+        [sys.executable, "-m", "runner.nightly", *args, "--trends", str(tmp_path / "trends")],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=ROOT,
+        env={**os.environ, "COLUMNS": "160"},
+    )
+    assert done.returncode == 0, done.stderr
+    names = ["v1-s1", "v4-s1", "v4-s2", "v4-s3"]  # v4 runs three seeds
+    assert sorted(p.name for p in results.glob("*.mcap")) == [f"{n}.mcap" for n in names]
+    rows = read_history(history)
+    assert sorted(set(rows.variant)) == names and set(rows.sweep) == {"nightly"}
+    assert "building baseline" in done.stdout and "0 regressions" in done.stdout
