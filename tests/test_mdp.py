@@ -192,7 +192,18 @@ def test_limits_give_a_result_not_a_dead_process(hospital_file) -> None:
     capped = check_cluster(full.text, max_states=1000)
     assert capped.status == "limit" and "states" in capped.message
     timed = check_cluster(full.text, max_states=10**7, time_limit=0.05)
-    assert timed.status in ("limit", "ok")  # Storm's alarm has 1 s granularity
+    # Storm's alarm has 1 s granularity: the check may finish first; then its values are the
+    # unlimited check's, else it says which limit stopped it
+    if timed.status == "ok":
+        whole = check_cluster(full.text, max_states=10**7)
+        assert (timed.feasible, timed.success, timed.idle, timed.travel) == (
+            whole.feasible,
+            whole.success,
+            whole.idle,
+            whole.travel,
+        )
+    else:
+        assert (timed.status, timed.message) == ("limit", "time limit of 0.05 s reached")
     broken = check_cluster("mdp\nmodule m x : [0..1]; endmodule\n", state_bound=10)
     assert broken.status == "error" and broken.message
 
