@@ -496,29 +496,53 @@ def _markdown(eff: Efficiency) -> str:
     return "\n".join(parts)
 
 
-_HTML_RUNS = (  # the runs' columns in the page (the CSV has them all)
-    ("variant", "variant", ""),
-    ("config", "configuration", ""),
-    ("seed", "seed", "count"),
-    ("status", "status", ""),
-    ("instances", "inst", ""),
-    ("robots", "rob", ""),
-    ("candidates", "cand", ""),
-    ("feasible", "feas", ""),
-    ("pareto_size", "front", ""),
-    ("hypervolume", "hv", "ratio"),
-    ("hv_ratio", "hv/ref", "ratio"),
-    ("igd_plus", "IGD+", "ratio"),
-    ("epsilon", "eps+", "ratio"),
-    ("exact_points", "exact", ""),
-    ("reference_points", "ref pts", ""),
-    ("first_feasible_s", "1st feas s", ""),
-    ("per_feasible_s", "s/feas", ""),
-    ("wall_s", "wall s", ""),
-    ("cpu_s", "cpu s", ""),
-    ("peak_memory_mb", "MiB", ""),
-    ("states_max", "states", ""),
-    ("cache_hit_rate", "cache", "ratio"),
+# Short headings and formats of the efficiency columns the tables show ("ratio": 3 decimals).
+_HEADINGS: dict[str, tuple[str, str]] = {
+    "variant": ("variant", ""),
+    "config": ("configuration", ""),
+    "seed": ("seed", "count"),
+    "status": ("status", ""),
+    "instances": ("inst", ""),
+    "robots": ("rob", ""),
+    "candidates": ("cand", ""),
+    "feasible": ("feas", ""),
+    "pareto_size": ("front", ""),
+    "hypervolume": ("hv", "ratio"),
+    "hv_ratio": ("hv/ref", "ratio"),
+    "igd_plus": ("IGD+", "ratio"),
+    "epsilon": ("eps+", "ratio"),
+    "exact_points": ("exact", ""),
+    "reference_points": ("ref pts", ""),
+    "first_feasible_s": ("1st feas s", ""),
+    "per_feasible_s": ("s/feas", ""),
+    "wall_s": ("wall s", ""),
+    "cpu_s": ("cpu s", ""),
+    "peak_memory_mb": ("MiB", ""),
+    "states_max": ("states", ""),
+    "cache_hit_rate": ("cache", "ratio"),
+}
+
+
+def _columns(*names: str) -> tuple[tuple[str, str, str], ...]:
+    return tuple((n, *_HEADINGS[n]) for n in names)
+
+
+# the runs' columns in the page (the CSV has them all), and in the terminal (kept narrow: the
+# table should fit 80 columns)
+_HTML_RUNS = _columns(*_HEADINGS)
+_SHOWN = _columns(
+    "variant",
+    "status",
+    "instances",
+    "robots",
+    "candidates",
+    "feasible",
+    "pareto_size",
+    "hypervolume",
+    "per_feasible_s",
+    "wall_s",
+    "states_max",
+    "hv_ratio",
 )
 
 
@@ -572,20 +596,6 @@ _STATUS_STYLES = {
     "failed": "red",
     "interrupted": "magenta",
 }
-_SHOWN = (  # column, heading, format (kept narrow: the table should fit 80 columns)
-    ("variant", "variant", ""),
-    ("status", "status", ""),
-    ("instances", "inst", ""),
-    ("robots", "rob", ""),
-    ("candidates", "cand", ""),
-    ("feasible", "feas", ""),
-    ("pareto_size", "front", ""),
-    ("hypervolume", "hv", "ratio"),
-    ("per_feasible_s", "s/feas", "seconds"),
-    ("wall_s", "wall", "seconds"),
-    ("states_max", "states", ""),
-    ("hv_ratio", "hv/ref", "ratio"),
-)
 
 
 def _cell(value: Any, kind: str = "") -> Text:
