@@ -608,15 +608,20 @@ def _cell(value: Any, kind: str = "") -> Text:
     return Text(str(value))
 
 
-def efficiency_table(eff: Efficiency) -> Table:
-    """The readable subset of the efficiency columns, as a rich table."""
-    t = Table(
-        title="Efficiency",
+def _plain_table(title: str) -> Table:
+    """A terminal table without borders, headings underlined (narrow: 80 columns)."""
+    return Table(
+        title=title,
         title_justify="left",
         box=None,
         header_style="bold underline",
         padding=(0, 1, 0, 0),
     )
+
+
+def efficiency_table(eff: Efficiency) -> Table:
+    """The readable subset of the efficiency columns, as a rich table."""
+    t = _plain_table("Efficiency")
     for column, heading, _ in _SHOWN:
         if column == "variant":
             t.add_column(heading, overflow="fold", min_width=10)
@@ -634,13 +639,7 @@ def efficiency_table(eff: Efficiency) -> Table:
 
 def summary_table(summarised: pd.DataFrame) -> Table:
     """Per variant and configuration, the median of its seeds and their range."""
-    t = Table(
-        title="Summary per variant (median \\[min-max] over seeds)",
-        title_justify="left",
-        box=None,
-        header_style="bold underline",
-        padding=(0, 1, 0, 0),
-    )
+    t = _plain_table("Summary per variant (median \\[min-max] over seeds)")
     shown = [f for f in FIGURES if f[0] in ("pareto_size", "hv_ratio", "wall_s", "feasible")]
     several = summarised["config"].nunique() > 1
     for heading in ("variant", *(("config",) if several else ()), "runs"):
@@ -659,13 +658,7 @@ def summary_table(summarised: pd.DataFrame) -> Table:
 
 def comparison_table(compared: pd.DataFrame, configs: Sequence[str]) -> Table:
     """The configurations one under another per variant: medians, and ratios to the first's."""
-    t = Table(
-        title=f"Configurations compared (medians; ratios to {configs[0]})",
-        title_justify="left",
-        box=None,
-        header_style="bold underline",
-        padding=(0, 1, 0, 0),
-    )
+    t = _plain_table(f"Configurations compared (medians; ratios to {configs[0]})")
     kinds = {c: (h, kind) for c, h, kind, _ in FIGURES}
     t.add_column("variant", overflow="fold")
     t.add_column("config", overflow="fold")
