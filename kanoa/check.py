@@ -132,23 +132,37 @@ def _ctrl_c_held() -> Iterator[None]:
         signal.pthread_sigmask(signal.SIG_SETMASK, before)
 
 
+ALARM_SLACK = 0.05  # seconds: the alarm's clock and this process's may differ by this much
+
+
 def _check_with_alarm(
     model: str, max_states: int, time_limit: float, scheduler: bool
 ) -> CheckResult:
     """In a child process: Storm's alarm aborts a build that runs over the time limit (reset
     at once after, or Storm kills the process)."""
     developer.install_signal_handler(1)
-    developer.set_timeout_alarm(max(1, math.ceil(time_limit)))
+    alarm = max(1, math.ceil(time_limit))
+    developer.set_timeout_alarm(alarm)
     start = time.perf_counter()
+
+    def stopped() -> CheckResult:
+        return CheckResult(
+            "limit",
+            message=f"time limit of {time_limit:g} s reached",
+            build_time=time.perf_counter() - start,
+        )
+
     try:
-        return _check(model, max_states, scheduler)
+        result = _check(model, max_states, scheduler)
+        # The alarm aborts a build with an exception, but a solver it interrupts stops early
+        # and returns what it had (a success of 0 on a feasible model was seen): a check that
+        # ran until the alarm went off has no values to trust.
+        if time.perf_counter() - start >= alarm - ALARM_SLACK:
+            return stopped()
+        return result
     except RuntimeError as e:
         if "Abort" in str(e):
-            return CheckResult(
-                "limit",
-                message=f"time limit of {time_limit:g} s reached",
-                build_time=time.perf_counter() - start,
-            )
+            return stopped()
         return CheckResult("error", message=str(e).splitlines()[0] if str(e) else "Storm error")
     finally:
         developer.reset_timeout_alarm()

@@ -466,7 +466,7 @@ def test_a_worse_front_is_flagged_as_a_quality_drop(
 
 
 def test_a_real_nightly_run_of_part_of_the_nightly_sweep(tmp_path: Path) -> None:
-    """`python -m runner.nightly` as make runs it, on sweeps/nightly.yaml cut to its two
+    """`python -m runner.nightly` as make runs it, on sweeps/nightly.yaml cut to two of its
     quickest variants (the whole takes minutes): the variants run and are recorded, the
     history gets their rows, the first night builds baselines, and it exits 0. The file
     itself loads and expands into the 23 variants its header counts."""
@@ -478,7 +478,11 @@ def test_a_real_nightly_run_of_part_of_the_nightly_sweep(tmp_path: Path) -> None
     assert len(expand(load_sweep(nightly_file))) == 23
     doc = yaml.safe_load(nightly_file.read_text())
     doc["problem"] = str((nightly_file.parent / doc["problem"]).resolve())
-    doc["variants"] = [v for v in doc["variants"] if v["name"] in ("v1", "v4")]
+    doc["variants"] = [v for v in doc["variants"] if v["name"] in ("v1", "warehouse")]
+    for v in doc["variants"]:  # one seed each; problem files where the sweep file is
+        v["seeds"] = [1]
+        if "problem" in v:
+            v["problem"] = str((nightly_file.parent / v["problem"]).resolve())
     part = tmp_path / "nightly.yaml"
     part.write_text(yaml.safe_dump(doc))
     history, results = tmp_path / "history.csv", tmp_path / "run"
@@ -492,7 +496,7 @@ def test_a_real_nightly_run_of_part_of_the_nightly_sweep(tmp_path: Path) -> None
         env={**os.environ, "COLUMNS": "160"},
     )
     assert done.returncode == 0, done.stderr
-    names = ["v1-s1", "v4-s1", "v4-s2", "v4-s3"]  # v4 runs three seeds
+    names = ["v1-s1", "warehouse-s1"]
     assert sorted(p.name for p in results.glob("*.mcap")) == [f"{n}.mcap" for n in names]
     rows = read_history(history)
     assert sorted(set(rows.variant)) == names and set(rows.sweep) == {"nightly"}
