@@ -6,11 +6,12 @@ with a target (from the issues) is marked met or MISSED, and `make bench` exits 
 
 from __future__ import annotations
 
+import argparse
 import statistics
 import subprocess
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -68,7 +69,16 @@ def _median(fn: Callable[[], object], runs: int = 5) -> float:
     return statistics.median(times)
 
 
-def main() -> int:
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m runner.bench", description="Print measured figures against targets."
+    )
+    parser.add_argument(
+        "--quick",
+        action="store_true",
+        help="only the first two tables (parsing to model sizes, about half a minute)",
+    )
+    quick = parser.parse_args(argv).quick
     hospital = PROBLEMS / "hospital.mydsl"
     warehouse = PROBLEMS / "warehouse.mydsl"
     targets = Targets()
@@ -154,6 +164,8 @@ def main() -> int:
     console = Console(width=None if sys.stdout.isatty() else 140)  # no cut-off columns in logs
     console.print(table)
     console.print(_cluster_scaling(targets))
+    if quick:
+        return _verdict(console, targets)
     console.print(_hospital_search(p, m, d, targets))
     console.print(_copies_search(p, targets))
     console.print(_exact_fronts(p, targets))
@@ -163,6 +175,10 @@ def main() -> int:
     console.print(parts_together())
     console.print(_paper_sweep(targets))
     console.print(backends(targets.mark))
+    return _verdict(console, targets)
+
+
+def _verdict(console: Console, targets: Targets) -> int:
     if targets.missed:
         console.print(f"targets missed: {'; '.join(targets.missed)}", markup=False)
         return 1
