@@ -80,7 +80,7 @@ def parse(
 def read_tree(text: str, file: str = "<problem>") -> tuple[Tree, list[str]]:
     """Today's syntax tree of problem text, and notes when it came from an earlier dialect;
     a ProblemError for the first syntax error (of today's language, or of the dialects' when
-    they read further into the file)."""
+    the text up to today's error uses words only the dialects have)."""
     try:
         return parse_tree(text, file), []
     except ProblemError as today:
