@@ -5,6 +5,7 @@ is exit 1, a crash anything else."""
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import sys
 
@@ -28,7 +29,9 @@ def test_the_quick_bench_prints_its_first_tables() -> None:
     assert done.stderr == ""
     out = done.stdout
     assert "kanoa bench" in out and "hospital count_allocations" in out
-    assert "531,441 │ 531,441 │ met" in out  # the one exact figure of the table
+    [count] = [line for line in out.splitlines() if "hospital count_allocations" in line]
+    # the one exact figure of the table, whatever the widths of the columns
+    assert re.search(r"531,441\s*│\s*531,441\s*│\s*met", count), count
     assert "Compact cluster models" in out
     assert "Hospital search" not in out  # the long tables are left out
     last = out.rstrip().splitlines()[-1]
