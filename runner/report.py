@@ -44,6 +44,7 @@ from runner.compare import (
     search_text,
     spread,
     summary,
+    variant_family,
 )
 from runner.files import OutputFolder, OutputKind, check_output
 from runner.record import RecordError, Run, read_recording
@@ -437,7 +438,7 @@ def quality_figure(runs: Sequence[Run], cap: int = FRONT_CAP) -> bytes:
         if points:
             head = run["/run"][-1] if run["/run"] else {}
             name = str(head.get("variant") or _variant_from_name(run.path))
-            curves.setdefault(re.sub(r"-s\d+$", "", name), []).append(points)
+            curves.setdefault(variant_family(name), []).append(points)
     fig, ax = plt.subplots(figsize=(11, 5), constrained_layout=True)
     for k, (variant, seeds) in enumerate(sorted(curves.items())[:cap]):
         colour = f"C{k % 10}"
