@@ -13,6 +13,7 @@ is lost.
 from __future__ import annotations
 
 import contextlib
+import gc
 import hashlib
 import multiprocessing
 import platform
@@ -225,6 +226,10 @@ def _child(variant: Variant, conn: Any, reader: Any) -> None:
     # leaves this process a broken pipe (it stops at its next message) rather than a pipe it
     # can fill and then wait on forever, holding the sweep's stdout open.
     reader.close()
+    # Everything the worker had is the worker's: moved out of the collector's reach, so that
+    # collections here never walk (and copy on write) the worker's heap. A dask worker's is
+    # half as large again as loky's and grows with each task it has run.
+    gc.freeze()
     if variant.memory_limit_mb:
         # load_sweep refused limits below the parent's address space; a worker may have grown
         # since, and a limit already exceeded would only fail in some allocation later.
@@ -607,14 +612,33 @@ def _merge_best_known(variant: Variant, front: list[tuple[float, float, float]])
         merge_front(Path(variant.best_known), front, variant.problem.name, variant.semantics)
 
 
+def local_dask_cluster(jobs: int) -> Any:
+    """A dask cluster on this machine: `jobs` worker processes of one thread each."""
+    from dask.distributed import LocalCluster
+
+    with _local_workers_environment():
+        return LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True)
+
+
+def _local_workers_environment() -> Any:
+    import dask
+
+    # dask's nanny gives its workers MALLOC_TRIM_THRESHOLD_, which also stops glibc adapting
+    # its mmap threshold; the variants' processes are forks of the workers, and they should
+    # run with the allocator they have under loky. They free their memory by exiting.
+    return dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None})
+
+
 def connect_dask(scheduler: str | None, jobs: int) -> Any:
-    """A client of the scheduler at `scheduler`, or of a local cluster of `jobs` processes."""
+    """A client of the scheduler at `scheduler`, or of a local cluster of `jobs` processes
+    (closed with the client)."""
     from dask.distributed import Client
 
     from kanoa.problem import ProblemError
 
     if not scheduler:
-        return Client(processes=True, n_workers=jobs, threads_per_worker=1)
+        with _local_workers_environment():
+            return Client(processes=True, n_workers=jobs, threads_per_worker=1)
     try:
         return Client(scheduler, timeout="10s")
     except (OSError, TimeoutError, ValueError) as e:
