@@ -88,8 +88,12 @@ def test_infeasible_plan_exits_3_naming_the_constraint(tmp_path, hospital_file) 
     )
     out = run("evaluate", str(problem), str(BEST), "--out", str(tmp_path / "o"))
     assert out.returncode == 3
-    assert "time available 30 is too short" in out.stderr
-    assert "earliest schedule ends at" in out.stderr
+    # the movers' joint moves cannot end before 37 (r3's cleaning is too long as well: the
+    # first cluster is named)
+    assert out.stderr == (
+        "infeasible: cluster r1, r2: time available 30 is too short "
+        "(the earliest schedule ends at 37)\n"
+    )
     assert not (tmp_path / "o" / "plan.json").exists()
     problem.write_text(
         hospital_file.read_text().replace("time available: 100", "time available: 100\nmax idle: 0")

@@ -806,7 +806,10 @@ def test_recover_refuses_a_default_destination_it_cannot_write(
         os.close(fd)
     assert code == 2 and out == "", out + err
     assert len(err.splitlines()) == 1 and err.startswith("error: /proc/self/fd/"), err
-    assert "cannot write" in err and "Traceback" not in err, err
+    assert err == (
+        f"error: /proc/self/fd/{fd}.recovered.mcap: cannot write in /proc/self/fd: "
+        "No such file or directory\n"
+    ), err
     assert snapshot(tmp_path) == before
 
 

@@ -101,6 +101,10 @@ def expected_figures(path: Path) -> dict[str, float]:
         "build_s": sum(x["build_time"] for x in models) / len(models),
         "check_s": sum(x["check_time"] for x in models) / len(models),
         "cache_hit_rate": last["cache_hits"] / last["cache_lookups"],
+        "hypervolume": m["/front"][-1]["hypervolume"],
+        "clusters": sum(len(a["clusters"]) for a in m["/allocation"]) / len(m["/allocation"]),
+        "cpu_s": m["/usage"][-1]["cpu_seconds"],
+        "peak_memory_mb": m["/usage"][-1]["peak_memory_mb"],
     }
 
 
@@ -154,6 +158,10 @@ def test_csv_figures_equal_the_recorded_messages(smoke_results: Path, smoke_repo
             "build_s",
             "check_s",
             "cache_hit_rate",
+            "hypervolume",
+            "clusters",
+            "cpu_s",
+            "peak_memory_mb",
         ):
             assert float(row[key]) == pytest.approx(expected[key], rel=1e-12), (row["variant"], key)
         assert row["status"] == "ok"
@@ -167,8 +175,9 @@ def test_table_columns_rows_and_runs(smoke_results: Path, smoke_report) -> None:
     assert [str(r.path) for r in eff.runs] == list(eff.table["file"])
     movers = eff.table.set_index("variant").loc["movers-s1"]
     assert (movers["robots"], movers["clusters"]) == (2, 1.0)  # r1, r2 share the joint moves
-    assert 0 < movers["hypervolume"] <= 1
-    assert movers["cpu_s"] > 0 and movers["peak_memory_mb"] > 0
+    assert 0 < movers["hypervolume"] <= 1  # the column itself: test_csv_figures_equal_...
+    # a process that ran Storm used CPU and holds at least the interpreter and Storm's libraries
+    assert movers["cpu_s"] > 0.05 and movers["peak_memory_mb"] > 50
 
 
 def test_report_files_embed_the_plots(smoke_report) -> None:
@@ -193,8 +202,11 @@ def test_bad_files_are_skipped_beside_a_real_one(smoke_results: Path, tmp_path: 
     assert list(eff.table["file"]) == [str(real)]
     reasons = dict(eff.skipped)
     assert set(reasons) == {str(truncated), str(foreign)}
-    assert "truncated" in reasons[str(truncated)]
-    assert "not an MCAP file" in reasons[str(foreign)]
+    assert reasons[str(truncated)] == (
+        "truncated MCAP file (no footer: the writer stopped before finish); "
+        "kanoa recover keeps its complete chunks"
+    )
+    assert reasons[str(foreign)] == "not an MCAP file (starts with b'variant,')"
     assert all("\n" not in r for r in reasons.values())
     write_report(eff, tmp_path / "report")
     page = (tmp_path / "report" / "report.html").read_text()
@@ -340,7 +352,16 @@ def test_a_variants_quality_against_its_reference_is_recorded_and_reported(tmp_p
     assert exact["hv_ratio"] == pytest.approx(1.0) and exact["igd_plus"] == pytest.approx(0.0)
     assert (exact["exact_points"], exact["reference_points"]) == (2, 2)
     assert (planted_row["exact_points"], planted_row["reference_points"]) == (2, 3)
-    assert planted_row["hv_ratio"] < 1.0 and planted_row["epsilon"] > 0
+    # By hand, on the reference's scaling (ideal (0.2, 1, 32), nadir (0.3439, 9, 90)): the found
+    # points are (1, 0, 1/58) and (1, 1/8, 0), the planted one (0, 1, 1); the boxes up to 1.1
+    # by inclusion and exclusion give HV(found) and HV(reference); only the planted point is
+    # missed, at distance 1 (IGD+ 1/3, epsilon 1).
+    a, b = 0.1 * 1.1 * (1.1 - 1 / 58), 0.1 * 0.975 * 1.1
+    ab = 0.1 * 0.975 * (1.1 - 1 / 58)
+    found_hv, reference_hv = a + b - ab, a + b - ab + 0.011 - 0.001
+    assert planted_row["hv_ratio"] == pytest.approx(found_hv / reference_hv, rel=1e-9)
+    assert planted_row["igd_plus"] == pytest.approx(1 / 3, rel=1e-9)
+    assert planted_row["epsilon"] == pytest.approx(1.0, rel=1e-9)
     assert pd.isna(none["hv_ratio"]) and pd.isna(none["exact_points"])
     # every generation of a scored run carries its front's quality: the anytime curve
     from runner.record import read_run

@@ -69,7 +69,10 @@ def test_no_feasible_plan_exits_3_with_an_empty_valid_csv(tmp_path, hospital_fil
     out = tmp_path / "solve"
     done = run("solve", str(problem), "--out", str(out), "--population", "8", "--generations", "3")
     assert done.returncode == 3, done.stdout + done.stderr
-    assert "no feasible plan: " in done.stderr and "time available 25 is too short" in done.stderr
+    assert done.stderr.startswith(
+        "no feasible plan: cluster r1, r2: time available 25 is too short "
+        "(the earliest schedule ends at 37) (the closest of "
+    ), done.stderr
     rows = list(csv.reader((out / "pareto.csv").open()))
     assert rows == [
         ["point", "failure_probability", "idle", "travel", "allocation", "orders", "plan"]
