@@ -73,8 +73,10 @@ def test_smoke_sweep_records_valid_files_and_resumes(tmp_path) -> None:
         last = run["/generation"][-1]
         assert counts["/generation"] == last["generation"]  # one per generation, numbered
         assert counts["/evaluation"] == last["evaluations"]  # one per candidate evaluated
-        # one /model per distinct cluster model (the cache answers the others)
-        assert counts["/model"] == len({m["hash"] for m in run["/model"]}) >= 1
+        # one /model per distinct cluster model the evaluations used (the cache answers the
+        # others): no model missing, none recorded twice
+        used = {h for e in run["/evaluation"] for h in e["models"]}
+        assert sorted(m["hash"] for m in run["/model"]) == sorted(used)
         assert run.attachments  # the problem file
     assert not list(tmp_path.glob("*.partial"))
     again = sweep(str(SMOKE), "--out", str(tmp_path))
