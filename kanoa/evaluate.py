@@ -38,9 +38,10 @@ from kanoa.check import (
 from kanoa.cluster import Cluster, cluster_robots
 from kanoa.explicit import ModelLimit, explicit_model
 from kanoa.instances import Mission
-from kanoa.mdp import PrismModel, build_mdp, robot_ids
+from kanoa.mdp import build_mdp, robot_ids
 from kanoa.orders import Orders
 from kanoa.plan import Objectives, Plan, PlanStep, objectives_of, steps_from_path
+from kanoa.prism_names import PrismModel
 from kanoa.problem import Problem
 from kanoa.semantics import Job, Semantics, Timing, earliest_schedule, make_job
 from kanoa.world import Distances

@@ -20,26 +20,26 @@ Three encodings of the `kanoa` semantics, from the paper's shape to the compact 
 
 Model convention (kanoa/check.py): labels "done", "failed" and "success" (= not failed, for the
 paper's `Pmin=? [G "success"]`), rewards "idle" and "travel". Identifiers come from
-`prism_ids`: readable, or indexed where names would clash.
+kanoa/prism_names.py: readable, or indexed where names would clash.
+
+`build_mdp` and `robot_ids` are the one place that dispatches by semantics: `kanoa-2022` to
+kanoa/mdp_2022.py, whose encodings share only the naming with these.
 """
 
 from __future__ import annotations
 
-import re
 from collections.abc import Iterable
-from dataclasses import dataclass
 
+from kanoa.mdp_2022 import NAMING_2022, build_mdp_2022
+from kanoa.prism_names import (
+    Naming,
+    PrismModel,
+    ids_note,
+    prism_ids,
+)
 from kanoa.semantics import Job, Step
 
 VARIANTS = ("full", "blocked", "compact")
-
-
-@dataclass(frozen=True)
-class PrismModel:
-    """PRISM text of one cluster, and an upper bound on its reachable states (None: unknown)."""
-
-    text: str
-    state_bound: int | None
 
 
 def build_mdp(job: Job, *, reduced: bool = True, variant: str | None = None) -> PrismModel:
@@ -47,100 +47,11 @@ def build_mdp(job: Job, *, reduced: bool = True, variant: str | None = None) -> 
     paper-style model that the reductions are tested against; `variant` picks one encoding
     of the kanoa semantics by name (see the module docstring)."""
     if job.semantics.name == "kanoa-2022":
-        from kanoa.mdp_2022 import build_mdp_2022
-
         return build_mdp_2022(job, reduced=reduced)
     variant = variant or ("compact" if reduced else "full")
     if variant not in VARIANTS:
         raise ValueError(f"unknown model variant {variant!r}; choose one of {VARIANTS}")
     return _Builder(job, variant).build()
-
-
-def ident(name: str) -> str:
-    """The readable PRISM identifier of an instance or robot name (`m3/1/0` -> `m3_1_0`); it
-    may clash with another's or be a keyword: models take theirs from `prism_ids`."""
-    out = re.sub(r"[^A-Za-z0-9_]", "_", name)
-    return out if re.match(r"[A-Za-z_]", out) else f"_{out}"
-
-
-# Reserved words of PRISM (its manual) and of Storm's PRISM parser (found by parsing each as a
-# module, variable and action name with stormpy 2.0): no identifier may be one of them.
-PRISM_KEYWORDS = frozenset(
-    {
-        "A",
-        "C",
-        "E",
-        "F",
-        "G",
-        "I",
-        "P",
-        "R",
-        "S",
-        "U",
-        "W",
-        "X",
-        "bool",
-        "ceil",
-        "clock",
-        "const",
-        "ctmc",
-        "ctmdp",
-        "double",
-        "dtmc",
-        "endinit",
-        "endinvariant",
-        "endmodule",
-        "endobservables",
-        "endrewards",
-        "endsystem",
-        "false",
-        "filter",
-        "floor",
-        "formula",
-        "func",
-        "global",
-        "init",
-        "invariant",
-        "int",
-        "label",
-        "ma",
-        "max",
-        "mdp",
-        "min",
-        "module",
-        "nondeterministic",
-        "observable",
-        "observables",
-        "of",
-        "Pmax",
-        "Pmin",
-        "pomdp",
-        "popta",
-        "probabilistic",
-        "prob",
-        "pta",
-        "rate",
-        "rewards",
-        "Rmax",
-        "Rmin",
-        "smg",
-        "stochastic",
-        "system",
-        "true",
-    }
-)
-
-
-@dataclass(frozen=True)
-class Naming:
-    """Every identifier an encoding makes: fixed ones, and patterns over a robot's id `{r}`
-    and an instance's id `{i}` (all encodings of one semantics together, so that a job gets
-    the same ids whichever encoding is built)."""
-
-    fixed: frozenset[str]
-    robot: tuple[str, ...]
-    instance: tuple[str, ...]
-    pair: tuple[str, ...]
 
 
 NAMING = Naming(
@@ -161,74 +72,11 @@ NAMING = Naming(
 )
 
 
-@dataclass(frozen=True)
-class PrismIds:
-    robot: dict[str, str]
-    instance: dict[str, str]
-    indexed: bool  # readable ids clashed: each carries its index
-
-
-def prism_ids(job: Job, naming: Naming = NAMING) -> PrismIds:
-    """PRISM ids of the job's robots and instances: the readable `ident`s when every
-    identifier `naming` makes from them is distinct, no keyword and legal in Storm (modules,
-    variables, formulas and actions taken as one namespace, the strictest reading).
-    Otherwise every id gets its index in front (`R0_min`, `I2_m3_0`), which cannot clash:
-    an identifier then reads as a fixed name, or `R<k>_` + robot k's id, or `I<k>_` /
-    `end_I<k>_` + instance k's id, then a pattern's suffix, and no suffix or fixed name
-    starts like an id; none starts with `__`, which Storm reserves."""
-    robots = [r.robot for r in job.robots]
-    readable = PrismIds(
-        {r: ident(r) for r in robots}, {i: ident(i) for i in job.instances}, indexed=False
-    )
-    if not _clashes(readable, naming):
-        return readable
-    indexed = PrismIds(
-        {r: f"R{k}_{ident(r)}" for k, r in enumerate(robots)},
-        {i: f"I{k}_{ident(i)}" for k, i in enumerate(job.instances)},
-        indexed=True,
-    )
-    if _clashes(indexed, naming):  # impossible by the argument above: a bug in `naming`
-        raise AssertionError(f"indexed PRISM ids clash: {indexed}")
-    return indexed
-
-
 def robot_ids(job: Job) -> dict[str, str]:
     """Robot -> its PRISM id in the job's models (its variables are `<id>_order`, `<id>_t`)."""
     if job.semantics.name == "kanoa-2022":
-        from kanoa.mdp_2022 import NAMING_2022
-
         return prism_ids(job, NAMING_2022).robot
-    return prism_ids(job).robot
-
-
-def _clashes(ids: PrismIds, naming: Naming) -> bool:
-    names = identifiers(ids, naming)
-    return (
-        len(set(names)) < len(names)
-        or not PRISM_KEYWORDS.isdisjoint(names)
-        or any(n.startswith("__") for n in names)  # Storm reserves these ("illegal identifier")
-    )
-
-
-def identifiers(ids: PrismIds, naming: Naming) -> list[str]:
-    """Every identifier `naming` can make from the ids (every robot with every instance)."""
-    names = list(naming.fixed)
-    names += [p.format(r=r) for r in ids.robot.values() for p in naming.robot]
-    names += [p.format(i=i) for i in ids.instance.values() for p in naming.instance]
-    names += [
-        p.format(r=r, i=i)
-        for r in ids.robot.values()
-        for i in ids.instance.values()
-        for p in naming.pair
-    ]
-    return names
-
-
-def ids_note(ids: PrismIds) -> list[str]:
-    """The header comment of a model whose ids are indexed."""
-    if not ids.indexed:
-        return []
-    return ["// ids carry indices: the names clash as PRISM identifiers or are keywords"]
+    return prism_ids(job, NAMING).robot
 
 
 def _max(terms: list[str]) -> str:
@@ -245,7 +93,7 @@ class _Builder:
         self.job = job
         self.variant = variant
         self.compact = variant == "compact"
-        self.ids = prism_ids(job)
+        self.ids = prism_ids(job, NAMING)
         self.rid = self.ids.robot
         self.iid = self.ids.instance
         self.steps = {r.robot: r.steps for r in job.robots}

@@ -50,7 +50,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable
 
-from kanoa.mdp import Naming, PrismModel, ids_note, prism_ids
+from kanoa.prism_names import Naming, PrismModel, ids_note, prism_ids
 from kanoa.semantics import Job, Step
 
 NAMING_2022 = Naming(

@@ -22,9 +22,10 @@ from kanoa.cluster import cluster_robots
 from kanoa.evaluate import check_job, cluster_jobs, evaluate
 from kanoa.instances import expand_mission
 from kanoa.language import parse, parse_file
-from kanoa.mdp import NAMING, VARIANTS, build_mdp, identifiers, prism_ids, robot_ids
+from kanoa.mdp import NAMING, VARIANTS, build_mdp, robot_ids
 from kanoa.mdp_2022 import NAMING_2022
 from kanoa.orders import Orders, random_orders
+from kanoa.prism_names import identifiers, prism_ids
 from kanoa.problem import Problem, ProblemError
 from kanoa.semantics import KANOA, KANOA_2022, Job, RobotSteps, make_job
 from kanoa.world import distances, needed_pairs
@@ -420,7 +421,7 @@ def test_any_names_give_the_same_models_up_to_ids(
         for job in jobs_of(_tight(problem, 30), seed, semantics):
             renamed = _rename(job, names[:3], names[3:])
             for one in (job, renamed):
-                assert len(set(prism_ids(one).robot.values())) == len(one.robots)
+                assert len(set(prism_ids(one, NAMING).robot.values())) == len(one.robots)
             before, after = build_mdp(job), build_mdp(renamed)
             a = check_cluster(before.text, state_bound=before.state_bound)
             b = check_cluster(after.text, state_bound=after.state_bound)
