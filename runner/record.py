@@ -33,19 +33,19 @@ import io
 import json
 import math
 import os
-import re
 import socket
 import struct
 import tempfile
 import threading
 import time
 import zlib
-from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field, fields, is_dataclass
 from pathlib import Path
 from types import TracebackType
 from typing import IO, TYPE_CHECKING, Any
 
+import fastjsonschema
 import mcap
 from jsonschema import Draft202012Validator
 from jsonschema.exceptions import SchemaError, best_match
@@ -470,148 +470,28 @@ FLUSH_TOPICS = frozenset(
 
 # ---- fast validation
 #
-# jsonschema takes ~0.25 ms for one /evaluation message, which would make recording the
-# bottleneck of a fast search. The schemas above use a small keyword set, so they are compiled
-# into plain predicates; jsonschema stays the authority: it explains every refusal (and
-# overrules the predicate should they ever disagree), and validate_run uses it alone.
+# jsonschema takes ~0.4 ms for one /evaluation message, which would make recording the
+# bottleneck of a fast search; fastjsonschema compiles the same schemas into Python code that
+# takes ~0.01 ms. jsonschema stays the authority: it explains every refusal (and overrules the
+# compiled code should they ever disagree), and validate_run uses it alone. `format` is an
+# annotation in draft 2020-12 (jsonschema does not assert it by default), so the compiled
+# validators do not assert it either.
 
-Check = Callable[[Any], bool]
-_NUMBER = (int, float)  # exact types: what json.loads returns (bool is not a number in JSON)
-_TYPES: dict[str, Check] = {
-    "object": lambda v: type(v) is dict,
-    "array": lambda v: type(v) is list,
-    "string": lambda v: type(v) is str,
-    "boolean": lambda v: type(v) is bool,
-    "null": lambda v: v is None,
-    "number": lambda v: type(v) in _NUMBER,
-    "integer": lambda v: type(v) is int or (type(v) is float and v.is_integer()),
-}
-_ANNOTATIONS = frozenset({"$schema", "title", "description", "format", "$comment"})
-
-
-def _same(a: Any, b: Any) -> bool:
-    """JSON equality for enum and const: booleans are not numbers, 1 equals 1.0."""
-    if type(a) in _NUMBER and type(b) in _NUMBER:
-        return a == b
-    if type(a) is not type(b):
-        return False
-    if type(a) is list:
-        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
-    if type(a) is dict:
-        return a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
-    return bool(a == b)
-
-
-def _all(checks: list[Check]) -> Check:
-    if not checks:
-        return lambda v: True
-    if len(checks) == 1:
-        return checks[0]
-
-    def check(v: Any) -> bool:
-        # Plain loops here and below: on this hot path they beat all() over a generator.
-        for c in checks:  # noqa: SIM110
-            if not c(v):
-                return False
-        return True
-
-    return check
-
-
-def compile_schema(schema: Any) -> Check | None:
-    """A predicate equivalent to `schema` for the keywords used here; None if it uses others
-    (the caller then relies on jsonschema alone)."""
-    if schema is True:
-        return lambda v: True
-    if schema is False:
-        return lambda v: False
-    if type(schema) is not dict:
-        return None
-    checks: list[Check] = []
-    for key, arg in schema.items():
-        if key in _ANNOTATIONS or key in ("required", "additionalProperties"):
-            continue  # required and additionalProperties are checked with the properties
-        check = _keyword(key, arg)
-        if check is None:
-            return None
-        checks.append(check)
-    if any(k in schema for k in ("properties", "required", "additionalProperties")):
-        props = _object_check(
-            schema.get("properties", {}),
-            schema.get("required", []),
-            schema.get("additionalProperties", True),
-        )
-        if props is None:
-            return None
-        checks.append(props)
-    return _all(checks)
-
-
-def _keyword(key: str, arg: Any) -> Check | None:
-    if key == "type":
-        tests = [_TYPES[n] for n in ([arg] if type(arg) is str else arg)]
-        return tests[0] if len(tests) == 1 else (lambda v: any(t(v) for t in tests))
-    if key == "enum":
-        return lambda v: any(_same(v, o) for o in arg)
-    if key == "const":
-        return lambda v: _same(v, arg)
-    if key == "minimum":
-        return lambda v: type(v) not in _NUMBER or v >= arg
-    if key == "maximum":
-        return lambda v: type(v) not in _NUMBER or v <= arg
-    if key == "minItems":
-        return lambda v: type(v) is not list or len(v) >= arg
-    if key == "maxItems":
-        return lambda v: type(v) is not list or len(v) <= arg
-    if key == "pattern":
-        rx = re.compile(arg)
-        return lambda v: type(v) is not str or rx.search(v) is not None
-    if key == "items":
-        item = compile_schema(arg)
-        if item is None:
-            return None
-
-        def items(v: Any) -> bool:
-            if type(v) is list:
-                for x in v:
-                    if not item(x):
-                        return False
-            return True
-
-        return items
-    if key == "oneOf":
-        options = [compile_schema(o) for o in arg]
-        if any(o is None for o in options):
-            return None
-        return lambda v: sum(1 for o in options if o(v)) == 1  # type: ignore[misc]
-    if key == "properties":
-        return lambda v: True  # done by _object_check, which compile_schema always adds
-    return None
-
-
-def _object_check(properties: dict[str, Any], required: list[str], extra: Any) -> Check | None:
-    props = {k: compile_schema(s) for k, s in properties.items()}
-    rest = compile_schema(extra)
-    if rest is None or any(c is None for c in props.values()):
-        return None
-    needed = tuple(required)
-
-    def check(v: Any) -> bool:
-        if type(v) is not dict:
-            return True
-        for k in needed:
-            if k not in v:
-                return False
-        for k, x in v.items():  # noqa: SIM110
-            if not props.get(k, rest)(x):  # type: ignore[misc]
-                return False
-        return True
-
-    return check
-
-
+_ANNOTATED_FORMATS = {"date-time": lambda value: True}
 _VALIDATORS = {topic: Draft202012Validator(schema) for topic, schema in TOPICS.items()}
-_FAST: dict[str, Check | None] = {topic: compile_schema(s) for topic, s in TOPICS.items()}
+_FAST = {
+    topic: fastjsonschema.compile(schema, formats=_ANNOTATED_FORMATS)
+    for topic, schema in TOPICS.items()
+}
+
+
+def _valid(topic: str, message: Any) -> bool:
+    """Whether the compiled validator of `topic` accepts `message`."""
+    try:
+        _FAST[topic](message)
+    except fastjsonschema.JsonSchemaException:
+        return False
+    return True
 
 
 # ---- errors and paths
@@ -848,12 +728,7 @@ class Recorder:
             raise MessageError(f"{topic} message is not plain JSON: {e}") from None
         # What is validated is what a reader decodes (tuples become lists, and so on).
         decoded = json.loads(data)
-        fast = _FAST[topic]
-        error = (
-            None
-            if fast is not None and fast(decoded)
-            else best_match(validator.iter_errors(decoded))
-        )
+        error = None if _valid(topic, decoded) else best_match(validator.iter_errors(decoded))
         if error is not None:
             where = "/".join(str(p) for p in error.absolute_path) or "(message)"
             text = _one_line(f"{topic} message refused at {where}: {error.message}")
@@ -1835,7 +1710,6 @@ __all__ = [
     "Run",
     "RunAttachment",
     "allocation_message",
-    "compile_schema",
     "distances_message",
     "evaluation_message",
     "failed_path",

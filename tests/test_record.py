@@ -35,7 +35,7 @@ from runner.record import (
     MessageError,
     Recorder,
     RecordError,
-    compile_schema,
+    _valid,
     is_complete,
     partial_path,
     read_run,
@@ -262,7 +262,6 @@ def test_schemas_are_valid_json_schemas() -> None:
         Draft202012Validator.check_schema(schema)
         assert schema["type"] == "object" and schema["additionalProperties"] is False, topic
         assert set(schema["required"]) <= set(schema["properties"]), topic
-        assert compile_schema(schema) is not None, topic
     assert record.DISTANCE_SOURCES == SOURCES
     assert record.MISSION_FORMS == MISSION_FORMS
 
@@ -888,9 +887,7 @@ def test_fast_validator_agrees_with_jsonschema(data: st.DataObject) -> None:
             del parent[last]
         elif isinstance(parent, dict):
             parent[data.draw(st.text(max_size=4))] = data.draw(_JSON)
-    fast = compile_schema(TOPICS[topic])
-    assert fast is not None
-    assert fast(msg) == Draft202012Validator(TOPICS[topic]).is_valid(msg), (topic, msg)
+    assert _valid(topic, msg) == Draft202012Validator(TOPICS[topic]).is_valid(msg), (topic, msg)
 
 
 def test_many_messages_are_written_compressed(tmp_path: Path) -> None:
