@@ -14,17 +14,9 @@ from collections.abc import Sequence
 from rich.console import Console
 
 from kanoa.problem import ProblemError
+from runner.arguments import EXIT_BAD_INPUT, OneLineArgumentParser
 
-EXIT_BAD_INPUT = 2
 POOL_ORDERS = 10  # --orders when not given
-
-
-class OneLineArgumentParser(argparse.ArgumentParser):
-    """argparse, but a usage error is one line (no usage dump) with exit code 2."""
-
-    def error(self, message: str) -> None:  # type: ignore[override]
-        sys.stderr.write(f"{self.prog}: error: {message}\n")
-        raise SystemExit(EXIT_BAD_INPUT)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -63,11 +63,10 @@ from rich.text import Text
 from scipy.stats import median_abs_deviation
 
 from kanoa.problem import ProblemError
-from runner.cli import OneLineArgumentParser
+from runner.arguments import EXIT_BAD_INPUT, OneLineArgumentParser
 from runner.files import OutputFolder, OutputKind, check_output, replacing
 
 EXIT_REGRESSION = 1
-EXIT_BAD_INPUT = 2
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_SWEEP = ROOT / "sweeps" / "nightly.yaml"
 DEFAULT_HISTORY = Path("results") / "history.csv"

@@ -36,12 +36,12 @@ from rich.text import Text
 from kanoa.check import PROPERTIES_TEXT, check_cluster
 from kanoa.evaluate import Limits, model_hash
 from kanoa.plan import Plan
+from runner.arguments import EXIT_BAD_INPUT
 from runner.files import replacing
 from runner.record import RecordError, Run, making_folders, problem_from_json, read_recording
 from runner.sweep import Variant, settings_of
 
 EXIT_DIFFERENCES = 1
-EXIT_BAD_INPUT = 2
 
 # Probabilities were clamped to [0, 1] when logged (record.model_message) and went through JSON:
 # equal within this much.

@@ -32,6 +32,7 @@ from rich.console import Console
 from rich.table import Table
 from rich.text import Text
 
+from runner.arguments import EXIT_BAD_INPUT
 from runner.compare import (
     COMPARED,
     FIGURES,
@@ -51,7 +52,6 @@ from runner.record import RecordError, Run, read_recording
 from runner.report_html import comparison_html, page, runs_html, summary_html
 from runner.sweep_folder import REPORT, SUPERSEDED
 
-EXIT_BAD_INPUT = 2
 DEFAULT_OUT = Path("results") / "report"
 FILES = ("efficiency.csv", "efficiency.md", "report.html")
 MARKER = "report.json"  # what was read and skipped; marks the folder as a report's own
