@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import signal
 import subprocess
@@ -277,29 +278,43 @@ def test_recover_of_a_missing_file_is_one_line_on_stderr(tmp_path) -> None:
     assert done.stderr.strip().splitlines() == [f"error: {missing}: no such file"]
 
 
+MEMORY_PROBE = """
+import json, sys
+from dataclasses import replace
+from pathlib import Path
+import kanoa.check, kanoa.evaluate, kanoa.exhaustive, kanoa.search
+from runner.execute import run_isolated
+from runner.sweep import expand, load_sweep, process_address_space_mb
+paper = expand(load_sweep(Path(sys.argv[1])))
+hospital = next(v for v in paper if v.name == "hospital-s1")
+used = process_address_space_mb()
+out = []
+for extra in (40, 1000):
+    o = run_isolated(replace(hospital, memory_limit_mb=used + extra))
+    out.append([o.status, o.reason, [topic for topic, _ in o.messages]])
+print(json.dumps(out))
+"""
+
+
 def test_a_memory_limit_stops_a_variant_that_outgrows_it() -> None:
     """The hospital's run needs 60-100 MiB beyond its parent's address space (measured, with
     the pipeline's modules already loaded): under a limit 40 MiB above it the variant starts
-    (its distances are recorded), runs out and fails saying why; with room it runs."""
-    from dataclasses import replace
-
-    import kanoa.check
-    import kanoa.evaluate
-    import kanoa.exhaustive
-    import kanoa.search  # noqa: F401  (loaded here, so the limit measures the run's own data)
-    from runner.execute import run_isolated
-    from runner.sweep import expand, load_sweep, process_address_space_mb
-
-    paper = expand(load_sweep(ROOT / "sweeps" / "paper.yaml"))
-    hospital = next(v for v in paper if v.name == "hospital-s1")
-    used = process_address_space_mb()
-    stopped = run_isolated(replace(hospital, memory_limit_mb=used + 40))
-    assert (stopped.status, stopped.reason) == ("failed", "out of memory (memory limit reached)")
-    topics = [topic for topic, _ in stopped.messages]
+    (its distances are recorded), runs out and fails saying why; with room it runs. The parent
+    is a fresh interpreter: a long-lived one (a test worker) has freed memory to reuse, which
+    needs no new address space."""
+    done = subprocess.run(
+        [sys.executable, "-c", MEMORY_PROBE, str(ROOT / "sweeps" / "paper.yaml")],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=ROOT,
+    )
+    assert done.returncode == 0, done.stderr
+    (status, reason, topics), (roomy, roomy_reason, roomy_topics) = json.loads(done.stdout)
+    assert (status, reason) == ("failed", "out of memory (memory limit reached)")
     assert "/distances" in topics and "/front" not in topics, topics
-    roomy = run_isolated(replace(hospital, memory_limit_mb=used + 1000))
-    assert (roomy.status, roomy.reason) == ("ok", None)
-    assert "/front" in [topic for topic, _ in roomy.messages]
+    assert (roomy, roomy_reason) == ("ok", None)
+    assert "/front" in roomy_topics
 
 
 def test_a_memory_limit_the_process_already_exceeds_fails_the_variant_saying_so(
