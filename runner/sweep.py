@@ -78,6 +78,8 @@ problem is reported at the sweep key that made it (``robots``, the axis value, .
 problem's own message. Each combination is then repeated per seed, in order: variants,
 combinations (first axis or group slowest), seeds.
 
+The edits themselves are kanoa/transform.py's (usable without a sweep file).
+
 Generated locations (wings): copy j lives in wing j, a translated copy of the base world on a
 grid four wings wide (wing 1 is the world itself). The twin of location L in wing j is ``L_j``,
 offset by ((j-1) mod 4 * P_x, (j-1) div 4 * P_y): with W x H the extent of the world's
@@ -121,18 +123,13 @@ from kanoa.language import parse_file
 from kanoa.parts import sub_problem
 from kanoa.problem import (
     AtomicTask,
-    CompoundTask,
-    Location,
-    MissionTask,
     Pos,
     Problem,
     ProblemError,
-    Robot,
-    TaskLimit,
 )
-from kanoa.problem import Path as Edge
 from kanoa.search import STRATEGIES, Settings, sized_settings
 from kanoa.semantics import SEMANTICS
+from kanoa.transform import Edit, TransformError, chain, set_constraints, set_robots_needed
 from kanoa.validate import validate
 from runner.front_file import read_front
 from runner.yaml_file import read_yaml
@@ -194,7 +191,6 @@ _TAG = {
     "chain_depth": "depth",
 }
 _SAFE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]*\Z")
-_WING_COLUMNS = 4
 _DEFAULT_ALLOCATIONS = 30
 # numpy's generators (pymoo's search) take seeds in 0..2**32-1 only, as `kanoa solve --seed`.
 MAX_SEED = 2**32 - 1
@@ -1036,33 +1032,23 @@ _TASK_AT = ("existing", "generated")
 # ---- expansion
 
 
-@dataclass
-class _Work:
-    """A problem being edited, and the twin locations made so far (name -> original, wing)."""
-
-    problem: Problem
-    layout: _Layout
-    twins: dict[str, tuple[str, int]] = field(default_factory=dict)
-
-
 def _expand_spec(doc: _Doc, sweep: Sweep, spec: VariantSpec) -> list[Variant]:
     base = sweep.problems[spec.problem_path]
     start = _subset(doc, base, spec)
-    start = _edit_constraints(doc, start, spec)
+    start = set_constraints(start, spec.constraints)
     limits = dict(spec.limits)
-    layout = _layout(base)
     out: list[Variant] = []
     for combo in _combinations(spec.axes):
-        work = _Work(start, layout)
+        edit = Edit.of(start, base)
         chosen = {axis.kind: (axis, k) for axis, k in combo}
         axis_params: dict[str, Any] = {}
         for kind in _APPLY_ORDER:
             if kind in chosen:
                 axis, k = chosen[kind]
-                axis_params[kind] = _apply_axis(doc, base, spec, work, axis, k)
+                edit, axis_params[kind] = _apply_axis(doc, spec, edit, axis, k)
         tags = [f"{_TAG[a.kind]}{a.values[k]}" for a, k in sorted(combo, key=_file_order(spec))]
         name = "-".join([spec.name, *tags])
-        problem = _finish(doc, base, spec, work, name, combo)
+        problem = _finish(doc, spec, edit.finish(name), combo)
         search = _resolved_search(base, spec.search, problem)
         edits: dict[str, Any] = {}
         if spec.mission is not None:
@@ -1149,29 +1135,6 @@ def _subset(doc: _Doc, base: Problem, spec: VariantSpec) -> Problem:
     return sub_problem(base, spec.mission, spec.robots)
 
 
-def _edit_constraints(doc: _Doc, problem: Problem, spec: VariantSpec) -> Problem:
-    edits = spec.constraints
-    if not edits:
-        return problem
-    c = problem.constraints
-    changes = {k: v for k, v in edits.items() if k != "robots_needed"}
-    if changes:
-        problem = replace(problem, constraints=replace(c, **changes))
-    if "robots_needed" in edits:
-        problem = _set_needed(problem, edits["robots_needed"])
-    return problem
-
-
-def _set_needed(problem: Problem, needed: Mapping[str, int]) -> Problem:
-    tasks = tuple(
-        replace(t, robots_needed=needed[t.name])
-        if isinstance(t, AtomicTask) and t.name in needed
-        else t
-        for t in problem.tasks
-    )
-    return replace(problem, tasks=tasks)
-
-
 def _known(
     doc: _Doc,
     names: Sequence[str],
@@ -1189,284 +1152,90 @@ def _known(
             )
 
 
-def _apply_axis(
-    doc: _Doc, base: Problem, spec: VariantSpec, work: _Work, axis: Axis, k: int
-) -> Any:
-    """Apply value k of the axis to `work`; return the value as it goes into the params."""
+def _apply_axis(doc: _Doc, spec: VariantSpec, edit: Edit, axis: Axis, k: int) -> tuple[Edit, Any]:
+    """Apply value k of the axis to the problem being edited; return the edit and the value
+    as it goes into the params."""
     value = axis.values[k]
-    p = work.problem
-    if axis.kind == "time_available":
-        work.problem = replace(p, constraints=replace(p.constraints, time_available=value))
-        return value
-    if axis.kind == "max_idle":
-        work.problem = replace(p, constraints=replace(p.constraints, max_idle=value))
-        return value
-    if axis.kind == "chain_depth":
-        names = axis.options.get("mission") or tuple(m.name for m in p.mission)
-        _known(
-            doc, names, [m.name for m in p.mission], (*axis.path, "mission"), "mission task", spec
-        )
-        work.problem = _chain(doc, p, set(names), value, axis.value_paths[k])
-        return {"mission": list(names), "depth": value}
-    if axis.kind == "robots_needed":
-        types = axis.options.get("tasks")
-        if types is None:
-            used = dict.fromkeys(leaf for m in p.mission for leaf in p.leaf_types(m.task))
-            types = tuple(t for t in used if p.task[t].robots_needed > 1)  # type: ignore[union-attr]
-            if not types:
-                raise doc.error(
-                    f"robots_needed: the mission of variant {spec.name!r} has no joint task "
-                    "type; name the types with {tasks: [...], values: [...]}",
-                    axis.path,
-                )
-        else:
-            atomic = [t.name for t in p.tasks if isinstance(t, AtomicTask)]
-            _known(doc, types, atomic, (*axis.path, "tasks"), "atomic task type", spec)
-        for t in types:
-            capable = p.capable_robots(t)
-            if value > len(capable):
-                raise doc.error(
-                    f"robots_needed {value} for {t!r} in variant {spec.name!r} is more than "
-                    f"the {len(capable)} robots that can do it ({', '.join(capable)})",
-                    axis.value_paths[k],
-                )
-        work.problem = _set_needed(p, dict.fromkeys(types, value))
-        return {"tasks": list(types), "value": value}
-    at = axis.options["at"]
-    if at == "generated" and p.constraints.areas:
-        raise doc.error(
-            "at: generated cannot be combined with work areas (the problem has "
-            f"{len(p.constraints.areas)}); use at: existing",
-            (*axis.path, "at"),
-        )
-    if axis.kind == "tasks":
-        names = axis.options.get("mission") or tuple(m.name for m in p.mission)
-        _known(
-            doc, names, [m.name for m in p.mission], (*axis.path, "mission"), "mission task", spec
-        )
-        _replicate(doc, base, work, set(names), value, at, axis.value_paths[k])
-        return {"mission": list(names), "replicate": value, "at": at}
-    templates = axis.options.get("clone") or tuple(r.name for r in p.robots)
-    _known(doc, templates, [r.name for r in p.robots], (*axis.path, "clone"), "robot", spec)
-    if isinstance(at, tuple):
-        _known(doc, at, [x.name for x in p.locations], (*axis.path, "at"), "location", spec)
-    _clone(doc, base, work, set(templates), value, at, axis.value_paths[k])
-    return {
-        "clone": list(templates),
-        "times": value,
-        "at": list(at) if isinstance(at, tuple) else at,
-    }
-
-
-def _chain(doc: _Doc, p: Problem, names: set[str], depth: int, where: YamlPath) -> Problem:
-    if depth == 1:
-        return p
-    tasks = list(p.tasks)
-    made: set[str] = set()
-    mission = []
-    for m in p.mission:
-        if m.name not in names:
-            mission.append(m)
-            continue
-        if m.locations is not None:
+    where = axis.value_paths[k]
+    p = edit.problem
+    try:
+        if axis.kind in ("time_available", "max_idle"):
+            return edit.with_problem(set_constraints(p, {axis.kind: value})), value
+        if axis.kind == "chain_depth":
+            names = axis.options.get("mission") or tuple(m.name for m in p.mission)
+            mission = [m.name for m in p.mission]
+            _known(doc, names, mission, (*axis.path, "mission"), "mission task", spec)
+            return edit.with_problem(chain(p, names, value)), {
+                "mission": list(names),
+                "depth": value,
+            }
+        if axis.kind == "robots_needed":
+            types = _joint_types(doc, spec, p, axis, k)
+            return edit.with_problem(set_robots_needed(p, dict.fromkeys(types, value))), {
+                "tasks": list(types),
+                "value": value,
+            }
+        at = axis.options["at"]
+        if at == "generated" and p.constraints.areas:
             raise doc.error(
-                f"chain_depth cannot chain mission task {m.name!r}: its per-subtask locations "
-                "(at [...] or but [...]) do not carry over; list other mission tasks with "
-                "{mission: [...], values: [...]}",
-                where,
+                "at: generated cannot be combined with work areas (the problem has "
+                f"{len(p.constraints.areas)}); use at: existing",
+                (*axis.path, "at"),
             )
-        previous = m.task
-        for k in range(2, depth + 1):
-            name = f"{m.task}_chain{k}"
-            if name not in made:
-                if name in p.task:
-                    raise doc.error(f"chain task name {name!r} is already a task type", where)
-                tasks.append(CompoundTask(name, (m.task, previous), ordered=True))
-                made.add(name)
-            previous = name
-        form = "compound_at" if m.location is not None else "compound"
-        mission.append(replace(m, task=previous, form=form))
-    return replace(p, tasks=tuple(tasks), mission=tuple(mission))
+        if axis.kind == "tasks":
+            names = axis.options.get("mission") or tuple(m.name for m in p.mission)
+            mission = [m.name for m in p.mission]
+            _known(doc, names, mission, (*axis.path, "mission"), "mission task", spec)
+            params = {"mission": list(names), "replicate": value, "at": at}
+            return edit.replicate(names, value, at), params
+        templates = axis.options.get("clone") or tuple(r.name for r in p.robots)
+        _known(doc, templates, [r.name for r in p.robots], (*axis.path, "clone"), "robot", spec)
+        if isinstance(at, tuple):
+            _known(doc, at, [x.name for x in p.locations], (*axis.path, "at"), "location", spec)
+        params = {
+            "clone": list(templates),
+            "times": value,
+            "at": list(at) if isinstance(at, tuple) else at,
+        }
+        return edit.clone(templates, value, at), params
+    except TransformError as e:
+        raise doc.error(f"{axis.kind}: {e}", where) from None
 
 
-@dataclass(frozen=True)
-class _Layout:
-    pitch_x: float
-    pitch_y: float
-
-    def offset(self, wing: int) -> tuple[float, float]:
-        return (
-            (wing - 1) % _WING_COLUMNS * self.pitch_x,
-            (wing - 1) // _WING_COLUMNS * self.pitch_y,
-        )
-
-
-def _layout(base: Problem) -> _Layout:
-    xs = [loc.x for loc in base.locations] + [v for o in base.obstacles for v in (o.x0, o.x1)]
-    ys = [loc.y for loc in base.locations] + [v for o in base.obstacles for v in (o.y0, o.y1)]
-    width, height = max(xs) - min(xs), max(ys) - min(ys)
-    gap = max(1.0, math.ceil(max(width, height) / 2))  # wings apart, not touching
-    return _Layout(math.ceil(width) + gap, math.ceil(height) + gap)
-
-
-def _twin(doc: _Doc, base: Problem, work: _Work, location: str, wing: int, where: YamlPath) -> str:
-    name = f"{location}_{wing}"
-    if name in work.twins:
-        return name
-    if name in work.problem.location:
-        raise doc.error(f"generated location name {name!r} is already a location", where)
-    original = base.location[location]
-    dx, dy = work.layout.offset(wing)
-    twin = Location(
-        name,
-        original.x + dx,
-        original.y + dy,
-        f"{original.description or location} (wing {wing})",
-    )
-    work.twins[name] = (location, wing)
-    work.problem = replace(work.problem, locations=(*work.problem.locations, twin))
-    return name
-
-
-def _replicate(
-    doc: _Doc, base: Problem, work: _Work, names: set[str], k: int, at: str, where: YamlPath
-) -> None:
-    p = work.problem
-    originals = [m for m in p.mission if m.name in names]
-    taken = {m.name for m in p.mission}
-    copies: list[MissionTask] = []
-    for j in range(2, k + 1):
-        for m in originals:
-            name = f"{m.name}_{j}"
-            if name in taken:
-                raise doc.error(f"copy name {name!r} is already a mission task", where)
-            taken.add(name)
-            if at == "existing":
-                copies.append(replace(m, name=name))
-            else:
-                copies.append(_relocated(doc, base, work, p, m, name, j, where))
-    work.problem = replace(work.problem, mission=(*work.problem.mission, *copies))
-
-
-def _relocated(
-    doc: _Doc,
-    base: Problem,
-    work: _Work,
-    p: Problem,
-    m: MissionTask,
-    name: str,
-    wing: int,
-    where: YamlPath,
-) -> MissionTask:
-    """Copy `name` of mission task m with every instance at the twin of its location."""
-    instances = expand_mission(replace(p, mission=(m,))).instances
-    task = p.task[m.task]
-    if isinstance(task, AtomicTask):
-        twin = _twin(doc, base, work, instances[0].location, wing, where)
-        return replace(m, name=name, form="atomic_at", location=twin, locations=None)
-    if m.form == "compound_at":  # one location for every instance: keep the form
-        twin = _twin(doc, base, work, instances[0].location, wing, where)
-        return replace(m, name=name, location=twin)
-    per_child: list[set[str]] = [set() for _ in task.subtasks]
-    for inst in instances:
-        per_child[int(inst.id.split("/")[1])].add(inst.location)
-    locations = []
-    for i, found in enumerate(per_child):
-        if len(found) != 1:
+def _joint_types(doc: _Doc, spec: VariantSpec, p: Problem, axis: Axis, k: int) -> tuple[str, ...]:
+    """The task types a robots_needed axis sets: those named, else the mission's joint ones;
+    each must have as many capable robots as the value."""
+    value = axis.values[k]
+    types = axis.options.get("tasks")
+    if types is None:
+        used = dict.fromkeys(leaf for m in p.mission for leaf in p.leaf_types(m.task))
+        types = tuple(t for t in used if p.task[t].robots_needed > 1)  # type: ignore[union-attr]
+        if not types:
             raise doc.error(
-                f"cannot generate locations for copies of {m.name!r}: its subtask {i} has "
-                f"instances at {len(found)} locations ({', '.join(sorted(found))}); "
-                "use at: existing",
-                where,
+                f"robots_needed: the mission of variant {spec.name!r} has no joint task "
+                "type; name the types with {tasks: [...], values: [...]}",
+                axis.path,
             )
-        locations.append(_twin(doc, base, work, found.pop(), wing, where))
-    return replace(m, name=name, form="compound_at_list", location=None, locations=tuple(locations))
-
-
-def _clone(
-    doc: _Doc,
-    base: Problem,
-    work: _Work,
-    templates: set[str],
-    k: int,
-    at: str | tuple[str, ...],
-    where: YamlPath,
-) -> None:
-    p = work.problem
-    taken = set(p.robot)
-    clones: list[Robot] = []
-    limits: list[TaskLimit] = []
-    areas = []
-    for j in range(2, k + 1):
-        for r in p.robots:
-            if r.name not in templates:
-                continue
-            name = f"{r.name}_{j}"
-            if name in taken:
-                raise doc.error(f"clone name {name!r} is already a robot", where)
-            taken.add(name)
-            if at == "existing":
-                start = r.start
-            elif at == "generated":
-                start = _twin(doc, base, work, r.start, j, where)
-            else:
-                start = at[(j - 2) % len(at)]
-            clones.append(replace(r, name=name, start=start))
-            c = p.constraints
-            limits += [replace(t, robot=name) for t in c.task_limits if t.robot == r.name]
-            areas += [replace(a, robot=name) for a in c.areas if a.robot == r.name]
-    c = work.problem.constraints
-    work.problem = replace(
-        work.problem,
-        robots=(*work.problem.robots, *clones),
-        constraints=replace(c, task_limits=(*c.task_limits, *limits), areas=(*c.areas, *areas)),
-    )
-
-
-def _twin_paths(base: Problem, work: _Work) -> tuple[Edge, ...]:
-    """Given paths for every pair with a twin whose originals have a given distance."""
-    if not work.twins:
-        return ()
-    p = work.problem
-    layout = work.layout
-    used = {r.start for r in p.robots}
-    used |= {m.location for m in p.mission if m.location}
-    used |= {x for m in p.mission for x in m.locations or () if x}
-    used |= {t.location for t in p.tasks if t.location}
-    names = sorted(used, key=[x.name for x in p.locations].index)
-
-    def origin(name: str) -> tuple[str, int]:
-        return work.twins.get(name, (name, 1))
-
-    paths = []
-    for a in names:
-        for b in names:
-            if a == b or (a not in work.twins and b not in work.twins):
-                continue
-            (oa, wa), (ob, wb) = origin(a), origin(b)
-            if oa == ob:
-                distance = 0.0
-            elif (oa, ob) in base.path:
-                distance = base.path[(oa, ob)]
-            elif (ob, oa) in base.path:
-                distance = base.path[(ob, oa)]
-            else:
-                continue  # no given distance: the geometry of the twin coordinates decides
-            shift = math.dist(layout.offset(wa), layout.offset(wb))
-            paths.append(Edge(a, b, distance + math.ceil(round(shift, 6))))
-    return tuple(paths)
+    else:
+        atomic = [t.name for t in p.tasks if isinstance(t, AtomicTask)]
+        _known(doc, types, atomic, (*axis.path, "tasks"), "atomic task type", spec)
+    for t in types:
+        capable = p.capable_robots(t)
+        if value > len(capable):
+            raise doc.error(
+                f"robots_needed {value} for {t!r} in variant {spec.name!r} is more than "
+                f"the {len(capable)} robots that can do it ({', '.join(capable)})",
+                axis.value_paths[k],
+            )
+    return tuple(types)
 
 
 def _finish(
-    doc: _Doc,
-    base: Problem,
-    spec: VariantSpec,
-    work: _Work,
-    name: str,
-    combo: Iterable[tuple[Axis, int]],
+    doc: _Doc, spec: VariantSpec, problem: Problem, combo: Iterable[tuple[Axis, int]]
 ) -> Problem:
-    p = work.problem
-    problem = replace(p, name=name, paths=(*p.paths, *_twin_paths(base, work)))
+    """The edited problem, checked: every mission leaf has enough capable robots, and the
+    problem validates; a defect is reported at the sweep key likeliest to have made it."""
+    name = problem.name
     blame = _blame(spec, combo)
     for leaf, needed, capable in _capacity(problem):
         if not capable:

@@ -507,7 +507,7 @@ BAD = [
     ),
     (
         f"problem: {W}\naxes: {{chain_depth: [1, «2»]}}\n",
-        "chain_depth cannot chain mission task 'm2': its per-subtask locations",
+        "chain_depth: cannot chain mission task 'm2': its per-subtask locations",
     ),
     (
         f"problem: {H}\nvariants:\n  - name: a\n    «name»: b\n",
