@@ -274,11 +274,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     errors = Console(stderr=True, highlight=False, soft_wrap=True, emoji=False)
     try:
         if args.command == "check":
-            from runner.summary import check_summary
+            from runner.commands.check import check_summary
 
             check_summary(args.problem, console, seed=args.seed, errors=errors)
         elif args.command == "evaluate":
-            from runner.evaluate import evaluate_command
+            from runner.commands.evaluate import evaluate_command
 
             return evaluate_command(
                 args.problem,
@@ -291,7 +291,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 errors=errors,
             )
         elif args.command == "solve":
-            from runner.solve import solve_command
+            from runner.commands.solve import solve_command
 
             return solve_command(
                 args.problem,
@@ -315,7 +315,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 errors=errors,
             )
         elif args.command == "sweep":
-            from runner.sweep_command import sweep_command
+            from runner.commands.sweep import sweep_command
 
             return sweep_command(args, console, errors)
         elif args.command == "report":

@@ -212,12 +212,12 @@ def _evaluate(*args: str) -> tuple[int, str]:
 def test_bad_out_is_one_line_before_any_model_is_checked(
     tmp_path, hospital_file, monkeypatch
 ) -> None:
-    import runner.evaluate
+    import runner.commands.evaluate
 
     def no_evaluation(*args, **kwargs):
         raise AssertionError("evaluated before --out was checked")
 
-    monkeypatch.setattr(runner.evaluate, "evaluate", no_evaluation)
+    monkeypatch.setattr(runner.commands.evaluate, "evaluate", no_evaluation)
     monkeypatch.chdir(tmp_path)
     (tmp_path / "afile").write_text("mine\n")
     (tmp_path / "user").mkdir()

@@ -8,9 +8,9 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = ("kanoa", "runner")
-# The interactive commands behind `kanoa check`, `evaluate` and `solve`: only the command line
+# The subcommands behind `kanoa check`, `evaluate`, `solve` and `sweep`: only the command line
 # (and they themselves) may import them, never the batch runner.
-COMMANDS = frozenset({"runner.summary", "runner.evaluate", "runner.solve", "runner.orders_file"})
+COMMANDS = "runner.commands"  # the package: check, evaluate, solve, sweep and the files they read
 FRONT_DOOR = "runner.cli"
 
 
@@ -89,8 +89,8 @@ def reachable(graph: dict[str, set[str]], start: str) -> set[str]:
 def test_the_reader_sees_every_module() -> None:
     graph = project_imports()
     assert {"kanoa.mdp", "kanoa.search", "runner.execute", "runner.record"} <= set(graph)
-    assert "runner.summary" in graph["runner.cli"]  # imported inside a function: still seen
-    assert set(graph) >= COMMANDS, COMMANDS - set(graph)  # renamed: update this test
+    assert "runner.commands.check" in graph["runner.cli"]  # imported inside a function: still seen
+    assert {f"{COMMANDS}.check", f"{COMMANDS}.solve"} <= set(graph)  # renamed: update this test
 
 
 def test_no_import_cycle() -> None:
@@ -103,15 +103,17 @@ def test_kanoa_never_imports_runner() -> None:
     assert {m: d for m, d in wrong.items() if m.startswith("kanoa") and d} == {}
 
 
+def is_command(name: str) -> bool:
+    return name == COMMANDS or name.startswith(COMMANDS + ".")
+
+
 def test_only_the_command_line_imports_the_commands() -> None:
     graph = project_imports()
     for name in sorted(graph):
-        if name == FRONT_DOOR or name in COMMANDS:
+        if name == FRONT_DOOR or is_command(name):
             continue
-        assert not reachable(graph, name) & COMMANDS, (
-            name,
-            sorted(reachable(graph, name) & COMMANDS),
-        )
+        wrong = sorted(m for m in reachable(graph, name) if is_command(m))
+        assert not wrong, (name, wrong)
 
 
 def test_the_checks_catch_what_they_look_for() -> None:

@@ -21,8 +21,8 @@ from kanoa.language import parse_file
 from kanoa.orders import Orders
 from kanoa.quality import quality
 from kanoa.search import Candidate, SearchResult
+from runner.commands.solve import tightest
 from runner.front_file import read_front
-from runner.solve import tightest
 
 
 def run(*args: str, timeout: float = 300) -> subprocess.CompletedProcess[str]:
@@ -151,12 +151,12 @@ def solve(*args: str) -> tuple[int, str]:
 
 
 def test_bad_out_is_one_line_before_the_search(tmp_path, hospital_file, monkeypatch) -> None:
-    import runner.solve
+    import runner.commands.solve
 
     def no_search(*args, **kwargs):
         raise AssertionError("searched before --out was checked")
 
-    monkeypatch.setattr(runner.solve, "search", no_search)
+    monkeypatch.setattr(runner.commands.solve, "search", no_search)
     monkeypatch.chdir(tmp_path)
     (tmp_path / "afile").write_text("mine\n")
     (tmp_path / "user").mkdir()

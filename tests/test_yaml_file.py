@@ -32,7 +32,7 @@ CHILD = """
 import json, resource, sys, time
 limit = int(sys.argv[1])
 resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
-import runner.cli, runner.evaluate, runner.sweep_command
+import runner.cli, runner.commands.evaluate, runner.commands.sweep
 from kanoa.problem import ProblemError
 from runner.sweep import load_sweep
 report, mode, *args = sys.argv[2:]

@@ -14,7 +14,7 @@ from kanoa.instances import Mission, expand_mission
 from kanoa.problem import AtomicTask, Problem
 from kanoa.semantics import SEMANTICS
 from kanoa.world import Distances, distances, needed_pairs
-from runner.problem_file import read_problem
+from runner.commands.problem_file import read_problem
 
 # One letter per distance source, explained under the table.
 _SOURCE_MARK = {"given": "", "reverse": "r", "roadmap": "*", "euclidean": "e", "same": ""}

@@ -13,9 +13,9 @@ from kanoa.evaluate import Evaluation, evaluate
 from kanoa.instances import expand_mission
 from kanoa.semantics import semantics_named
 from kanoa.world import distances, needed_pairs
+from runner.commands.orders_file import read_orders
+from runner.commands.problem_file import read_problem
 from runner.files import OutputFolder, OutputKind
-from runner.orders_file import read_orders
-from runner.problem_file import read_problem
 
 EXIT_INFEASIBLE = 3
 # evaluation.json marks a folder as an earlier result, which a new run may replace whole.

@@ -36,9 +36,9 @@ from kanoa.search import (
 )
 from kanoa.semantics import Semantics, semantics_named
 from kanoa.world import Distances, distances, needed_pairs
+from runner.commands.problem_file import read_problem
 from runner.files import OutputFolder, OutputKind
 from runner.front_file import read_front
-from runner.problem_file import read_problem
 
 EXIT_NO_PLAN = 3
 EXIT_INTERRUPTED = 130  # as the shell reports a process ended by Ctrl-C
