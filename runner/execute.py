@@ -59,7 +59,7 @@ _RECORDING_SOURCES = (
     "kanoa/*.py",
     "kanoa/*.lark",
     "runner/execute.py",
-    "runner/record.py",
+    "runner/record/*.py",
     "runner/sweep.py",
 )
 

@@ -1,4 +1,4 @@
-"""MCAP recording (runner/record.py): schemas, round trip, crashes and recovery, foreign files.
+"""MCAP recording (runner/record/): schemas, round trip, crashes and recovery, foreign files.
 
 The messages come from a real small search on the hospital mission. Crashes are simulated by
 cutting the bytes of a recording: the writer only appends, so every state a killed process can
@@ -35,7 +35,6 @@ from runner.record import (
     MessageError,
     Recorder,
     RecordError,
-    _valid,
     is_complete,
     partial_path,
     read_run,
@@ -43,8 +42,10 @@ from runner.record import (
     recover_command,
     resume_info,
     salvage,
+    topics,
     validate_run,
 )
+from runner.record.topics import _valid
 
 ROOT = Path(__file__).resolve().parent.parent
 HOSPITAL = ROOT / "sweeps" / "problems" / "hospital.mydsl"
@@ -262,8 +263,8 @@ def test_schemas_are_valid_json_schemas() -> None:
         Draft202012Validator.check_schema(schema)
         assert schema["type"] == "object" and schema["additionalProperties"] is False, topic
         assert set(schema["required"]) <= set(schema["properties"]), topic
-    assert record.DISTANCE_SOURCES == SOURCES
-    assert record.MISSION_FORMS == MISSION_FORMS
+    assert topics.DISTANCE_SOURCES == SOURCES
+    assert topics.MISSION_FORMS == MISSION_FORMS
 
 
 SMALL = """\
@@ -649,7 +650,7 @@ def test_missing_file_and_directory(tmp_path: Path) -> None:
 
 def test_magic_followed_by_garbage_recovers_to_an_empty_file(tmp_path: Path) -> None:
     src = tmp_path / "garbage.mcap"
-    src.write_bytes(record.MAGIC + bytes(random.Random(5).getrandbits(8) for _ in range(999)))
+    src.write_bytes(topics.MAGIC + bytes(random.Random(5).getrandbits(8) for _ in range(999)))
     with pytest.raises(RecordError):
         read_run(src)
     report = recover(src, tmp_path / "g.recovered.mcap")
