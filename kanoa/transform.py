@@ -11,7 +11,7 @@ their locations; at ``generated`` places copy j lives in wing j, a translated co
 world on a grid `WING_COLUMNS` wings wide (wing 1 is the world itself). The twin of location L
 in wing j is ``L_j``; every distance a twin needs is given as a path: the base distance of the
 originals (given path, else the reverse path; 0 between a location and its twin) plus the
-rounded-up distance between the wing offsets. runner/sweep.py documents the file syntax.
+rounded-up distance between the wing offsets. runner/sweep/ documents the file syntax.
 
 A transformation that cannot be done raises TransformError with a one-line reason; the caller
 (a sweep file, say) adds where the request came from. The result is not validated: callers

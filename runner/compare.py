@@ -47,7 +47,7 @@ def variant_family(name: str) -> str:
     return _SEED.sub("", name)
 
 
-# The tags a sweep's axes add to a variant's name (runner/sweep.py: `t40`, `tasks4`, ...).
+# The tags a sweep's axes add to a variant's name (runner/sweep/expand.py: `t40`, `tasks4`, ...).
 _AXIS_TAGS = re.compile(r"(?:-(?:tasks|robots|t|idle|need|depth)[0-9][0-9.]*)+$")
 
 

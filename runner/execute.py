@@ -60,7 +60,7 @@ _RECORDING_SOURCES = (
     "kanoa/*.lark",
     "runner/execute.py",
     "runner/record/*.py",
-    "runner/sweep.py",
+    "runner/sweep/*.py",
 )
 
 

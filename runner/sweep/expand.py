@@ -1,0 +1,341 @@
+"""Expansion of a sweep into its variants: the subsets, constraint edits and axis values of
+each entry applied with kanoa/transform.py, each combination validated, then one variant per
+seed."""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from kanoa.instances import expand_mission
+from kanoa.parts import sub_problem
+from kanoa.problem import (
+    AtomicTask,
+    Problem,
+    ProblemError,
+)
+from kanoa.search import Settings, sized_settings
+from kanoa.transform import Edit, TransformError, chain, set_constraints, set_robots_needed
+from kanoa.validate import validate
+from runner.sweep.doc import _Doc, _label
+from runner.sweep.model import (
+    REFERENCE_KINDS,
+    Axes,
+    Axis,
+    Sweep,
+    Variant,
+    VariantSpec,
+    YamlPath,
+)
+
+# Axes apply in this order whatever their order in the file: chains before copies (copies carry
+# the chain), clones before robots_needed (the count of capable robots includes clones).
+_APPLY_ORDER = ("chain_depth", "tasks", "robots", "robots_needed", "time_available", "max_idle")
+_TAG = {
+    "tasks": "tasks",
+    "robots": "robots",
+    "time_available": "t",
+    "max_idle": "idle",
+    "robots_needed": "need",
+    "chain_depth": "depth",
+}
+_DEFAULT_ALLOCATIONS = 30  # pool: allocations drawn when neither sweep nor problem says
+
+
+def expand(sweep: Sweep) -> list[Variant]:
+    """Every run of the sweep, in order: variants, axis combinations, seeds."""
+    doc = _Doc(sweep.file, sweep.positions)
+    variants: list[Variant] = []
+    seen: dict[str, YamlPath] = {}
+    for spec in sweep.specs:
+        for v in _expand_spec(doc, sweep, spec):
+            if v.name in seen:
+                raise doc.error(
+                    f"variant name {v.name!r} is not unique "
+                    f"(also made by {_label(seen[v.name]) if seen[v.name] else 'the sweep'})",
+                    (*spec.path, "name"),
+                )
+            seen[v.name] = spec.path
+            variants.append(v)
+    return variants
+
+
+def settings_of(search: Mapping[str, Any], seed: int) -> Settings:
+    """The search settings of a resolved search mapping (as in ``Variant.params["search"]``,
+    where ``jobs`` is left out: it defaults to 1, since it does not change the result)."""
+    return Settings(
+        strategy=search["strategy"],
+        population=search["population"],
+        generations=search["generations"],
+        seed=seed,
+        time_limit=search["time_limit"],
+        allocations=search["allocations"],
+        orders=search["orders"],
+        jobs=search.get("jobs", 1),
+        stall=search["stall"],
+        # recordings made before the memetic step have no "local_search": they had none
+        local_search=search.get("local_search", False),
+        # recordings made before the explicit builder have no "builder": theirs was PRISM
+        builder=search.get("builder", "prism"),
+    )
+
+
+# ---- expansion
+
+
+def _expand_spec(doc: _Doc, sweep: Sweep, spec: VariantSpec) -> list[Variant]:
+    base = sweep.problems[spec.problem_path]
+    start = _subset(doc, base, spec)
+    start = set_constraints(start, spec.constraints)
+    limits = dict(spec.limits)
+    out: list[Variant] = []
+    for combo in _combinations(spec.axes):
+        edit = Edit.of(start, base)
+        chosen = {axis.kind: (axis, k) for axis, k in combo}
+        axis_params: dict[str, Any] = {}
+        for kind in _APPLY_ORDER:
+            if kind in chosen:
+                axis, k = chosen[kind]
+                edit, axis_params[kind] = _apply_axis(doc, spec, edit, axis, k)
+        tags = [f"{_TAG[a.kind]}{a.values[k]}" for a, k in sorted(combo, key=_file_order(spec))]
+        name = "-".join([spec.name, *tags])
+        problem = _finish(doc, spec, edit.finish(name), combo)
+        search = _resolved_search(base, spec.search, problem)
+        edits: dict[str, Any] = {}
+        if spec.mission is not None:
+            edits["mission"] = list(spec.mission)
+        if spec.robots is not None:
+            edits["robots"] = list(spec.robots)
+        if spec.constraints:
+            edits["constraints"] = dict(spec.constraints)
+        for seed in spec.seeds:
+            params = {
+                "variant": spec.name,
+                "problem": spec.problem_file,
+                "problem_sha256": sweep.problem_sha256[spec.problem_path],
+                "edits": edits,
+                "axes": {k: axis_params[k] for k in axis_params},
+                "search": {k: v for k, v in search.items() if k != "jobs"},
+                "seed": seed,
+                "limits": limits,
+            }
+            if spec.reference is not None:
+                params["reference"] = (
+                    spec.reference
+                    if spec.reference in REFERENCE_KINDS
+                    else hashlib.sha256(Path(spec.reference).read_bytes()).hexdigest()
+                )
+            settings = settings_of(search, seed)
+            out.append(
+                Variant(
+                    name=f"{name}-s{seed}",
+                    problem=problem,
+                    params=json.loads(json.dumps(params)),  # plain JSON types, a private copy
+                    seed=seed,
+                    settings=settings,
+                    semantics=search["semantics"],
+                    time_limit=limits.get("time"),
+                    memory_limit_mb=limits.get("memory"),
+                    problem_file=spec.problem_path,
+                    description=spec.description,
+                    reference=spec.reference,
+                )
+            )
+    return out
+
+
+def _file_order(spec: VariantSpec) -> Any:
+    order = {a.kind: i for i, a in enumerate(spec.axes.axes)}
+    return lambda pair: order[pair[0].kind]
+
+
+def _combinations(axes: Axes) -> list[tuple[tuple[Axis, int], ...]]:
+    steps = [
+        [tuple((axes.axes[i], k) for i in group) for k in range(len(axes.axes[group[0]].values))]
+        for group in axes.groups
+    ]
+    return [sum(choice, ()) for choice in itertools.product(*steps)]
+
+
+def _resolved_search(base: Problem, search: Mapping[str, Any], problem: Problem) -> dict[str, Any]:
+    """Every search setting of a variant; population and generations, when the sweep does
+    not give them, as `kanoa solve` sizes them for the variant's problem."""
+    c = base.constraints
+    if "population" in search and "generations" in search:
+        sized = (search["population"], search["generations"])
+    else:
+        sized = sized_settings(problem, expand_mission(problem))
+    return {
+        "strategy": search.get("strategy", "direct"),
+        "population": search.get("population", c.population or sized[0]),
+        "generations": search.get("generations", sized[1]),
+        "semantics": search.get("semantics", "kanoa"),
+        "allocations": search.get("allocations", c.allocations or _DEFAULT_ALLOCATIONS),
+        "orders": search.get("orders", 10),
+        "stall": search.get("stall", Settings().stall),
+        "local_search": search.get("local_search", Settings().local_search),
+        "time_limit": search.get("time_limit"),
+        "jobs": search.get("jobs", 1),  # sweeps run variants side by side
+        "builder": search.get("builder", "explicit"),
+    }
+
+
+def _subset(doc: _Doc, base: Problem, spec: VariantSpec) -> Problem:
+    if spec.mission is None and spec.robots is None:
+        return base
+    return sub_problem(base, spec.mission, spec.robots)
+
+
+def _known(
+    doc: _Doc,
+    names: Sequence[str],
+    known: Sequence[str],
+    path: YamlPath,
+    kind: str,
+    spec: VariantSpec,
+) -> None:
+    for i, n in enumerate(names):
+        if n not in known:
+            raise doc.error(
+                f"unknown {kind} {n!r} in {_label(path)} for variant {spec.name!r} "
+                f"(its {kind}s: {', '.join(known)})",
+                (*path, i),
+            )
+
+
+def _apply_axis(doc: _Doc, spec: VariantSpec, edit: Edit, axis: Axis, k: int) -> tuple[Edit, Any]:
+    """Apply value k of the axis to the problem being edited; return the edit and the value
+    as it goes into the params."""
+    value = axis.values[k]
+    where = axis.value_paths[k]
+    p = edit.problem
+    try:
+        if axis.kind in ("time_available", "max_idle"):
+            return edit.with_problem(set_constraints(p, {axis.kind: value})), value
+        if axis.kind == "chain_depth":
+            names = axis.options.get("mission") or tuple(m.name for m in p.mission)
+            mission = [m.name for m in p.mission]
+            _known(doc, names, mission, (*axis.path, "mission"), "mission task", spec)
+            return edit.with_problem(chain(p, names, value)), {
+                "mission": list(names),
+                "depth": value,
+            }
+        if axis.kind == "robots_needed":
+            types = _joint_types(doc, spec, p, axis, k)
+            return edit.with_problem(set_robots_needed(p, dict.fromkeys(types, value))), {
+                "tasks": list(types),
+                "value": value,
+            }
+        at = axis.options["at"]
+        if at == "generated" and p.constraints.areas:
+            raise doc.error(
+                "at: generated cannot be combined with work areas (the problem has "
+                f"{len(p.constraints.areas)}); use at: existing",
+                (*axis.path, "at"),
+            )
+        if axis.kind == "tasks":
+            names = axis.options.get("mission") or tuple(m.name for m in p.mission)
+            mission = [m.name for m in p.mission]
+            _known(doc, names, mission, (*axis.path, "mission"), "mission task", spec)
+            params = {"mission": list(names), "replicate": value, "at": at}
+            return edit.replicate(names, value, at), params
+        templates = axis.options.get("clone") or tuple(r.name for r in p.robots)
+        _known(doc, templates, [r.name for r in p.robots], (*axis.path, "clone"), "robot", spec)
+        if isinstance(at, tuple):
+            _known(doc, at, [x.name for x in p.locations], (*axis.path, "at"), "location", spec)
+        params = {
+            "clone": list(templates),
+            "times": value,
+            "at": list(at) if isinstance(at, tuple) else at,
+        }
+        return edit.clone(templates, value, at), params
+    except TransformError as e:
+        raise doc.error(f"{axis.kind}: {e}", where) from None
+
+
+def _joint_types(doc: _Doc, spec: VariantSpec, p: Problem, axis: Axis, k: int) -> tuple[str, ...]:
+    """The task types a robots_needed axis sets: those named, else the mission's joint ones;
+    each must have as many capable robots as the value."""
+    value = axis.values[k]
+    types = axis.options.get("tasks")
+    if types is None:
+        used = dict.fromkeys(leaf for m in p.mission for leaf in p.leaf_types(m.task))
+        types = tuple(t for t in used if p.task[t].robots_needed > 1)  # type: ignore[union-attr]
+        if not types:
+            raise doc.error(
+                f"robots_needed: the mission of variant {spec.name!r} has no joint task "
+                "type; name the types with {tasks: [...], values: [...]}",
+                axis.path,
+            )
+    else:
+        atomic = [t.name for t in p.tasks if isinstance(t, AtomicTask)]
+        _known(doc, types, atomic, (*axis.path, "tasks"), "atomic task type", spec)
+    for t in types:
+        capable = p.capable_robots(t)
+        if value > len(capable):
+            raise doc.error(
+                f"robots_needed {value} for {t!r} in variant {spec.name!r} is more than "
+                f"the {len(capable)} robots that can do it ({', '.join(capable)})",
+                axis.value_paths[k],
+            )
+    return tuple(types)
+
+
+def _finish(
+    doc: _Doc, spec: VariantSpec, problem: Problem, combo: Iterable[tuple[Axis, int]]
+) -> Problem:
+    """The edited problem, checked: every mission leaf has enough capable robots, and the
+    problem validates; a defect is reported at the sweep key likeliest to have made it."""
+    name = problem.name
+    blame = _blame(spec, combo)
+    for leaf, needed, capable in _capacity(problem):
+        if not capable:
+            raise doc.error(
+                f"variant {name!r}: no robot can do {leaf!r} (robots: "
+                f"{', '.join(r.name for r in problem.robots)})",
+                blame["robots"],
+            )
+        if needed > len(capable):
+            raise doc.error(
+                f"variant {name!r}: {leaf!r} needs {needed} robots but only {len(capable)} can "
+                f"do it ({', '.join(capable)})",
+                blame["needed"],
+            )
+    try:
+        validate(problem)
+    except ProblemError as e:
+        raise doc.error(f"variant {name!r}: {e}", blame["other"]) from None
+    return problem
+
+
+def _capacity(problem: Problem) -> list[tuple[str, int, tuple[str, ...]]]:
+    leaves = dict.fromkeys(leaf for m in problem.mission for leaf in problem.leaf_types(m.task))
+    out = []
+    for leaf in leaves:
+        task = problem.task[leaf]
+        assert isinstance(task, AtomicTask)
+        out.append((leaf, task.robots_needed, problem.capable_robots(leaf)))
+    return out
+
+
+def _blame(spec: VariantSpec, combo: Iterable[tuple[Axis, int]]) -> dict[str, YamlPath]:
+    """The file position an error of the edited problem is reported at: the likeliest cause."""
+    chosen = {axis.kind: (axis, k) for axis, k in combo}
+    entry = (*spec.path, "name") if spec.path else ("problem",)
+    robots = (*spec.path, "robots") if spec.robots is not None else entry
+    needed: YamlPath = robots
+    if "robots_needed" in spec.constraints:
+        needed = (*spec.path, "constraints", "robots_needed")
+    if "robots_needed" in chosen:
+        axis, k = chosen["robots_needed"]
+        needed = axis.value_paths[k]
+    other = entry
+    for kind in ("tasks", "robots", "chain_depth"):
+        if kind in chosen:
+            axis, k = chosen[kind]
+            other = axis.value_paths[k]
+    return {"robots": robots, "needed": needed, "other": other}
