@@ -1,5 +1,5 @@
-"""Seeds summarised and configurations compared (runner/compare.py) in `kanoa report`, on real
-recordings: the medians and ratios against the per-run figures, the configuration labels, and
+"""Seeds summarised and configurations compared (runner/report/compare.py) by `kanoa report`, on
+real recordings: the medians and ratios against the per-run figures, the configuration labels, and
 the HTML page sorted and filtered in a real headless browser where one is installed."""
 
 from __future__ import annotations
@@ -17,9 +17,9 @@ from conftest import ROOT
 from matplotlib import image
 from rich.console import Console
 
-from runner.compare import axis_family, axis_values, spread, variant_family
 from runner.execute import run_sweep
 from runner.report import efficiency, write_report
+from runner.report.compare import axis_family, axis_values, spread, variant_family
 from runner.sweep import expand, load_sweep
 
 COMPARED = ("pareto_size", "hv_ratio", "wall_s", "per_feasible_s")
@@ -83,7 +83,7 @@ def test_one_sweep_with_two_strategies_compares_them(two_strategies: Path) -> No
     problems = dict(zip(table["variant"], table["problem"], strict=True))
     assert problems["cleaner-direct-s1"] == problems["cleaner-pool-s2"] != problems["movers-s1"]
 
-    from runner.compare import comparison, summary
+    from runner.report.compare import comparison, summary
 
     summarised = summary(table)
     rows = zip(summarised["variant"], summarised["config"], summarised["runs"], strict=True)
@@ -121,7 +121,7 @@ def test_two_results_compare_side_by_side(smoke_results: Path, tmp_path: Path) -
     write_report(eff, out)
     markdown = (out / "efficiency.md").read_text()
     assert "## Configurations compared" in markdown
-    from runner.compare import comparison, summary
+    from runner.report.compare import comparison, summary
 
     compared = comparison(summary(eff.table))
     assert compared is not None and len(compared) == 4

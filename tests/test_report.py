@@ -1,4 +1,4 @@
-"""`kanoa report` (runner/report.py) on real recordings: the figures against the MCAP messages
+"""`kanoa report` (runner/report/) on real recordings: the figures against the MCAP messages
 read independently, the written files, bad files skipped, statuses, and the command's exits."""
 
 from __future__ import annotations

@@ -13,7 +13,7 @@ from typing import Any
 
 import pandas as pd
 
-from runner.compare import COMPARED, FIGURES, fmt, spread
+from runner.report.compare import COMPARED, FIGURES, fmt, spread
 
 Cell = tuple[str, float | str | None]  # what is shown, and what it sorts by
 
