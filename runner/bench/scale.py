@@ -30,9 +30,8 @@ from kanoa.quality import Point, quality
 from kanoa.search import Settings, search, sized_settings
 from kanoa.semantics import KANOA
 from kanoa.world import distances, needed_pairs
+from runner.bench.targets import PROBLEMS, ROOT
 
-ROOT = Path(__file__).resolve().parent.parent
-PROBLEMS = ROOT / "sweeps" / "problems"
 LARGE = ROOT / "sweeps" / "large"
 SEEDS = (1, 2, 3)
 

@@ -16,9 +16,9 @@ from typing import Any
 from rich.console import Console
 from rich.table import Table
 
+from runner.bench.targets import ROOT
 from runner.report.compare import variant_family
 
-ROOT = Path(__file__).resolve().parent.parent
 TARGET = 1.10  # dask / local, per variant
 
 

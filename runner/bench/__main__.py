@@ -1,0 +1,7 @@
+"""`python -m runner.bench [--quick]` (`make bench`)."""
+
+import sys
+
+from runner.bench.run import main
+
+sys.exit(main())
