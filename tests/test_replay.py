@@ -1,4 +1,4 @@
-"""`kanoa replay` (runner/replay.py) on real recordings of sweeps/smoke.yaml.
+"""`kanoa replay` (runner/replay/) on real recordings of sweeps/smoke.yaml.
 
 Changed files are written the way the sweep writes them (runner.record.Recorder) from the
 messages of a real file, with one value edited; aborted and truncated files are prefixes of a
