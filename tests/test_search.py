@@ -24,27 +24,16 @@ from kanoa.allocate import (
 )
 from kanoa.candidacy import reachable_rules
 from kanoa.copies import disjoint_copies
+from kanoa.encoding import DirectEncoding, PlanSearch
 from kanoa.evaluate import Cache, Limits, evaluate
+from kanoa.front import Candidate, hypervolume, non_dominated, pareto_front, reference_point
 from kanoa.instances import expand_mission
 from kanoa.language import parse_file
+from kanoa.operators import AllocationRepair, InstanceCrossover, InstanceMutation, repair_choice
 from kanoa.orders import Orders, canonical_orders, check_orders
 from kanoa.plan import Objectives
 from kanoa.problem import Location
-from kanoa.search import (
-    AllocationRepair,
-    Candidate,
-    DirectEncoding,
-    InstanceCrossover,
-    InstanceMutation,
-    PlanSearch,
-    Settings,
-    hypervolume,
-    non_dominated,
-    pareto_front,
-    reference_point,
-    repair_choice,
-    search,
-)
+from kanoa.search import Settings, search
 from kanoa.semantics import KANOA, KANOA_2022
 from kanoa.world import distances, needed_pairs
 

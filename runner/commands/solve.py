@@ -18,22 +18,13 @@ from kanoa.allocate import allocations as draw_allocations
 from kanoa.copies import disjoint_copies
 from kanoa.evaluate import Limits, evaluate
 from kanoa.exhaustive import DEFAULT_MAX_CANDIDATES, TooManyCandidates, exact_front
+from kanoa.front import Candidate, evaluated_reference, hypervolume, reference_point
 from kanoa.instances import Mission, expand_mission
 from kanoa.plan import Plan
 from kanoa.plots import gantt_figure, pareto_figure
 from kanoa.problem import Problem, ProblemError
 from kanoa.quality import quality
-from kanoa.search import (
-    Candidate,
-    GenerationStats,
-    SearchResult,
-    Settings,
-    evaluated_reference,
-    hypervolume,
-    reference_point,
-    search,
-    sized_settings,
-)
+from kanoa.search import GenerationStats, SearchResult, Settings, search, sized_settings
 from kanoa.semantics import Semantics, semantics_named
 from kanoa.world import Distances, distances, needed_pairs
 from runner.commands.problem_file import read_problem

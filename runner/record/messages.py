@@ -215,7 +215,7 @@ def model_message(cluster_result: Any) -> dict[str, Any]:
 
 
 def evaluation_message(candidate: Any) -> dict[str, Any]:
-    """A `kanoa.search.Candidate` as /evaluation."""
+    """A `kanoa.front.Candidate` as /evaluation."""
     ev = candidate.evaluation
     return {
         "index": candidate.index,
