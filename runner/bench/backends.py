@@ -51,22 +51,24 @@ def backends(mark: Any, runs: int = 3) -> Table:
                     seconds.setdefault((variant_family(o.variant), backend), []).append(o.seconds)
     t = Table(
         title=f"sweeps/paper.yaml under loky and dask (2 workers, recording on, {runs} runs "
-        f"each, alternating): median and range of each variant's seconds; target: dask <= "
-        f"{TARGET:.2f}x loky over all variants (the geometric mean of their ratios: one "
-        "variant's ratio moves by 10-15% from run to run on this machine)",
+        f"each, alternating): median and range of each variant's seconds, and the ratios of "
+        f"the medians and of the fastest runs (the least disturbed); target: dask <= "
+        f"{TARGET:.2f}x loky over all variants (the geometric mean of the medians' ratios: one "
+        "variant's moves by 10-30% from run to run on this machine)",
         title_justify="left",
     )
-    for col in ("variant", "loky", "dask", "dask / loky", ""):
+    for col in ("variant", "loky", "dask", "dask / loky", "fastest", ""):
         t.add_column(col, justify="left" if col == "variant" else "right")
     ratios = []
     for family in dict.fromkeys(f for f, _ in seconds):
         local, dask = seconds[family, "loky"], seconds[family, "dask"]
         ratio = statistics.median(dask) / statistics.median(local)
         ratios.append(ratio)
-        t.add_row(family, _spread(local), _spread(dask), f"{ratio:.2f}x", "")
+        fastest = min(dask) / min(local)
+        t.add_row(family, _spread(local), _spread(dask), f"{ratio:.2f}x", f"{fastest:.2f}x", "")
     overall = statistics.geometric_mean(ratios)
     t.add_row(
-        "all", "", "", f"{overall:.2f}x", mark("dask / loky (all variants)", overall <= TARGET)
+        "all", "", "", f"{overall:.2f}x", "", mark("dask / loky (all variants)", overall <= TARGET)
     )
     return t
 
