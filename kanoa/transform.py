@@ -37,6 +37,10 @@ class TransformError(ValueError):
     """A transformation that cannot be applied to this problem; the message is one line."""
 
 
+class PlaceError(TransformError):
+    """The place asked for copies or clones (`at`) does not suit this problem."""
+
+
 def set_constraints(problem: Problem, edits: Mapping[str, Any]) -> Problem:
     """The problem with these constraint fields replaced (`robots_needed`: per atomic task
     type, as `set_robots_needed`)."""
@@ -308,13 +312,13 @@ class Edit:
 
 def _check_place(problem: Problem, at: str | tuple[str, ...]) -> None:
     if at == "generated" and problem.constraints.areas:
-        raise TransformError(
+        raise PlaceError(
             "at: generated cannot be combined with work areas (the problem has "
             f"{len(problem.constraints.areas)}); use at: existing"
         )
     if isinstance(at, str) and at not in PLACES:
-        raise TransformError(f"unknown place {at!r}; choose one of {', '.join(PLACES)}")
+        raise PlaceError(f"unknown place {at!r}; choose one of {', '.join(PLACES)}")
     if isinstance(at, tuple):
         unknown = [x for x in at if x not in problem.location]
         if unknown or not at:
-            raise TransformError(f"unknown start location {(unknown or ['(none)'])[0]!r}")
+            raise PlaceError(f"unknown start location {(unknown or ['(none)'])[0]!r}")

@@ -585,3 +585,25 @@ def test_references_exact_or_a_front_file(tmp_path: Path) -> None:
         with pytest.raises(ProblemError) as e:
             load_sweep(path)
         assert message in str(e.value), str(e.value)
+
+
+def test_generated_places_with_work_areas_are_refused_at_the_at_key(tmp_path: Path) -> None:
+    problem = tmp_path / "areas.mydsl"
+    problem.write_text(
+        HOSPITAL.read_text().replace(
+            "    time available: 100", "    time available: 100\n    all robots work in x leq 20"
+        )
+    )
+    from kanoa.language import parse_file
+
+    assert parse_file(problem).constraints.areas  # the line is a work area
+    text = f"problem: {problem}\naxes: {{tasks: {{replicate: [2], at: «generated»}}}}\n"
+    clean, line, column = at(text)
+    path = tmp_path / "s.yaml"
+    path.write_text(clean)
+    with pytest.raises(ProblemError) as caught:
+        load_sweep(path)
+    assert str(caught.value) == (
+        f"{path}:{line}:{column}: at: generated cannot be combined with work areas (the problem "
+        "has 1); use at: existing"
+    )

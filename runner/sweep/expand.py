@@ -19,7 +19,14 @@ from kanoa.problem import (
     ProblemError,
 )
 from kanoa.search import Settings, sized_settings
-from kanoa.transform import Edit, TransformError, chain, set_constraints, set_robots_needed
+from kanoa.transform import (
+    Edit,
+    PlaceError,
+    TransformError,
+    chain,
+    set_constraints,
+    set_robots_needed,
+)
 from kanoa.validate import validate
 from runner.sweep.doc import _Doc, _label
 from runner.sweep.model import (
@@ -231,12 +238,6 @@ def _apply_axis(doc: _Doc, spec: VariantSpec, edit: Edit, axis: Axis, k: int) ->
                 "value": value,
             }
         at = axis.options["at"]
-        if at == "generated" and p.constraints.areas:
-            raise doc.error(
-                "at: generated cannot be combined with work areas (the problem has "
-                f"{len(p.constraints.areas)}); use at: existing",
-                (*axis.path, "at"),
-            )
         if axis.kind == "tasks":
             names = axis.options.get("mission") or tuple(m.name for m in p.mission)
             mission = [m.name for m in p.mission]
@@ -253,6 +254,8 @@ def _apply_axis(doc: _Doc, spec: VariantSpec, edit: Edit, axis: Axis, k: int) ->
             "at": list(at) if isinstance(at, tuple) else at,
         }
         return edit.clone(templates, value, at), params
+    except PlaceError as e:  # the axis's `at`, whichever value
+        raise doc.error(str(e), (*axis.path, "at")) from None
     except TransformError as e:
         raise doc.error(f"{axis.kind}: {e}", where) from None
 
