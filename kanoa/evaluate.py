@@ -43,7 +43,15 @@ from kanoa.orders import Orders
 from kanoa.plan import Objectives, Plan, PlanStep, objectives_of, steps_from_path
 from kanoa.prism_names import PrismModel
 from kanoa.problem import Problem
-from kanoa.semantics import Job, Semantics, Timing, earliest_schedule, make_job
+from kanoa.semantics import (
+    Job,
+    Semantics,
+    Timing,
+    earliest_schedule,
+    lateness,
+    make_job,
+    missed_window,
+)
 from kanoa.world import Distances
 
 BUILDERS = ("explicit", "prism")
@@ -200,6 +208,7 @@ def job_key(job: Job, reduced: bool = True) -> Hashable:
         tuple((r.robot, r.start, r.steps) for r in job.robots),
         tuple(sorted(job.partners.items())),
         tuple(sorted((i, tuple(sorted(p))) for i, p in job.predecessors.items())),
+        tuple(sorted(job.windows.items())),
     )
 
 
@@ -396,40 +405,53 @@ def _loose_time(job: Job) -> int:
     return max(horizon, job.time_available)
 
 
-def _earliest(job: Job, how: _How) -> tuple[int, int] | None:
-    """The end and the largest robot idle of the least-idle schedule with the time limits
-    lifted, or None when there is none. Under `kanoa` that is the earliest schedule (spec §4),
-    computed directly; under `kanoa-2022`, whose schedules depend on the firing order, the
-    model is checked with the limits lifted."""
+@dataclass(frozen=True)
+class _Earliest:
+    """The least-idle schedule with the time limits lifted, as far as a diagnosis needs it."""
+
+    latest: int  # its last end
+    idle: int  # the largest idle of a robot
+    late: float  # how far it ends past its deadlines, relative to them (semantics.lateness)
+    missed: tuple[str, int] | None  # the instance furthest past its window, and its end
+
+
+def _earliest(job: Job, how: _How) -> _Earliest | None:
+    """The least-idle schedule with the time limits lifted, or None when there is none. Under
+    `kanoa` that is the earliest schedule (spec §4), computed directly; under `kanoa-2022`,
+    whose schedules depend on the firing order, the model is checked with the limits lifted."""
     steps: Iterable[Sequence[Timing] | Sequence[PlanStep]]
     if not job.semantics.predecessor_clock:
         schedule = earliest_schedule(job)
         if schedule is None:
             return None
         steps = list(schedule.values())
-    else:
+        late, missed = lateness(job, schedule), missed_window(job, schedule)
+    else:  # no windows under kanoa-2022 (semantics.make_job)
         loose = dataclasses.replace(job, time_available=_loose_time(job), max_idle=None)
         c = how.check(loose, plan=True)
         if not c.result.is_feasible:
             return None
         steps = list(steps_from_path(c.job, c.result.path).values())
+        late, missed = None, None
     latest = max((s[-1].end for s in steps if s), default=0)
     idle = max(sum(s.start - s.arrive for s in robot) for robot in steps)
-    return latest, idle
+    if late is None:
+        late = max(latest - job.time_available, 0) / max(job.time_available, 1)
+    return _Earliest(latest, idle, late, missed)
 
 
 def _excess(job: Job, how: _How) -> float:
-    """How far the earliest schedule exceeds the time available and max idle, relative to
+    """How far the earliest schedule exceeds the time limits and max idle, relative to
     them (1 when no schedule exists)."""
     found = _earliest(job, how)
-    return 1.0 if found is None else _relative_excess(job, *found)
+    return 1.0 if found is None else _relative_excess(job, found)
 
 
-def _relative_excess(job: Job, latest: int, idle: int) -> float:
-    late = max(latest - job.time_available, 0) / max(job.time_available, 1)
+def _relative_excess(job: Job, found: _Earliest) -> float:
+    idle = found.idle
     over = 0.0 if job.max_idle is None else max(idle - job.max_idle, 0) / max(job.max_idle, 1)
     # An infeasible cluster is never 0 away (a quirk of kanoa-2022 could make it look so).
-    return max(late + over, 1e-6)
+    return max(found.late + over, 1e-6)
 
 
 def _diagnosis(job: Job, how: _How) -> Diagnosis:
@@ -437,18 +459,27 @@ def _diagnosis(job: Job, how: _How) -> Diagnosis:
     found = _earliest(job, how)
     if found is None:
         return Diagnosis(f"cluster {who}: no schedule follows these orders", 1.0)
-    latest, idle = found
-    excess = _relative_excess(job, latest, idle)
-    too_short = (
-        f"time available {job.time_available} is too short (the earliest schedule ends at {latest})"
-    )
+    latest, idle = found.latest, found.idle
+    excess = _relative_excess(job, found)
+    if latest > job.time_available or found.missed is None:
+        too_short = (
+            f"time available {job.time_available} is too short "
+            f"(the earliest schedule ends at {latest})"
+        )
+    else:
+        inst, end = found.missed
+        opens, closes = job.windows[inst]
+        too_short = (
+            f"window [{opens}, {closes}] of {inst} is missed (the earliest schedule ends it "
+            f"at {end})"
+        )
     too_idle = f"max idle {job.max_idle} is too small (the earliest schedule idles {idle})"
     if not job.semantics.predecessor_clock:
         # The earliest schedule is the only one the compact model has: it is feasible without
         # the max idle exactly when it ends in time, and with more time exactly when it idles
         # within the max idle.
         def in_time() -> bool:
-            return latest <= job.time_available
+            return found.late == 0
 
         def idle_ok() -> bool:
             return job.max_idle is None or idle <= job.max_idle

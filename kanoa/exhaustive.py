@@ -52,7 +52,7 @@ from kanoa.instances import Mission, expand_mission
 from kanoa.orders import Orders, RouteCosts
 from kanoa.parts import Part, independent_parts, part_problem
 from kanoa.problem import Problem
-from kanoa.semantics import Job, Semantics, earliest_schedule, make_job
+from kanoa.semantics import Job, Semantics, earliest_schedule, lateness, make_job
 from kanoa.world import Distances
 
 DEFAULT_MAX_CANDIDATES = 5_000_000
@@ -637,7 +637,7 @@ def _score(job: Job, cache: Cache, limits: Limits, builder: str) -> tuple[float,
     schedule = earliest_schedule(job)
     if schedule is None:
         return None
-    if max((t[-1].end for t in schedule.values() if t), default=0) > job.time_available:
+    if lateness(job, schedule):
         return None
     idles = [sum(t.start - t.arrive for t in ts) for ts in schedule.values()]
     if job.max_idle is not None and max(idles, default=0) > job.max_idle:

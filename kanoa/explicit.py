@@ -178,6 +178,8 @@ class _Compact(_Steps):
     def __init__(self, job: Job) -> None:
         super().__init__(job)
         self.awaited = {i: k for k, i in enumerate(job.awaited)}
+        self.opens = {i: job.opens(i) for i in job.instances}
+        self.deadline = {i: job.deadline(i) for i in job.instances}
 
     def model(self, budget: _Budget | None = None) -> ExplicitModel:
         n = len(self.robots)
@@ -214,8 +216,11 @@ class _Compact(_Steps):
             if any(ends[self.awaited[p]] < 0 for p in self.preds[inst]):
                 continue
             arrivals = [clocks[q] + s.travel for q, _, s in partners]
-            start = max(arrivals + [ends[self.awaited[p]] for p in self.preds[inst]])
-            if any(start + s.duration > job.time_available for _, _, s in partners):
+            start = max(
+                [*arrivals, *(ends[self.awaited[p]] for p in self.preds[inst]), self.opens[inst]]
+            )
+            deadline = self.deadline[inst]
+            if any(start + s.duration > deadline for _, _, s in partners):
                 continue
             if job.max_idle is not None and any(
                 idles[q] + start - a > job.max_idle

@@ -33,7 +33,7 @@ from kanoa.cluster import Cluster, cluster_robots
 from kanoa.instances import Mission
 from kanoa.orders import Orders, RouteCosts
 from kanoa.problem import Problem
-from kanoa.semantics import Job, Semantics, earliest_schedule, make_job, robot_steps
+from kanoa.semantics import Job, Semantics, earliest_schedule, lateness, make_job, robot_steps
 from kanoa.world import Distances
 
 EXACT_STATES = 20_000  # most states of a robot's route programme before moves take over
@@ -65,9 +65,8 @@ def score(job: Job) -> Score | None:
     schedule = earliest_schedule(job)
     if schedule is None:
         return None
-    latest = max((t[-1].end for t in schedule.values() if t), default=0)
     idles = [sum(t.start - t.arrive for t in steps) for steps in schedule.values()]
-    excess = max(latest - job.time_available, 0) / max(job.time_available, 1)
+    excess = lateness(job, schedule)
     if job.max_idle is not None:
         excess += max(max(idles, default=0) - job.max_idle, 0) / max(job.max_idle, 1)
     return Score(excess, float(sum(idles)), job.travel_cost)

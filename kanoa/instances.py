@@ -24,6 +24,7 @@ class Instance:
     type: str
     location: str
     robots_needed: int
+    window: tuple[int, int] | None = None  # its mission task's `window [E, L]` (spec §7)
 
     @property
     def joint(self) -> bool:
@@ -144,12 +145,12 @@ def expand_mission(problem: Problem) -> Mission:
 def _expand_mission_task(problem: Problem, m: MissionTask) -> Node:
     task = problem.task[m.task]
     if isinstance(task, AtomicTask):
-        return _expand(problem, m.name, m.name, task.name, m.location, None)
+        return _expand(problem, m, m.name, task.name, m.location, None)
     overrides: tuple[str | None, ...] = m.locations or (None,) * len(task.subtasks)
     # `as specified` and the plain form keep the task's own locations; `at` imposes one.
     base = m.location if m.form in ("compound_at", "compound_at_but") else None
     children = tuple(
-        _expand(problem, m.name, f"{m.name}/{i}", sub, override or base, task.location)
+        _expand(problem, m, f"{m.name}/{i}", sub, override or base, task.location)
         for i, (sub, override) in enumerate(zip(task.subtasks, overrides, strict=True))
     )
     return Node(
@@ -164,7 +165,7 @@ def _expand_mission_task(problem: Problem, m: MissionTask) -> Node:
 
 def _expand(
     problem: Problem,
-    mission_task: str,
+    mission_task: MissionTask,
     node_id: str,
     name: str,
     imposed: str | None,
@@ -177,7 +178,9 @@ def _expand(
     if isinstance(task, AtomicTask):
         if location is None:
             raise problem.error(f"instance {node_id} ({name}) has no location")
-        instance = Instance(node_id, mission_task, name, location, task.robots_needed)
+        instance = Instance(
+            node_id, mission_task.name, name, location, task.robots_needed, mission_task.window
+        )
         return Node(node_id, name, location, instance=instance)
     assert isinstance(task, CompoundTask)
     children = tuple(

@@ -350,8 +350,15 @@ class _Builder:
                     loc, pos[f"locations[{i}]"] = self.name(inner)
                     locations.append(loc)
         criticality = description = None
+        window: tuple[int, int] | None = None
         for extra in tree.children[2:]:
-            if extra.data == "mission_criticality":
+            if extra.data == "mission_window":
+                (opens, pos["window.open"]), (closes, pos["window.close"]) = (
+                    self.integer(c) for c in extra.children
+                )
+                pos["window"] = Pos(extra.meta.line, extra.meta.column, "window")
+                window = (opens, closes)
+            elif extra.data == "mission_criticality":
                 criticality = self.name(extra.children[0])[0]
             else:
                 description = self.name(extra.children[0])[0]
@@ -363,6 +370,7 @@ class _Builder:
             tuple(locations) if locations is not None else None,
             criticality,
             description,
+            window,
             pos,
         )
 

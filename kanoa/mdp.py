@@ -67,7 +67,7 @@ NAMING = Naming(
         "{r}_recover",
         "{r}_wait",
     ),
-    ("end_{i}", "{i}_joint"),
+    ("end_{i}", "{i}_joint", "{i}_opens", "{i}_closes"),
     ("{r}_{i}_travel", "{r}_{i}_time", "{r}_{i}_p", "{r}_{i}"),
 )
 
@@ -132,10 +132,23 @@ class _Builder:
     def preds_done(self, inst: str) -> list[str]:
         return [f"{self.end(p)}>=0" for p in sorted(self.job.predecessors[inst])]
 
+    def opens(self, inst: str) -> str:
+        return f"{self.iid[inst]}_opens"
+
+    def deadline(self, inst: str) -> str:
+        """The time by which the instance must end: its window's close when that comes before
+        the time available (spec §7)."""
+        if self.job.deadline(inst) < self.job.time_available:
+            return f"{self.iid[inst]}_closes"
+        return "time_available"
+
     def start(self, inst: str) -> str:
-        """Compact encoding: the start time computed from partners and predecessors."""
+        """Compact encoding: the start time computed from partners, predecessors and the
+        window's opening."""
         terms = [self.arrival(q, self.job.step_of[q, inst][1]) for q in self.job.partners[inst]]
         terms += [self.end(p) for p in sorted(self.job.predecessors[inst])]
+        if self.job.opens(inst) > 0:
+            terms.append(self.opens(inst))
         return _max(terms)
 
     def step_start(self, r: str, inst: str) -> str:
@@ -147,7 +160,7 @@ class _Builder:
         out = []
         for q in self.job.partners[inst]:
             step = self.job.step_of[q, inst][1]
-            out.append(f"{start} + {self.const(q, step, 'time')} <= time_available")
+            out.append(f"{start} + {self.const(q, step, 'time')} <= {self.deadline(inst)}")
             if self.job.max_idle is not None and self.compact:
                 out.append(
                     f"{self.idle_var(q)} + ({start}) - ({self.arrival(q, step)}) <= max_idle"
@@ -177,6 +190,12 @@ class _Builder:
         ]
         if job.max_idle is not None:
             lines.append(f"const int max_idle = {job.max_idle}; // per robot")
+        for inst, (opens, closes) in job.windows.items():
+            lines.append(f"// {inst}: window [{opens}, {closes}]")
+            if opens > 0:
+                lines.append(f"const int {self.opens(inst)} = {opens};")
+            if job.deadline(inst) < job.time_available:
+                lines.append(f"const int {self.iid[inst]}_closes = {closes};")
         lines.append("")
         for rs in job.robots:
             lines.append(f"// {rs.robot}: from {rs.start}")
@@ -232,6 +251,8 @@ class _Builder:
                     f"!({self.end(p)}>=0 & {self.end(p)} <= {self.arrival(r, step)})"
                     for p in sorted(self.job.predecessors[inst])
                 ]
+                if self.job.opens(inst) > 0:
+                    why.append(f"{self.arrival(r, step)} < {self.opens(inst)}")
                 for q in self.job.partners[inst]:
                     if q == r:
                         continue
@@ -324,7 +345,9 @@ class _Builder:
                     kq, sq = job.step_of[q, inst]
                     guard.append(f"{self.order(q)}={kq}")
                     guard.append(f"{self.arrival(q, sq)} = {start}")
-            guard.append(f"{start} + {self.const(r, s, 'time')} <= time_available")
+            if job.opens(inst) > 0:
+                guard.append(f"{start} >= {self.opens(inst)}")
+            guard.append(f"{start} + {self.const(r, s, 'time')} <= {self.deadline(inst)}")
         end = f"{start} + {self.const(r, s, 'time')}"
         upd = [f"({self.order(r)}'={k + 1})", f"({self.clock(r)}'={end})"]
         if job.max_idle is not None and self.compact:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import matplotlib
@@ -61,13 +61,30 @@ def gantt_figure(
     joint: set[str],
     title: str = "",
     *,
+    windows: Mapping[str, tuple[int, int]] | None = None,
     metadata: dict[str, str] | None = None,
 ) -> None:
-    """Per robot: travel, idle and task bars labelled by instance; joint tasks highlighted.
+    """Per robot: travel, idle and task bars labelled by instance; joint tasks highlighted;
+    behind each step with a time window (spec §7: instance -> (opens, closes)) the window.
     `metadata`: text written into the file (savefig's), e.g. which command drew it."""
+    windows = windows or {}
     robots = [r for r, steps in plan.robots if steps]
     fig, ax = plt.subplots(figsize=(11, 0.7 * len(robots) + 1.6), constrained_layout=True)
     for y, (_, steps) in enumerate(reversed(plan.robots)):
+        # one bar per window on the robot's row (the instances of a mission task share one)
+        shown = dict.fromkeys(windows[s.instance] for s in steps if s.instance in windows)
+        for opens, closes in shown:
+            ax.barh(
+                y,
+                closes - opens,
+                left=opens,
+                height=0.8,
+                color="tab:green",
+                alpha=0.15,
+                edgecolor="tab:green",
+                linewidth=1,
+                zorder=0,
+            )
         for s in steps:
             if s.arrive > s.depart:
                 ax.barh(
@@ -102,16 +119,17 @@ def gantt_figure(
         or f"{plan.problem}: failure {o.failure_probability:.4f}, idle "
         f"{o.idle:g}, travel {o.travel:g}"
     )
-    handles = [
-        plt.Rectangle((0, 0), 1, 1, color=c, alpha=a)
-        for c, a in (("tab:gray", 0.6), ("gold", 1), ("tab:blue", 1), ("tab:orange", 1))
-    ]
+    kinds = [("tab:gray", 0.6, "travel"), ("gold", 1, "idle"), ("tab:blue", 1, "task")]
+    kinds.append(("tab:orange", 1, "joint task"))
+    if any(s.instance in windows for _, steps in plan.robots for s in steps):
+        kinds.append(("tab:green", 0.3, "time window"))
+    handles = [plt.Rectangle((0, 0), 1, 1, color=c, alpha=a) for c, a, _ in kinds]
     # below the axis label, with room made by the layout engine
     fig.legend(
         handles,
-        ["travel", "idle", "task", "joint task"],
+        [label for _, _, label in kinds],
         loc="outside lower center",
-        ncol=4,
+        ncol=len(kinds),
         fontsize=8,
     )
     ax.grid(axis="x", alpha=0.3)

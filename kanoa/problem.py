@@ -149,7 +149,8 @@ class MissionTask:
     """One line of the Mission section.
 
     ``location`` is the single ``at ID``; ``locations`` holds the per-subtask list of
-    ``at [...]`` or ``but [...]`` (None for a ``-`` entry).
+    ``at [...]`` or ``but [...]`` (None for a ``-`` entry); ``window`` is ``window [E, L]``
+    (spec §7): every instance of the task starts at or after E and ends at or before L.
     """
 
     name: str
@@ -159,6 +160,7 @@ class MissionTask:
     locations: tuple[str | None, ...] | None = None
     criticality: str | None = None
     description: str | None = None
+    window: tuple[int, int] | None = None
     pos: Mapping[str, Pos] = _positions()
 
 

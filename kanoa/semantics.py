@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cached_property
 
 from kanoa.allocate import Allocation
@@ -69,6 +69,19 @@ def semantics_named(name: str) -> Semantics:
         ) from None
 
 
+def check_supported(problem: Problem, semantics: Semantics) -> None:
+    """Raise the ProblemError of the first construct of the problem that the semantics has no
+    meaning for: time windows (spec §7) exist only under `kanoa`."""
+    if not semantics.predecessor_clock:
+        return
+    for m in problem.mission:
+        if m.window is not None:
+            raise problem.error(
+                f"window of {m.name}: time windows need the kanoa semantics, not {semantics.name}",
+                m.pos.get("window"),
+            )
+
+
 @dataclass(frozen=True)
 class Step:
     """One instance in a robot's order, with the times this robot needs for it."""
@@ -104,6 +117,18 @@ class Job:
     partners: Mapping[str, tuple[str, ...]]  # per instance, its robots in job robot order
     time_available: int
     max_idle: int | None
+    # per instance with a time window (spec §7): (opens, closes)
+    windows: Mapping[str, tuple[int, int]] = field(default_factory=dict)
+
+    def opens(self, instance: str) -> int:
+        """The earliest time the instance may start."""
+        window = self.windows.get(instance)
+        return window[0] if window else 0
+
+    def deadline(self, instance: str) -> int:
+        """The time by which each of the instance's robots must have ended it."""
+        window = self.windows.get(instance)
+        return min(window[1], self.time_available) if window else self.time_available
 
     @cached_property
     def instances(self) -> tuple[str, ...]:
@@ -144,10 +169,15 @@ def make_job(
     order = {r: k for k, r in enumerate(cluster.robots)}
     partners = {i: tuple(sorted(allocation.of[i], key=order.__getitem__)) for i in sorted(inside)}
     predecessors = {i: frozenset(p for p in mission.predecessors[i] if p in inside) for i in inside}
+    windows = {i: w for i in sorted(inside) if (w := mission.instance[i].window) is not None}
+    if windows:
+        check_supported(problem, semantics)
     time_available = problem.constraints.time_available
     if time_available is None:
-        # No limit given: every schedule without deadlock ends by the serial sum of all work.
-        time_available = sum(s.travel + s.duration for r in robots for s in r.steps)
+        # No limit given: every schedule without deadlock ends by the serial sum of all work
+        # after the last window opens.
+        latest_open = max((w[0] for w in windows.values()), default=0)
+        time_available = latest_open + sum(s.travel + s.duration for r in robots for s in r.steps)
     return Job(
         semantics,
         tuple(robots),
@@ -155,6 +185,7 @@ def make_job(
         partners,
         time_available,
         semantics.max_idle(problem),
+        windows,
     )
 
 
@@ -201,8 +232,9 @@ class Timing:
 
 def earliest_schedule(job: Job) -> dict[str, tuple[Timing, ...]] | None:
     """The earliest-start schedule of spec §4, with the job's time limits lifted: each step
-    starts once all its robots have arrived and its predecessors have ended (an instance ends
-    when its slowest robot does), each robot departs when its previous step ends. None when
+    starts once all its robots have arrived, its predecessors have ended (an instance ends
+    when its slowest robot does) and its window has opened (§7), each robot departs when its
+    previous step ends. None when
     the orders wait on each other (a deadlock). Under `kanoa` it is optimal for every objective;
     the `kanoa-2022` ordered guard makes schedules depend on the firing order instead."""
     position = dict.fromkeys((r.robot for r in job.robots), 0)
@@ -225,7 +257,9 @@ def earliest_schedule(job: Job) -> dict[str, tuple[Timing, ...]] | None:
             ):
                 continue
             arrivals = {q: free[q] + job.step_of[q, inst][1].travel for q in partners}
-            start = max([*arrivals.values(), *(ended[p] for p in job.predecessors[inst])])
+            start = max(
+                [*arrivals.values(), *(ended[p] for p in job.predecessors[inst]), job.opens(inst)]
+            )
             for q in partners:
                 end = start + job.step_of[q, inst][1].duration
                 out[q].append(Timing(arrivals[q], start, end))
@@ -237,3 +271,28 @@ def earliest_schedule(job: Job) -> dict[str, tuple[Timing, ...]] | None:
         if not fired:
             return None
     return {r: tuple(t) for r, t in out.items()}
+
+
+def lateness(job: Job, schedule: Mapping[str, Sequence[Timing]]) -> float:
+    """How far the schedule's latest end exceeds its deadline (the time available, or the
+    step's window if it closes earlier), relative to that deadline; 0 when every step is in
+    time."""
+    late = 0.0
+    for r in job.robots:
+        for step, t in zip(r.steps, schedule[r.robot], strict=True):
+            deadline = job.deadline(step.instance)
+            if t.end > deadline:
+                late = max(late, (t.end - deadline) / max(deadline, 1))
+    return late
+
+
+def missed_window(job: Job, schedule: Mapping[str, Sequence[Timing]]) -> tuple[str, int] | None:
+    """The windowed instance the schedule ends furthest past its window's close (and that
+    end), if any does."""
+    worst: tuple[int, str, int] | None = None
+    for r in job.robots:
+        for step, t in zip(r.steps, schedule[r.robot], strict=True):
+            window = job.windows.get(step.instance)
+            if window and t.end > window[1] and (worst is None or t.end - window[1] > worst[0]):
+                worst = (t.end - window[1], step.instance, t.end)
+    return None if worst is None else (worst[1], worst[2])

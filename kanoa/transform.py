@@ -63,6 +63,26 @@ def set_robots_needed(problem: Problem, needed: Mapping[str, int]) -> Problem:
     return replace(problem, tasks=tasks)
 
 
+def set_window_widths(problem: Problem, names: Iterable[str] | None, width: int) -> Problem:
+    """The problem where each named mission task's window (default: every window of the
+    mission, copies' included) closes `width` after it opens (spec §7)."""
+    if width < 1:
+        raise TransformError(f"window width {width}: a window needs a width of at least 1")
+    windowed = [m.name for m in problem.mission if m.window is not None]
+    chosen = set(windowed if names is None else names)
+    if not windowed and names is None:
+        raise TransformError("the mission has no time window to widen")
+    for name in sorted(chosen - set(windowed)):
+        raise TransformError(f"mission task {name!r} has no time window to widen")
+    mission = tuple(
+        replace(m, window=(m.window[0], m.window[0] + width))
+        if m.window is not None and m.name in chosen
+        else m
+        for m in problem.mission
+    )
+    return replace(problem, mission=mission)
+
+
 def chain(problem: Problem, names: Iterable[str], depth: int) -> Problem:
     """Mission task m of type T (for each name) becomes T done `depth` times in a row, as
     ``T_chain<k> = subtasks [T, T_chain<k-1>] ordered`` (``T_chain1`` = T); depth 1 changes

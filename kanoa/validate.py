@@ -318,6 +318,25 @@ def _constraint_values(problem: Problem) -> Iterator[ProblemError]:
     for limit in c.task_limits:
         if limit.limit < 0:
             yield problem.error(f"negative task limit {limit.limit}", limit.pos.get("limit"))
+    for m in problem.mission:
+        if m.window is None:
+            continue
+        opens, closes = m.window
+        if opens < 0:
+            yield problem.error(
+                f"window [{opens}, {closes}] of {m.name} opens before time 0",
+                m.pos.get("window.open"),
+            )
+        elif closes < opens:
+            yield problem.error(
+                f"inverted window [{opens}, {closes}] of {m.name}: it closes before it opens",
+                m.pos.get("window.close"),
+            )
+        elif closes == opens:
+            yield problem.error(
+                f"empty window [{opens}, {closes}] of {m.name}: no task fits in it",
+                m.pos.get("window.close"),
+            )
 
 
 def _capabilities(problem: Problem) -> Iterator[ProblemError]:

@@ -6,7 +6,8 @@ each robot starts at its start location at time 0 and works through its steps in
     depart = end of the robot's previous step (0 for its first)
     arrive = depart + step.travel
     start  = max(arrive of every robot of the instance,          -- joint: one common start
-                 end of every predecessor instance)              -- ordered compound tasks
+                 end of every predecessor instance,              -- ordered compound tasks
+                 E of the instance's window [E, L])              -- time windows (spec §7)
     end    = start + step.duration        (per robot: durations may differ)
 
 where an instance's end is the latest end over its robots. An instance can be scheduled once
@@ -16,10 +17,10 @@ schedule (the order in which ready instances are taken does not matter: each sta
 only on values fixed before). If some robot still has steps left, the robots wait on each
 other in a cycle: deadlock, no schedule.
 
-Feasible iff no deadlock, every end <= job.time_available and, with job.max_idle set, every
-robot's idle (sum of start - arrive) <= job.max_idle. Consecutive groups are a rule about the
-orders, not about times; the oracle takes the orders as they are (the plan validator checks
-them).
+Feasible iff no deadlock, every end <= job.time_available and <= L of its window, and, with
+job.max_idle set, every robot's idle (sum of start - arrive) <= job.max_idle. Consecutive
+groups are a rule about the orders, not about times; the oracle takes the orders as they are
+(the plan validator checks them).
 """
 
 from __future__ import annotations
@@ -38,6 +39,7 @@ Timing = tuple[str, int, int, int, int]
 DEADLOCK = "deadlock"
 TIME_AVAILABLE = "time available"
 MAX_IDLE = "max idle"
+WINDOW = "window"
 
 
 @dataclass(frozen=True)
@@ -91,7 +93,8 @@ def earliest_schedule(job: Job) -> Schedule:
                 continue
             steps = {r: orders[r][position[r]] for r in robots}
             arrive = {r: clock[r] + steps[r].travel for r in robots}
-            start = max([*arrive.values(), *(ended[p] for p in preds)])
+            window = job.windows.get(inst)
+            start = max([*arrive.values(), *(ended[p] for p in preds), window[0] if window else 0])
             latest = start
             for r in robots:
                 end = start + steps[r].duration
@@ -121,6 +124,14 @@ def earliest_schedule(job: Job) -> Schedule:
     ]
     if late:
         return result(TIME_AVAILABLE, "; ".join(late))
+    missed = [
+        f"{r} ends {i} at {end} > {job.windows[i][1]}"
+        for r, seq in timings.items()
+        for i, _, _, _, end in seq
+        if i in job.windows and end > job.windows[i][1]
+    ]
+    if missed:
+        return result(WINDOW, "; ".join(missed))
     if job.max_idle is not None:
         idle_robots = [
             f"{r} idles {total} > {job.max_idle}"

@@ -102,6 +102,7 @@ def plan_violations(
         for x in dict.fromkeys(names):
             holders[x].append(r)
     c = problem.constraints
+    windows = {m.name: m.window for m in problem.mission if m.window is not None}
     for inst in mission.instances:
         robots = holders[inst.id]
         if len(robots) != inst.robots_needed:
@@ -168,6 +169,12 @@ def plan_violations(
                     out.append(f"end: {where} ends at {end}, expected {start} + {duration}")
             if c.time_available is not None and end > c.time_available:
                 limits_broken.append(f"time available: {where} ends at {end} > {c.time_available}")
+            window = windows.get(inst.mission_task)
+            if window is not None:  # spec §7: opening is a rule of the schedule, closing a limit
+                if start < window[0]:
+                    out.append(f"window: {where} starts at {start} before {window[0]}")
+                if end > window[1]:
+                    limits_broken.append(f"window: {where} ends at {end} > {window[1]}")
             idle += start - arrive
             here, previous_end = inst.location, end
         if c.max_idle is not None and idle > c.max_idle:

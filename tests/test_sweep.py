@@ -46,7 +46,8 @@ def sweep_of(tmp_path: Path, text: str, name: str = "s.yaml") -> list[Variant]:
 
 
 @pytest.mark.parametrize(
-    ("file", "count"), [("smoke.yaml", 4), ("paper.yaml", 18), ("scaling.yaml", 32)]
+    ("file", "count"),
+    [("smoke.yaml", 4), ("paper.yaml", 18), ("scaling.yaml", 32), ("windows.yaml", 10)],
 )
 def test_shipped_sweeps_expand_to_valid_uniquely_named_variants(file: str, count: int) -> None:
     variants = expand(load_sweep(SWEEPS / file))
@@ -249,6 +250,23 @@ variants: [{{name: c, axes: {{chain_depth: {{mission: [m1, m3], values: [1, 3]}}
     assert m.predecessors["m3/1/0/0"] == {"m3/0/0", "m3/0/1/0", "m3/0/1/1"}
 
 
+def test_window_width_widens_the_windows_and_their_copies(tmp_path: Path) -> None:
+    [v4, v10] = sweep_of(
+        tmp_path,
+        f"""
+problem: {PROBLEMS / "hospital-meals.mydsl"}
+variants:
+  - name: lunch
+    axes: {{tasks: {{replicate: [2], mission: [m7]}}, window_width: [4, 10]}}
+""",
+    )
+    windows = {m.name: m.window for m in v4.problem.mission if m.window}
+    assert windows == {"m4": (0, 4), "m7": (40, 44), "m8": (40, 44), "m7_2": (40, 44)}
+    assert {m.name: m.window for m in v10.problem.mission if m.window}["m7_2"] == (40, 50)
+    assert v4.name == "lunch-tasks2-window4-s1"
+    assert v4.params["axes"]["window_width"] == {"mission": None, "width": 4}
+
+
 def load_sweep_problem() -> tuple:
     from kanoa.language import parse_file
 
@@ -399,6 +417,7 @@ def at(text: str) -> tuple[str, int, int]:
 
 H = str(HOSPITAL)
 W = str(WAREHOUSE)
+M = str(PROBLEMS / "hospital-meals.mydsl")
 BAD = [
     (f"problem: {H}\n«populaton»: 3\n", "unknown key 'populaton' (expected one of: name,"),
     (
@@ -504,6 +523,18 @@ BAD = [
     (
         f"problem: {H}\naxes: {{robots: {{clone: [r1, «r7»], times: [2]}}}}\n",
         "unknown robot 'r7' in axes.robots.clone for variant 'hospital'",
+    ),
+    (
+        f"problem: {H}\naxes: {{window_width: [«5»]}}\n",
+        "window_width: the mission has no time window to widen",
+    ),
+    (
+        f"problem: {M}\naxes: {{window_width: {{mission: [m7, m1], values: [«5»]}}}}\n",
+        "window_width: mission task 'm1' has no time window to widen",
+    ),
+    (
+        f"problem: {M}\naxes: {{window_width: {{mission: [m7, «m9»], values: [5]}}}}\n",
+        "unknown mission task 'm9' in axes.window_width.mission for variant 'hospital-meals'",
     ),
     (
         f"problem: {W}\naxes: {{chain_depth: [1, «2»]}}\n",

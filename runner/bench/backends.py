@@ -19,19 +19,20 @@ from rich.table import Table
 from runner.bench.targets import ROOT
 from runner.report.compare import variant_family
 
-TARGET = 1.10  # dask / local, per variant
+TARGET = 1.10  # dask / loky, per variant (issue 15)
 
 
-def backends(mark: Any, runs: int = 3) -> Table:
+def backends(mark: Any, runs: int = 4) -> Table:
     """Per variant family of sweeps/paper.yaml: median seconds under loky and under a local
     dask cluster (2 workers, 1 thread each), and their ratio; `mark(name, met)` records the
-    target."""
+    target of each variant."""
     from runner.execute import local_dask_cluster, run_sweep
     from runner.sweep import expand, load_sweep
 
     variants = expand(load_sweep(ROOT / "sweeps" / "paper.yaml"))
     quiet = Console(file=io.StringIO())
     seconds: dict[tuple[str, str], list[float]] = {}
+    cpu: dict[tuple[str, str], list[float]] = {}
     with tempfile.TemporaryDirectory() as tmp, local_dask_cluster(2) as cluster:
         for k in range(runs):
             for backend in ("loky", "dask"):
@@ -48,16 +49,18 @@ def backends(mark: Any, runs: int = 3) -> Table:
                 failed = [o.variant for o in summary.outcomes if o.status != "ok"]
                 assert not failed, f"paper.yaml variants failed under {backend}: {failed}"
                 for o in summary.outcomes:
-                    seconds.setdefault((variant_family(o.variant), backend), []).append(o.seconds)
+                    key = variant_family(o.variant), backend
+                    seconds.setdefault(key, []).append(o.seconds)
+                    cpu.setdefault(key, []).append(o.cpu_seconds or 0.0)
     t = Table(
         title=f"sweeps/paper.yaml under loky and dask (2 workers, recording on, {runs} runs "
-        f"each, alternating): median and range of each variant's seconds, and the ratios of "
-        f"the medians and of the fastest runs (the least disturbed); target: dask <= "
-        f"{TARGET:.2f}x loky over all variants (the geometric mean of the medians' ratios: one "
-        "variant's moves by 10-30% from run to run on this machine)",
+        f"each, alternating): median and range of each variant's seconds (its process, from "
+        f"start to last message), the ratios of the medians, of the fastest runs and of the "
+        f"median CPU seconds of the variant's process; target: dask <= {TARGET:.2f}x loky for "
+        "every variant (the ratio of the medians)",
         title_justify="left",
     )
-    for col in ("variant", "loky", "dask", "dask / loky", "fastest", ""):
+    for col in ("variant", "loky", "dask", "dask / loky", "fastest", "cpu", ""):
         t.add_column(col, justify="left" if col == "variant" else "right")
     ratios = []
     for family in dict.fromkeys(f for f, _ in seconds):
@@ -65,11 +68,17 @@ def backends(mark: Any, runs: int = 3) -> Table:
         ratio = statistics.median(dask) / statistics.median(local)
         ratios.append(ratio)
         fastest = min(dask) / min(local)
-        t.add_row(family, _spread(local), _spread(dask), f"{ratio:.2f}x", f"{fastest:.2f}x", "")
-    overall = statistics.geometric_mean(ratios)
-    t.add_row(
-        "all", "", "", f"{overall:.2f}x", "", mark("dask / loky (all variants)", overall <= TARGET)
-    )
+        on_cpu = statistics.median(cpu[family, "dask"]) / statistics.median(cpu[family, "loky"])
+        t.add_row(
+            family,
+            _spread(local),
+            _spread(dask),
+            f"{ratio:.2f}x",
+            f"{fastest:.2f}x",
+            f"{on_cpu:.2f}x",
+            mark(f"dask / loky ({family})", ratio <= TARGET),
+        )
+    t.add_row("all (geometric mean)", "", "", f"{statistics.geometric_mean(ratios):.2f}x")
     return t
 
 

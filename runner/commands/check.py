@@ -8,11 +8,10 @@ from rich.console import Console
 from rich.table import Table
 
 from kanoa.allocate import allocation_rules, allocations, count_allocations
-from kanoa.candidacy import out_of_time
+from kanoa.candidacy import unmeetable
 from kanoa.cluster import cluster_robots
 from kanoa.instances import Mission, expand_mission
 from kanoa.problem import AtomicTask, Problem
-from kanoa.semantics import SEMANTICS
 from kanoa.world import Distances, distances, needed_pairs
 from runner.commands.problem_file import read_problem
 
@@ -26,7 +25,9 @@ def check_summary(
     problem = read_problem(path, errors or console)
     mission = expand_mission(problem)
     table = distances(problem, needed_pairs(problem, mission.sites), seed=seed)
-    _check_time_available(problem, mission, table)
+    error = unmeetable(problem, mission, table)
+    if error is not None:
+        raise error
     for part in (
         _locations(problem),
         _robots(problem),
@@ -41,35 +42,6 @@ def check_summary(
         f"[bold green]ok[/]: {problem.file}: {len(problem.locations)} locations, "
         f"{len(problem.robots)} robots, {len(problem.tasks)} task types, "
         f"{len(mission.instances)} instances ({len(mission.joint)} joint)"
-    )
-
-
-def _check_time_available(problem: Problem, mission: Mission, table: Distances) -> None:
-    """A time available that no plan can meet is an error at its line: some instance that too
-    few robots can reach and finish by then, under every semantics (kanoa.candidacy's bound)."""
-    rules = allocation_rules(problem, mission)
-    late = [
-        {x.instance: x for x in out_of_time(problem, mission, table, s, rules)}
-        for s in SEMANTICS.values()
-    ]
-    everywhere = [x for x in late[0].values() if all(x.instance in other for other in late[1:])]
-    if not everywhere:
-        return
-    x, c = everywhere[0], problem.constraints
-    needs = f"{x.needed} robots" if x.needed > 1 else "a robot"
-    why = (
-        f"no robot that may do it can reach {mission.instance[x.instance].location}"
-        if x.first is None
-        else f"{x.in_time} can (the first to finish is {x.first}, at {x.end})"
-        if x.needed > 1
-        else f"the first to finish is {x.first}, at {x.end}"
-    )
-    n = len(everywhere) - 1
-    more = f" (and {n} more instance{'s' if n > 1 else ''})" if n else ""
-    raise problem.error(
-        f"time available {c.time_available}: no plan can meet it: {x.instance} needs {needs} "
-        f"finishing by then; {why}{more}",
-        c.pos.get("time_available"),
     )
 
 
@@ -124,20 +96,25 @@ def _task_types(problem: Problem) -> Table:
 
 def _instances(mission: Mission) -> Table:
     t = Table(title="Task instances", title_justify="left")
-    for col in ("instance", "type", "location", "robots", "after", "consecutive with"):
+    windows = any(inst.window for inst in mission.instances)
+    columns = ("instance", "type", "location", "robots", "after", "consecutive with")
+    for col in (*columns, "window") if windows else columns:
         t.add_column(col, justify="right" if col == "robots" else "left")
     group = {i: g for g in mission.consecutive_groups for i in g}
     for inst in mission.instances:
         robots = f"{inst.robots_needed} joint" if inst.joint else str(inst.robots_needed)
         others = [i for i in group.get(inst.id, ()) if i != inst.id]
-        t.add_row(
+        row = [
             inst.id,
             inst.type,
             inst.location,
             robots,
             ", ".join(sorted(mission.predecessors[inst.id])),
             ", ".join(others),
-        )
+        ]
+        if windows:
+            row.append(f"[{inst.window[0]}, {inst.window[1]}]" if inst.window else "")
+        t.add_row(*row)
     return t
 
 

@@ -11,7 +11,7 @@ from rich.table import Table
 from kanoa.check import PROPERTIES_TEXT
 from kanoa.evaluate import Evaluation, evaluate
 from kanoa.instances import expand_mission
-from kanoa.semantics import semantics_named
+from kanoa.semantics import check_supported, semantics_named
 from kanoa.world import distances, needed_pairs
 from runner.commands.orders_file import read_orders
 from runner.commands.problem_file import read_problem
@@ -40,6 +40,7 @@ def evaluate_command(
     problem = read_problem(problem_path, errors)
     mission = expand_mission(problem)
     sem = semantics_named(semantics)
+    check_supported(problem, sem)
     allocation, orders = read_orders(orders_path, problem, mission, sem)
     table = distances(problem, needed_pairs(problem, mission.sites))
     folder = (

@@ -15,6 +15,7 @@ from rich.table import Table
 
 from kanoa.allocate import allocation_rules
 from kanoa.allocate import allocations as draw_allocations
+from kanoa.candidacy import unmeetable
 from kanoa.copies import disjoint_copies
 from kanoa.evaluate import Limits, evaluate
 from kanoa.exhaustive import DEFAULT_MAX_CANDIDATES, TooManyCandidates, exact_front
@@ -25,7 +26,7 @@ from kanoa.plots import gantt_figure, pareto_figure
 from kanoa.problem import Problem, ProblemError
 from kanoa.quality import quality
 from kanoa.search import GenerationStats, SearchResult, Settings, search, sized_settings
-from kanoa.semantics import Semantics, semantics_named
+from kanoa.semantics import Semantics, check_supported, semantics_named
 from kanoa.world import Distances, distances, needed_pairs
 from runner.commands.problem_file import read_problem
 from runner.files import OutputFolder, OutputKind
@@ -82,7 +83,11 @@ def solve_command(
     front_file = read_front(reference) if reference else None  # a bad file before the search
     mission = expand_mission(problem)
     sem = semantics_named(semantics)
+    check_supported(problem, sem)
     table = distances(problem, needed_pairs(problem, mission.sites))
+    missed = unmeetable(problem, mission, table, windows_only=True)
+    if missed is not None:  # a window no plan can meet is a defect of the file (spec §7)
+        raise missed
     c = problem.constraints
     sized_population, sized_generations = sized_settings(problem, mission)
     settings = Settings(
@@ -388,7 +393,8 @@ def _write(
     pareto_figure(front, feasible, folder / "pareto.png", title=f"{problem.name}: Pareto front")
     best = next((p for p in plans if p is not None), None)
     if best is not None:
-        gantt_figure(best, folder / "gantt.png", set(mission.joint))
+        windows = {i.id: i.window for i in mission.instances if i.window}
+        gantt_figure(best, folder / "gantt.png", set(mission.joint), windows=windows)
     content = summary(problem, result)
     if judged is not None:
         content["quality"] = judged

@@ -28,18 +28,23 @@ Emit = Callable[[str, dict[str, Any]], None]  # a message of the variant: topic,
 
 def pipeline(variant: Variant, emit: Emit) -> None:
     """Distances, search, plans of the front; every step reported through `emit`."""
+    from kanoa.candidacy import unmeetable
     from kanoa.evaluate import evaluate
     from kanoa.instances import expand_mission
     from kanoa.quality import Point, quality
     from kanoa.search import search
-    from kanoa.semantics import semantics_named
+    from kanoa.semantics import check_supported, semantics_named
     from kanoa.world import distances, needed_pairs
 
     problem = variant.problem
     semantics = semantics_named(variant.semantics)
+    check_supported(problem, semantics)
     start = time.perf_counter()
     mission = expand_mission(problem)
     table = distances(problem, needed_pairs(problem, mission.sites))
+    missed = unmeetable(problem, mission, table, windows_only=True)
+    if missed is not None:
+        raise missed
     emit("/distances", distances_message(table))
     emit("/timing", {"stage": "distances", "seconds": time.perf_counter() - start})
     models: set[str] = set()

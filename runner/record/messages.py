@@ -43,7 +43,11 @@ def problem_to_json(problem: Any) -> dict[str, Any]:
         "obstacles": _plain(problem.obstacles),
         "tasks": tasks,
         "robots": _plain(problem.robots),
-        "mission": _plain(problem.mission),
+        # a window only where there is one: problems without keep the messages they had
+        "mission": [
+            {k: v for k, v in _plain(m).items() if k != "window" or v is not None}
+            for m in problem.mission
+        ],
         "constraints": _plain(problem.constraints),
     }
 
@@ -128,6 +132,7 @@ def problem_from_json(data: Mapping[str, Any], file: str = "<recorded>") -> Prob
                 None if m["locations"] is None else tuple(m["locations"]),
                 m["criticality"],
                 m["description"],
+                tuple(m["window"]) if "window" in m else None,
             )
             for m in data["mission"]
         ),

@@ -170,7 +170,14 @@ PROBLEM = _object(
                     },
                     "criticality": _nullable(_STR),
                     "description": _nullable(_STR),
-                }
+                    "window": {
+                        "type": "array",
+                        "items": _INT,
+                        "minItems": 2,
+                        "maxItems": 2,
+                    },
+                },
+                optional=("window",),
             ),
         },
         "constraints": _object(

@@ -17,6 +17,7 @@ from runner.replay.show import (
     find_model,
     front_plan,
     plan_table,
+    recorded_windows,
 )
 
 # ---- the command
@@ -85,7 +86,7 @@ def replay_command(args: argparse.Namespace, console: Console, errors: Console) 
                 f"{run.path.name}, front point {args.plan}: failure probability "
                 f"{o.failure_probability:.4f}, idle {o.idle:g}, travel {o.travel:g}"
             )
-            draw_plan(plan, out, title)
+            draw_plan(plan, out, title, recorded_windows(run, plan))
             console.print(plan_table(plan))
             _line(console, f"plan {args.plan} drawn in {out}")
             return 0

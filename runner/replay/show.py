@@ -212,7 +212,23 @@ def check_plan_out(out: Path) -> None:
         raise ReplayError(out, "exists and was not written by kanoa replay; give another --out")
 
 
-def draw_plan(plan: Plan, out: Path, title: str) -> Path:
+def recorded_windows(run: Run, plan: Plan) -> dict[str, tuple[int, int]]:
+    """The time windows of the plan's instances, from the run's /problem message (an
+    instance's id starts with its mission task's name, which holds no '/')."""
+    logged = run["/problem"]
+    mission = logged[0]["problem"]["mission"] if logged else []
+    by_task = {m["name"]: tuple(m["window"]) for m in mission if m.get("window")}
+    return {
+        s.instance: by_task[s.instance.split("/")[0]]
+        for _, steps in plan.robots
+        for s in steps
+        if s.instance.split("/")[0] in by_task
+    }
+
+
+def draw_plan(
+    plan: Plan, out: Path, title: str, windows: dict[str, tuple[int, int]] | None = None
+) -> Path:
     """The plan as a Gantt chart PNG at `out` (once check_plan_out allows it), written beside
     it and renamed into place, marked as drawn by --plan; nothing is left when it fails."""
     from kanoa.plots import gantt_figure  # matplotlib, only for this mode
@@ -224,7 +240,9 @@ def draw_plan(plan: Plan, out: Path, title: str) -> Path:
             # found before the work.
             with replacing(out) as tmp:
                 metadata = {"Software": PLAN_SOFTWARE, "Title": title}
-                gantt_figure(plan, tmp, joint_instances(plan), title, metadata=metadata)
+                gantt_figure(
+                    plan, tmp, joint_instances(plan), title, windows=windows, metadata=metadata
+                )
         except OSError as e:
             raise ReplayError(out, f"cannot write in {out.parent}: {e.strerror or e}") from None
     return out

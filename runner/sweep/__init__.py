@@ -66,17 +66,21 @@ Axes: each axis is a list of values; a variant expands into one problem per comb
     ``T_chain<k> = subtasks [T, T_chain<k-1>] ordered: true`` (``T_chain1`` = T). Instances
     become ``m/0/...`` (first T), ``m/1/0/...`` (second), ...; d = 1 leaves m alone. Mission
     tasks with per-subtask locations (``at [..]``, ``but [..]``) cannot be chained.
+``window_width: [5, 10, 20]`` or ``{mission: [m7], values: [5, 10]}``
+    width w gives each listed mission task's time window (default: every window of the
+    variant's mission, its copies' included) the close E + w, where E is where it opens; a
+    listed task without a window is an error.
 ``combine: product | zip | [[tasks, robots], time_available]``
     product (default) of all axes; zip: all axes advance together (same length); a list of
     groups: the axes of a group are zipped, the groups (and any axis not listed) multiplied.
 
 Within a variant, edits apply in this order: mission and robots subsets, the constraint edits,
-then the axes chain_depth, tasks, robots, robots_needed, time_available, max_idle. Constraints of
-the problem that name a removed mission task or robot are dropped; copies and clones get no
-``allocate`` lines. Each combination is validated (``kanoa.validate``); a defect of the edited
-problem is reported at the sweep key that made it (``robots``, the axis value, ...) with the
-problem's own message. Each combination is then repeated per seed, in order: variants,
-combinations (first axis or group slowest), seeds.
+then the axes chain_depth, tasks, window_width, robots, robots_needed, time_available,
+max_idle. Constraints of the problem that name a removed mission task or robot are dropped;
+copies and clones get no ``allocate`` lines. Each combination is validated
+(``kanoa.validate``); a defect of the edited problem is reported at the sweep key that made it
+(``robots``, the axis value, ...) with the problem's own message. Each combination is then
+repeated per seed, in order: variants, combinations (first axis or group slowest), seeds.
 
 The edits themselves are kanoa/transform.py's (usable without a sweep file).
 

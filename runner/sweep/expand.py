@@ -19,6 +19,7 @@ from kanoa.problem import (
     ProblemError,
 )
 from kanoa.search import Settings, sized_settings
+from kanoa.semantics import check_supported, semantics_named
 from kanoa.transform import (
     Edit,
     PlaceError,
@@ -26,6 +27,7 @@ from kanoa.transform import (
     chain,
     set_constraints,
     set_robots_needed,
+    set_window_widths,
 )
 from kanoa.validate import validate
 from runner.sweep.doc import _Doc, _label
@@ -41,7 +43,16 @@ from runner.sweep.model import (
 
 # Axes apply in this order whatever their order in the file: chains before copies (copies carry
 # the chain), clones before robots_needed (the count of capable robots includes clones).
-_APPLY_ORDER = ("chain_depth", "tasks", "robots", "robots_needed", "time_available", "max_idle")
+# Windows are widened after the copies, which carry their originals' windows.
+_APPLY_ORDER = (
+    "chain_depth",
+    "tasks",
+    "window_width",
+    "robots",
+    "robots_needed",
+    "time_available",
+    "max_idle",
+)
 _TAG = {
     "tasks": "tasks",
     "robots": "robots",
@@ -49,6 +60,7 @@ _TAG = {
     "max_idle": "idle",
     "robots_needed": "need",
     "chain_depth": "depth",
+    "window_width": "window",
 }
 _DEFAULT_ALLOCATIONS = 30  # pool: allocations drawn when neither sweep nor problem says
 
@@ -137,6 +149,7 @@ def _expand_spec(doc: _Doc, sweep: Sweep, spec: VariantSpec) -> list[Variant]:
                     else hashlib.sha256(Path(spec.reference).read_bytes()).hexdigest()
                 )
             settings = settings_of(search, seed)
+            check_supported(problem, semantics_named(search["semantics"]))
             out.append(
                 Variant(
                     name=f"{name}-s{seed}",
@@ -230,6 +243,16 @@ def _apply_axis(doc: _Doc, spec: VariantSpec, edit: Edit, axis: Axis, k: int) ->
             return edit.with_problem(chain(p, names, value)), {
                 "mission": list(names),
                 "depth": value,
+            }
+        if axis.kind == "window_width":
+            names = axis.options.get("mission")
+            if names is not None:
+                mission = [m.name for m in p.mission]
+                _known(doc, names, mission, (*axis.path, "mission"), "mission task", spec)
+            widened = set_window_widths(p, names, value)
+            return edit.with_problem(widened), {
+                "mission": None if names is None else list(names),
+                "width": value,
             }
         if axis.kind == "robots_needed":
             types = _joint_types(doc, spec, p, axis, k)

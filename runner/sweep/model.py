@@ -61,7 +61,15 @@ SEARCH_KEYS = (
 )
 LIMIT_KEYS = ("time", "memory")
 CONSTRAINT_KEYS = ("time_available", "max_idle", "robots_needed", "all_deployed", "min_success")
-AXES = ("tasks", "robots", "time_available", "max_idle", "robots_needed", "chain_depth")
+AXES = (
+    "tasks",
+    "robots",
+    "time_available",
+    "max_idle",
+    "robots_needed",
+    "chain_depth",
+    "window_width",
+)
 AXIS_KEYS = ("combine", *AXES)
 _SAFE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]*\Z")
 # numpy's generators (pymoo's search) take seeds in 0..2**32-1 only, as `kanoa solve --seed`.

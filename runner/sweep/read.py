@@ -431,7 +431,8 @@ def _axis(doc: _Doc, kind: str, value: Any, path: YamlPath) -> Axis:
     elif kind in ("time_available", "max_idle"):
         key = ""
         values = doc.integers(value, path, 1 if kind == "time_available" else 0)
-    else:  # robots_needed, chain_depth: a list of values, or a mapping naming what they apply to
+    else:  # robots_needed, chain_depth, window_width: a list of values, or a mapping naming
+        # what they apply to
         target = "tasks" if kind == "robots_needed" else "mission"
         if isinstance(value, dict):
             spec = doc.mapping(value, path, (target, "values"), required=("values",))

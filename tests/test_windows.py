@@ -1,0 +1,269 @@
+"""Time windows (spec §7): the language, the earliest schedule, the models and the search.
+
+The oracle (tests/oracle.py) and the plan validator (tests/plan_rules.py) read windows
+straight from the spec; the compact PRISM model, the explicit generator, the blocked-idle
+encoding and the earliest schedule must all agree with them on random jobs with random windows.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import pytest
+from hypothesis import HealthCheck, assume, event, given, settings
+from hypothesis import strategies as st
+from jobs import jobs_of
+from oracle import earliest_schedule as oracle_schedule
+from plan_rules import plan_violations
+from strategies import small_problems
+from test_exhaustive import _same, brute_force
+
+from kanoa.allocate import all_allocations, count_allocations
+from kanoa.check import check_cluster, check_explicit
+from kanoa.evaluate import Limits, diagnosis, evaluate
+from kanoa.exhaustive import TooManyCandidates, exact_front
+from kanoa.explicit import explicit_model
+from kanoa.instances import expand_mission
+from kanoa.language import parse
+from kanoa.mdp import build_mdp, robot_ids
+from kanoa.plan import steps_from_path
+from kanoa.problem import Problem, ProblemError
+from kanoa.search import Settings, search
+from kanoa.semantics import KANOA, KANOA_2022, Job, check_supported, earliest_schedule
+from kanoa.world import distances, needed_pairs
+
+PROBLEM = """ProblemSpecification {
+WorldModel:
+    base: (x 0 y 0)
+    ward: (x 3 y 4)
+TasksModel:
+    serve: 1 robots needed
+    lift: 2 robots needed
+RobotsModel: robots:
+    r1: at initial location base has velocity 1 can do (
+        serve - time required: 2, success probability: 0.9,
+        lift - time required: 1, success probability: 0.95)
+    r2: at initial location base has velocity 1 can do (
+        serve - time required: 3, success probability: 0.99,
+        lift - time required: 1, success probability: 0.95)
+Mission:
+    m1: atomic task serve at ward WINDOW
+    m2: atomic task lift at ward
+time available: 40
+}
+"""
+
+
+def windowed(window: str) -> Problem:
+    return parse(PROBLEM.replace("WINDOW", window), "meal.mydsl")
+
+
+def test_a_window_is_read_with_its_position() -> None:
+    p = windowed("window [20, 30]")
+    m1 = p.mission[0]
+    assert m1.window == (20, 30)
+    assert (m1.pos["window"].line, m1.pos["window.open"].token) == (16, "20")
+    assert expand_mission(p).instance["m1"].window == (20, 30)
+    assert windowed("").mission[0].window is None
+
+
+@pytest.mark.parametrize(
+    ("window", "message"),
+    [
+        ("window [-1, 30]", "meal.mydsl:16:43: window [-1, 30] of m1 opens before time 0"),
+        (
+            "window [30, 20]",
+            "meal.mydsl:16:47: inverted window [30, 20] of m1: it closes before it opens",
+        ),
+        ("window [20, 20]", "meal.mydsl:16:47: empty window [20, 20] of m1: no task fits in it"),
+        ("window [2.5, 20]", "meal.mydsl:16:43: expected an integer, got '2.5'"),
+        ("window [2, ]", "meal.mydsl:16:46: unexpected ']'"),
+    ],
+)
+def test_bad_windows_are_errors_at_their_token(window: str, message: str) -> None:
+    with pytest.raises(ProblemError) as e:
+        windowed(window)
+    assert str(e.value).startswith(message), str(e.value)
+
+
+def test_kanoa_2022_has_no_windows() -> None:
+    with pytest.raises(
+        ProblemError,
+        match=r"meal.mydsl:16:35: window of m1: time windows need "
+        "the kanoa semantics, not kanoa-2022",
+    ):
+        check_supported(windowed("window [20, 30]"), KANOA_2022)
+    check_supported(windowed("window [20, 30]"), KANOA)
+    check_supported(windowed(""), KANOA_2022)
+
+
+def _one_plan(problem: Problem, orders: dict[str, tuple[str, ...]]):
+    from kanoa.allocate import Allocation
+    from kanoa.orders import Orders
+
+    mission = expand_mission(problem)
+    table = distances(problem, needed_pairs(problem, mission.sites))
+    robots_of: dict[str, list[str]] = {}
+    for r, seq in orders.items():
+        for i in seq:
+            robots_of.setdefault(i, []).append(r)
+    allocation = Allocation(tuple((i, tuple(sorted(rs))) for i, rs in sorted(robots_of.items())))
+    return (
+        evaluate(problem, mission, table, allocation, Orders.of_mapping(orders), KANOA, plan=True),
+        mission,
+        table,
+    )
+
+
+def test_a_robot_that_arrives_early_waits_for_the_window_and_the_wait_is_idle() -> None:
+    # r1 reaches the ward at 5 and serves m1 from 20 (the window opens), then lifts m2 with r2
+    # (who arrived at 5 and waited); r2's idle 17 is the wait for r1
+    ev, mission, _ = _one_plan(windowed("window [20, 30]"), {"r1": ("m1", "m2"), "r2": ("m2",)})
+    assert ev.feasible
+    steps = {r: [(s.instance, s.arrive, s.start, s.end) for s in seq] for r, seq in ev.plan.robots}
+    assert steps == {"r1": [("m1", 5, 20, 22), ("m2", 22, 22, 23)], "r2": [("m2", 5, 22, 23)]}
+    assert ev.objectives.idle == 15 + 17
+    plan = ev.plan.to_json()
+    assert plan_violations(windowed("window [20, 30]"), plan, mission=mission) == []
+    # the validator sees a start before the window opens
+    plan["robots"]["r1"][0]["start"], plan["robots"]["r1"][0]["end"] = 19, 21
+    assert any(
+        v == "window: r1 step 0 (m1) starts at 19 before 20"
+        for v in plan_violations(windowed("window [20, 30]"), plan, mission=mission)
+    )
+
+
+def test_a_missed_window_is_diagnosed_by_name() -> None:
+    # m2 first: r1 serves m1 from 6, ending 8 > 7
+    p = windowed("window [0, 7]")
+    ev, _, _ = _one_plan(p, {"r1": ("m2", "m1"), "r2": ("m2",)})
+    assert not ev.feasible
+    assert ev.reason == (
+        "cluster r1, r2: window [0, 7] of m1 is missed (the earliest schedule ends it at 8)"
+    )
+    ev, _, _ = _one_plan(p, {"r1": ("m1", "m2"), "r2": ("m2",)})
+    assert ev.feasible and ev.objectives.idle == 2
+
+
+# ---- random jobs with random windows: every model and the schedule against the oracle
+
+
+@st.composite
+def windowed_jobs(draw: st.DrawFn) -> Job:
+    problem = draw(small_problems(max_robots=3, max_mission=3, global_rules=False, areas=False))
+    jobs = jobs_of(problem, draw(st.integers(0, 100)))
+    job = jobs[draw(st.integers(0, len(jobs) - 1))]
+    windows = {}
+    for k, inst in enumerate(job.instances):
+        if k == 0 or draw(st.booleans()):
+            opens = draw(st.integers(0, 15))
+            windows[inst] = (opens, opens + draw(st.integers(1, 20)))
+    return dataclasses.replace(
+        job,
+        windows=windows,
+        time_available=draw(st.integers(5, 45)),
+        max_idle=draw(st.one_of(st.none(), st.integers(0, 12))),
+    )
+
+
+def _values(r) -> tuple:
+    return (
+        round(r.feasible, 9),
+        round(r.success, 9),
+        None if r.idle is None else round(r.idle, 6),
+        None if r.travel is None else round(r.travel, 6),
+    )
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(windowed_jobs())
+def test_every_model_of_a_windowed_job_says_what_the_oracle_says(job: Job) -> None:
+    oracle = oracle_schedule(job)
+    compact = build_mdp(job)
+    p = check_cluster(compact.text, state_bound=compact.state_bound, scheduler=True)
+    e = check_explicit(explicit_model(job), scheduler=list(robot_ids(job).values()))
+    assert (p.states, p.transitions, p.choices) == (e.states, e.transitions, e.choices)
+    assert _values(p) == _values(e)
+    assert (p.feasible == 1.0) == oracle.feasible, (oracle, compact.text)
+    assert math.isclose(p.success, oracle.success if oracle.feasible else 0.0, abs_tol=1e-9)
+    schedule = earliest_schedule(job)
+    if schedule is not None:
+        got = {r: tuple((t.arrive, t.start, t.end) for t in ts) for r, ts in schedule.items()}
+        want = {r: tuple(x[2:] for x in ts) for r, ts in oracle.steps.items()}
+        assert got == want
+    if oracle.feasible:
+        assert math.isclose(p.idle, oracle.idle, abs_tol=1e-6)
+        assert math.isclose(p.travel, oracle.travel, abs_tol=1e-6)
+        plan = steps_from_path(job, p.path)
+        assert {r: tuple((s.arrive, s.start, s.end) for s in ts) for r, ts in plan.items()} == {
+            r: tuple(x[2:] for x in ts) for r, ts in oracle.steps.items()
+        }
+    else:
+        assert diagnosis(job).excess > 0
+    steps = sum(len(r.steps) for r in job.robots)
+    if steps <= 5:  # the blocked-idle encoding interleaves freely: small jobs only
+        blocked = build_mdp(job, variant="blocked")
+        b = check_cluster(blocked.text, max_states=2_000_000)
+        assert b.status == "ok", b.message
+        assert _values(b) == _values(p), blocked.text
+    event(f"windows: {len(job.windows)}; {'feasible' if oracle.feasible else oracle.reason}")
+
+
+@st.composite
+def windowed_problems(draw: st.DrawFn) -> Problem:
+    problem = draw(small_problems(max_robots=3, max_mission=2, areas=False))
+    mission = []
+    for k, m in enumerate(problem.mission):
+        if k == 0 or draw(st.booleans()):
+            opens = draw(st.integers(0, 10))
+            m = dataclasses.replace(m, window=(opens, opens + draw(st.integers(4, 30))))
+        mission.append(m)
+    c = dataclasses.replace(
+        problem.constraints,
+        time_available=draw(st.integers(15, 60)),
+        max_idle=draw(st.one_of(st.none(), st.integers(0, 10))),
+    )
+    return dataclasses.replace(problem, mission=tuple(mission), constraints=c)
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(windowed_problems(), st.integers(1, 3))
+def test_the_search_finds_the_exact_front_of_tiny_windowed_problems(
+    problem: Problem, seed: int
+) -> None:
+    assume(count_allocations(problem) > 0)
+    mission = expand_mission(problem)
+    table = distances(problem, needed_pairs(problem, mission.sites))
+    try:
+        exact = exact_front(problem, mission, table, KANOA, max_candidates=3_000)
+    except TooManyCandidates:
+        event("too many candidates")
+        return
+    found = search(problem, mission, table, KANOA, Settings(seed=seed, population=16))
+    assert _same([c.vector for c in found.front], [x.vector for x in exact.points])
+    for c in found.front:
+        ev = evaluate(
+            problem, mission, table, c.allocation, c.orders, KANOA, plan=True, limits=Limits()
+        )
+        assert plan_violations(problem, ev.plan.to_json(), mission=mission) == []
+    event(f"{len(exact.points)} exact points")
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(windowed_problems())
+def test_the_exact_front_of_windowed_problems_is_the_brute_forces(problem: Problem) -> None:
+    mission = expand_mission(problem)
+    table = distances(problem, needed_pairs(problem, mission.sites))
+    try:
+        exact = exact_front(problem, mission, table, KANOA, max_candidates=2_000)
+    except TooManyCandidates:
+        event("too many candidates")
+        return
+    orders = sum(
+        math.prod(math.factorial(len(t)) for t in a.tasks.values())
+        for a in all_allocations(problem)
+    )
+    assume(orders <= 20_000)  # the brute force tries every permutation of every robot's list
+    assert _same([x.vector for x in exact.points], brute_force(problem, KANOA))
+    event(f"{len(exact.points)} exact points")
