@@ -267,3 +267,17 @@ def test_the_exact_front_of_windowed_problems_is_the_brute_forces(problem: Probl
     assume(orders <= 20_000)  # the brute force tries every permutation of every robot's list
     assert _same([x.vector for x in exact.points], brute_force(problem, KANOA))
     event(f"{len(exact.points)} exact points")
+
+
+def test_a_windowed_problem_is_recorded_and_read_back() -> None:
+    from runner.record.messages import problem_from_json, problem_message
+    from runner.record.topics import _valid
+
+    p = windowed("window [20, 30]")
+    message = problem_message(p)
+    assert _valid("/problem", message)
+    assert message["problem"]["mission"][0]["window"] == [20, 30]
+    assert "window" not in message["problem"]["mission"][1]  # none: the message as before
+    assert problem_from_json(message["problem"]) == p
+    message["problem"]["mission"][0]["window"] = [20]
+    assert not _valid("/problem", message)
