@@ -537,3 +537,21 @@ def _follow_explicit(
         s = max(choice.transitions, key=lambda t: (not model.failed[t[0]], t[1]))[0]
         steps.append((choice.label, model.valuation(s, ids)))
     return tuple(steps)
+
+
+def done_by(model: str, clocks: Sequence[str], times: Sequence[int]) -> list[float]:
+    """For each t of `times`: the probability that the model reaches "done" with every clock
+    at most t, i.e. that the cluster's robots are all done by t (the distribution of its end
+    time when steps take random time, spec §8). One build, one check per t."""
+    with tempfile.NamedTemporaryFile("w", suffix=".prism", dir=_scratch(), delete=False) as f:
+        f.write(model)
+    try:
+        program = stormpy.parse_prism_program(f.name)
+    finally:
+        os.unlink(f.name)
+    formulas = ['Pmax=? [F ("done"' + "".join(f" & {c}<={t}" for c in clocks) + ")]" for t in times]
+    props = stormpy.parse_properties(";".join(formulas), program)
+    with _ctrl_c_held():
+        mdp = stormpy.build_model(program, props)
+        init = mdp.initial_states[0]
+        return [float(stormpy.model_checking(mdp, p).get_value(init)) for p in props]

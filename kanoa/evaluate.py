@@ -34,6 +34,7 @@ from kanoa.check import (
     CheckResult,
     check_cluster,
     check_explicit,
+    done_by,
 )
 from kanoa.cluster import Cluster, cluster_robots
 from kanoa.explicit import ModelLimit, explicit_model
@@ -229,6 +230,17 @@ def run_check(
     it by name). `model`: the job's, when its PRISM text may already be there."""
     if builder not in BUILDERS:
         raise ValueError(f"unknown builder {builder!r}; choose one of {', '.join(BUILDERS)}")
+    if job.recovers:
+        # Recovery models (kanoa/mdp_recovery.py) have no explicit generator yet: Storm builds
+        # them from their PRISM text. Their path is not the plan (which is the failure-free
+        # run, the earliest schedule: combine() reads it there).
+        prism = (model or ClusterModel(job, reduced)).prism
+        return check_cluster(
+            prism.text,
+            state_bound=prism.state_bound,
+            max_states=limits.max_states,
+            time_limit=limits.time_limit,
+        )
     if builder == "explicit" and reduced:
         start = time.perf_counter()
         try:
@@ -355,13 +367,51 @@ def combine(
     if plan:
         steps = {}
         for c in clusters:
-            steps.update(steps_from_path(c.job, c.result.path))
+            steps.update(_plan_steps(c))
         recomputed = objectives_of([c.job for c in clusters], steps)
-        if not recomputed.close_to(objectives):
+        recovers = any(c.job.recovers for c in clusters)
+        # With recovery the objectives are expected values (spec §8) and the steps the
+        # failure-free run's: only travel is the same.
+        same = recomputed.close_to(objectives) or (
+            recovers and math.isclose(recomputed.travel, objectives.travel, abs_tol=1e-6)
+        )
+        if not same:
             raise AssertionError(f"plan objectives {recomputed} differ from Storm's {objectives}")
         robots = tuple((r.name, steps[r.name]) for r in problem.robots if r.name in steps)
-        the_plan = Plan(problem.name, semantics.name, objectives, robots)
+        the_plan = Plan(problem.name, semantics.name, objectives, robots, recovery=recovers)
     return Evaluation("ok", True, objectives, clusters, None, the_plan)
+
+
+def end_time_distribution(evaluation: Evaluation) -> list[tuple[int, float]]:
+    """(t, probability that every robot is done by t) for t from 0 to the time available, of
+    a feasible evaluation: clusters run independently, so the mission's is the product of
+    theirs, each read off its model (kanoa.check.done_by)."""
+    assert evaluation.feasible
+    horizon = max(c.job.time_available for c in evaluation.clusters)
+    times = list(range(horizon + 1))
+    total = [1.0] * len(times)
+    for c in evaluation.clusters:
+        clocks = [f"{rid}_t" for rid in robot_ids(c.job).values()]
+        for k, p in enumerate(done_by(c.model.text, clocks, times)):
+            total[k] *= p
+    return list(zip(times, total, strict=True))
+
+
+def _plan_steps(c: ClusterResult) -> dict[str, tuple[PlanStep, ...]]:
+    """Each robot's steps: the path of the min-idle policy; for a model with recovery, the
+    failure-free run, which is the earliest schedule (the model's failure-free path)."""
+    if not c.job.recovers:
+        return steps_from_path(c.job, c.result.path)
+    schedule = earliest_schedule(c.job)
+    assert schedule is not None  # the cluster is feasible
+    out = {}
+    for r in c.job.robots:
+        depart, steps = 0, []
+        for s, t in zip(r.steps, schedule[r.robot], strict=True):
+            steps.append(PlanStep(s.instance, s.type, s.location, depart, t.arrive, t.start, t.end))
+            depart = t.end
+        out[r.robot] = tuple(steps)
+    return out
 
 
 def diagnose(

@@ -68,6 +68,11 @@ class TooManyCandidates(Exception):
     """More allocations and order sets than the limit: one line saying how many."""
 
 
+class Unbounded(TooManyCandidates):
+    """The enumeration's bounds do not hold for the problem: with recovery after failure
+    (spec §8) an allocation no longer fixes the success probability."""
+
+
 @dataclass(frozen=True)
 class ExactPoint:
     allocation: Allocation
@@ -130,6 +135,16 @@ def exact_front(
     builder: str = "explicit",
 ) -> ExactFront:
     start = time.perf_counter()
+    if any(
+        c.recovery.kind == "help" or (c.recovery.kind == "retry" and c.recovery.amount > 0)
+        for r in problem.robots
+        for c in r.capabilities
+    ):
+        raise Unbounded(
+            "the exhaustive strategy's bounds take an allocation's success probability as "
+            "fixed, and recovery after failure (on failure: retry or help) makes it depend on "
+            "the orders; use another strategy"
+        )
     # only robots that can finish an instance in time: the rest are in no feasible plan
     rules = reachable_rules(problem, mission, distances, semantics)
     parts = independent_parts(problem, mission, rules)

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import re
+from dataclasses import replace
 from functools import cache
 from pathlib import Path as FilePath
 
@@ -16,6 +17,7 @@ from lark import Lark, Token, Tree
 
 from kanoa.dialects import dialect_parser, rewrite
 from kanoa.problem import (
+    CONTINUE,
     Area,
     Assignment,
     AtomicTask,
@@ -29,6 +31,7 @@ from kanoa.problem import (
     Pos,
     Problem,
     ProblemError,
+    Recovery,
     Robot,
     TaskLimit,
 )
@@ -307,8 +310,18 @@ class _Builder:
         name, npos = self.name(tree.children[0])
         start, spos = self.name(tree.children[1])
         velocity, vpos = self.number(tree.children[2])
-        capabilities = []
+        capabilities: list[Capability] = []
         for cap in tree.children[3:]:
+            if cap.data == "recovery":  # belongs to the capability before it
+                last = capabilities[-1]
+                if last.recovery is not CONTINUE:
+                    raise ProblemError(
+                        f"a second 'on failure' for {last.task} of {name}",
+                        self.file,
+                        Pos(cap.meta.line, cap.meta.column, "on"),
+                    )
+                capabilities[-1] = replace(last, recovery=self.recovery(cap))
+                continue
             (task, tpos), (time, time_pos), (p, ppos) = (
                 self.name(cap.children[0]),
                 self.number(cap.children[1]),
@@ -319,6 +332,14 @@ class _Builder:
             )
         pos = {"name": npos, "start": spos, "velocity": vpos}
         return Robot(name, start, velocity, tuple(capabilities), pos)
+
+    def recovery(self, tree: Tree) -> Recovery:
+        (kind,) = tree.children
+        where = Pos(kind.meta.line, kind.meta.column, kind.data)
+        if kind.data == "go_on":
+            return Recovery("continue", 0, {"kind": where})
+        amount, apos = self.integer(kind.children[0])
+        return Recovery(str(kind.data), amount, {"kind": where, "amount": apos})
 
     def mission_task(self, tree: Tree) -> MissionTask:
         name, npos = self.name(tree.children[0])

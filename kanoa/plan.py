@@ -44,13 +44,16 @@ class Plan:
     semantics: str
     objectives: Objectives
     robots: tuple[tuple[str, tuple[PlanStep, ...]], ...]
+    recovery: bool = False  # spec §8: expected objectives over the failure-free steps
 
     def to_json(self) -> dict[str, Any]:
         o = self.objectives
+        recovery = {"recovery": True} if self.recovery else {}
         return {
             "format": PLAN_FORMAT,
             "problem": self.problem,
             "semantics": self.semantics,
+            **recovery,
             "feasible": True,
             "objectives": {
                 "failure_probability": o.failure_probability,
@@ -86,6 +89,7 @@ class Plan:
                 (robot, tuple(PlanStep(**step) for step in steps))
                 for robot, steps in data["robots"].items()
             ),
+            recovery=bool(data.get("recovery", False)),
         )
 
 

@@ -55,6 +55,19 @@ def pareto_figure(
     plt.close(fig)
 
 
+def end_time_figure(distribution: Sequence[tuple[int, float]], path: Path, title: str = "") -> None:
+    """The distribution of the mission's end time: P(every robot done by t) against t."""
+    fig, ax = plt.subplots(figsize=(7, 3.6), constrained_layout=True)
+    ax.step([t for t, _ in distribution], [p for _, p in distribution], where="post")
+    ax.set_xlabel("time t")
+    ax.set_ylabel("P(mission done by t)")
+    ax.set_ylim(0, 1.02)
+    ax.grid(alpha=0.3)
+    ax.set_title(title or "end time of the mission")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def gantt_figure(
     plan: Plan,
     path: Path,

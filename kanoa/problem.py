@@ -107,13 +107,29 @@ Task = AtomicTask | CompoundTask
 
 
 @dataclass(frozen=True)
+class Recovery:
+    """What a robot does after a failed attempt of a task (spec §8): `retry` up to `amount`
+    more attempts, `help` (a person fixes it in `amount` time units), or `continue` (the
+    instance has failed; the default)."""
+
+    kind: str  # "retry", "help" or "continue"
+    amount: int = 0
+    pos: Mapping[str, Pos] = _positions()
+
+
+CONTINUE = Recovery("continue")
+
+
+@dataclass(frozen=True)
 class Capability:
-    """What a robot needs to do one atomic task type: time and probability of success."""
+    """What a robot needs to do one atomic task type: time and probability of success, and
+    its recovery after a failed attempt."""
 
     task: str
     time: float
     success: float
     pos: Mapping[str, Pos] = _positions()
+    recovery: Recovery = CONTINUE
 
 
 @dataclass(frozen=True)

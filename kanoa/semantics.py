@@ -71,7 +71,8 @@ def semantics_named(name: str) -> Semantics:
 
 def check_supported(problem: Problem, semantics: Semantics) -> None:
     """Raise the ProblemError of the first construct of the problem that the semantics has no
-    meaning for: time windows (spec §7) exist only under `kanoa`."""
+    meaning for: time windows (spec §7) and recovery after failure (§8) exist only under
+    `kanoa`."""
     if not semantics.predecessor_clock:
         return
     for m in problem.mission:
@@ -80,6 +81,14 @@ def check_supported(problem: Problem, semantics: Semantics) -> None:
                 f"window of {m.name}: time windows need the kanoa semantics, not {semantics.name}",
                 m.pos.get("window"),
             )
+    for r in problem.robots:
+        for c in r.capabilities:
+            if c.recovery.kind != "continue":
+                raise problem.error(
+                    f"'on failure: {c.recovery.kind}' of {r.name} doing {c.task}: recovery "
+                    f"after failure needs the kanoa semantics, not {semantics.name}",
+                    c.recovery.pos.get("kind"),
+                )
 
 
 @dataclass(frozen=True)
@@ -94,6 +103,7 @@ class Step:
     travel: int  # travel time
     duration: int  # task time
     success: float  # probability that this robot's part succeeds
+    recovery: tuple[str, int] = ("continue", 0)  # after a failed attempt (spec §8)
 
 
 @dataclass(frozen=True)
@@ -129,6 +139,15 @@ class Job:
         """The time by which each of the instance's robots must have ended it."""
         window = self.windows.get(instance)
         return min(window[1], self.time_available) if window else self.time_available
+
+    @cached_property
+    def recovers(self) -> bool:
+        """Some step recovers from a failed attempt other than by going on (spec §8)."""
+        return any(
+            s.recovery[0] == "help" or (s.recovery[0] == "retry" and s.recovery[1] > 0)
+            for r in self.robots
+            for s in r.steps
+        )
 
     @cached_property
     def instances(self) -> tuple[str, ...]:
@@ -215,6 +234,7 @@ def robot_steps(
                 semantics.travel_time(distance, robot.velocity),
                 semantics.duration(cap.time),
                 cap.success,
+                (cap.recovery.kind, cap.recovery.amount),
             )
         )
         here = inst.location

@@ -26,7 +26,16 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 from kanoa.instances import expand_mission
-from kanoa.problem import AtomicTask, CompoundTask, Location, MissionTask, Problem, Robot
+from kanoa.problem import (
+    CONTINUE,
+    AtomicTask,
+    CompoundTask,
+    Location,
+    MissionTask,
+    Problem,
+    Recovery,
+    Robot,
+)
 from kanoa.problem import Path as Edge
 
 WING_COLUMNS = 4
@@ -81,6 +90,28 @@ def set_window_widths(problem: Problem, names: Iterable[str] | None, width: int)
         for m in problem.mission
     )
     return replace(problem, mission=mission)
+
+
+def set_retries(problem: Problem, tasks: Iterable[str] | None, count: int) -> Problem:
+    """The problem where every robot able to do one of these atomic task types (default: all
+    of them) retries a failed attempt up to `count` more times (spec §8; 0: `continue`)."""
+    if count < 0:
+        raise TransformError(f"retry count {count}: it cannot be negative")
+    atomic = [t.name for t in problem.tasks if isinstance(t, AtomicTask)]
+    chosen = set(atomic if tasks is None else tasks)
+    for name in sorted(chosen - set(atomic)):
+        raise TransformError(f"{name!r} is not an atomic task type of the problem")
+    recovery = Recovery("retry", count) if count else CONTINUE
+    robots = tuple(
+        replace(
+            r,
+            capabilities=tuple(
+                replace(c, recovery=recovery) if c.task in chosen else c for c in r.capabilities
+            ),
+        )
+        for r in problem.robots
+    )
+    return replace(problem, robots=robots)
 
 
 def chain(problem: Problem, names: Iterable[str], depth: int) -> Problem:

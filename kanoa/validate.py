@@ -290,6 +290,12 @@ def _values(problem: Problem) -> Iterator[ProblemError]:
                     "is outside [0, 1]",
                     c.pos.get("success"),
                 )
+            if c.recovery.amount < 0:
+                what = "retry count" if c.recovery.kind == "retry" else "help delay"
+                yield problem.error(
+                    f"negative {what} {c.recovery.amount} of {r.name} doing {c.task}",
+                    c.recovery.pos.get("amount"),
+                )
     yield from _constraint_values(problem)
 
 

@@ -239,6 +239,10 @@ def plan_violations(
     if not isinstance(objectives, Mapping):
         out.append("objectives: 'objectives' is not an object")
         return out
+    if plan.get("recovery") is True:
+        # spec §8: failure probability and idle are expected values over the attempts'
+        # outcomes (tests/recovery_oracle.py checks them); travel is the route's
+        expected = {"travel": travel_total}
     for key, value in expected.items():
         got = objectives.get(key)
         if not isinstance(got, int | float) or isinstance(got, bool):

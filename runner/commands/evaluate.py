@@ -9,8 +9,9 @@ from rich.console import Console
 from rich.table import Table
 
 from kanoa.check import PROPERTIES_TEXT
-from kanoa.evaluate import Evaluation, evaluate
+from kanoa.evaluate import Evaluation, end_time_distribution, evaluate
 from kanoa.instances import expand_mission
+from kanoa.plots import end_time_figure
 from kanoa.semantics import check_supported, semantics_named
 from kanoa.world import distances, needed_pairs
 from runner.commands.orders_file import read_orders
@@ -22,7 +23,7 @@ EXIT_INFEASIBLE = 3
 EVALUATE_OUTPUT = OutputKind(
     "kanoa evaluate",
     "evaluation.json",
-    r"evaluation\.json|plan\.json|cluster-\d+\.(prism|props)",
+    r"evaluation\.json|plan\.json|end-time\.png|cluster-\d+\.(prism|props)",
 )
 
 
@@ -120,6 +121,12 @@ def _write(
         (folder / f"cluster-{k}.props").write_text(PROPERTIES_TEXT)
     if result.plan is not None:
         (folder / "plan.json").write_text(json.dumps(result.plan.to_json(), indent=2) + "\n")
+        if result.plan.recovery:
+            end_time_figure(
+                end_time_distribution(result),
+                folder / "end-time.png",
+                f"{result.plan.problem}: end time of the mission (with recovery)",
+            )
     verdict = {
         "problem": problem_path,
         "orders": orders_path,

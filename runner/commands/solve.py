@@ -17,12 +17,12 @@ from kanoa.allocate import allocation_rules
 from kanoa.allocate import allocations as draw_allocations
 from kanoa.candidacy import unmeetable
 from kanoa.copies import disjoint_copies
-from kanoa.evaluate import Limits, evaluate
-from kanoa.exhaustive import DEFAULT_MAX_CANDIDATES, TooManyCandidates, exact_front
+from kanoa.evaluate import Evaluation, Limits, end_time_distribution, evaluate
+from kanoa.exhaustive import DEFAULT_MAX_CANDIDATES, TooManyCandidates, Unbounded, exact_front
 from kanoa.front import Candidate, evaluated_reference, hypervolume, reference_point
 from kanoa.instances import Mission, expand_mission
 from kanoa.plan import Plan
-from kanoa.plots import gantt_figure, pareto_figure
+from kanoa.plots import end_time_figure, gantt_figure, pareto_figure
 from kanoa.problem import Problem, ProblemError
 from kanoa.quality import quality
 from kanoa.search import GenerationStats, SearchResult, Settings, search, sized_settings
@@ -48,7 +48,8 @@ CANDIDATE_FIELDS = (
 SOLVE_OUTPUT = OutputKind(
     "kanoa solve",
     "summary.json",
-    r"pareto\.csv|candidates\.csv|pareto\.png|gantt\.png|summary\.json|plans(/plan-\d+\.json)?",
+    r"pareto\.csv|candidates\.csv|pareto\.png|gantt\.png|end-time\.png|summary\.json"
+    r"|plans(/plan-\d+\.json)?",
 )
 
 
@@ -114,11 +115,12 @@ def solve_command(
             result = _exhaustive(problem, mission, table, sem, limit, builder)
         else:
             result = _search_with_progress(problem, mission, table, sem, settings, console)
-        plans = [_plan_of(problem, mission, table, sem, c, builder) for c in result.front]
+        evaluations = [_plan_of(problem, mission, table, sem, c, builder) for c in result.front]
+        plans = [ev.plan for ev in evaluations]
         found = [c.vector for c in result.front if c.vector is not None]
         judged = None if front_file is None else quality(found, front_file)
         written = None if judged is None else {**judged.to_json(), "reference": str(reference)}
-        _write(tmp, problem, mission, result, plans, written)
+        _write(tmp, problem, mission, result, evaluations, written)
     console.print(_front_table(result, plans))
     ref = result.reference_point
     console.print(
@@ -181,6 +183,8 @@ def _exhaustive(
         exact = exact_front(
             problem, mission, table, sem, max_candidates=max_candidates, builder=builder
         )
+    except Unbounded as e:
+        raise ProblemError(str(e), "--strategy exhaustive") from None
     except TooManyCandidates as e:
         raise ProblemError(
             f"{e}; raise --max-candidates or use another strategy", "--strategy exhaustive"
@@ -266,7 +270,7 @@ def _plan_of(
     sem: Semantics,
     cand: Candidate,
     builder: str = "explicit",
-) -> Plan | None:
+) -> Evaluation:
     ev = evaluate(
         problem,
         mission,
@@ -278,7 +282,7 @@ def _plan_of(
         limits=Limits(),
         builder=builder,
     )
-    return ev.plan
+    return ev
 
 
 def tightest(result: SearchResult) -> str:
@@ -361,10 +365,11 @@ def _write(
     problem: Problem,
     mission: Mission,
     result: SearchResult,
-    plans: list[Plan | None],
+    evaluations: list[Evaluation],
     judged: dict[str, object] | None = None,
 ) -> None:
     """Write every output file into `folder` (a fresh temporary folder swapped in later)."""
+    plans = [ev.plan for ev in evaluations]
     (folder / "plans").mkdir()
     buf = io.StringIO()
     writer = csv.writer(buf)
@@ -391,10 +396,16 @@ def _write(
     feasible = [c.vector for c in result.archive if c.feasible and c.vector is not None]
     front = [c.vector for c in result.front if c.vector is not None]
     pareto_figure(front, feasible, folder / "pareto.png", title=f"{problem.name}: Pareto front")
-    best = next((p for p in plans if p is not None), None)
-    if best is not None:
+    best = next((ev for ev in evaluations if ev.plan is not None), None)
+    if best is not None and best.plan is not None:
         windows = {i.id: i.window for i in mission.instances if i.window}
-        gantt_figure(best, folder / "gantt.png", set(mission.joint), windows=windows)
+        gantt_figure(best.plan, folder / "gantt.png", set(mission.joint), windows=windows)
+        if best.plan.recovery:
+            end_time_figure(
+                end_time_distribution(best),
+                folder / "end-time.png",
+                f"{problem.name}, plan 1: end time of the mission (with recovery)",
+            )
     content = summary(problem, result)
     if judged is not None:
         content["quality"] = judged

@@ -42,7 +42,21 @@ def problem_to_json(problem: Any) -> dict[str, Any]:
         "paths": _plain(problem.paths),
         "obstacles": _plain(problem.obstacles),
         "tasks": tasks,
-        "robots": _plain(problem.robots),
+        # a recovery only where there is one (spec §8): problems without keep their messages
+        "robots": [
+            {
+                **_plain(r),
+                "capabilities": [
+                    {
+                        k: v
+                        for k, v in _plain(c).items()
+                        if k != "recovery" or v["kind"] != "continue"
+                    }
+                    for c in r.capabilities
+                ],
+            }
+            for r in problem.robots
+        ],
         # a window only where there is one: problems without keep the messages they had
         "mission": [
             {k: v for k, v in _plain(m).items() if k != "window" or v is not None}
@@ -117,7 +131,14 @@ def problem_from_json(data: Mapping[str, Any], file: str = "<recorded>") -> Prob
                 r["start"],
                 float(r["velocity"]),
                 tuple(
-                    kp.Capability(k["task"], float(k["time"]), float(k["success"]))
+                    kp.Capability(
+                        k["task"],
+                        float(k["time"]),
+                        float(k["success"]),
+                        recovery=kp.Recovery(k["recovery"]["kind"], k["recovery"]["amount"])
+                        if "recovery" in k
+                        else kp.CONTINUE,
+                    )
                     for k in r["capabilities"]
                 ),
             )

@@ -78,6 +78,7 @@ PLAN = _object(
         "format": {"const": "kanoa-plan/1"},
         "problem": _STR,
         "semantics": _STR,
+        "recovery": {"const": True},  # spec §8: expected objectives, failure-free steps
         "feasible": _BOOL,
         "objectives": OBJECTIVES,
         "robots": _map_of(
@@ -96,7 +97,8 @@ PLAN = _object(
                 ),
             }
         ),
-    }
+    },
+    optional=("recovery",),
 )
 _ATOMIC = _object(
     {
@@ -150,7 +152,14 @@ PROBLEM = _object(
                                 "task": _STR,
                                 "time": _NUM,
                                 "success": {"type": "number", "minimum": 0, "maximum": 1},
-                            }
+                                "recovery": _object(  # spec §8; none: continue
+                                    {
+                                        "kind": {"enum": ["retry", "help", "continue"]},
+                                        "amount": {"type": "integer", "minimum": 0},
+                                    }
+                                ),
+                            },
+                            optional=("recovery",),
                         ),
                     },
                 }

@@ -70,14 +70,17 @@ Axes: each axis is a list of values; a variant expands into one problem per comb
     width w gives each listed mission task's time window (default: every window of the
     variant's mission, its copies' included) the close E + w, where E is where it opens; a
     listed task without a window is an error.
+``retries: [0, 1, 2]`` or ``{tasks: [floor, sanitise], values: [0, 1]}``
+    count n gives every robot's capability of these atomic task types (default: all) the
+    recovery ``on failure: retry n`` (spec §8; 0: ``continue``); an unknown type is an error.
 ``combine: product | zip | [[tasks, robots], time_available]``
     product (default) of all axes; zip: all axes advance together (same length); a list of
     groups: the axes of a group are zipped, the groups (and any axis not listed) multiplied.
 
 Within a variant, edits apply in this order: mission and robots subsets, the constraint edits,
-then the axes chain_depth, tasks, window_width, robots, robots_needed, time_available,
-max_idle. Constraints of the problem that name a removed mission task or robot are dropped;
-copies and clones get no ``allocate`` lines. Each combination is validated
+then the axes chain_depth, tasks, window_width, robots, retries, robots_needed,
+time_available, max_idle. Constraints of the problem that name a removed mission task or robot
+are dropped; copies and clones get no ``allocate`` lines. Each combination is validated
 (``kanoa.validate``); a defect of the edited problem is reported at the sweep key that made it
 (``robots``, the axis value, ...) with the problem's own message. Each combination is then
 repeated per seed, in order: variants, combinations (first axis or group slowest), seeds.

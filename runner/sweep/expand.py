@@ -26,6 +26,7 @@ from kanoa.transform import (
     TransformError,
     chain,
     set_constraints,
+    set_retries,
     set_robots_needed,
     set_window_widths,
 )
@@ -49,6 +50,7 @@ _APPLY_ORDER = (
     "tasks",
     "window_width",
     "robots",
+    "retries",
     "robots_needed",
     "time_available",
     "max_idle",
@@ -61,6 +63,7 @@ _TAG = {
     "robots_needed": "need",
     "chain_depth": "depth",
     "window_width": "window",
+    "retries": "retry",
 }
 _DEFAULT_ALLOCATIONS = 30  # pool: allocations drawn when neither sweep nor problem says
 
@@ -253,6 +256,12 @@ def _apply_axis(doc: _Doc, spec: VariantSpec, edit: Edit, axis: Axis, k: int) ->
             return edit.with_problem(widened), {
                 "mission": None if names is None else list(names),
                 "width": value,
+            }
+        if axis.kind == "retries":
+            tasks = axis.options.get("tasks")
+            return edit.with_problem(set_retries(p, tasks, value)), {
+                "tasks": None if tasks is None else list(tasks),
+                "count": value,
             }
         if axis.kind == "robots_needed":
             types = _joint_types(doc, spec, p, axis, k)

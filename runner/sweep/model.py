@@ -69,6 +69,7 @@ AXES = (
     "robots_needed",
     "chain_depth",
     "window_width",
+    "retries",
 )
 AXIS_KEYS = ("combine", *AXES)
 _SAFE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]*\Z")

@@ -433,16 +433,17 @@ def _axis(doc: _Doc, kind: str, value: Any, path: YamlPath) -> Axis:
         values = doc.integers(value, path, 1 if kind == "time_available" else 0)
     else:  # robots_needed, chain_depth, window_width: a list of values, or a mapping naming
         # what they apply to
-        target = "tasks" if kind == "robots_needed" else "mission"
+        target = "tasks" if kind in ("robots_needed", "retries") else "mission"
+        least = 0 if kind == "retries" else 1
         if isinstance(value, dict):
             spec = doc.mapping(value, path, (target, "values"), required=("values",))
             key = "values"
-            values = doc.integers(spec[key], (*path, key), 1)
+            values = doc.integers(spec[key], (*path, key), least)
             if target in spec:
                 options[target] = doc.names(spec[target], (*path, target), f"{target} names")
         else:
             key = ""
-            values = doc.integers(value, path, 1)
+            values = doc.integers(value, path, least)
     at_values: YamlPath = (*path, key) if key else path
     return Axis(kind, values, options, path, tuple((*at_values, i) for i in range(len(values))))
 

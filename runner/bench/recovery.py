@@ -1,0 +1,93 @@
+"""Recovery after failure (spec §8): model sizes and times with and without retries, and the
+hospital searched with and without recovery."""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+from rich.table import Table
+
+from kanoa.evaluate import Limits, run_check
+from kanoa.instances import expand_mission
+from kanoa.language import parse_file
+from kanoa.search import Settings, search
+from kanoa.semantics import KANOA, Job
+from kanoa.world import distances, needed_pairs
+from runner.bench.models import synthetic_cluster
+from runner.bench.targets import PROBLEMS
+
+
+def with_recovery(job: Job, recovery: tuple[str, int]) -> Job:
+    """The job where every step recovers so, with time enough for every attempt."""
+    robots = tuple(
+        dataclasses.replace(
+            r, steps=tuple(dataclasses.replace(s, recovery=recovery) for s in r.steps)
+        )
+        for r in job.robots
+    )
+    return dataclasses.replace(job, robots=robots, time_available=4 * job.time_available)
+
+
+def recovery_models() -> Table:
+    t = Table(
+        title="Cluster models with recovery (every step `retry n` or `help 5`; PRISM text built "
+        "by Storm) against today's (retry 0, the explicit builder): states grow with the steps "
+        "times the outcomes a clock can tell apart, not with their product",
+        title_justify="left",
+    )
+    for col in (
+        "robots",
+        "instances",
+        "recovery",
+        "states",
+        "transitions",
+        "build+check",
+        "states x",
+    ):
+        t.add_column(col, justify="right")
+    for n_robots, n_instances in ((2, 8), (2, 16), (4, 16), (4, 32)):
+        plain = synthetic_cluster(n_robots, n_instances)
+        base = None
+        for recovery in (("continue", 0), ("retry", 1), ("retry", 2), ("retry", 3), ("help", 5)):
+            job = with_recovery(plain, recovery)
+            r = run_check(job, Limits())
+            assert r.status == "ok", r.message
+            base = base or r.states
+            t.add_row(
+                str(n_robots),
+                str(len(job.instances)),
+                " ".join(map(str, recovery)),
+                f"{r.states:,}",
+                f"{r.transitions:,}",
+                f"{(r.build_time + r.check_time) * 1e3:.1f} ms",
+                f"{r.states / base:.1f}",
+            )
+    return t
+
+
+def recovery_search() -> Table:
+    t = Table(
+        title="The hospital searched with and without recovery (default settings, seed 1): "
+        "hospital-retry.mydsl's cleaners retry, its movers get help",
+        title_justify="left",
+    )
+    for col in ("problem", "front", "least failure", "least idle", "candidates", "seconds"):
+        t.add_column(col, justify="left" if col == "problem" else "right")
+    for name in ("hospital", "hospital-retry"):
+        p = parse_file(PROBLEMS / f"{name}.mydsl")
+        m = expand_mission(p)
+        d = distances(p, needed_pairs(p, m.sites))
+        start = time.perf_counter()
+        result = search(p, m, d, KANOA, Settings(seed=1))
+        seconds = time.perf_counter() - start
+        vectors = [c.vector for c in result.front if c.vector is not None]
+        t.add_row(
+            name,
+            str(len(vectors)),
+            f"{min(v[0] for v in vectors):.6f}",
+            f"{min(v[1] for v in vectors):g}",
+            str(len(result.archive)),
+            f"{seconds:.1f}",
+        )
+    return t

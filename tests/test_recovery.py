@@ -1,0 +1,454 @@
+"""Recovery after a failed attempt (spec §8): the language, the recovery model against the
+independent check of tests/recovery_oracle.py (exact sums over outcomes, and a seeded Monte
+Carlo simulation), plans and the search."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import tempfile
+from pathlib import Path
+
+import pytest
+import stormpy
+from conftest import PROBLEMS
+from hypothesis import HealthCheck, assume, event, given, settings
+from hypothesis import strategies as st
+from jobs import hand_job, jobs_of
+from oracle import earliest_schedule as failure_free
+from plan_rules import plan_violations
+from recovery_oracle import exact, simulate
+from strategies import small_problems
+from test_exhaustive import _same, brute_force
+
+from kanoa.allocate import all_allocations, count_allocations
+from kanoa.check import check_cluster, done_by
+from kanoa.evaluate import evaluate
+from kanoa.instances import expand_mission
+from kanoa.language import parse
+from kanoa.mdp import build_mdp, robot_ids
+from kanoa.mdp_kanoa import build_kanoa_mdp
+from kanoa.problem import Problem, ProblemError, Recovery
+from kanoa.quality import dominates, quality
+from kanoa.search import Settings, search
+from kanoa.semantics import KANOA, KANOA_2022, Job, check_supported
+from kanoa.world import distances, needed_pairs
+
+ONE = """ProblemSpecification {
+WorldModel:
+    home: (x 0 y 0)
+TasksModel:
+    fix: 1 robots needed
+RobotsModel: robots:
+    r1: at initial location home has velocity 1 can do (
+        fix - time required: 5, success probability: 0.9RECOVERY)
+Mission:
+    m1: atomic task fix at home
+time available: TIME
+}
+"""
+
+
+def one(recovery: str = ", on failure: retry 2", time: int = 20) -> Problem:
+    return parse(ONE.replace("RECOVERY", recovery).replace("TIME", str(time)), "one.mydsl")
+
+
+def the_job(problem: Problem) -> Job:
+    (job,) = jobs_of(problem, 1)
+    return job
+
+
+def storm(job: Job, *formulas: str) -> list[float]:
+    """Values of the job's model at its initial state (Storm's sparse engine)."""
+    model = build_mdp(job)
+    with tempfile.NamedTemporaryFile("w", suffix=".prism", delete=False) as f:
+        f.write(model.text)
+    try:
+        program = stormpy.parse_prism_program(f.name)
+    finally:
+        os.unlink(f.name)
+    props = stormpy.parse_properties(";".join(formulas), program)
+    mdp = stormpy.build_model(program, props)
+    init = mdp.initial_states[0]
+    out = []
+    for prop in props:
+        try:
+            out.append(float(stormpy.model_checking(mdp, prop).get_value(init)))
+        except RuntimeError as e:  # a reward structure with no rewards at all: Storm drops it
+            assert "Reward model for formula is empty" in str(e)
+            out.append(0.0)
+    return out
+
+
+SUCCESS = 'Pmax=? [!"failed" U ("done" & !"failed")]'
+FEASIBLE = 'Pmax=? [F "done"]'
+IDLE = 'R{"idle"}min=? [F "done"]'
+BUSY = 'R{"busy"}min=? [F "done"]'
+
+
+def test_the_issues_single_robot() -> None:
+    """p 0.9, duration 5, retry 2: success 1 - 0.1^3, busy 5 (1 + 0.1 + 0.01); with time
+    available 12 only one retry fits."""
+    success, busy, idle = storm(the_job(one()), SUCCESS, BUSY, IDLE)
+    assert math.isclose(success, 0.999, abs_tol=1e-12) and math.isclose(busy, 5.55, abs_tol=1e-12)
+    assert idle == 0
+    (success,) = storm(the_job(one(time=12)), SUCCESS)
+    assert math.isclose(success, 0.99, abs_tol=1e-12)
+    # help: one attempt, then a person fixes it in 3 (idle), whenever it fits
+    success, idle, busy = storm(the_job(one(", on failure: help 3")), SUCCESS, IDLE, BUSY)
+    assert (success, busy) == (1.0, 5.0) and math.isclose(idle, 0.1 * 3, abs_tol=1e-12)
+    (success,) = storm(the_job(one(", on failure: help 6", time=10)), SUCCESS)
+    assert math.isclose(success, 0.9, abs_tol=1e-12)
+
+
+def test_continue_and_retry_0_are_todays_model() -> None:
+    hospital = (PROBLEMS / "hospital.mydsl").read_text()
+    marked = hospital.replace(
+        "notify   - time required: 1.0, success probability: 0.99)",
+        "notify   - time required: 1.0, success probability: 0.99, on failure: continue)",
+    ).replace(
+        "(move - time required: 10.0, success probability: 0.9)",
+        "(move - time required: 10.0, success probability: 0.9, on failure: retry 0)",
+    )
+    assert marked.count("on failure") == 4
+    for seed in (1, 2, 3):
+        for before, after in zip(
+            jobs_of(parse(hospital, "h.mydsl"), seed),
+            jobs_of(parse(marked, "h.mydsl"), seed),
+            strict=True,
+        ):
+            assert not after.recovers
+            plain = build_mdp(before).text
+            assert (
+                build_mdp(after)
+                .text.replace(" // on failure: retry 0", "")
+                .replace(" // on failure: continue 0", "")
+                == plain
+            )
+            assert plain == build_kanoa_mdp(before, "compact").text
+
+
+@pytest.mark.parametrize(
+    ("recovery", "message"),
+    [
+        (", on failure: retry -1", "one.mydsl:8:77: negative retry count -1 of r1 doing fix"),
+        (", on failure: help -2", "one.mydsl:8:76: negative help delay -2 of r1 doing fix"),
+        (", on failure: retry 1.5", "one.mydsl:8:77: expected an integer, got '1.5'"),
+        (
+            ", on failure: retry 1, on failure: help 2",
+            "one.mydsl:8:80: a second 'on failure' for fix of r1",
+        ),
+        (
+            ", on failure: again",
+            "one.mydsl:8:71: unexpected 'again'; expected one of 'continue', 'help', 'retry'",
+        ),
+    ],
+)
+def test_bad_recovery_lines_are_errors_at_their_token(recovery: str, message: str) -> None:
+    with pytest.raises(ProblemError) as e:
+        one(recovery)
+    assert str(e.value).startswith(message), str(e.value)
+
+
+def test_recovery_is_read_and_kanoa_2022_refuses_it() -> None:
+    fix = one(", on failure: help 4").robots[0].capabilities[0]
+    assert fix.recovery == Recovery("help", 4)
+    assert one("").robots[0].capabilities[0].recovery == Recovery("continue", 0)
+    with pytest.raises(ProblemError, match=r"one.mydsl:8:71: 'on failure: help' of r1 doing fix"):
+        check_supported(one(", on failure: help 4"), KANOA_2022)
+
+
+def _hand(orders, preds, recovery, time_available=60, max_idle=None, success=0.8) -> Job:
+    job = hand_job(orders, preds, time_available, 30, success, KANOA)
+    robots = tuple(
+        dataclasses.replace(
+            r,
+            steps=tuple(
+                dataclasses.replace(s, recovery=recovery.get((r.robot, s.instance), s.recovery))
+                for s in r.steps
+            ),
+        )
+        for r in job.robots
+    )
+    return dataclasses.replace(job, robots=robots, max_idle=max_idle)
+
+
+def assert_as_the_oracle(job: Job) -> None:
+    expected = exact(job)
+    if not job.recovers:  # today's model: no busy reward
+        feasible, success, idle = storm(job, FEASIBLE, SUCCESS, IDLE)
+        busy = expected.busy
+    else:
+        feasible, success, idle, busy = storm(job, FEASIBLE, SUCCESS, IDLE, BUSY)
+    assert feasible == 1.0
+    assert math.isclose(success, expected.success, abs_tol=1e-9), (success, expected)
+    assert math.isclose(idle, expected.idle, abs_tol=1e-9), (idle, expected, build_mdp(job).text)
+    assert math.isclose(busy, expected.busy, abs_tol=1e-9), (busy, expected)
+
+
+def test_joint_partners_recover_together() -> None:
+    """A joint step (r1: 2, r2: 4) with retry 3 for r1 and 1 for r2: the least count, 1; r1
+    waits 2 for r2's part before the second attempt; a later step of r2 waits for the join."""
+    job = _hand(
+        {"r1": [("j", 1, 2)], "r2": [("j", 3, 4), ("k", 1, 3)]},
+        {},
+        {("r1", "j"): ("retry", 3), ("r2", "j"): ("retry", 1)},
+    )
+    p = 0.8 * 0.8
+    success, idle = storm(job, SUCCESS, IDLE)
+    # the join: 1 - (1 - p)^2; k: 0.8; idle: r1 waits 2 for r2's arrival, then 2 per retry
+    assert math.isclose(success, (1 - (1 - p) ** 2) * 0.8, abs_tol=1e-12)
+    assert math.isclose(idle, 2 + (1 - p) * 2, abs_tol=1e-12)
+    assert_as_the_oracle(job)
+
+
+def test_help_for_joint_steps_takes_the_largest_delay() -> None:
+    job = _hand(
+        {"r1": [("j", 1, 2)], "r2": [("j", 1, 2)]},
+        {},
+        {("r1", "j"): ("help", 5), ("r2", "j"): ("retry", 2)},
+    )
+    success, idle = storm(job, SUCCESS, IDLE)
+    assert success == 1.0 and math.isclose(idle, (1 - 0.64) * 2 * 5, abs_tol=1e-12)
+    assert_as_the_oracle(job)
+
+
+def test_ordered_successors_wait_for_the_real_end() -> None:
+    """b (r2) comes after a (r1); a retries up to 2 times, so b starts at 4, 8 or 12."""
+    job = _hand(
+        {"r1": [("a", 0, 4)], "r2": [("b", 0, 1)]},
+        {"b": {"a"}},
+        {("r1", "a"): ("retry", 2)},
+        time_available=13,
+    )
+    (idle,) = storm(job, IDLE)
+    assert math.isclose(idle, 0.8 * 4 + 0.2 * 0.8 * 8 + 0.04 * 12, abs_tol=1e-12)
+    assert_as_the_oracle(job)
+
+
+def test_out_of_time_robots_stop_and_partners_go_on() -> None:
+    """r1's second attempt of a does not fit: r1 stops, its joint step j with r2 is dropped,
+    and r2 goes on to c at once."""
+    job = _hand(
+        {"r1": [("a", 0, 6), ("j", 0, 1)], "r2": [("j", 0, 1), ("c", 0, 2)]},
+        {},
+        {("r1", "a"): ("retry", 1)},
+        time_available=11,
+    )
+    success, idle = storm(job, SUCCESS, IDLE)
+    assert math.isclose(success, 0.8 * 0.64 * 0.8, abs_tol=1e-12)
+    assert math.isclose(idle, 0.8 * 6, abs_tol=1e-12)  # r2 waits for r1 only if r1 comes
+    assert_as_the_oracle(job)
+
+
+RECOVERIES = st.sampled_from(
+    [("continue", 0), ("retry", 1), ("retry", 2), ("retry", 3), ("help", 0), ("help", 4)]
+)
+
+
+@st.composite
+def recovering_jobs(draw: st.DrawFn) -> Job:
+    problem = draw(small_problems(max_robots=3, max_mission=3, global_rules=False, areas=False))
+    robots = tuple(
+        dataclasses.replace(
+            r,
+            capabilities=tuple(
+                dataclasses.replace(c, recovery=Recovery(*draw(RECOVERIES))) for c in r.capabilities
+            ),
+        )
+        for r in problem.robots
+    )
+    c = dataclasses.replace(
+        problem.constraints,
+        time_available=draw(st.integers(5, 60)),
+        max_idle=draw(st.one_of(st.none(), st.integers(0, 10))),
+    )
+    problem = dataclasses.replace(problem, robots=robots, constraints=c)
+    jobs = jobs_of(problem, draw(st.integers(0, 100)))
+    job = jobs[draw(st.integers(0, len(jobs) - 1))]
+    windows = {}
+    for inst in job.instances:
+        if draw(st.integers(0, 3)) == 0:
+            opens = draw(st.integers(0, 12))
+            windows[inst] = (opens, opens + draw(st.integers(3, 40)))
+    return dataclasses.replace(job, windows=windows)
+
+
+@settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(recovering_jobs())
+def test_storms_values_are_the_exact_sums_over_outcomes(job: Job) -> None:
+    """Random jobs with joint, ordered and consecutive steps, windows, tight time and max
+    idle: feasible exactly when the failure-free run is; then success, expected idle and
+    expected busy time equal the oracle's sums over every outcome to 1e-9."""
+    steps = sum(len(r.steps) for r in job.robots)
+    assume(steps <= 7)  # the oracle enumerates every combination of outcomes
+    plain = failure_free(job)
+    (feasible,) = storm(job, FEASIBLE)
+    assert (feasible == 1.0) == plain.feasible, (plain, build_mdp(job).text)
+    if plain.feasible:
+        assert_as_the_oracle(job)
+        # the distribution of the end time, read off the model, is the oracle's
+        times = list(range(job.time_available + 1))
+        clocks = [f"{rid}_t" for rid in robot_ids(job).values()]
+        cdf = exact(job).end_cdf
+        expected = [max((p for t0, p in cdf.items() if t0 <= t), default=0.0) for t in times]
+        got = done_by(build_mdp(job).text, clocks, times)
+        assert all(math.isclose(a, b, abs_tol=1e-9) for a, b in zip(got, expected, strict=True))
+    event(f"recovers: {job.recovers}; {'feasible' if plain.feasible else plain.reason}")
+
+
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(recovering_jobs(), st.integers(0, 1000))
+def test_a_simulation_agrees_with_storm(job: Job, seed: int) -> None:
+    """Seeded Monte Carlo runs of the plan: the success rate and the mean idle fall within
+    five standard errors of Storm's values (a false alarm once in millions of runs)."""
+    assume(failure_free(job).feasible and job.recovers)
+    success, idle = storm(job, SUCCESS, IDLE)
+    runs = simulate(job, 4000, seed)
+    n = len(runs)
+    rate = sum(r.succeeded for r in runs) / n
+    se = math.sqrt(max(success * (1 - success), 1e-12) / n)
+    assert abs(rate - success) <= 5 * se + 1e-9, (rate, success)
+    mean = sum(r.idle for r in runs) / n
+    sd = math.sqrt(sum((r.idle - mean) ** 2 for r in runs) / (n - 1))
+    assert abs(mean - idle) <= 5 * sd / math.sqrt(n) + 1e-9, (mean, idle, sd)
+
+
+def test_the_retry_hospital_fails_less_and_its_plans_keep_the_rules() -> None:
+    text = (PROBLEMS / "hospital.mydsl").read_text()
+    retry = parse(
+        text.replace(
+            "success probability: 0.99,", "success probability: 0.99, on failure: retry 1,"
+        ).replace(
+            "(move - time required: 10.0, success probability: 0.9)",
+            "(move - time required: 10.0, success probability: 0.9, on failure: help 5)",
+        ),
+        "retry.mydsl",
+    )
+    plain = parse(text, "hospital.mydsl")
+    fronts = []
+    for p in (plain, retry):
+        m = expand_mission(p)
+        d = distances(p, needed_pairs(p, m.sites))
+        result = search(p, m, d, KANOA, Settings(seed=1))
+        fronts.append(result.front)
+        for c in result.front:
+            ev = evaluate(p, m, d, c.allocation, c.orders, KANOA, plan=True)
+            plan = ev.plan.to_json()
+            assert plan.get("recovery", False) == (p is retry)
+            assert plan_violations(p, plan, mission=m) == []
+    assert max(c.vector[0] for c in fronts[1]) < min(c.vector[0] for c in fronts[0])
+
+
+def test_model_states_grow_polynomially_with_retries() -> None:
+    """One robot, n steps in a row, each retried up to k times: the states grow with n and k,
+    not with (k + 1)^n (the clock merges outcomes that end at the same time)."""
+    sizes = {}
+    for n in (2, 4, 8):
+        for k in (0, 1, 2, 4):
+            job = _hand(
+                {"r1": [(f"i{j}", 1, 2) for j in range(n)]},
+                {},
+                {("r1", f"i{j}"): ("retry", k) for j in range(n)},
+                time_available=200,
+            )
+            model = build_mdp(job)
+            r = check_cluster(model.text, state_bound=model.state_bound)
+            assert r.status == "ok", r.message
+            sizes[n, k] = r.states
+    assert sizes[8, 4] < 400 and sizes[8, 4] < 5**8 / 100
+    assert all(sizes[n, 1] < sizes[n, 2] < sizes[n, 4] for n in (2, 4, 8))
+
+
+def test_the_hospital_meals_problem_has_no_recovery(tmp_path: Path) -> None:
+    # a file without recovery lines makes no recovery model
+    p = parse((PROBLEMS / "hospital-meals.mydsl").read_text(), "m.mydsl")
+    assert not any(j.recovers for j in jobs_of(p, 1))
+
+
+def test_solve_writes_the_end_time_distribution(tmp_path: Path) -> None:
+    import contextlib
+    import io
+    import json
+
+    from runner.cli import main
+
+    out = tmp_path / "out"
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        code = main(
+            [
+                "solve",
+                str(PROBLEMS / "hospital-retry.mydsl"),
+                "--out",
+                str(out),
+                "--generations",
+                "4",
+                "--population",
+                "12",
+            ]
+        )
+    assert code == 0
+    assert (out / "end-time.png").stat().st_size > 0
+    plan = json.loads((out / "plans" / "plan-1.json").read_text())
+    assert plan["recovery"] is True
+    p = parse((PROBLEMS / "hospital-retry.mydsl").read_text(), "hospital-retry.mydsl")
+    assert plan_violations(p, plan) == []
+
+
+def test_recovery_is_recorded_and_read_back() -> None:
+    from runner.record.messages import problem_from_json, problem_message
+    from runner.record.topics import _valid
+
+    p = parse((PROBLEMS / "hospital-retry.mydsl").read_text(), "hospital-retry.mydsl")
+    message = problem_message(p)
+    assert _valid("/problem", message)
+    r1 = message["problem"]["robots"][0]["capabilities"][0]
+    assert r1["recovery"] == {"kind": "help", "amount": 5}
+    assert "recovery" not in message["problem"]["robots"][2]["capabilities"][2]  # notify
+    assert problem_from_json(message["problem"]) == p
+    plain = problem_message(parse((PROBLEMS / "hospital.mydsl").read_text(), "h.mydsl"))
+    assert all("recovery" not in c for r in plain["problem"]["robots"] for c in r["capabilities"])
+
+
+@st.composite
+def recovering_problems(draw: st.DrawFn) -> Problem:
+    problem = draw(small_problems(max_robots=3, max_mission=2, areas=False))
+    robots = tuple(
+        dataclasses.replace(
+            r,
+            capabilities=tuple(
+                dataclasses.replace(c, recovery=Recovery(*draw(RECOVERIES))) for c in r.capabilities
+            ),
+        )
+        for r in problem.robots
+    )
+    c = dataclasses.replace(
+        problem.constraints,
+        time_available=draw(st.integers(10, 50)),
+        max_idle=draw(st.one_of(st.none(), st.integers(0, 10))),
+    )
+    return dataclasses.replace(problem, robots=robots, constraints=c)
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(recovering_problems(), st.integers(1, 3))
+def test_the_search_comes_near_the_brute_forces_front_of_tiny_recovering_problems(
+    problem: Problem, seed: int
+) -> None:
+    assume(count_allocations(problem) > 0)
+    orders = sum(
+        math.prod(math.factorial(len(t)) for t in a.tasks.values())
+        for a in all_allocations(problem)
+    )
+    assume(orders <= 2_000)  # the brute force checks every order set by Storm
+    mission = expand_mission(problem)
+    table = distances(problem, needed_pairs(problem, mission.sites))
+    exact = brute_force(problem, KANOA)
+    found = [c.vector for c in search(problem, mission, table, KANOA, Settings(seed=seed)).front]
+    # nothing found beats the exact front (the search's values are Storm's, as the brute
+    # force's), and it comes within 2% of its hypervolume
+    assert not any(dominates(v, w) for v in found for w in exact), (found, exact)
+    assert (found == [] and exact == []) or quality(found, exact).hypervolume_ratio >= 0.98
+    recovers = any(c.recovery.kind != "continue" for r in problem.robots for c in r.capabilities)
+    event(f"{len(exact)} points; recovers: {recovers}; the exact front: {_same(found, exact)}")
