@@ -293,8 +293,7 @@ class _RecoveryBuilder(_Builder):
         for p in sorted(self.job.predecessors[inst]):
             others = [s for s in self.successors[p] if s != inst]
             started = _and(
-                f"{self.order(self.lead(s))}>{self.job.step_of[self.lead(s), s][0]}"
-                for s in others
+                f"{self.order(self.lead(s))}>{self.job.step_of[self.lead(s), s][0]}" for s in others
             )
             end = self.end(p)
             out.append(f"({end}'=0)" if started == "true" else f"({end}'={started} ? 0 : {end})")
