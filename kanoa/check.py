@@ -307,7 +307,15 @@ class _Checker:
         self.noise = tempfile.TemporaryFile(dir=_scratch())  # noqa: SIM115
         self.conn, child = ctx.Pipe()
         self.proc = ctx.Process(target=_serve, args=(child, self.noise.fileno()), daemon=True)
-        self.proc.start()
+        # A sweep's variant runs in a daemonic process, and multiprocessing refuses children of
+        # daemons; this one is stopped and reaped with its parent, so lift that guard to start.
+        current = multiprocessing.current_process()
+        was_daemon = current._config.get("daemon")  # type: ignore[attr-defined]
+        current._config["daemon"] = False  # type: ignore[attr-defined]
+        try:
+            self.proc.start()
+        finally:
+            current._config["daemon"] = was_daemon  # type: ignore[attr-defined]
         child.close()
         self.served = 0
 

@@ -32,8 +32,9 @@ def with_recovery(job: Job, recovery: tuple[str, int]) -> Job:
 def recovery_models() -> Table:
     t = Table(
         title="Cluster models with recovery (every step `retry n` or `help 5`; PRISM text built "
-        "by Storm) against today's (retry 0, the explicit builder): states grow with the steps "
-        "times the outcomes a clock can tell apart, not with their product",
+        "by Storm) against today's (continue, the explicit builder): for one robot the states "
+        "grow linearly with the steps and the retries; robots whose clocks drift apart "
+        "multiply them (joint steps bring them together again)",
         title_justify="left",
     )
     for col in (
@@ -46,13 +47,23 @@ def recovery_models() -> Table:
         "states x",
     ):
         t.add_column(col, justify="right")
-    for n_robots, n_instances in ((2, 8), (2, 16), (4, 16), (4, 32)):
+    for n_robots, n_instances in ((1, 8), (1, 16), (1, 32), (2, 8), (2, 16), (4, 8), (4, 16)):
         plain = synthetic_cluster(n_robots, n_instances)
         base = None
         for recovery in (("continue", 0), ("retry", 1), ("retry", 2), ("retry", 3), ("help", 5)):
             job = with_recovery(plain, recovery)
             r = run_check(job, Limits())
-            assert r.status == "ok", r.message
+            if r.status != "ok":  # over the state or time limit
+                t.add_row(
+                    str(n_robots),
+                    str(len(job.instances)),
+                    " ".join(map(str, recovery)),
+                    r.message,
+                    "",
+                    "",
+                    "",
+                )
+                continue
             base = base or r.states
             t.add_row(
                 str(n_robots),

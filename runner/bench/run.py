@@ -23,6 +23,7 @@ from kanoa.semantics import KANOA, make_job
 from kanoa.world import distances, needed_pairs
 from runner.bench.backends import backends
 from runner.bench.models import cluster_scaling
+from runner.bench.recovery import recovery_models, recovery_search
 from runner.bench.scale import growing_missions, memetic_step, parts_together
 from runner.bench.search import copies_fronts, copies_search, exact_fronts, hospital_search
 from runner.bench.sweeps import paper_sweep
@@ -133,6 +134,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     console.print(growing_missions())
     console.print(memetic_step())
     console.print(parts_together())
+    console.print(recovery_models())
+    console.print(recovery_search())
     console.print(paper_sweep(targets))
     console.print(backends(targets.mark))
     return _verdict(console, targets)
