@@ -230,18 +230,10 @@ def run_check(
     it by name). `model`: the job's, when its PRISM text may already be there."""
     if builder not in BUILDERS:
         raise ValueError(f"unknown builder {builder!r}; choose one of {', '.join(BUILDERS)}")
-    if job.recovers:
-        # Recovery models (kanoa/mdp_recovery.py) have no explicit generator yet: Storm builds
-        # them from their PRISM text. Their path is not the plan (which is the failure-free
-        # run, the earliest schedule: combine() reads it there).
-        prism = (model or ClusterModel(job, reduced)).prism
-        return check_cluster(
-            prism.text,
-            state_bound=prism.state_bound,
-            max_states=limits.max_states,
-            time_limit=limits.time_limit,
-        )
-    if builder == "explicit" and reduced:
+    # A recovery model's path is not the plan, which is its failure-free run: the earliest
+    # schedule (combine() reads it there).
+    plan = plan and not job.recovers
+    if builder == "explicit" and (reduced or job.recovers):
         start = time.perf_counter()
         try:
             explicit = explicit_model(

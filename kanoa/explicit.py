@@ -23,6 +23,7 @@ import time
 from collections.abc import Callable, Hashable, Iterable
 from dataclasses import dataclass
 
+from kanoa.mdp_recovery import Case, cases
 from kanoa.semantics import Job
 
 # A choice of a state: its action label (None: the self-loop of a deadlock), its transitions
@@ -80,7 +81,13 @@ def explicit_model(
 ) -> ExplicitModel:
     """The model Storm would build from `build_mdp(job)` (reduced, the default encoding).
     ModelLimit once it has more than `max_states` states or took more than `time_limit` s."""
-    generator = _Reduced2022(job) if job.semantics.name == "kanoa-2022" else _Compact(job)
+    generator: _Compact | _Reduced2022 | _Recovery
+    if job.semantics.name == "kanoa-2022":
+        generator = _Reduced2022(job)
+    elif job.recovers:
+        generator = _Recovery(job)
+    else:
+        generator = _Compact(job)
     return generator.model(_Budget(max_states, time_limit))
 
 
@@ -243,6 +250,135 @@ class _Compact(_Steps):
             branches = _outcome(self.success[inst], (*after, False), (*after, True), failed)
             idle = float(sum(start - a for a in arrivals))
             return [(inst, branches, idle, self.hops[inst])]
+        return []
+
+
+class _Recovery(_Steps):
+    """kanoa/mdp_recovery.py. State: (orders, clocks, stops, idles, ends, status); idles only
+    under a max idle (the failure-free run's), ends (-1: not yet) of the awaited instances."""
+
+    def __init__(self, job: Job) -> None:
+        super().__init__(job)
+        self.awaited = {i: k for k, i in enumerate(job.awaited)}
+        self.opens = {i: job.opens(i) for i in job.instances}
+        self.deadline = {i: job.deadline(i) for i in job.instances}
+        self.cases = {
+            i: cases([s for _, _, s in self.partners[i]], job.deadline(i) >= job.time_available)
+            for i in job.instances
+        }
+        successors: dict[str, list[str]] = {}
+        for i in job.instances:
+            for p in job.predecessors[i]:
+                successors.setdefault(p, []).append(i)
+        lead = {i: self.partners[i][0] for i in job.instances}
+        # per instance, per predecessor: the other successors' (lead robot, step index)
+        self.others = {
+            i: [
+                (p, [(lead[s][0], lead[s][1]) for s in successors[p] if s != i])
+                for p in self.preds[i]
+            ]
+            for i in job.instances
+        }
+
+    def model(self, budget: _Budget | None = None) -> ExplicitModel:
+        n = len(self.robots)
+        idles = (0,) * n if self.job.max_idle is not None else ()
+        initial = ((0,) * n, (0,) * n, (False,) * n, idles, (-1,) * len(self.awaited), 0)
+        return explore(initial, self.moves, self.is_done, lambda s: s[5] == 2, budget)
+
+    def is_done(self, state: tuple) -> bool:
+        return all(k == n for k, n in zip(state[0], self.lengths, strict=True))
+
+    def forget(self, orders: tuple, ends: list[int], inst: str) -> None:
+        """A predecessor's end, once its last successor starts, is no longer read: 0."""
+        for p, others in self.others[inst]:
+            if p in self.awaited and all(orders[q] > k for q, k in others):
+                ends[self.awaited[p]] = 0
+
+    def first_fits(
+        self, case: Case, idles: tuple, start: int, arrivals: list[int], partners: list
+    ) -> bool:
+        """Before any failure: the first attempt ends in time and within max idle."""
+        if not case.started:
+            return False
+        most = self.job.max_idle
+        return most is None or all(
+            idles[q] + start - a <= most for (q, _, _), a in zip(partners, arrivals, strict=True)
+        )
+
+    def moves(self, state: tuple) -> list[Move]:
+        orders, clocks, stops, idles, ends, status = state
+        if self.is_done(state):
+            return [("finish", ((1.0, state),), 0.0, 0.0)]
+        job = self.job
+        for r, k in enumerate(orders):  # only the first robot whose next step can fire acts
+            if k == self.lengths[r]:
+                continue
+            inst = self.instance[r][k]
+            partners = self.partners[inst]
+            if any(orders[q] != kq for q, kq, _ in partners):
+                continue
+            new_orders = list(orders)
+            for q, kq, _ in partners:
+                new_orders[q] = kq + 1
+            new_ends = list(ends)
+            self.forget(orders, new_ends, inst)
+            awaited = self.awaited.get(inst)
+            if any(stops[q] for q, _, _ in partners):  # dropped: no time, no one waits
+                if awaited is not None:
+                    new_ends[awaited] = 0
+                after = (tuple(new_orders), clocks, stops, (0,) * len(idles), tuple(new_ends), 2)
+                return [(f"{inst}_skip", ((1.0, after),), 0.0, self.hops[inst])]
+            if any(ends[self.awaited[p]] < 0 for p in self.preds[inst]):
+                continue
+            arrivals = [clocks[q] + s.travel for q, _, s in partners]
+            start = max(
+                [*arrivals, *(ends[self.awaited[p]] for p in self.preds[inst]), self.opens[inst]]
+            )
+            deadline = self.deadline[inst]
+            case = next(
+                c
+                for c in self.cases[inst]
+                if (c.fits is None or start + c.fits <= deadline)
+                and (c.misses is None or start + c.misses > deadline)
+            )
+            if status == 0 and not self.first_fits(case, idles, start, arrivals, partners):
+                continue
+            branches = []
+            for b in case.branches:
+                new_clocks, new_stops = list(clocks), list(stops)
+                for (q, _, _), clock, a in zip(partners, b.clocks, arrivals, strict=True):
+                    if clock is not None:
+                        new_clocks[q] = start + clock
+                    elif not b.stop:
+                        new_clocks[q] = min(a, job.time_available)
+                    if b.stop:
+                        new_stops[q] = True
+                ends_after = list(new_ends)
+                if awaited is not None:
+                    ends_after[awaited] = 0 if b.end is None else start + b.end
+                if b.status or not idles:
+                    new_idles = (0,) * len(idles)
+                else:
+                    changed = list(idles)
+                    for (q, _, _), a in zip(partners, arrivals, strict=True):
+                        changed[q] = idles[q] + start - a if status == 0 else 0
+                    new_idles = tuple(changed)
+                after = (
+                    tuple(new_orders),
+                    tuple(new_clocks),
+                    tuple(new_stops),
+                    new_idles,
+                    tuple(ends_after),
+                    max(status, b.status),
+                )
+                branches.append((b.probability, after))
+            idle = 0.0
+            if case.started:
+                idle = float(sum(start - a for a in arrivals)) + sum(
+                    b.probability * sum(b.idle) for b in case.branches
+                )
+            return [(inst, tuple(branches), idle, self.hops[inst])]
         return []
 
 

@@ -452,3 +452,22 @@ def test_the_search_comes_near_the_brute_forces_front_of_tiny_recovering_problem
     assert (found == [] and exact == []) or quality(found, exact).hypervolume_ratio >= 0.98
     recovers = any(c.recovery.kind != "continue" for r in problem.robots for c in r.capabilities)
     event(f"{len(exact)} points; recovers: {recovers}; the exact front: {_same(found, exact)}")
+
+
+@settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(recovering_jobs())
+def test_the_explicit_builder_makes_storms_model_of_the_prism_text(job: Job) -> None:
+    from kanoa.check import check_explicit
+    from kanoa.explicit import explicit_model
+
+    model = build_mdp(job)
+    p = check_cluster(model.text, state_bound=model.state_bound)
+    e = check_explicit(explicit_model(job))
+    assert (p.status, e.status) == ("ok", "ok"), (p.message, e.message)
+    assert (e.states, e.transitions, e.choices) == (p.states, p.transitions, p.choices)
+    for field in ("feasible", "success", "idle", "travel"):
+        a, b = getattr(e, field), getattr(p, field)
+        assert (a is None) == (b is None), field
+        if a is not None:
+            assert math.isclose(a, b, abs_tol=1e-9), (field, a, b)
+    event(f"recovers: {job.recovers}; states {'< 50' if p.states < 50 else '>= 50'}")
