@@ -31,47 +31,34 @@ def with_recovery(job: Job, recovery: tuple[str, int]) -> Job:
 
 def recovery_models() -> Table:
     t = Table(
-        title="Cluster models with recovery (every step `retry n` or `help 5`; PRISM text built "
-        "by Storm) against today's (continue, the explicit builder): for one robot the states "
-        "grow linearly with the steps and the retries; robots whose clocks drift apart "
-        "multiply them (joint steps bring them together again)",
+        title="Cluster models with recovery (every step `retry n` or `help 5`) against today's "
+        "(continue), by the explicit builder, the PRISM parser's time beside: for one robot "
+        "the states grow linearly with the steps and the retries; robots whose clocks drift "
+        "apart multiply them (joint steps bring them together again)",
         title_justify="left",
     )
-    for col in (
-        "robots",
-        "instances",
-        "recovery",
-        "states",
-        "transitions",
-        "build+check",
-        "states x",
-    ):
+    columns = ("robots", "instances", "recovery", "states", "transitions", "build+check")
+    for col in (*columns, "PRISM", "states x"):
         t.add_column(col, justify="right")
     for n_robots, n_instances in ((1, 8), (1, 16), (1, 32), (2, 8), (2, 16), (4, 8), (4, 16)):
         plain = synthetic_cluster(n_robots, n_instances)
         base = None
         for recovery in (("continue", 0), ("retry", 1), ("retry", 2), ("retry", 3), ("help", 5)):
             job = with_recovery(plain, recovery)
+            row = (str(n_robots), str(len(job.instances)), " ".join(map(str, recovery)))
             r = run_check(job, Limits())
             if r.status != "ok":  # over the state or time limit
-                t.add_row(
-                    str(n_robots),
-                    str(len(job.instances)),
-                    " ".join(map(str, recovery)),
-                    r.message,
-                    "",
-                    "",
-                    "",
-                )
+                t.add_row(*row, r.message, "", "", "", "")
                 continue
+            prism = run_check(job, Limits(), builder="prism")
+            assert (prism.states, prism.transitions) == (r.states, r.transitions)
             base = base or r.states
             t.add_row(
-                str(n_robots),
-                str(len(job.instances)),
-                " ".join(map(str, recovery)),
+                *row,
                 f"{r.states:,}",
                 f"{r.transitions:,}",
                 f"{(r.build_time + r.check_time) * 1e3:.1f} ms",
+                f"{(prism.build_time + prism.check_time) * 1e3:.0f} ms",
                 f"{r.states / base:.1f}",
             )
     return t
