@@ -118,6 +118,15 @@ def build_parser() -> argparse.ArgumentParser:
         help="a reference front (failure_probability, idle, travel columns; a pareto.csv is "
         "one): print and write the front's quality against it",
     )
+    sv.add_argument(
+        "--relax",
+        nargs="?",
+        const="constraints",
+        choices=("constraints", "drop-critical"),
+        help="when no plan is feasible, relax the constraints as little as needed (time "
+        "available, then max idle, minimum success, task limits, then drop the least critical "
+        "mission tasks; 'drop-critical' may drop critical ones too) and solve that",
+    )
     sv.add_argument("--out", metavar="DIR", help="output folder (default results/solve/NAME)")
     sw = sub.add_parser(
         "sweep",
@@ -311,6 +320,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 reference=args.reference,
                 max_candidates=args.max_candidates,
                 copies=args.copies,
+                relax=args.relax,
                 console=console,
                 errors=errors,
             )

@@ -25,6 +25,8 @@ from kanoa.plan import Plan
 from kanoa.plots import end_time_figure, gantt_figure, pareto_figure
 from kanoa.problem import Problem, ProblemError
 from kanoa.quality import quality
+from kanoa.relax import CannotRelax, Relaxation, front_finder
+from kanoa.relax import relax as relax_problem
 from kanoa.search import GenerationStats, SearchResult, Settings, search, sized_settings
 from kanoa.semantics import Semantics, check_supported, semantics_named
 from kanoa.world import Distances, distances, needed_pairs
@@ -72,6 +74,7 @@ def solve_command(
     reference: str | None = None,
     max_candidates: int | None = None,
     copies: int = 1,
+    relax: str | None = None,
     console: Console,
     errors: Console,
 ) -> int:
@@ -106,21 +109,32 @@ def solve_command(
     )
     folder = Path(out) if out else Path("results") / "solve" / problem.name
     # A bad --out fails here, before the search it would otherwise cost.
-    with OutputFolder(folder, SOLVE_OUTPUT) as tmp:
+    limit = max_candidates or DEFAULT_MAX_CANDIDATES
+
+    def solved(problem: Problem, mission: Mission) -> tuple[SearchResult, ProblemError | None]:
         no_allocation = _no_allocation(problem, mission, settings.seed)
         if no_allocation is not None:
-            result = _empty_result(problem, mission, table)
-        elif strategy == "exhaustive":
-            limit = max_candidates or DEFAULT_MAX_CANDIDATES
-            result = _exhaustive(problem, mission, table, sem, limit, builder)
-        else:
-            result = _search_with_progress(problem, mission, table, sem, settings, console)
+            return _empty_result(problem, mission, table), no_allocation
+        if strategy == "exhaustive":
+            return _exhaustive(problem, mission, table, sem, limit, builder), None
+        return _search_with_progress(problem, mission, table, sem, settings, console), None
+
+    relaxation = None
+    with OutputFolder(folder, SOLVE_OUTPUT) as tmp:
+        result, no_allocation = solved(problem, mission)
+        if relax and not result.front and not result.interrupted:
+            relaxation = _relaxed(problem, table, sem, settings, limit, relax)
+            problem, mission = relaxation.problem, expand_mission(relaxation.problem)
+            result, no_allocation = solved(problem, mission)
         evaluations = [_plan_of(problem, mission, table, sem, c, builder) for c in result.front]
         plans = [ev.plan for ev in evaluations]
         found = [c.vector for c in result.front if c.vector is not None]
         judged = None if front_file is None else quality(found, front_file)
         written = None if judged is None else {**judged.to_json(), "reference": str(reference)}
-        _write(tmp, problem, mission, result, evaluations, written)
+        _write(tmp, problem, mission, result, evaluations, written, relaxation)
+    if relaxation is not None:
+        for change in relaxation.changes:
+            console.print(f"relaxed: {change}", markup=False)
     console.print(_front_table(result, plans))
     ref = result.reference_point
     console.print(
@@ -157,6 +171,25 @@ def solve_command(
         errors.print(f"no feasible plan: {tightest(result)}", markup=False)
         return EXIT_NO_PLAN
     return 0
+
+
+def _relaxed(
+    problem: Problem,
+    table: Distances,
+    sem: Semantics,
+    settings: Settings,
+    limit: int,
+    relax: str,
+) -> Relaxation:
+    """The least relaxation (kanoa/relax.py) that gives the problem a plan."""
+    try:
+        return relax_problem(
+            problem,
+            front_finder(table, sem, settings, limit),
+            drop_critical=relax == "drop-critical",
+        )
+    except CannotRelax as e:
+        raise ProblemError(str(e), "--relax") from None
 
 
 def _no_allocation(problem: Problem, mission: Mission, seed: int) -> ProblemError | None:
@@ -367,6 +400,7 @@ def _write(
     result: SearchResult,
     evaluations: list[Evaluation],
     judged: dict[str, object] | None = None,
+    relaxation: Relaxation | None = None,
 ) -> None:
     """Write every output file into `folder` (a fresh temporary folder swapped in later)."""
     plans = [ev.plan for ev in evaluations]
@@ -379,7 +413,10 @@ def _write(
         assert v is not None
         name = f"plans/plan-{k}.json"
         if plan is not None:
-            (folder / name).write_text(json.dumps(plan.to_json(), indent=2) + "\n")
+            content = plan.to_json()
+            if relaxation is not None:
+                content["relaxation"] = [c.to_json() for c in relaxation.changes]
+            (folder / name).write_text(json.dumps(content, indent=2) + "\n")
         writer.writerow(
             [
                 k,
@@ -409,6 +446,8 @@ def _write(
     content = summary(problem, result)
     if judged is not None:
         content["quality"] = judged
+    if relaxation is not None:
+        content["relaxation"] = [c.to_json() for c in relaxation.changes]
     (folder / "summary.json").write_text(json.dumps(content, indent=2) + "\n")
 
 
