@@ -58,18 +58,18 @@ def _locations(problem: Problem) -> Table:
 
 def _robots(problem: Problem) -> Table:
     t = Table(title="Robots", title_justify="left")
-    for col in ("robot", "start", "velocity", "task", "time", "success"):
+    recovers = any(c.recovery.kind != "continue" for r in problem.robots for c in r.capabilities)
+    columns = ("robot", "start", "velocity", "task", "time", "success")
+    for col in (*columns, "on failure") if recovers else columns:
         t.add_column(col, justify="right" if col in ("velocity", "time", "success") else "left")
     for r in problem.robots:
         for i, c in enumerate(r.capabilities):
             head = (r.name, r.start, f"{r.velocity:g}") if i == 0 else ("", "", "")
-            t.add_row(
-                *head,
-                c.task,
-                f"{c.time:g}",
-                f"{c.success:g}",
-                end_section=i == len(r.capabilities) - 1,
-            )
+            row = [*head, c.task, f"{c.time:g}", f"{c.success:g}"]
+            if recovers:
+                kind, amount = c.recovery.kind, c.recovery.amount
+                row.append(kind if kind == "continue" else f"{kind} {amount}")
+            t.add_row(*row, end_section=i == len(r.capabilities) - 1)
     return t
 
 
