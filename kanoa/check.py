@@ -168,14 +168,19 @@ def _check_with_alarm(
         developer.reset_timeout_alarm()
 
 
-def _check(model: str, max_states: int, scheduler: bool) -> CheckResult:
-    start = time.perf_counter()
+def _parse_program(model: str) -> Any:
+    """The PRISM text as a stormpy program (stormpy parses files only)."""
     with tempfile.NamedTemporaryFile("w", suffix=".prism", dir=_scratch(), delete=False) as f:
         f.write(model)
     try:
-        program = stormpy.parse_prism_program(f.name)
+        return stormpy.parse_prism_program(f.name)
     finally:
         os.unlink(f.name)
+
+
+def _check(model: str, max_states: int, scheduler: bool) -> CheckResult:
+    start = time.perf_counter()
+    program = _parse_program(model)
     props = stormpy.parse_properties(";".join(PROPERTIES.values()), program)
     options = stormpy.BuilderOptions(props)
     if scheduler:
@@ -551,12 +556,7 @@ def done_by(model: str, clocks: Sequence[str], times: Sequence[int]) -> list[flo
     """For each t of `times`: the probability that the model reaches "done" with every clock
     at most t, i.e. that the cluster's robots are all done by t (the distribution of its end
     time when steps take random time, spec §8). One build, one check per t."""
-    with tempfile.NamedTemporaryFile("w", suffix=".prism", dir=_scratch(), delete=False) as f:
-        f.write(model)
-    try:
-        program = stormpy.parse_prism_program(f.name)
-    finally:
-        os.unlink(f.name)
+    program = _parse_program(model)
     formulas = ['Pmax=? [F ("done"' + "".join(f" & {c}<={t}" for c in clocks) + ")]" for t in times]
     props = stormpy.parse_properties(";".join(formulas), program)
     with _ctrl_c_held():

@@ -247,9 +247,9 @@ RECOVERIES = st.sampled_from(
 )
 
 
-@st.composite
-def recovering_jobs(draw: st.DrawFn) -> Job:
-    problem = draw(small_problems(max_robots=3, max_mission=3, global_rules=False, areas=False))
+def _recovering(draw: st.DrawFn, problem: Problem, time_available: int) -> Problem:
+    """The problem with a random recovery for every capability, the time available and a
+    random max idle."""
     robots = tuple(
         dataclasses.replace(
             r,
@@ -261,10 +261,16 @@ def recovering_jobs(draw: st.DrawFn) -> Job:
     )
     c = dataclasses.replace(
         problem.constraints,
-        time_available=draw(st.integers(5, 60)),
+        time_available=time_available,
         max_idle=draw(st.one_of(st.none(), st.integers(0, 10))),
     )
-    problem = dataclasses.replace(problem, robots=robots, constraints=c)
+    return dataclasses.replace(problem, robots=robots, constraints=c)
+
+
+@st.composite
+def recovering_jobs(draw: st.DrawFn) -> Job:
+    problem = draw(small_problems(max_robots=3, max_mission=3, global_rules=False, areas=False))
+    problem = _recovering(draw, problem, draw(st.integers(5, 60)))
     jobs = jobs_of(problem, draw(st.integers(0, 100)))
     job = jobs[draw(st.integers(0, len(jobs) - 1))]
     windows = {}
@@ -414,21 +420,7 @@ def test_recovery_is_recorded_and_read_back() -> None:
 @st.composite
 def recovering_problems(draw: st.DrawFn) -> Problem:
     problem = draw(small_problems(max_robots=3, max_mission=2, areas=False))
-    robots = tuple(
-        dataclasses.replace(
-            r,
-            capabilities=tuple(
-                dataclasses.replace(c, recovery=Recovery(*draw(RECOVERIES))) for c in r.capabilities
-            ),
-        )
-        for r in problem.robots
-    )
-    c = dataclasses.replace(
-        problem.constraints,
-        time_available=draw(st.integers(10, 50)),
-        max_idle=draw(st.one_of(st.none(), st.integers(0, 10))),
-    )
-    return dataclasses.replace(problem, robots=robots, constraints=c)
+    return _recovering(draw, problem, draw(st.integers(10, 50)))
 
 
 @settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
