@@ -364,7 +364,8 @@ def test_round_trip_every_message_validates_against_the_schema_in_the_file(
         metadata = {m.name: m.metadata for m in reader.iter_metadata()}
     assert got == want
     assert {t: len(m) for t, m in got.items()} == {t: len(m) for t, m in want.items()}
-    assert set(got) == set(TOPICS)  # the real run used every topic
+    # the real run used every topic but /relaxation (a sweep with search.relax: test_relax.py)
+    assert set(got) == set(TOPICS) - {"/relaxation"}
     assert summary.statistics.message_count == len(written.messages)
     assert times == sorted(times) and len(set(times)) == len(times)
     assert all(seq == list(range(len(seq))) for seq in sequences.values())

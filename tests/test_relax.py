@@ -205,3 +205,54 @@ def test_solve_relax_writes_the_relaxation(tmp_path: Path) -> None:
 def test_a_bad_relax_value_is_one_line(tmp_path: Path, value: str) -> None:
     code, _, err = solve(str(PROBLEMS / "hospital.mydsl"), "--relax", value)
     assert code == 2 and err.count("\n") == 1 and "--relax" in err
+
+
+def test_a_sweep_variant_with_relax_records_the_relaxation_and_replays(tmp_path: Path) -> None:
+    import os
+    import subprocess
+    import sys
+
+    from runner.record import read_recording
+    from runner.replay import replay
+
+    problem = tmp_path / "hospital.mydsl"
+    problem.write_text(
+        (PROBLEMS / "hospital.mydsl")
+        .read_text()
+        .replace("time available: 100", "time available: 30")
+    )
+    (tmp_path / "s.yaml").write_text(
+        f"name: s\nproblem: {problem}\nseeds: [1]\n"
+        "search: {strategy: direct, population: 8, generations: 3, relax: true}\n"
+        "variants:\n  - name: movers\n    mission: [m1, m2]\n    robots: [r1, r2]\n"
+        "  - name: plain\n    mission: [m1, m2]\n    robots: [r1, r2]\n"
+        "    search: {relax: false}\n"
+    )
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "runner.cli",
+            "sweep",
+            str(tmp_path / "s.yaml"),
+            "--out",
+            str(tmp_path / "out"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=dict(os.environ),
+    )
+    assert done.returncode == 0, done.stderr
+    run = read_recording(tmp_path / "out" / "movers-s1.mcap")
+    (relaxation,) = run["/relaxation"]
+    assert relaxation["changes"] == [{"constraint": "time available", "from": 30, "to": 37}]
+    assert relaxation["problem"]["constraints"]["time_available"] == 37
+    points = run["/front"][0]["points"]
+    assert [p["objectives"]["idle"] for p in points] == [1, 2]
+    indexes = [e["index"] for e in run["/evaluation"]]
+    assert indexes == list(range(len(indexes)))  # the relaxed search's follow the first's
+    assert replay(run).differences == ()
+    plain = read_recording(tmp_path / "out" / "plain-s1.mcap")
+    assert "/relaxation" not in plain.messages and plain["/front"][0]["points"] == []
+    assert "relax" not in plain["/run"][0]["params"]["search"]

@@ -20,6 +20,7 @@ from runner.record import (
     front_message,
     generation_message,
     model_message,
+    relaxation_message,
 )
 from runner.sweep import Variant, process_address_space_mb
 
@@ -104,7 +105,43 @@ def pipeline(variant: Variant, emit: Emit) -> None:
         on_candidate=on_candidate,
         on_generation=on_generation,
     )
-    emit("/timing", {"stage": "search", "seconds": time.perf_counter() - t})
+    relax = variant.params["search"].get("relax")
+    if relax and not result.front and not result.interrupted:
+        # No plan met the constraints: the least relaxation (kanoa/relax.py), recorded, then
+        # the relaxed problem searched; its candidates and generations follow the first ones'.
+        from kanoa.exhaustive import DEFAULT_MAX_CANDIDATES
+        from kanoa.relax import front_finder
+        from kanoa.relax import relax as relax_problem
+
+        finder = front_finder(table, semantics, settings, DEFAULT_MAX_CANDIDATES)
+        relaxation = relax_problem(problem, finder, drop_critical=relax == "drop-critical")
+        problem, mission = relaxation.problem, expand_mission(relaxation.problem)
+        emit("/relaxation", relaxation_message(relaxation))
+        reference, used = None, None  # the original problem's reference fits it no longer
+        shift = (len(result.archive), len(result.generations))
+
+        def shifted(c: Any) -> None:
+            on_candidate(replace(c, index=c.index + shift[0], generation=c.generation + shift[1]))
+
+        def shifted_generation(stats: Any) -> None:
+            on_generation(
+                replace(
+                    stats,
+                    generation=stats.generation + shift[1],
+                    evaluations=stats.evaluations + shift[0],
+                )
+            )
+
+        result = search(
+            problem,
+            mission,
+            table,
+            semantics,
+            settings,
+            on_candidate=shifted,
+            on_generation=shifted_generation,
+        )
+        emit("/timing", {"stage": "relaxation", "seconds": time.perf_counter() - t})
     t = time.perf_counter()
     plans = [
         evaluate(

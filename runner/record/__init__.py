@@ -35,6 +35,7 @@ from runner.record.messages import (
     problem_from_json,
     problem_message,
     problem_to_json,
+    relaxation_message,
 )
 from runner.record.paths import (
     MessageError,
@@ -85,6 +86,7 @@ __all__ = [
     "recover",
     "recover_command",
     "recovered_path",
+    "relaxation_message",
     "resume_info",
     "salvage",
     "unique_path",

@@ -174,6 +174,14 @@ def problem_message(problem: Any, text: bytes | None = None) -> dict[str, Any]:
     return out
 
 
+def relaxation_message(relaxation: Any) -> dict[str, Any]:
+    """A `kanoa.relax.Relaxation` as /relaxation."""
+    return {
+        "changes": [c.to_json() for c in relaxation.changes],
+        "problem": problem_to_json(relaxation.problem),
+    }
+
+
 def distances_message(distances: Any) -> dict[str, Any]:
     """A `kanoa.world.Distances` table as the /distances message."""
     return {

@@ -392,6 +392,26 @@ _TOPIC_SCHEMAS: dict[str, tuple[str, dict[str, Any]]] = {
             optional=("evaluations", "interrupted", "quality", "parts", "recombined"),
         ),
     ),
+    # search.relax: no plan met the constraints; what was relaxed (kanoa/relax.py) and the
+    # relaxed problem, which the candidates after it and the front are of
+    "/relaxation": (
+        "kanoa.Relaxation",
+        _object(
+            {
+                "changes": {
+                    "type": "array",
+                    "items": _object(
+                        {
+                            "constraint": _STR,
+                            "from": {"type": ["number", "string", "null"]},
+                            "to": {"type": ["number", "string", "null"]},
+                        }
+                    ),
+                },
+                "problem": PROBLEM,
+            }
+        ),
+    ),
     "/timing": ("kanoa.Timing", _object({"stage": _STR, "seconds": _SECONDS})),
     "/usage": (
         "kanoa.Usage",
@@ -414,7 +434,7 @@ SCHEMA_NAMES: dict[str, str] = {topic: name for topic, (name, _) in _TOPIC_SCHEM
 
 # Rare messages that close a stage: flushed at once so a crash never loses them.
 FLUSH_TOPICS = frozenset(
-    {"/run", "/problem", "/distances", "/generation", "/front", "/usage", "/error"}
+    {"/run", "/problem", "/distances", "/generation", "/relaxation", "/front", "/usage", "/error"}
 )
 
 

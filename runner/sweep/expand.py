@@ -204,6 +204,8 @@ def _resolved_search(base: Problem, search: Mapping[str, Any], problem: Problem)
         "time_limit": search.get("time_limit"),
         "jobs": search.get("jobs", 1),  # sweeps run variants side by side
         "builder": search.get("builder", "explicit"),
+        # only when asked: the parameters (and resume keys) of every other variant stay
+        **({"relax": search["relax"]} if search.get("relax") else {}),
     }
 
 

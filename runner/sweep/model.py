@@ -58,6 +58,7 @@ SEARCH_KEYS = (
     "time_limit",
     "jobs",
     "builder",
+    "relax",
 )
 LIMIT_KEYS = ("time", "memory")
 CONSTRAINT_KEYS = ("time_available", "max_idle", "robots_needed", "all_deployed", "min_success")

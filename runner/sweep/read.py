@@ -286,6 +286,8 @@ def _search(doc: _Doc, value: Any, path: YamlPath) -> dict[str, Any]:
             out[key] = doc.integer(v, here, 0)
         elif key == "local_search":
             out[key] = doc.boolean(v, here)
+        elif key == "relax":  # true, false or drop-critical (kanoa solve --relax)
+            out[key] = v if v == "drop-critical" else doc.boolean(v, here)
         else:
             out[key] = doc.integer(v, here, 1)
     return out
