@@ -58,8 +58,8 @@ class Branch:
 
 @dataclass(frozen=True)
 class Case:
-    """The attempts (and help) that fit before the deadline, as a condition on the start
-    time `S`: `low <= ... ` offsets such that S + fits <= deadline < S + next; and the branches."""
+    """One case of a step: how many of its attempts (and its help) fit before the deadline,
+    as a condition on its start S (S + fits <= deadline < S + misses), and the outcomes then."""
 
     fits: int | None  # S + fits <= deadline (None: no condition)
     misses: int | None  # S + misses > deadline (None: no condition)
