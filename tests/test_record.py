@@ -254,6 +254,7 @@ def test_schemas_are_valid_json_schemas() -> None:
         "/model",
         "/evaluation",
         "/generation",
+        "/relaxation",
         "/front",
         "/timing",
         "/usage",

@@ -252,6 +252,8 @@ def test_a_sweep_variant_with_relax_records_the_relaxation_and_replays(tmp_path:
     assert [p["objectives"]["idle"] for p in points] == [1, 2]
     indexes = [e["index"] for e in run["/evaluation"]]
     assert indexes == list(range(len(indexes)))  # the relaxed search's follow the first's
+    stages = [m["stage"] for m in run["/timing"]]
+    assert stages == ["distances", "search", "relaxation", "relaxed search", "plans", "total"]
     assert replay(run).differences == ()
     plain = read_recording(tmp_path / "out" / "plain-s1.mcap")
     assert "/relaxation" not in plain.messages and plain["/front"][0]["points"] == []

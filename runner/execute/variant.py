@@ -105,6 +105,7 @@ def pipeline(variant: Variant, emit: Emit) -> None:
         on_candidate=on_candidate,
         on_generation=on_generation,
     )
+    emit("/timing", {"stage": "search", "seconds": time.perf_counter() - t})
     relax = variant.params["search"].get("relax")
     if relax and not result.front and not result.interrupted:
         # No plan met the constraints: the least relaxation (kanoa/relax.py), recorded, then
@@ -113,10 +114,12 @@ def pipeline(variant: Variant, emit: Emit) -> None:
         from kanoa.relax import front_finder
         from kanoa.relax import relax as relax_problem
 
+        t = time.perf_counter()
         finder = front_finder(table, semantics, settings, DEFAULT_MAX_CANDIDATES)
         relaxation = relax_problem(problem, finder, drop_critical=relax == "drop-critical")
         problem, mission = relaxation.problem, expand_mission(relaxation.problem)
         emit("/relaxation", relaxation_message(relaxation))
+        emit("/timing", {"stage": "relaxation", "seconds": time.perf_counter() - t})
         reference, used = None, None  # the original problem's reference fits it no longer
         shift = (len(result.archive), len(result.generations))
 
@@ -132,6 +135,7 @@ def pipeline(variant: Variant, emit: Emit) -> None:
                 )
             )
 
+        t = time.perf_counter()
         result = search(
             problem,
             mission,
@@ -141,7 +145,7 @@ def pipeline(variant: Variant, emit: Emit) -> None:
             on_candidate=shifted,
             on_generation=shifted_generation,
         )
-        emit("/timing", {"stage": "relaxation", "seconds": time.perf_counter() - t})
+        emit("/timing", {"stage": "relaxed search", "seconds": time.perf_counter() - t})
     t = time.perf_counter()
     plans = [
         evaluate(
