@@ -58,6 +58,9 @@ from kanoa.world import Distances
 BUILDERS = ("explicit", "prism")
 
 
+EXPLICIT_RECOVERY_STATES = 10_000  # recovery models beyond: Storm builds them from PRISM text
+
+
 @dataclass(frozen=True)
 class Limits:
     max_states: int = DEFAULT_MAX_STATES
@@ -235,14 +238,19 @@ def run_check(
     plan = plan and not job.recovers
     if builder == "explicit" and (reduced or job.recovers):
         start = time.perf_counter()
+        # Past some 10^4 states Storm's own builder explores a recovery model faster than
+        # Python does (make bench): a larger one goes to it as PRISM text.
+        cap = min(limits.max_states, EXPLICIT_RECOVERY_STATES) if job.recovers else None
         try:
             explicit = explicit_model(
-                job, max_states=limits.max_states, time_limit=limits.time_limit
+                job, max_states=cap or limits.max_states, time_limit=limits.time_limit
             )
         except ModelLimit as e:
-            return CheckResult("limit", message=str(e), build_time=time.perf_counter() - start)
-        ids = list(robot_ids(job).values()) if plan else None
-        return check_explicit(explicit, scheduler=ids, build_time=time.perf_counter() - start)
+            if cap is None or cap == limits.max_states or "states" not in str(e):
+                return CheckResult("limit", message=str(e), build_time=time.perf_counter() - start)
+        else:
+            ids = list(robot_ids(job).values()) if plan else None
+            return check_explicit(explicit, scheduler=ids, build_time=time.perf_counter() - start)
     prism = (model or ClusterModel(job, reduced)).prism
     return check_cluster(
         prism.text,

@@ -463,3 +463,17 @@ def test_the_explicit_builder_makes_storms_model_of_the_prism_text(job: Job) -> 
         if a is not None:
             assert math.isclose(a, b, abs_tol=1e-9), (field, a, b)
     event(f"recovers: {job.recovers}; states {'< 50' if p.states < 50 else '>= 50'}")
+
+
+def test_large_recovery_models_go_to_storms_builder_with_the_same_values() -> None:
+    """Past EXPLICIT_RECOVERY_STATES the explicit builder hands the model to Storm's."""
+    from kanoa.evaluate import EXPLICIT_RECOVERY_STATES, Limits, run_check
+    from runner.bench.models import synthetic_cluster
+    from runner.bench.recovery import with_recovery
+
+    job = with_recovery(synthetic_cluster(2, 16), ("retry", 3))
+    explicit = run_check(job, Limits())
+    prism = run_check(job, Limits(), builder="prism")
+    assert explicit.states == prism.states > EXPLICIT_RECOVERY_STATES
+    for field in ("feasible", "success", "idle", "travel"):
+        assert math.isclose(getattr(explicit, field), getattr(prism, field), abs_tol=1e-9)
