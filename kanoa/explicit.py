@@ -177,6 +177,20 @@ class _Steps:
         }
         self.hops = {i: sum(s.distance for _, _, s in self.partners[i]) for i in job.instances}
 
+    def is_done(self, state: tuple) -> bool:
+        return all(k == n for k, n in zip(state[0], self.lengths, strict=True))
+
+    def at_step(self, orders: tuple[int, ...]) -> Iterable[tuple[str, list]]:
+        """In robot order, each robot's next instance whose robots all have it next, with its
+        partners (robot index, step index, step)."""
+        for r, k in enumerate(orders):
+            if k == self.lengths[r]:
+                continue
+            inst = self.instance[r][k]
+            partners = self.partners[inst]
+            if all(orders[q] == kq for q, kq, _ in partners):
+                yield inst, partners
+
 
 class _Compact(_Steps):
     """kanoa/mdp.py, encoding `compact`. State: (orders, clocks, idles, ends, failed); idles
@@ -205,21 +219,12 @@ class _Compact(_Steps):
             budget,
         )
 
-    def is_done(self, state: tuple) -> bool:
-        return all(k == n for k, n in zip(state[0], self.lengths, strict=True))
-
     def moves(self, state: tuple) -> list[Move]:
         orders, clocks, idles, ends, failed = state
         if self.is_done(state):
             return [("finish", ((1.0, state),), 0.0, 0.0)]
         job = self.job
-        for r, k in enumerate(orders):  # only the first robot whose next step can fire acts
-            if k == self.lengths[r]:
-                continue
-            inst = self.instance[r][k]
-            partners = self.partners[inst]
-            if any(orders[q] != kq for q, kq, _ in partners):
-                continue
+        for inst, partners in self.at_step(orders):  # the first that can fire acts
             if any(ends[self.awaited[p]] < 0 for p in self.preds[inst]):
                 continue
             arrivals = [clocks[q] + s.travel for q, _, s in partners]
@@ -286,9 +291,6 @@ class _Recovery(_Steps):
         initial = ((0,) * n, (0,) * n, (False,) * n, idles, (-1,) * len(self.awaited), 0)
         return explore(initial, self.moves, self.is_done, lambda s: s[5] == 2, budget)
 
-    def is_done(self, state: tuple) -> bool:
-        return all(k == n for k, n in zip(state[0], self.lengths, strict=True))
-
     def forget(self, orders: tuple, ends: list[int], inst: str) -> None:
         """A predecessor's end, once its last successor starts, is no longer read: 0."""
         for p, others in self.others[inst]:
@@ -311,13 +313,7 @@ class _Recovery(_Steps):
         if self.is_done(state):
             return [("finish", ((1.0, state),), 0.0, 0.0)]
         job = self.job
-        for r, k in enumerate(orders):  # only the first robot whose next step can fire acts
-            if k == self.lengths[r]:
-                continue
-            inst = self.instance[r][k]
-            partners = self.partners[inst]
-            if any(orders[q] != kq for q, kq, _ in partners):
-                continue
+        for inst, partners in self.at_step(orders):  # the first that can fire acts
             new_orders = list(orders)
             for q, kq, _ in partners:
                 new_orders[q] = kq + 1

@@ -25,6 +25,7 @@ from runner.record import (
 from runner.sweep import Variant, process_address_space_mb
 
 Emit = Callable[[str, dict[str, Any]], None]  # a message of the variant: topic, body
+Emitter = Callable[[Any], None]  # what the search reports (a candidate, a generation) goes to
 
 
 def pipeline(variant: Variant, emit: Emit) -> None:
@@ -96,15 +97,19 @@ def pipeline(variant: Variant, emit: Emit) -> None:
         reference = read_front(variant.reference)
     t = time.perf_counter()
     settings = replace(variant.settings, jobs=1)  # the sweep's workers are the parallelism
-    result = search(
-        problem,
-        mission,
-        table,
-        semantics,
-        settings,
-        on_candidate=on_candidate,
-        on_generation=on_generation,
-    )
+
+    def searched(problem: Any, mission: Any, candidate: Emitter, generation: Emitter) -> Any:
+        return search(
+            problem,
+            mission,
+            table,
+            semantics,
+            settings,
+            on_candidate=candidate,
+            on_generation=generation,
+        )
+
+    result = searched(problem, mission, on_candidate, on_generation)
     emit("/timing", {"stage": "search", "seconds": time.perf_counter() - t})
     relax = variant.params["search"].get("relax")
     if relax and not result.front and not result.interrupted:
@@ -136,15 +141,7 @@ def pipeline(variant: Variant, emit: Emit) -> None:
             )
 
         t = time.perf_counter()
-        result = search(
-            problem,
-            mission,
-            table,
-            semantics,
-            settings,
-            on_candidate=shifted,
-            on_generation=shifted_generation,
-        )
+        result = searched(problem, mission, shifted, shifted_generation)
         emit("/timing", {"stage": "relaxed search", "seconds": time.perf_counter() - t})
     t = time.perf_counter()
     plans = [
