@@ -36,6 +36,7 @@ def test_evaluate_writes_a_valid_plan_and_models(tmp_path, hospital_file) -> Non
         "cluster-3.prism",
         "cluster-3.props",
         "evaluation.json",  # marks the folder as a kanoa evaluate result
+        "gantt.png",
         "plan.json",
     ]
     plan = json.loads((folder / "plan.json").read_text())

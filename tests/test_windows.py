@@ -11,6 +11,7 @@ import dataclasses
 import math
 
 import pytest
+from conftest import PROBLEMS, ROOT
 from hypothesis import HealthCheck, assume, event, given, settings
 from hypothesis import strategies as st
 from jobs import jobs_of
@@ -281,3 +282,33 @@ def test_a_windowed_problem_is_recorded_and_read_back() -> None:
     assert problem_from_json(message["problem"]) == p
     message["problem"]["mission"][0]["window"] = [20]
     assert not _valid("/problem", message)
+
+
+def test_evaluate_draws_the_windows_of_the_lunch_plan(tmp_path) -> None:
+    import contextlib
+    import io
+    import json
+
+    from runner.cli import main
+
+    out = tmp_path / "ev"
+    with contextlib.redirect_stdout(io.StringIO()) as said:
+        code = main(
+            [
+                "evaluate",
+                str(PROBLEMS / "hospital-meals.mydsl"),
+                str(ROOT / "sweeps" / "orders" / "hospital-meals.yaml"),
+                "--out",
+                str(out),
+            ]
+        )
+    assert code == 0
+    assert "failure probability 0.435773288, idle 8, travel 109" in said.getvalue()
+    assert (out / "gantt.png").stat().st_size > 0
+    plan = json.loads((out / "plan.json").read_text())
+    # the movers wait for lunch at 40 (r2 arrives at room 4 at 36)
+    assert [(s["instance"], s["arrive"], s["start"]) for s in plan["robots"]["r2"]][1] == (
+        "m8",
+        36,
+        40,
+    )

@@ -10,8 +10,8 @@ from rich.table import Table
 
 from kanoa.check import PROPERTIES_TEXT
 from kanoa.evaluate import Evaluation, end_time_distribution, evaluate
-from kanoa.instances import expand_mission
-from kanoa.plots import end_time_figure
+from kanoa.instances import Mission, expand_mission
+from kanoa.plots import end_time_figure, gantt_figure
 from kanoa.semantics import check_supported, semantics_named
 from kanoa.world import distances, needed_pairs
 from runner.commands.orders_file import read_orders
@@ -23,7 +23,7 @@ EXIT_INFEASIBLE = 3
 EVALUATE_OUTPUT = OutputKind(
     "kanoa evaluate",
     "evaluation.json",
-    r"evaluation\.json|plan\.json|end-time\.png|cluster-\d+\.(prism|props)",
+    r"evaluation\.json|plan\.json|gantt\.png|end-time\.png|cluster-\d+\.(prism|props)",
 )
 
 
@@ -62,7 +62,7 @@ def evaluate_command(
             plan=True,
             builder=builder,
         )
-        _write(tmp, result, problem_path, orders_path, semantics)
+        _write(tmp, result, problem_path, orders_path, semantics, mission)
     console.print(_table(result))
     if result.status != "ok":
         errors.print(f"error: the model checker stopped: {result.reason}", markup=False)
@@ -113,7 +113,12 @@ def _table(result: Evaluation) -> Table:
 
 
 def _write(
-    folder: Path, result: Evaluation, problem_path: str, orders_path: str, semantics: str
+    folder: Path,
+    result: Evaluation,
+    problem_path: str,
+    orders_path: str,
+    semantics: str,
+    mission: Mission,
 ) -> None:
     """Write every output file into `folder` (a fresh temporary folder swapped in later)."""
     for k, c in enumerate(result.clusters, 1):
@@ -121,6 +126,8 @@ def _write(
         (folder / f"cluster-{k}.props").write_text(PROPERTIES_TEXT)
     if result.plan is not None:
         (folder / "plan.json").write_text(json.dumps(result.plan.to_json(), indent=2) + "\n")
+        windows = {i.id: i.window for i in mission.instances if i.window}
+        gantt_figure(result.plan, folder / "gantt.png", set(mission.joint), windows=windows)
         if result.plan.recovery:
             end_time_figure(
                 end_time_distribution(result),
