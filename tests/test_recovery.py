@@ -477,3 +477,47 @@ def test_large_recovery_models_go_to_storms_builder_with_the_same_values() -> No
     assert explicit.states == prism.states > EXPLICIT_RECOVERY_STATES
     for field in ("feasible", "success", "idle", "travel"):
         assert math.isclose(getattr(explicit, field), getattr(prism, field), abs_tol=1e-9)
+
+
+def test_a_sweep_with_windows_and_retries_records_and_replays(tmp_path: Path) -> None:
+    import os
+    import subprocess
+    import sys
+
+    from runner.record import read_recording
+    from runner.replay import replay
+
+    (tmp_path / "s.yaml").write_text(
+        f"name: s\nproblem: {PROBLEMS / 'hospital-meals.mydsl'}\nseeds: [1]\n"
+        "search: {strategy: direct, population: 8, generations: 3}\n"
+        "variants:\n  - name: lunch\n    mission: [m1, m2, m3, m7, m8]\n"
+        "    robots: [r1, r2, r3]\n"
+        "    axes: {retries: {tasks: [floor, sanitise], values: [2]}, window_width: [20]}\n"
+    )
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "runner.cli",
+            "sweep",
+            str(tmp_path / "s.yaml"),
+            "--out",
+            str(tmp_path / "out"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=dict(os.environ),
+    )
+    assert done.returncode == 0, done.stderr
+    run = read_recording(tmp_path / "out" / "lunch-retry2-window20-s1.mcap")
+    mission = {m["name"]: m for m in run["/problem"][0]["problem"]["mission"]}
+    assert mission["m7"]["window"] == [40, 60] and "window" not in mission["m1"]
+    robots = {r["name"]: r for r in run["/problem"][0]["problem"]["robots"]}
+    floor = robots["r3"]["capabilities"][0]
+    assert floor["recovery"] == {"kind": "retry", "amount": 2}
+    assert any("on failure: retry 2" in m["text"] for m in run["/model"])
+    plans = [p["plan"] for p in run["/front"][0]["points"]]
+    assert plans and all(p["recovery"] is True for p in plans)
+    report = replay(run)
+    assert report.differences == () and report.models == len(run["/model"])
