@@ -126,12 +126,18 @@ def allocation_rules(problem: Problem, mission: Mission | None = None) -> Rules:
         by_mission_task.setdefault(a.task, []).append(a.robot)
     eligible, required = [], []
     why_not: dict[tuple[str, str], str] = {}
+    excluded = set(problem.excluded)
     for inst in mission.instances:
         loc = problem.location[inst.location]
         allowed = []
         for robot in problem.robots:
             if not robot.can_do(inst.type):
                 why_not[inst.id, robot.name] = f"{robot.name} cannot do {inst.type}"
+                continue
+            if (inst.id, robot.name) in excluded:
+                why_not[inst.id, robot.name] = (
+                    f"{robot.name} did part of the consecutive task of {inst.id} and stopped"
+                )
                 continue
             area = next(
                 (a for a in c.areas if a.applies_to(robot.name) and not a.contains(loc.x, loc.y)),

@@ -34,8 +34,8 @@ def earliest_arrivals(
     hops: dict[str, list[tuple[str, int]]] = {}
     for (a, b), d in distances.table.items():
         hops.setdefault(a, []).append((b, semantics.travel_time(d, r.velocity)))
-    best = {r.start: 0}
-    queue = [(0, r.start)]
+    best = {r.start: r.available}
+    queue = [(r.available, r.start)]
     while queue:
         t, here = heapq.heappop(queue)
         if t > best.get(here, t):

@@ -209,7 +209,7 @@ def job_key(job: Job, reduced: bool = True) -> Hashable:
         reduced,
         job.time_available,
         job.max_idle,
-        tuple((r.robot, r.start, r.steps) for r in job.robots),
+        tuple((r.robot, r.start, r.available, r.steps) for r in job.robots),
         tuple(sorted(job.partners.items())),
         tuple(sorted((i, tuple(sorted(p))) for i, p in job.predecessors.items())),
         tuple(sorted(job.windows.items())),
@@ -406,7 +406,7 @@ def _plan_steps(c: ClusterResult) -> dict[str, tuple[PlanStep, ...]]:
     assert schedule is not None  # the cluster is feasible
     out = {}
     for r in c.job.robots:
-        depart, steps = 0, []
+        depart, steps = r.available, []
         for s, t in zip(r.steps, schedule[r.robot], strict=True):
             steps.append(PlanStep(s.instance, s.type, s.location, depart, t.arrive, t.start, t.end))
             depart = t.end

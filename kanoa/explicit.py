@@ -206,7 +206,7 @@ class _Compact(_Steps):
         n = len(self.robots)
         initial = (
             (0,) * n,
-            (0,) * n,
+            tuple(r.available for r in self.job.robots),
             (0,) * n if self.job.max_idle is not None else (),
             (-1,) * len(self.awaited),
             False,
@@ -288,7 +288,8 @@ class _Recovery(_Steps):
     def model(self, budget: _Budget | None = None) -> ExplicitModel:
         n = len(self.robots)
         idles = (0,) * n if self.job.max_idle is not None else ()
-        initial = ((0,) * n, (0,) * n, (False,) * n, idles, (-1,) * len(self.awaited), 0)
+        clocks = tuple(r.available for r in self.job.robots)
+        initial = ((0,) * n, clocks, (False,) * n, idles, (-1,) * len(self.awaited), 0)
         return explore(initial, self.moves, self.is_done, lambda s: s[5] == 2, budget)
 
     def forget(self, orders: tuple, ends: list[int], inst: str) -> None:

@@ -8,7 +8,7 @@ the predecessors that ordered compound tasks impose, and the consecutive groups.
 from __future__ import annotations
 
 from collections.abc import Iterator, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cached_property
 from itertools import pairwise
 
@@ -138,8 +138,28 @@ class Mission:
 
 
 def expand_mission(problem: Problem) -> Mission:
-    """Expand the mission of a validated problem into its tree of task instances."""
-    return Mission(tuple(_expand_mission_task(problem, m) for m in problem.mission))
+    """Expand the mission of a validated problem into its tree of task instances. Of a mission
+    under way (`problem.done`), only what is left: the done instances are pruned, and one with
+    a `release` may not start before it (a window's opening)."""
+    roots = tuple(_expand_mission_task(problem, m) for m in problem.mission)
+    if problem.done or problem.release:
+        release = dict(problem.release)
+        roots = tuple(r for r in (_left(n, problem.done, release) for n in roots) if r is not None)
+    return Mission(roots)
+
+
+def _left(node: Node, done: frozenset[str], release: dict[str, int]) -> Node | None:
+    """The node without its done instances (None when nothing of it is left)."""
+    if node.instance is not None:
+        if node.id in done:
+            return None
+        if node.id in release:
+            opens, closes = node.instance.window or (0, 2**31 - 1)
+            window = (max(opens, release[node.id]), closes)
+            return replace(node, instance=replace(node.instance, window=window))
+        return node
+    children = tuple(c for c in (_left(c, done, release) for c in node.children) if c)
+    return replace(node, children=children) if children else None
 
 
 def _expand_mission_task(problem: Problem, m: MissionTask) -> Node:

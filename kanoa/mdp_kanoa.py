@@ -76,6 +76,7 @@ class _Builder:
         self.iid = self.ids.instance
         self.steps = {r.robot: r.steps for r in job.robots}
         self.rank = {r.robot: k for k, r in enumerate(job.robots)}
+        self.available = {r.robot: r.available for r in job.robots}
         self.awaited = set(job.awaited)
 
     # ---- names
@@ -273,7 +274,8 @@ class _Builder:
             out.append(f"  //   {k}: {s.instance} ({s.type} at {s.location}){extra}")
         out.append(f"  {self.order(r)} : [0..{n}] init 0; // next step")
         out.append(
-            f"  {self.clock(r)} : [0..time_available] init 0; // free at its current location"
+            f"  {self.clock(r)} : [0..time_available] init {self.available[r]}; "
+            "// free at its current location"
         )
         if not self.compact:
             out.append(f"  {rid}_fail : bool init false; // its last task failed")

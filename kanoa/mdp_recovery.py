@@ -204,7 +204,7 @@ class _RecoveryBuilder(_Builder):
             r, n = rs.robot, len(rs.steps)
             out.append(f"  // {r}: " + ", ".join(s.instance for s in rs.steps))
             out.append(f"  {self.order(r)} : [0..{n}] init 0;")
-            out.append(f"  {self.clock(r)} : [0..time_available] init 0;")
+            out.append(f"  {self.clock(r)} : [0..time_available] init {rs.available};")
             out.append(f"  {self.stop(r)} : bool init false; // out of time: it stops")
             if job.max_idle is not None:
                 out.append(f"  {self.idle_var(r)} : [0..max_idle] init 0; // idle, failure-free")

@@ -116,7 +116,7 @@ def steps_from_path(
     for r in job.robots:
         if len(ends[r.robot]) != len(r.steps):
             raise ValueError(f"the policy's path does not finish the order of {r.robot}")
-        steps, depart = [], 0
+        steps, depart = [], r.available
         for step, end in zip(r.steps, ends[r.robot], strict=True):
             arrive = depart + step.travel
             start = end - step.duration

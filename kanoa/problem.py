@@ -139,6 +139,7 @@ class Robot:
     velocity: float
     capabilities: tuple[Capability, ...]
     pos: Mapping[str, Pos] = _positions()
+    available: int = 0  # when it is free at its start (a replanned mission's robots: later)
 
     @cached_property
     def skills(self) -> dict[str, Capability]:
@@ -252,6 +253,13 @@ class Problem:
     mission: tuple[MissionTask, ...]
     constraints: Constraints = Constraints()
     file: str = field(default="<problem>", compare=False)
+    # A mission under way (kanoa/replan.py): instances already done, left out of the expanded
+    # mission, and the earliest start of others (their done predecessors' ends).
+    done: frozenset[str] = frozenset()
+    release: tuple[tuple[str, int], ...] = ()
+    # (instance, robot): the robot may not do it (it did part of its consecutive task, and
+    # doing more of it later would split the task in its list)
+    excluded: tuple[tuple[str, str], ...] = ()
 
     @cached_property
     def location(self) -> dict[str, Location]:

@@ -82,6 +82,11 @@ def check_supported(problem: Problem, semantics: Semantics) -> None:
                 m.pos.get("window"),
             )
     for r in problem.robots:
+        if r.available:
+            raise problem.error(
+                f"robot {r.name} is free from {r.available}: a mission under way needs the "
+                f"kanoa semantics, not {semantics.name}"
+            )
         for c in r.capabilities:
             if c.recovery.kind != "continue":
                 raise problem.error(
@@ -111,6 +116,7 @@ class RobotSteps:
     robot: str
     start: str
     steps: tuple[Step, ...]
+    available: int = 0  # when it is free at its start
 
     @property
     def travel_cost(self) -> float:
@@ -195,7 +201,9 @@ def make_job(
     if time_available is None:
         # No limit given: every schedule without deadlock ends by the serial sum of all work
         # after the last window opens.
-        latest_open = max((w[0] for w in windows.values()), default=0)
+        latest_open = max(
+            [*(w[0] for w in windows.values()), *(r.available for r in robots)], default=0
+        )
         time_available = latest_open + sum(s.travel + s.duration for r in robots for s in r.steps)
     return Job(
         semantics,
@@ -238,7 +246,7 @@ def robot_steps(
             )
         )
         here = inst.location
-    return RobotSteps(name, robot.start, tuple(steps))
+    return RobotSteps(name, robot.start, tuple(steps), robot.available)
 
 
 @dataclass(frozen=True)
@@ -258,7 +266,7 @@ def earliest_schedule(job: Job) -> dict[str, tuple[Timing, ...]] | None:
     the orders wait on each other (a deadlock). Under `kanoa` it is optimal for every objective;
     the `kanoa-2022` ordered guard makes schedules depend on the firing order instead."""
     position = dict.fromkeys((r.robot for r in job.robots), 0)
-    free = dict.fromkeys(position, 0)  # when each robot is free at its current location
+    free = {r.robot: r.available for r in job.robots}  # when each is free where it is
     ended: dict[str, int] = {}
     out: dict[str, list[Timing]] = {r.robot: [] for r in job.robots}
     steps = {r.robot: r.steps for r in job.robots}

@@ -53,6 +53,27 @@ def build_parser() -> argparse.ArgumentParser:
         "--unreduced", action="store_true", help="use the unreduced, paper-style models"
     )
     _builder_option(ev)
+    rp = sub.add_parser(
+        "replan",
+        help="plan the rest of a mission after events (a robot broken, a step delayed, an "
+        "instance failed), keeping what was done",
+        description="Read a plan and the events that happened while it ran (spec §10); plan "
+        "the rest of the mission with the same search; write plans that keep the done steps.",
+    )
+    rp.add_argument("problem", help="problem file (.mydsl)")
+    rp.add_argument("plan", help="the plan that ran (a plan-K.json of kanoa solve)")
+    rp.add_argument("events", help="events file (.yaml)")
+    rp.add_argument(
+        "--seed", type=_search_seed, default=1, help="random seed, 0..2**32-1 (default 1)"
+    )
+    rp.add_argument(
+        "--relax",
+        nargs="?",
+        const="constraints",
+        choices=("constraints", "drop-critical"),
+        help="when the rest of the mission has no plan, relax it as kanoa solve --relax does",
+    )
+    rp.add_argument("--out", metavar="DIR", help="output folder (default results/replan/NAME)")
     sv = sub.add_parser(
         "solve",
         help="search the Pareto front of a problem (NSGA-II over allocations and orders)",
@@ -286,6 +307,19 @@ def main(argv: Sequence[str] | None = None) -> int:
             from runner.commands.check import check_summary
 
             check_summary(args.problem, console, seed=args.seed, errors=errors)
+        elif args.command == "replan":
+            from runner.commands.replan import replan_command
+
+            return replan_command(
+                args.problem,
+                args.plan,
+                args.events,
+                out=args.out,
+                seed=args.seed,
+                relax=args.relax,
+                console=console,
+                errors=errors,
+            )
         elif args.command == "evaluate":
             from runner.commands.evaluate import evaluate_command
 

@@ -70,7 +70,7 @@ def earliest_schedule(job: Job) -> Schedule:
     """The earliest schedule of `job` under the kanoa semantics, and whether it is feasible."""
     orders = {r.robot: r.steps for r in job.robots}
     position = {r: 0 for r in orders}  # index of each robot's next step
-    clock = {r: 0 for r in orders}  # end of each robot's previous step
+    clock = {r.robot: r.available for r in job.robots}  # end of each robot's previous step
     timings: dict[str, list[Timing]] = {r: [] for r in orders}
     ended: dict[str, int] = {}  # instance -> latest end over its robots
 

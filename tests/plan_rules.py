@@ -96,7 +96,8 @@ def plan_violations(
     # ---- allocation (read off the plan)
     holders: dict[str, list[str]] = {i.id: [] for i in mission.instances}
     for r, seq in lists.items():
-        names = [s["instance"] for s in seq]
+        # a failed attempt (a replanned plan, spec §10) holds no instance: it is done again
+        names = [s["instance"] for s in seq if not s.get("failed")]
         for x in sorted({x for x in names if names.count(x) > 1}):
             out.append(f"robots needed: {r} lists {x} {names.count(x)} times")
         for x in dict.fromkeys(names):
@@ -128,7 +129,7 @@ def plan_violations(
             if binds and problem.robot[a.robot].can_do(inst.type) and a.robot not in robots:
                 out.append(f"allocate task: {inst.id} must be done by {a.robot}")
     for robot in problem.robots:
-        count = len(lists.get(robot.name, ()))
+        count = sum(not s.get("failed") for s in lists.get(robot.name, ()))
         limits = [t.limit for t in c.task_limits if t.robot in (None, robot.name)]
         if limits and count > min(limits):
             out.append(f"task limit: {robot.name} does {count} instances, limit {min(limits)}")
@@ -139,7 +140,7 @@ def plan_violations(
     limits_broken: list[str] = []
     for r, seq in lists.items():
         robot = problem.robot[r]
-        here, previous_end, idle = robot.start, 0, 0
+        here, previous_end, idle = robot.start, robot.available, 0
         for k, step in enumerate(seq):
             inst = mission.instance[step["instance"]]
             where = f"{r} step {k} ({inst.id})"
@@ -164,8 +165,11 @@ def plan_violations(
             if start < arrive:
                 out.append(f"start: {where} starts at {start} before it arrives at {arrive}")
             if robot.can_do(inst.type):
-                duration = _ceil(robot.skills[inst.type].time)
-                if end != start + duration:
+                duration = _ceil(robot.skills[inst.type].time) + step.get("delayed", 0)
+                if step.get("failed"):  # stopped when it failed, at the latest at its end
+                    if not start <= end <= start + duration:
+                        out.append(f"end: {where} failed at {end}, outside its attempt")
+                elif end != start + duration:
                     out.append(f"end: {where} ends at {end}, expected {start} + {duration}")
             if c.time_available is not None and end > c.time_available:
                 limits_broken.append(f"time available: {where} ends at {end} > {c.time_available}")
@@ -184,7 +188,8 @@ def plan_violations(
     at: dict[str, dict[str, Mapping[str, Any]]] = {}  # instance -> robot -> its step
     for r, seq in lists.items():
         for step in seq:
-            at.setdefault(step["instance"], {}).setdefault(r, step)
+            if not step.get("failed"):
+                at.setdefault(step["instance"], {}).setdefault(r, step)
     for x, steps in at.items():
         starts = {r: s["start"] for r, s in steps.items()}
         if len(set(starts.values())) > 1:
@@ -201,7 +206,7 @@ def plan_violations(
                         f"ordered: {r} starts {x} at {s['start']}, before {p} ends at {latest}"
                     )
     for r, seq in lists.items():
-        names = [s["instance"] for s in seq]
+        names = [s["instance"] for s in seq if not s.get("failed")]
         for group in mission.consecutive_groups:
             members = set(group)
             places = [k for k, x in enumerate(names) if x in members]
@@ -220,12 +225,14 @@ def plan_violations(
 
     # ---- objectives (§5), recomputed from the steps
     success, idle_total, travel_total = 1.0, 0, 0.0
+    # a replanned plan (spec §10): its failure probability is that of the steps still to come
+    since = plan.get("replanned_at", 0)
     for r, seq in lists.items():
         robot = problem.robot[r]
         here = robot.start
         for step in seq:
             inst = mission.instance[step["instance"]]
-            if robot.can_do(inst.type):
+            if robot.can_do(inst.type) and step["start"] >= since and not step.get("failed"):
                 success *= robot.skills[inst.type].success
             idle_total += step["start"] - step["arrive"]
             travel_total += distances(here, inst.location)

@@ -17,7 +17,7 @@ from kanoa.check import CheckResult, check_cluster, check_explicit
 from kanoa.evaluate import Cache, Limits, check_job, diagnosis, run_check
 from kanoa.explicit import ModelLimit, explicit_model
 from kanoa.mdp import build_mdp, robot_ids
-from kanoa.plan import steps_from_path
+from kanoa.plan import objectives_of, steps_from_path
 from kanoa.problem import Problem
 from kanoa.semantics import KANOA, KANOA_2022, Job, earliest_schedule
 
@@ -46,7 +46,13 @@ def assert_same(job: Job) -> None:
         if a is not None:
             assert math.isclose(a, b, abs_tol=1e-9), (field, a, b)
     if p.is_feasible:
-        assert steps_from_path(job, e.path) == steps_from_path(job, p.path)
+        mine, storms = steps_from_path(job, e.path), steps_from_path(job, p.path)
+        if job.semantics.predecessor_clock:
+            # kanoa-2022's schedules depend on the firing order, and two least-idle policies
+            # may fire in different orders (a hypothesis example found one): both optimal
+            assert objectives_of([job], mine) == objectives_of([job], storms)
+        else:
+            assert mine == storms
     event(f"{job.semantics.name}: {'feasible' if p.is_feasible else 'infeasible'}")
     event(f"states {'< 10' if p.states < 10 else '>= 10'}")
 

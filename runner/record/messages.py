@@ -45,7 +45,7 @@ def problem_to_json(problem: Any) -> dict[str, Any]:
         # a recovery only where there is one (spec §8): problems without keep their messages
         "robots": [
             {
-                **_plain(r),
+                **{k: v for k, v in _plain(r).items() if k != "available" or v},
                 "capabilities": [
                     {
                         k: v

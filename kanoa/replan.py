@@ -1,0 +1,267 @@
+"""Replanning after events (spec §10): what of a plan stands at the replanning time, the rest
+of the mission as a problem of its own, and the two put back together.
+
+At the replanning time t (the latest event):
+- a step that started before t stands (done, or going on to its end), unless its robot broke
+  before it ended (then it is not done) or it failed; a robot's steps after a delayed or failed
+  step of its own are planned again;
+- `delayed`: the step ends `by` later; `failed`: the attempt stops at the event's time, for
+  every robot of the instance, and the instance is to be done again;
+- a joint step stands only if it stands for all its robots, and a step only if its
+  predecessors' steps do (repeated until nothing changes);
+- the rest of the mission (every instance not done) is planned again: each robot that works
+  departs from where its last step that stands ended, when it ended (from its start at 0 if
+  none), and no new step starts before t nor before the end of a predecessor that stands.
+  A robot in the middle of a consecutive task goes on with it, unless an event of its own
+  stopped it: the rest of that task's steps in its plan stand too. One that did part of such a
+  task and stopped may do no more of it (that would split the task in its list).
+
+The new plan keeps the steps that stand (a failed attempt shows as a step marked `failed`, a
+delayed one with its `delayed` amount) and adds the new ones.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, replace
+
+from kanoa.instances import Mission
+from kanoa.plan import Plan, PlanStep
+from kanoa.problem import Constraints, Problem, TaskLimit
+
+EVENTS = ("broken", "delayed", "failed")
+
+
+@dataclass(frozen=True)
+class Event:
+    at: int
+    robot: str
+    kind: str  # broken, delayed or failed
+    instance: str | None = None  # delayed, failed
+    by: int = 0  # delayed
+
+
+class ReplanError(ValueError):
+    """The events do not fit the plan; `index` is the event's position in the file."""
+
+    def __init__(self, message: str, index: int | None = None, key: str | None = None) -> None:
+        super().__init__(message)
+        self.index = index
+        self.key = key
+
+
+@dataclass(frozen=True)
+class Kept:
+    """A step that stands: its times after the events, and what happened to it."""
+
+    step: PlanStep
+    failed: bool = False
+    delayed: int = 0
+
+
+@dataclass(frozen=True)
+class Underway:
+    """The mission at the replanning time."""
+
+    time: int
+    kept: Mapping[str, tuple[Kept, ...]]  # per robot of the plan
+    broken: frozenset[str]
+    problem: Problem  # the rest of the mission
+
+
+def check_events(plan: Plan, events: Sequence[Event]) -> None:
+    """ReplanError for an event that does not fit the plan."""
+    steps = {r: {s.instance: s for s in seq} for r, seq in plan.robots}
+    end = max((s.end for _, seq in plan.robots for s in seq), default=0)
+    for k, e in enumerate(events):
+        if e.robot not in steps:
+            raise ReplanError(f"robot {e.robot!r} has no step in the plan", k, "robot")
+        if not 0 <= e.at <= end:
+            raise ReplanError(f"time {e.at} is outside the plan (0 to {end})", k, "at")
+        if e.kind == "broken":
+            continue
+        if e.instance not in steps[e.robot]:
+            raise ReplanError(f"{e.robot} has no step {e.instance!r} in the plan", k, "instance")
+        s = steps[e.robot][e.instance]
+        if e.kind == "delayed" and e.at > s.end:
+            raise ReplanError(
+                f"{e.instance} of {e.robot} was done at {s.end}, before the delay at {e.at}",
+                k,
+                "at",
+            )
+        if e.kind == "failed" and not s.start <= e.at <= s.end:
+            raise ReplanError(
+                f"{e.instance} of {e.robot} runs from {s.start} to {s.end}, not at {e.at}",
+                k,
+                "at",
+            )
+    broken = [e.robot for e in events if e.kind == "broken"]
+    for r in set(broken):
+        if broken.count(r) > 1:
+            raise ReplanError(f"robot {r!r} breaks twice", None, None)
+
+
+def underway(problem: Problem, mission: Mission, plan: Plan, events: Sequence[Event]) -> Underway:
+    """What stands at the replanning time and the rest of the mission (the module's rules)."""
+    check_events(plan, events)
+    t = max(e.at for e in events)
+    lists = {r: list(seq) for r, seq in plan.robots}
+    broken = {e.robot: e.at for e in events if e.kind == "broken"}
+    delays: dict[tuple[str, str], int] = {}
+    failures: dict[str, int] = {}  # instance -> when its attempt stopped
+    for e in events:
+        if e.kind == "delayed":
+            key = (e.robot, e.instance or "")
+            delays[key] = delays.get(key, 0) + e.by
+        elif e.kind == "failed":
+            failures[e.instance or ""] = e.at
+    robots_of: dict[str, list[str]] = {}
+    for r, seq in lists.items():
+        for s in seq:
+            robots_of.setdefault(s.instance, []).append(r)
+    # the prefix of each robot's list that stands
+    length: dict[str, int] = {}
+    disrupted: set[str] = set(broken)  # robots whose own plan an event changed
+    for r, seq in lists.items():
+        n = 0
+        for s in seq:
+            if s.start >= t and not (s.start == s.end == t):
+                break
+            end = s.end + delays.get((r, s.instance), 0)
+            if r in broken and end > broken[r]:
+                break
+            n += 1
+            if (r, s.instance) in delays or s.instance in failures:
+                disrupted.add(r)
+                break  # the rest of this robot's list is planned again
+        length[r] = n
+    # a consecutive task under way goes on: an undisturbed robot in the middle of one keeps
+    # the rest of it as planned
+    group_of = {i: g for g in mission.consecutive_groups for i in g}
+    for r, seq in lists.items():
+        if r in disrupted:
+            continue
+        while 0 < length[r] < len(seq):
+            group = group_of.get(seq[length[r] - 1].instance)
+            if group is None or seq[length[r]].instance not in group:
+                break
+            length[r] += 1
+    position = {r: {s.instance: k for k, s in enumerate(seq)} for r, seq in lists.items()}
+    changed = True
+    while changed:
+        changed = False
+        stands = {s.instance for r, seq in lists.items() for s in seq[: length[r]]}
+        for r, seq in lists.items():
+            for k, s in enumerate(seq[: length[r]]):
+                partners_stand = all(
+                    position[q][s.instance] < length[q] for q in robots_of[s.instance]
+                )
+                preds_stand = all(
+                    p in stands and p not in failures for p in mission.predecessors[s.instance]
+                )
+                if not (partners_stand and preds_stand):
+                    length[r] = k
+                    changed = True
+                    break
+    # a robot that did part of a consecutive task and stopped may do no more of it: it would
+    # split the task in its list
+    excluded = []
+    for group in mission.consecutive_groups:
+        for r, seq in lists.items():
+            did = any(s.instance in group and s.instance not in failures for s in seq[: length[r]])
+            if did:
+                stood = {s.instance for s in seq[: length[r]]}
+                excluded += [(i, r) for i in group if i not in stood or i in failures]
+    kept: dict[str, tuple[Kept, ...]] = {}
+    for r, seq in lists.items():
+        out = []
+        for s in seq[: length[r]]:
+            by = delays.get((r, s.instance), 0)
+            if s.instance in failures:
+                stop = failures[s.instance]
+                out.append(Kept(replace(s, end=max(stop, s.start)), failed=True))
+            else:
+                out.append(Kept(replace(s, end=s.end + by), delayed=by))
+        kept[r] = tuple(out)
+    done = frozenset(k.step.instance for seq in kept.values() for k in seq if not k.failed)
+    ends: dict[str, int] = {}
+    for seq in kept.values():
+        for k in seq:
+            if not k.failed:
+                ends[k.step.instance] = max(ends.get(k.step.instance, 0), k.step.end)
+    release = []
+    for inst in mission.instances:
+        if inst.id in done:
+            continue
+        preds = [ends[p] for p in mission.predecessors[inst.id] if p in ends]
+        release.append((inst.id, max([t, *preds])))
+    robots = []
+    for robot in problem.robots:
+        if robot.name in broken:
+            continue
+        seq = kept.get(robot.name, ())
+        if seq:
+            last = seq[-1].step
+            robot = replace(robot, start=last.location, available=last.end)
+        robots.append(robot)
+    rest = replace(
+        problem,
+        robots=tuple(robots),
+        done=done,
+        release=tuple(release),
+        excluded=tuple(excluded),
+        constraints=_rest_constraints(problem, frozenset(broken), kept),
+    )
+    return Underway(t, kept, frozenset(broken), rest)
+
+
+def _rest_constraints(
+    problem: Problem, broken: frozenset[str], kept: Mapping[str, tuple[Kept, ...]]
+) -> Constraints:
+    """The constraints of the rest: none about broken robots, and each robot's task limit
+    less what it has done."""
+    c = problem.constraints
+    limits = [x for x in c.task_limits if x.robot is None or x.robot not in broken]
+    for r, steps in kept.items():
+        limit = c.task_limit(r)
+        done = sum(not k.failed for k in steps)
+        if limit is not None and done and r not in broken:
+            limits.append(TaskLimit(r, max(limit - done, 0)))
+    return replace(
+        c,
+        assignments=tuple(a for a in c.assignments if a.robot not in broken),
+        areas=tuple(a for a in c.areas if a.robot is None or a.robot not in broken),
+        task_limits=tuple(limits),
+    )
+
+
+def merged(underway: Underway, new: Plan | None) -> dict[str, object]:
+    """The plan file (spec §6) of the steps that stand and the new ones, robot by robot."""
+    new_steps = dict(new.robots) if new is not None else {}
+    robots: dict[str, list[dict[str, object]]] = {}
+    names = list(underway.kept) + [r for r in new_steps if r not in underway.kept]
+    for r in names:
+        steps: list[dict[str, object]] = []
+        for k in underway.kept.get(r, ()):
+            d = _step(k.step)
+            if k.failed:
+                d["failed"] = True
+            if k.delayed:
+                d["delayed"] = k.delayed
+            steps.append(d)
+        steps += [_step(s) for s in new_steps.get(r, ())]
+        if steps:
+            robots[r] = steps
+    return {"replanned_at": underway.time, "broken": sorted(underway.broken), "robots": robots}
+
+
+def _step(s: PlanStep) -> dict[str, object]:
+    return {
+        "instance": s.instance,
+        "type": s.type,
+        "location": s.location,
+        "depart": s.depart,
+        "arrive": s.arrive,
+        "start": s.start,
+        "end": s.end,
+    }

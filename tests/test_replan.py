@@ -1,0 +1,262 @@
+"""Replanning after events (spec §10, kanoa/replan.py, `kanoa replan`): what was done stays,
+a broken robot does nothing after it broke, and the whole plan, past and new, keeps §4."""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import io
+import json
+from pathlib import Path
+
+import pytest
+from conftest import PROBLEMS
+from hypothesis import HealthCheck, assume, event, given, settings
+from hypothesis import strategies as st
+from plan_rules import plan_violations
+from strategies import small_problems
+
+from kanoa.allocate import allocations, count_allocations
+from kanoa.evaluate import evaluate
+from kanoa.instances import expand_mission
+from kanoa.language import parse_file
+from kanoa.orders import random_orders
+from kanoa.problem import Problem
+from kanoa.replan import Event, ReplanError, underway
+from kanoa.semantics import KANOA
+from kanoa.world import distances, needed_pairs
+
+HOSPITAL = PROBLEMS / "hospital.mydsl"
+
+
+def replan(*args: str) -> tuple[int, str, str]:
+    from runner.cli import main
+
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            code = main(["replan", *args])
+        except SystemExit as e:
+            code = int(e.code or 0)
+    return code, out.getvalue(), err.getvalue()
+
+
+@pytest.fixture(scope="module")
+def front(tmp_path_factory) -> Path:
+    """The hospital's front plans, by kanoa solve."""
+    from runner.cli import main
+
+    out = tmp_path_factory.mktemp("front")
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        assert main(["solve", str(HOSPITAL), "--out", str(out / "solve")]) == 0
+    return out / "solve" / "plans"
+
+
+def kept_steps(plan: dict, until: int) -> dict:
+    """The steps that started before `until`, per robot."""
+    return {r: [s for s in seq if s["start"] < until] for r, seq in plan["robots"].items()}
+
+
+def test_cleaner_r3_breaks_at_15(front: Path, tmp_path: Path) -> None:
+    events = tmp_path / "events.yaml"
+    events.write_text("- {at: 15, robot: r3, event: broken}\n")
+    code, out, err = replan(
+        str(HOSPITAL), str(front / "plan-1.json"), str(events), "--out", str(tmp_path / "out")
+    )
+    assert code == 0, err
+    assert "replanned at 15" in out
+    original = json.loads((front / "plan-1.json").read_text())
+    summary = json.loads((tmp_path / "out" / "replan.json").read_text())
+    assert summary["broken"] == ["r3"]
+    problem = parse_file(HOSPITAL)
+    for path in sorted((tmp_path / "out" / "plans").glob("plan-*.json")):
+        plan = json.loads(path.read_text())
+        assert plan_violations(problem, plan) == [], path
+        # r3 did m3/0 (13-14); its floor job in progress at 15 is not done
+        assert [s["instance"] for s in plan["robots"]["r3"]] == ["m3/0"]
+        assert all(s["end"] <= 15 for s in plan["robots"]["r3"])
+        # everything else that started before 15 is as it was
+        for r, steps in kept_steps(original, 15).items():
+            if r != "r3":
+                assert plan["robots"][r][: len(steps)] == steps
+        new = [s for seq in plan["robots"].values() for s in seq if s["start"] >= 15]
+        assert {s["instance"] for s in new} == set(summary["left"])
+
+
+@pytest.mark.parametrize("k", [1, 2])
+def test_an_event_that_changes_nothing_keeps_the_plan(front: Path, tmp_path: Path, k: int) -> None:
+    """A delay of 0: some replanned plan is as good as the original on idle and travel (the
+    hospital's two front plans: the same), and its rest fails no more often."""
+    original = json.loads((front / f"plan-{k}.json").read_text())
+    m1 = original["robots"]["r1"][0]
+    events = tmp_path / "events.yaml"
+    events.write_text(f"- {{at: {m1['end']}, robot: r1, instance: m1, event: delayed, by: 0}}\n")
+    code, _, err = replan(
+        str(HOSPITAL), str(front / f"plan-{k}.json"), str(events), "--out", str(tmp_path / "out")
+    )
+    assert code == 0, err
+    o = original["objectives"]
+    plans = [json.loads(p.read_text()) for p in (tmp_path / "out" / "plans").glob("*.json")]
+    best = [
+        p["objectives"]
+        for p in plans
+        if p["objectives"]["idle"] <= o["idle"] and p["objectives"]["travel"] <= o["travel"]
+    ]
+    assert best and all(b["failure_probability"] <= o["failure_probability"] for b in best)
+    assert any((b["idle"], b["travel"]) == (o["idle"], o["travel"]) for b in best)
+
+
+BAD = [
+    ("- {at: 15, robot: r9, event: broken}", "robot 'r9' has no step in the plan"),
+    ("- {at: -1, robot: r3, event: broken}", "'at' must be a time, a whole number >= 0"),
+    ("- {at: 500, robot: r3, event: broken}", "time 500 is outside the plan (0 to 37)"),
+    ("- {at: 5, robot: r3, instance: m9, event: failed}", "r3 has no step 'm9' in the plan"),
+    ("- {at: 5, robot: r3, instance: m5/0, event: failed}", "r3 has no step 'm5/0'"),
+    ("- {at: 30, robot: r3, instance: m3/0, event: delayed, by: 2}", "m3/0 of r3 was done at 14"),
+    ("- {at: 5, robot: r3, event: exploded}", "unknown event 'exploded'"),
+    ("- {at: 5, robot: r3, event: delayed, instance: m3/0}", "a delayed event needs 'by'"),
+    ("- {at: 5, robot: r3, event: broken, colour: red}", "unknown key 'colour'"),
+    ("[", "YAML syntax error"),
+]
+
+
+@pytest.mark.parametrize(("text", "message"), BAD, ids=[str(i) for i in range(len(BAD))])
+def test_bad_events_are_one_line_and_nothing_is_written(
+    front: Path, tmp_path: Path, text: str, message: str
+) -> None:
+    events = tmp_path / "events.yaml"
+    events.write_text(text + "\n")
+    code, _, err = replan(
+        str(HOSPITAL), str(front / "plan-1.json"), str(events), "--out", str(tmp_path / "out")
+    )
+    assert code == 2 and err.count("\n") == 1, err
+    assert message in err and str(events) in err, err
+    assert not (tmp_path / "out").exists()
+
+
+@st.composite
+def plans_and_events(draw: st.DrawFn) -> tuple[Problem, dict, list[Event]]:
+    problem = draw(small_problems(max_robots=3, max_mission=3, areas=False))
+    c = dataclasses.replace(problem.constraints, time_available=None, max_idle=None)
+    problem = dataclasses.replace(problem, constraints=c)
+    assume(count_allocations(problem) > 0)
+    mission = expand_mission(problem)
+    table = distances(problem, needed_pairs(problem, mission.sites))
+    seed = draw(st.integers(0, 50))
+    try:
+        allocation = allocations(problem, 1, seed)[0]
+    except Exception:
+        assume(False)
+    orders = random_orders(mission, allocation, 1, seed=seed)[0]
+    ev = evaluate(problem, mission, table, allocation, orders, KANOA, plan=True)
+    assume(ev.feasible and ev.plan is not None)
+    plan = ev.plan
+    steps = [(r, s) for r, seq in plan.robots for s in seq]
+    assume(steps)
+    end = max(s.end for _, s in steps)
+    events = []
+    for _ in range(draw(st.integers(1, 3))):
+        kind = draw(st.sampled_from(["broken", "delayed", "failed"]))
+        r, s = draw(st.sampled_from(steps))
+        if kind == "broken":
+            events.append(Event(draw(st.integers(0, end)), r, "broken"))
+        elif kind == "delayed":
+            events.append(
+                Event(
+                    draw(st.integers(0, s.end)), r, "delayed", s.instance, draw(st.integers(0, 5))
+                )
+            )
+        else:
+            events.append(Event(draw(st.integers(s.start, s.end)), r, "failed", s.instance))
+    return problem, plan, events
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(plans_and_events())
+def test_replanned_plans_keep_the_past_and_the_rules(case) -> None:
+    from kanoa.replan import merged
+    from kanoa.search import Settings, search
+
+    problem, plan, events = case
+    if sum(e.kind == "broken" for e in events) > len(
+        {e.robot for e in events if e.kind == "broken"}
+    ):
+        return
+    mission = expand_mission(problem)
+    try:
+        state = underway(problem, mission, plan, events)
+    except ReplanError as e:
+        event(f"refused: {str(e).split(':')[0][:30]}")
+        return
+    rest_mission = expand_mission(state.problem)
+    table = distances(problem, needed_pairs(problem, mission.sites))
+    original = dict(plan.robots)
+    for r, kept in state.kept.items():
+        for k, step in zip(kept, original[r], strict=False):
+            # what stands is the plan's step, its end moved by a delay or cut by a failure
+            assert (k.step.instance, k.step.start) == (step.instance, step.start)
+        if r in state.broken:
+            when = next(e.at for e in events if e.kind == "broken" and e.robot == r)
+            assert all(k.step.end <= when for k in kept)
+    if not rest_mission.instances:
+        event("nothing left")
+        return
+    try:
+        result = search(
+            state.problem, rest_mission, table, KANOA, Settings(seed=1, population=8, generations=5)
+        )
+    except Exception as e:  # no allocation for the rest (a broken robot was needed)
+        event(f"no allocation: {type(e).__name__}")
+        return
+    if not result.front:
+        event("no plan for the rest")
+        return
+    c = result.front[0]
+    new = evaluate(
+        state.problem, rest_mission, table, c.allocation, c.orders, KANOA, plan=True
+    ).plan
+    body = merged(state, new)
+    whole = {
+        "format": "kanoa-plan/1",
+        "problem": problem.name,
+        "semantics": "kanoa",
+        "feasible": True,
+        **body,
+    }
+    # a broken robot's `allocate` lines and `all robot deployed` cannot hold any more
+    c = problem.constraints
+    judged = dataclasses.replace(
+        problem,
+        constraints=dataclasses.replace(
+            c,
+            assignments=tuple(a for a in c.assignments if a.robot not in state.broken),
+            all_deployed=c.all_deployed and not state.broken,
+        ),
+    )
+    violations = [v for v in plan_violations(judged, whole) if not v.startswith("objectives")]
+    assert violations == [], (violations, body, events)
+    for r in state.broken:
+        when = next(e.at for e in events if e.kind == "broken" and e.robot == r)
+        assert all(s["end"] <= when for s in body["robots"].get(r, []))
+    event(f"replanned: {len(rest_mission.instances)} left")
+
+
+def test_a_broken_mover_leaves_no_plan_until_the_moves_are_dropped(
+    front: Path, tmp_path: Path
+) -> None:
+    events = tmp_path / "events.yaml"
+    events.write_text("- {at: 5, robot: r1, event: broken}\n")
+    args = [str(HOSPITAL), str(front / "plan-1.json"), str(events)]
+    code, _, err = replan(*args, "--out", str(tmp_path / "plain"))
+    assert code == 3 and "no feasible plan for the rest of the mission" in err
+    code, out, _ = replan(*args, "--relax", "--out", str(tmp_path / "relaxed"))
+    assert code == 0
+    assert "relaxed: mission task m2 dropped" in out and "relaxed: mission task m1 dropped" in out
+    summary = json.loads((tmp_path / "relaxed" / "replan.json").read_text())
+    assert summary["relaxation"] == [
+        {"constraint": "mission task", "from": "m2", "to": None},
+        {"constraint": "mission task", "from": "m1", "to": None},
+    ]
+    plan = json.loads((tmp_path / "relaxed" / "plans" / "plan-1.json").read_text())
+    assert "r1" not in plan["robots"] and "r2" not in plan["robots"]
+    assert (tmp_path / "relaxed" / "gantt.png").stat().st_size > 0
