@@ -23,6 +23,17 @@ class PlanStep:
     start: int
     end: int
 
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "instance": self.instance,
+            "type": self.type,
+            "location": self.location,
+            "depart": self.depart,
+            "arrive": self.arrive,
+            "start": self.start,
+            "end": self.end,
+        }
+
 
 @dataclass(frozen=True)
 class Objectives:
@@ -60,21 +71,7 @@ class Plan:
                 "idle": _number(o.idle),
                 "travel": _number(o.travel),
             },
-            "robots": {
-                robot: [
-                    {
-                        "instance": s.instance,
-                        "type": s.type,
-                        "location": s.location,
-                        "depart": s.depart,
-                        "arrive": s.arrive,
-                        "start": s.start,
-                        "end": s.end,
-                    }
-                    for s in steps
-                ]
-                for robot, steps in self.robots
-            },
+            "robots": {robot: [s.to_json() for s in steps] for robot, steps in self.robots},
         }
 
     @classmethod

@@ -178,7 +178,8 @@ def underway(problem: Problem, mission: Mission, plan: Plan, events: Sequence[Ev
         for s in seq[: length[r]]:
             by = delays.get((r, s.instance), 0)
             if s.instance in failures:
-                stop = failures[s.instance]
+                # each robot's part stops at the failure, or at its own end if that is earlier
+                stop = min(failures[s.instance], s.end)
                 out.append(Kept(replace(s, end=max(stop, s.start)), failed=True))
             else:
                 out.append(Kept(replace(s, end=s.end + by), delayed=by))
@@ -243,25 +244,13 @@ def merged(underway: Underway, new: Plan | None) -> dict[str, object]:
     for r in names:
         steps: list[dict[str, object]] = []
         for k in underway.kept.get(r, ()):
-            d = _step(k.step)
+            d = k.step.to_json()
             if k.failed:
                 d["failed"] = True
             if k.delayed:
                 d["delayed"] = k.delayed
             steps.append(d)
-        steps += [_step(s) for s in new_steps.get(r, ())]
+        steps += [s.to_json() for s in new_steps.get(r, ())]
         if steps:
             robots[r] = steps
     return {"replanned_at": underway.time, "broken": sorted(underway.broken), "robots": robots}
-
-
-def _step(s: PlanStep) -> dict[str, object]:
-    return {
-        "instance": s.instance,
-        "type": s.type,
-        "location": s.location,
-        "depart": s.depart,
-        "arrive": s.arrive,
-        "start": s.start,
-        "end": s.end,
-    }
