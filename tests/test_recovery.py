@@ -450,11 +450,18 @@ def test_the_search_comes_near_the_brute_forces_front_of_tiny_recovering_problem
 @given(recovering_jobs())
 def test_the_explicit_builder_makes_storms_model_of_the_prism_text(job: Job) -> None:
     from kanoa.check import check_explicit
-    from kanoa.explicit import explicit_model
+    from kanoa.explicit import ModelLimit, explicit_model
 
+    # robots whose clocks drift apart multiply the states: a drawn job can reach millions,
+    # which Python explores for minutes (the bench measures those)
+    try:
+        explicit = explicit_model(job, max_states=50_000)
+    except ModelLimit:
+        event("over 50,000 states")
+        return
     model = build_mdp(job)
     p = check_cluster(model.text, state_bound=model.state_bound)
-    e = check_explicit(explicit_model(job))
+    e = check_explicit(explicit)
     assert (p.status, e.status) == ("ok", "ok"), (p.message, e.message)
     assert (e.states, e.transitions, e.choices) == (p.states, p.transitions, p.choices)
     for field in ("feasible", "success", "idle", "travel"):
