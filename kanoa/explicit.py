@@ -176,9 +176,23 @@ class _Steps:
             i: math.prod(s.success for _, _, s in self.partners[i]) for i in job.instances
         }
         self.hops = {i: sum(s.distance for _, _, s in self.partners[i]) for i in job.instances}
+        self.awaited = {i: k for k, i in enumerate(job.awaited)}
+        self.opens = {i: job.opens(i) for i in job.instances}
+        self.deadline = {i: job.deadline(i) for i in job.instances}
 
     def is_done(self, state: tuple) -> bool:
         return all(k == n for k, n in zip(state[0], self.lengths, strict=True))
+
+    def start(
+        self, inst: str, partners: list, clocks: tuple, ends: tuple
+    ) -> tuple[list[int], int] | None:
+        """Each robot's arrival and the step's start (the latest of the arrivals, the
+        predecessors' ends and the window's opening); None while a predecessor has not ended."""
+        if any(ends[self.awaited[p]] < 0 for p in self.preds[inst]):
+            return None
+        arrivals = [clocks[q] + s.travel for q, _, s in partners]
+        waits = [ends[self.awaited[p]] for p in self.preds[inst]]
+        return arrivals, max([*arrivals, *waits, self.opens[inst]])
 
     def at_step(self, orders: tuple[int, ...]) -> Iterable[tuple[str, list]]:
         """In robot order, each robot's next instance whose robots all have it next, with its
@@ -198,9 +212,6 @@ class _Compact(_Steps):
 
     def __init__(self, job: Job) -> None:
         super().__init__(job)
-        self.awaited = {i: k for k, i in enumerate(job.awaited)}
-        self.opens = {i: job.opens(i) for i in job.instances}
-        self.deadline = {i: job.deadline(i) for i in job.instances}
 
     def model(self, budget: _Budget | None = None) -> ExplicitModel:
         n = len(self.robots)
@@ -225,12 +236,10 @@ class _Compact(_Steps):
             return [("finish", ((1.0, state),), 0.0, 0.0)]
         job = self.job
         for inst, partners in self.at_step(orders):  # the first that can fire acts
-            if any(ends[self.awaited[p]] < 0 for p in self.preds[inst]):
+            timed = self.start(inst, partners, clocks, ends)
+            if timed is None:
                 continue
-            arrivals = [clocks[q] + s.travel for q, _, s in partners]
-            start = max(
-                [*arrivals, *(ends[self.awaited[p]] for p in self.preds[inst]), self.opens[inst]]
-            )
+            arrivals, start = timed
             deadline = self.deadline[inst]
             if any(start + s.duration > deadline for _, _, s in partners):
                 continue
@@ -264,9 +273,6 @@ class _Recovery(_Steps):
 
     def __init__(self, job: Job) -> None:
         super().__init__(job)
-        self.awaited = {i: k for k, i in enumerate(job.awaited)}
-        self.opens = {i: job.opens(i) for i in job.instances}
-        self.deadline = {i: job.deadline(i) for i in job.instances}
         self.cases = {
             i: cases([s for _, _, s in self.partners[i]], job.deadline(i) >= job.time_available)
             for i in job.instances
@@ -326,12 +332,10 @@ class _Recovery(_Steps):
                     new_ends[awaited] = 0
                 after = (tuple(new_orders), clocks, stops, (0,) * len(idles), tuple(new_ends), 2)
                 return [(f"{inst}_skip", ((1.0, after),), 0.0, self.hops[inst])]
-            if any(ends[self.awaited[p]] < 0 for p in self.preds[inst]):
+            timed = self.start(inst, partners, clocks, ends)
+            if timed is None:
                 continue
-            arrivals = [clocks[q] + s.travel for q, _, s in partners]
-            start = max(
-                [*arrivals, *(ends[self.awaited[p]] for p in self.preds[inst]), self.opens[inst]]
-            )
+            arrivals, start = timed
             deadline = self.deadline[inst]
             case = next(
                 c

@@ -11,6 +11,8 @@ matplotlib.use("Agg")  # files only, no screen
 
 import matplotlib.pyplot as plt
 
+from kanoa.evaluate import Evaluation, end_time_distribution
+from kanoa.instances import Mission
 from kanoa.plan import Plan
 
 _NAMES = ("failure probability", "idle", "travel")
@@ -53,6 +55,21 @@ def pareto_figure(
         fig.suptitle(title)
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def plan_figures(evaluation: Evaluation, mission: Mission, folder: Path, title: str) -> None:
+    """A plan's figures in `folder`: gantt.png (with its windows) and, with recovery,
+    end-time.png."""
+    plan = evaluation.plan
+    assert plan is not None
+    windows = {i.id: i.window for i in mission.instances if i.window}
+    gantt_figure(plan, folder / "gantt.png", set(mission.joint), windows=windows)
+    if plan.recovery:
+        end_time_figure(
+            end_time_distribution(evaluation),
+            folder / "end-time.png",
+            f"{title}: end time of the mission (with recovery)",
+        )
 
 
 def end_time_figure(distribution: Sequence[tuple[int, float]], path: Path, title: str = "") -> None:

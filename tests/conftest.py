@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import os
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -48,3 +50,21 @@ def smoke_results(tmp_path_factory: pytest.TempPathFactory) -> Path:
     summary = run_sweep(variants, "smoke", folder, console=Console(file=io.StringIO()))
     assert all(o.status == "ok" for o in summary.outcomes), summary.outcomes
     return folder
+
+
+def sweep(
+    *args: str, timeout: float = 300, under_make: bool = False
+) -> subprocess.CompletedProcess[str]:
+    """`kanoa sweep` as a user runs it: from a shell, or (`under_make`) from make, which the
+    command tells by MAKELEVEL (the test suite itself may run under `make test`)."""
+    env = {k: v for k, v in os.environ.items() if k != "MAKELEVEL"}
+    if under_make:
+        env["MAKELEVEL"] = "1"
+    return subprocess.run(
+        [sys.executable, "-m", "runner.cli", "sweep", *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        cwd=ROOT,
+        env=env,
+    )

@@ -13,29 +13,12 @@ from pathlib import Path
 
 import psutil
 import pytest
+from conftest import sweep
 
 from runner.record import read_run, validate_run
 
 ROOT = Path(__file__).resolve().parent.parent
 SMOKE = ROOT / "sweeps" / "smoke.yaml"
-
-
-def sweep(
-    *args: str, timeout: float = 300, under_make: bool = False
-) -> subprocess.CompletedProcess[str]:
-    """`kanoa sweep` as a user runs it: from a shell, or (`under_make`) from make, which the
-    command tells by MAKELEVEL (the test suite itself may run under `make test`)."""
-    env = {k: v for k, v in os.environ.items() if k != "MAKELEVEL"}
-    if under_make:
-        env["MAKELEVEL"] = "1"
-    return subprocess.run(
-        [sys.executable, "-m", "runner.cli", "sweep", *args],
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-        cwd=ROOT,
-        env=env,
-    )
 
 
 def vectors(folder: Path) -> dict[str, tuple]:

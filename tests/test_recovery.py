@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 import stormpy
-from conftest import PROBLEMS
+from conftest import PROBLEMS, sweep
 from hypothesis import HealthCheck, assume, event, given, settings
 from hypothesis import strategies as st
 from jobs import hand_job, jobs_of
@@ -487,9 +487,6 @@ def test_large_recovery_models_go_to_storms_builder_with_the_same_values() -> No
 
 
 def test_a_sweep_with_windows_and_retries_records_and_replays(tmp_path: Path) -> None:
-    import os
-    import subprocess
-    import sys
 
     from runner.record import read_recording
     from runner.replay import replay
@@ -501,21 +498,7 @@ def test_a_sweep_with_windows_and_retries_records_and_replays(tmp_path: Path) ->
         "    robots: [r1, r2, r3]\n"
         "    axes: {retries: {tasks: [floor, sanitise], values: [2]}, window_width: [20]}\n"
     )
-    done = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "runner.cli",
-            "sweep",
-            str(tmp_path / "s.yaml"),
-            "--out",
-            str(tmp_path / "out"),
-        ],
-        capture_output=True,
-        text=True,
-        timeout=300,
-        env=dict(os.environ),
-    )
+    done = sweep(str(tmp_path / "s.yaml"), "--out", str(tmp_path / "out"))
     assert done.returncode == 0, done.stderr
     run = read_recording(tmp_path / "out" / "lunch-retry2-window20-s1.mcap")
     mission = {m["name"]: m for m in run["/problem"][0]["problem"]["mission"]}

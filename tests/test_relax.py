@@ -12,7 +12,7 @@ import math
 from pathlib import Path
 
 import pytest
-from conftest import PROBLEMS
+from conftest import PROBLEMS, sweep
 from hypothesis import HealthCheck, assume, event, given, settings
 from hypothesis import strategies as st
 from plan_rules import plan_violations
@@ -208,9 +208,6 @@ def test_a_bad_relax_value_is_one_line(tmp_path: Path, value: str) -> None:
 
 
 def test_a_sweep_variant_with_relax_records_the_relaxation_and_replays(tmp_path: Path) -> None:
-    import os
-    import subprocess
-    import sys
 
     from runner.record import read_recording
     from runner.replay import replay
@@ -228,21 +225,7 @@ def test_a_sweep_variant_with_relax_records_the_relaxation_and_replays(tmp_path:
         "  - name: plain\n    mission: [m1, m2]\n    robots: [r1, r2]\n"
         "    search: {relax: false}\n"
     )
-    done = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "runner.cli",
-            "sweep",
-            str(tmp_path / "s.yaml"),
-            "--out",
-            str(tmp_path / "out"),
-        ],
-        capture_output=True,
-        text=True,
-        timeout=300,
-        env=dict(os.environ),
-    )
+    done = sweep(str(tmp_path / "s.yaml"), "--out", str(tmp_path / "out"))
     assert done.returncode == 0, done.stderr
     run = read_recording(tmp_path / "out" / "movers-s1.mcap")
     (relaxation,) = run["/relaxation"]

@@ -9,9 +9,9 @@ from rich.console import Console
 from rich.table import Table
 
 from kanoa.check import PROPERTIES_TEXT
-from kanoa.evaluate import Evaluation, end_time_distribution, evaluate
+from kanoa.evaluate import Evaluation, evaluate
 from kanoa.instances import Mission, expand_mission
-from kanoa.plots import end_time_figure, gantt_figure
+from kanoa.plots import plan_figures
 from kanoa.semantics import check_supported, semantics_named
 from kanoa.world import distances, needed_pairs
 from runner.commands.orders_file import read_orders
@@ -126,14 +126,7 @@ def _write(
         (folder / f"cluster-{k}.props").write_text(PROPERTIES_TEXT)
     if result.plan is not None:
         (folder / "plan.json").write_text(json.dumps(result.plan.to_json(), indent=2) + "\n")
-        windows = {i.id: i.window for i in mission.instances if i.window}
-        gantt_figure(result.plan, folder / "gantt.png", set(mission.joint), windows=windows)
-        if result.plan.recovery:
-            end_time_figure(
-                end_time_distribution(result),
-                folder / "end-time.png",
-                f"{result.plan.problem}: end time of the mission (with recovery)",
-            )
+        plan_figures(result, mission, folder, result.plan.problem)
     verdict = {
         "problem": problem_path,
         "orders": orders_path,

@@ -17,12 +17,12 @@ from kanoa.allocate import allocation_rules
 from kanoa.allocate import allocations as draw_allocations
 from kanoa.candidacy import unmeetable
 from kanoa.copies import disjoint_copies
-from kanoa.evaluate import Evaluation, Limits, end_time_distribution, evaluate
+from kanoa.evaluate import Evaluation, Limits, evaluate
 from kanoa.exhaustive import DEFAULT_MAX_CANDIDATES, TooManyCandidates, Unbounded, exact_front
 from kanoa.front import Candidate, evaluated_reference, hypervolume, reference_point
 from kanoa.instances import Mission, expand_mission
 from kanoa.plan import Plan
-from kanoa.plots import end_time_figure, gantt_figure, pareto_figure
+from kanoa.plots import pareto_figure, plan_figures
 from kanoa.problem import Problem, ProblemError
 from kanoa.quality import quality
 from kanoa.relax import CannotRelax, Relaxation, front_finder
@@ -435,14 +435,7 @@ def _write(
     pareto_figure(front, feasible, folder / "pareto.png", title=f"{problem.name}: Pareto front")
     best = next((ev for ev in evaluations if ev.plan is not None), None)
     if best is not None and best.plan is not None:
-        windows = {i.id: i.window for i in mission.instances if i.window}
-        gantt_figure(best.plan, folder / "gantt.png", set(mission.joint), windows=windows)
-        if best.plan.recovery:
-            end_time_figure(
-                end_time_distribution(best),
-                folder / "end-time.png",
-                f"{problem.name}, plan 1: end time of the mission (with recovery)",
-            )
+        plan_figures(best, mission, folder, f"{problem.name}, plan 1")
     content = summary(problem, result)
     if judged is not None:
         content["quality"] = judged
