@@ -5,8 +5,9 @@ At the replanning time t (the latest event):
 - a step that started before t stands (done, or going on to its end), unless its robot broke
   before it ended (then it is not done) or it failed; a robot's steps after a delayed or failed
   step of its own are planned again;
-- `delayed`: the step ends `by` later; `failed`: the attempt stops at the event's time, for
-  every robot of the instance, and the instance is to be done again;
+- `delayed`: the step ends `by` later (a step delayed at its start has started; one that
+  starts after t is planned again, with its usual time); `failed`: the attempt stops at the
+  event's time, for every robot of the instance, and the instance is to be done again;
 - a joint step stands only if it stands for all its robots, and a step only if its
   predecessors' steps do (repeated until nothing changes);
 - the rest of the mission (every instance not done) is planned again: each robot that works
@@ -121,18 +122,21 @@ def underway(problem: Problem, mission: Mission, plan: Plan, events: Sequence[Ev
             robots_of.setdefault(s.instance, []).append(r)
     # the prefix of each robot's list that stands
     length: dict[str, int] = {}
-    disrupted: set[str] = set(broken)  # robots whose own plan an event changed
+    # robots whose own plan an event changed, whether or not the step it names stands
+    disrupted = set(broken) | {r for r, _ in delays}
+    disrupted |= {r for i in failures for r in robots_of.get(i, ())}
     for r, seq in lists.items():
         n = 0
         for s in seq:
-            if s.start >= t and not (s.start == s.end == t):
+            delayed = (r, s.instance) in delays
+            # a step delayed at its start has started
+            if s.start > t or (s.start == t and not delayed and s.end > t):
                 break
             end = s.end + delays.get((r, s.instance), 0)
             if r in broken and end > broken[r]:
                 break
             n += 1
-            if (r, s.instance) in delays or s.instance in failures:
-                disrupted.add(r)
+            if delayed or s.instance in failures:
                 break  # the rest of this robot's list is planned again
         length[r] = n
     # a consecutive task under way goes on: an undisturbed robot in the middle of one keeps

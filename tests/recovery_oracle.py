@@ -16,7 +16,8 @@ written here straight from the spec:
 - an attempt or help wait that would end after the deadline (the time available, or the
   window's close if earlier) is not started: the instance fails; at the time available its
   robots stop (their later instances are dropped), at a window's close they go on (from their
-  arrival if nothing was started);
+  arrival if nothing was started, and at most from the time available: no robot is busy past
+  it, so every robot is done by then);
 - idle per robot: S - arrival if the first attempt started, plus the recovery waits.
 
 `exact` sums over every combination of first-success indices, weighted by its probability;
@@ -108,8 +109,8 @@ def run(job: Job, first_success: Mapping[str, int]) -> Run:
             for q in team:
                 if at_time_available:
                     stopped[q] = True
-                else:
-                    clock[q] = arrive[q]
+                else:  # no robot works past the time available, even on its way
+                    clock[q] = min(arrive[q], job.time_available)
             continue
         idle += sum(start - arrive[q] for q in team)
         # between two attempts every robot waits for the slowest part of the first
