@@ -25,10 +25,12 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
+from typing import Any
 
-from kanoa.instances import Mission
+from kanoa.instances import Mission, expand_mission
 from kanoa.plan import Plan, PlanStep
-from kanoa.problem import Constraints, Problem, TaskLimit
+from kanoa.problem import Constraints, Problem, ProblemError, TaskLimit
+from kanoa.world import Distances
 
 EVENTS = ("broken", "delayed", "failed")
 
@@ -40,6 +42,25 @@ class Event:
     kind: str  # broken, delayed or failed
     instance: str | None = None  # delayed, failed
     by: int = 0  # delayed
+
+    def to_json(self) -> dict[str, Any]:
+        """As in an events file: {at, robot, event, instance, by} (only the keys it has)."""
+        out: dict[str, Any] = {"at": self.at, "robot": self.robot, "event": self.kind}
+        if self.instance is not None:
+            out["instance"] = self.instance
+        if self.kind == "delayed":
+            out["by"] = self.by
+        return out
+
+    @classmethod
+    def from_json(cls, data: Mapping[str, Any]) -> Event:
+        return cls(
+            int(data["at"]),
+            str(data["robot"]),
+            str(data["event"]),
+            data.get("instance"),
+            int(data.get("by", 0)),
+        )
 
 
 class ReplanError(ValueError):
@@ -258,3 +279,108 @@ def merged(underway: Underway, new: Plan | None) -> dict[str, object]:
         if steps:
             robots[r] = steps
     return {"replanned_at": underway.time, "broken": sorted(underway.broken), "robots": robots}
+
+
+# ---- the whole replanning: what stands, the rest searched, the plans put back together
+
+
+@dataclass(frozen=True)
+class Replanned:
+    underway: Underway
+    left: tuple[str, ...]  # the instances planned again (of the rest, relaxed if it was)
+    plans: tuple[dict[str, Any], ...]  # plan files (spec §6): what stands and the new steps
+    relaxation: Any = None  # a kanoa.relax.Relaxation, when the rest had to be relaxed
+    evaluations: int = 0  # candidates the searches of the rest evaluated
+
+
+def replan(
+    problem: Problem,
+    mission: Mission,
+    table: Distances,
+    plan: Plan,
+    events: Sequence[Event],
+    settings: Any,
+    *,
+    relax: str | None = None,
+) -> Replanned:
+    """Plan the rest of the mission after `events` with the search of `settings` (a
+    kanoa.search.Settings); no plans when the rest has none (and `relax` did not apply).
+    ReplanError for events that do not fit the plan, kanoa.relax.CannotRelax when nothing
+    helps."""
+    from kanoa.evaluate import Limits, evaluate
+    from kanoa.exhaustive import DEFAULT_MAX_CANDIDATES
+    from kanoa.relax import front_finder
+    from kanoa.relax import relax as relax_problem
+    from kanoa.search import search
+    from kanoa.semantics import KANOA
+
+    state = underway(problem, mission, plan, events)
+    rest = state.problem
+    rest_mission = expand_mission(rest)
+    if not rest_mission.instances:  # every instance done or under way: the plan as it stands
+        return Replanned(state, (), (replanned_plan(problem, table, state, None),))
+
+    def front(p: Problem, m: Mission) -> tuple[list[Any], int]:
+        try:
+            result = search(p, m, table, KANOA, settings)
+        except ProblemError:  # the rules leave the rest no allocation
+            return [], 0
+        return list(result.front), len(result.archive)
+
+    found, evaluations = front(rest, rest_mission)
+    relaxation = None
+    if not found and relax:
+        finder = front_finder(table, KANOA, settings, DEFAULT_MAX_CANDIDATES)
+        relaxation = relax_problem(rest, finder, drop_critical=relax == "drop-critical")
+        rest, rest_mission = relaxation.problem, expand_mission(relaxation.problem)
+        found, more = front(rest, rest_mission)
+        evaluations += more
+    news = [
+        evaluate(
+            rest,
+            rest_mission,
+            table,
+            c.allocation,
+            c.orders,
+            KANOA,
+            plan=True,
+            limits=Limits(),
+            builder=settings.builder,
+        ).plan
+        for c in found
+    ]
+    return Replanned(
+        state,
+        tuple(i.id for i in rest_mission.instances),
+        tuple(replanned_plan(problem, table, state, n) for n in news),
+        relaxation,
+        evaluations,
+    )
+
+
+def replanned_plan(
+    problem: Problem, table: Distances, state: Underway, new: Plan | None
+) -> dict[str, Any]:
+    """The plan file of what stands and `new`: objectives of the whole (failure probability of
+    the steps still to come, spec §5)."""
+    body = merged(state, new)
+    robots: Mapping[str, list[dict[str, Any]]] = body["robots"]  # type: ignore[assignment]
+    success = 1.0
+    travel = 0.0
+    for r, steps in robots.items():
+        skills = problem.robot[r].skills
+        here = problem.robot[r].start
+        for s in steps:
+            if s["start"] >= state.time and not s.get("failed"):
+                success *= skills[s["type"]].success
+            travel += table(here, s["location"])
+            here = s["location"]
+    idle = sum(s["start"] - s["arrive"] for steps in robots.values() for s in steps)
+    return {
+        "format": "kanoa-plan/1",
+        "problem": problem.name,
+        "semantics": "kanoa",
+        "feasible": True,
+        "objectives": {"failure_probability": 1.0 - success, "idle": idle, "travel": travel},
+        **body,
+    }
