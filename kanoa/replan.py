@@ -25,12 +25,14 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from kanoa.instances import Mission, expand_mission
 from kanoa.plan import Plan, PlanStep
 from kanoa.problem import Constraints, Problem, ProblemError, TaskLimit
-from kanoa.world import Distances
+
+if TYPE_CHECKING:  # the world's module loads OMPL: not needed to read events
+    from kanoa.world import Distances
 
 EVENTS = ("broken", "delayed", "failed")
 
@@ -384,3 +386,21 @@ def replanned_plan(
         "objectives": {"failure_probability": 1.0 - success, "idle": idle, "travel": travel},
         **body,
     }
+
+
+def replanned_steps(content: Mapping[str, Any]) -> Plan:
+    """A replanned plan file as a Plan, to draw: a failed attempt as the step it was, a delayed
+    one with its real end (the marks themselves are the file's)."""
+    from kanoa.plan import Objectives
+
+    fields = ("instance", "type", "location", "depart", "arrive", "start", "end")
+    o = content["objectives"]
+    return Plan(
+        content["problem"],
+        content.get("semantics", "kanoa"),
+        Objectives(o["failure_probability"], o["idle"], o["travel"]),
+        tuple(
+            (r, tuple(PlanStep(**{k: s[k] for k in fields}) for s in steps))
+            for r, steps in content["robots"].items()
+        ),
+    )

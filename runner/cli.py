@@ -213,6 +213,11 @@ def build_parser() -> argparse.ArgumentParser:
     ry.add_argument(
         "--plan", type=_count, metavar="N", help="draw plan N of the logged front as a Gantt chart"
     )
+    ry.add_argument(
+        "--replanned",
+        action="store_true",
+        help="with --plan N: plan N of the front replanned after the variant's events",
+    )
     ry.add_argument("--out", metavar="PATH", help="where --plan writes its PNG")
     ry.add_argument(
         "--models-only", action="store_true", help="re-check the models, do not re-run the search"

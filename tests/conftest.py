@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import copy
 import os
 import subprocess
 import sys
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import pytest
 from hypothesis import settings
@@ -68,3 +71,39 @@ def sweep(
         cwd=ROOT,
         env=env,
     )
+
+
+# a message's change: (topic, its index in the topic, the message to change in place)
+Change = Callable[[str, int, dict[str, Any]], None]
+
+
+def rewrite(
+    src: Path,
+    dst: Path,
+    change: Change | None = None,
+    *,
+    until: int | None = None,
+    abort: str | None = None,
+) -> Path:
+    """Record the messages of `src` again into `dst` (in their order, with their log times),
+    each passed through `change(topic, k, message)`; with `until`, only those logged up to
+    that time; with `abort`, finished as the sweep finishes a failed variant."""
+    from runner.record import Recorder, read_run
+
+    run = read_run(src)
+    stream = sorted(
+        (t, topic, k) for topic, times in run.log_times.items() for k, t in enumerate(times)
+    )
+    rec = Recorder.create(dst)
+    for t, topic, k in stream:
+        if until is not None and t > until:
+            break
+        message = copy.deepcopy(run.messages[topic][k])
+        if change is not None:
+            change(topic, k, message)
+        rec.write(topic, message, log_time_ns=t)
+    for name, a in run.attachments.items():
+        rec.attach(name, a.data, a.media_type)
+    if abort is not None:
+        return rec.abort(abort, stage="run", kind="variant failed")
+    return rec.finish()

@@ -256,6 +256,7 @@ def test_schemas_are_valid_json_schemas() -> None:
         "/generation",
         "/relaxation",
         "/front",
+        "/replan",
         "/timing",
         "/usage",
         "/error",
@@ -366,7 +367,8 @@ def test_round_trip_every_message_validates_against_the_schema_in_the_file(
     assert got == want
     assert {t: len(m) for t, m in got.items()} == {t: len(m) for t, m in want.items()}
     # the real run used every topic but /relaxation (a sweep with search.relax: test_relax.py)
-    assert set(got) == set(TOPICS) - {"/relaxation"}
+    # and /replan (a sweep with events: test_replan_sweep.py)
+    assert set(got) == set(TOPICS) - {"/relaxation", "/replan"}
     assert summary.statistics.message_count == len(written.messages)
     assert times == sorted(times) and len(set(times)) == len(times)
     assert all(seq == list(range(len(seq))) for seq in sequences.values())

@@ -7,7 +7,6 @@ real one, as a killed or timed-out variant leaves them.
 
 from __future__ import annotations
 
-import copy
 import hashlib
 import json
 import os
@@ -17,20 +16,19 @@ from typing import Any
 
 import pytest
 import stormpy
+from conftest import rewrite
 from mcap.reader import make_reader
 from mcap.writer import Writer
 from PIL import Image
 
 from kanoa.language import parse, parse_file
 from runner.cli import main
-from runner.record import Recorder, problem_from_json, problem_to_json, read_run, recover
+from runner.record import problem_from_json, problem_to_json, read_run, recover
 from runner.sweep import expand, load_sweep, settings_of
 
 ROOT = Path(__file__).resolve().parent.parent
 PROBLEMS = ROOT / "sweeps" / "problems"
 SMOKE_FILES = ("movers-s1", "cleaner-s1", "wings-tasks2-robots2-s1", "warehouse-s1")
-
-Change = Callable[[str, int, dict[str, Any]], None]
 
 
 @pytest.fixture(autouse=True)
@@ -43,36 +41,6 @@ def replay(capsys: pytest.CaptureFixture[str], *args: str | Path) -> tuple[int, 
     code = main(["replay", *map(str, args)])
     out, err = capsys.readouterr()
     return code, out, err
-
-
-def rewrite(
-    src: Path,
-    dst: Path,
-    change: Change | None = None,
-    *,
-    until: int | None = None,
-    abort: str | None = None,
-) -> Path:
-    """Record the messages of `src` again into `dst` (in their order, with their log times),
-    each passed through `change(topic, k, message)`; with `until`, only those logged up to
-    that time; with `abort`, finished as the sweep finishes a failed variant."""
-    run = read_run(src)
-    stream = sorted(
-        (t, topic, k) for topic, times in run.log_times.items() for k, t in enumerate(times)
-    )
-    rec = Recorder.create(dst)
-    for t, topic, k in stream:
-        if until is not None and t > until:
-            break
-        message = copy.deepcopy(run.messages[topic][k])
-        if change is not None:
-            change(topic, k, message)
-        rec.write(topic, message, log_time_ns=t)
-    for name, a in run.attachments.items():
-        rec.attach(name, a.data, a.media_type)
-    if abort is not None:
-        return rec.abort(abort, stage="run", kind="variant failed")
-    return rec.finish()
 
 
 def rewrite_raw(
@@ -228,15 +196,21 @@ def test_a_truncated_file_recovered_replays_its_prefix_without_differences(
     smoke_results: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     full = smoke_results / "cleaner-s1.mcap"
-    cut = tmp_path / "cleaner-s1.mcap.partial"
     data = full.read_bytes()
-    cut.write_bytes(data[: len(data) // 2])
-    code, _, err = replay(capsys, cut)
-    assert code == 2 and "truncated" in err
-    recovered = recover(cut, tmp_path / "cleaner-s1.recovered.mcap").dst
-    run = read_run(recovered)
-    assert run.status == "recovered"
-    kept, logged = len(run["/evaluation"]), len(read_run(full)["/evaluation"])
+    logged = len(read_run(full)["/evaluation"])
+    # cut where some evaluations are kept and some lost (where depends on the chunks' sizes)
+    for k, fraction in enumerate((2, 3, 4, 6, 8)):
+        cut = tmp_path / f"{k}" / "cleaner-s1.mcap.partial"
+        cut.parent.mkdir()
+        cut.write_bytes(data[: len(data) // fraction])
+        code, _, err = replay(capsys, cut)
+        assert code == 2 and "truncated" in err
+        recovered = recover(cut, cut.parent / "cleaner-s1.recovered.mcap").dst
+        run = read_run(recovered)
+        assert run.status == "recovered"
+        kept = len(run["/evaluation"])
+        if 0 < kept < logged:
+            break
     assert 0 < kept < logged and not run["/front"]
     code, out, err = replay(capsys, recovered)
     assert (code, err) == (0, ""), out + err

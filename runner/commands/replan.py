@@ -11,10 +11,10 @@ from rich.console import Console
 from rich.table import Table
 
 from kanoa.instances import expand_mission
-from kanoa.plan import Objectives, Plan, PlanStep
+from kanoa.plan import Plan
 from kanoa.problem import Problem, ProblemError
 from kanoa.relax import CannotRelax
-from kanoa.replan import ReplanError, replan, underway
+from kanoa.replan import ReplanError, replan, replanned_steps, underway
 from kanoa.search import Settings, sized_settings
 from kanoa.semantics import KANOA, check_supported
 from kanoa.world import distances, needed_pairs
@@ -104,17 +104,8 @@ def _gantt(plan: dict[str, Any], mission: Any, path: Path, since: int) -> None:
     """The first replanned plan as a Gantt chart (a failed attempt drawn as the step it was)."""
     from kanoa.plots import gantt_figure
 
-    fields = ("instance", "type", "location", "depart", "arrive", "start", "end")
     o = plan["objectives"]
-    drawn = Plan(
-        plan["problem"],
-        "kanoa",
-        Objectives(o["failure_probability"], o["idle"], o["travel"]),
-        tuple(
-            (r, tuple(PlanStep(**{k: s[k] for k in fields}) for s in steps))
-            for r, steps in plan["robots"].items()
-        ),
-    )
+    drawn = replanned_steps(plan)
     windows = {i.id: i.window for i in mission.instances if i.window}
     title = (
         f"{plan['problem']}, replanned at {since}: still to come fails with "

@@ -178,6 +178,17 @@ def pipeline(variant: Variant, emit: Emit) -> None:
         ),
     )
     emit("/timing", {"stage": "plans", "seconds": time.perf_counter() - t})
+    if "events" in variant.params:  # the plan of one front point meets events: replanned
+        from runner.execute.replanning import replan_message
+
+        t = time.perf_counter()
+        emit(
+            "/replan",
+            replan_message(
+                variant.params["events"], problem, mission, table, plans, settings, relax
+            ),
+        )
+        emit("/timing", {"stage": "replan", "seconds": time.perf_counter() - t})
     emit("/timing", {"stage": "total", "seconds": time.perf_counter() - start})
 
 

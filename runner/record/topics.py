@@ -73,6 +73,15 @@ OBJECTIVES = _object(
 )
 ALLOCATION = _map_of(_NAMES)  # instance -> its robots
 ORDERS = _map_of(_NAMES)  # robot -> its instances in execution order
+_STEP = {
+    "instance": _STR,
+    "type": _STR,
+    "location": _STR,
+    "depart": _NUM,
+    "arrive": _NUM,
+    "start": _NUM,
+    "end": _NUM,
+}
 PLAN = _object(
     {
         "format": {"const": "kanoa-plan/1"},
@@ -81,25 +90,52 @@ PLAN = _object(
         "recovery": {"const": True},  # spec §8: expected objectives, failure-free steps
         "feasible": _BOOL,
         "objectives": OBJECTIVES,
+        "robots": _map_of({"type": "array", "items": _object(_STEP)}),
+    },
+    optional=("recovery",),
+)
+# a plan after events (kanoa/replan.py): the steps that stand (a failed attempt marked, a
+# delay noted) and the new ones; the failure probability is of the steps still to come
+REPLANNED_PLAN = _object(
+    {
+        "format": {"const": "kanoa-plan/1"},
+        "problem": _STR,
+        "semantics": _STR,
+        "feasible": _BOOL,
+        "objectives": OBJECTIVES,
+        "replanned_at": _COUNT,
+        "broken": _NAMES,
         "robots": _map_of(
             {
                 "type": "array",
                 "items": _object(
-                    {
-                        "instance": _STR,
-                        "type": _STR,
-                        "location": _STR,
-                        "depart": _NUM,
-                        "arrive": _NUM,
-                        "start": _NUM,
-                        "end": _NUM,
-                    }
+                    {**_STEP, "failed": {"const": True}, "delayed": _COUNT},
+                    optional=("failed", "delayed"),
                 ),
             }
         ),
-    },
-    optional=("recovery",),
+    }
 )
+EVENT = _object(
+    {
+        "at": _COUNT,
+        "robot": _STR,
+        "event": {"enum": ["broken", "delayed", "failed"]},
+        "instance": _STR,
+        "by": _COUNT,
+    },
+    optional=("instance", "by"),
+)
+RELAXATION_CHANGES = {
+    "type": "array",
+    "items": _object(
+        {
+            "constraint": _STR,
+            "from": {"type": ["number", "string", "null"]},
+            "to": {"type": ["number", "string", "null"]},
+        }
+    ),
+}
 _ATOMIC = _object(
     {
         "kind": {"const": "atomic"},
@@ -398,18 +434,41 @@ _TOPIC_SCHEMAS: dict[str, tuple[str, dict[str, Any]]] = {
         "kanoa.Relaxation",
         _object(
             {
-                "changes": {
-                    "type": "array",
-                    "items": _object(
-                        {
-                            "constraint": _STR,
-                            "from": {"type": ["number", "string", "null"]},
-                            "to": {"type": ["number", "string", "null"]},
-                        }
-                    ),
-                },
+                "changes": RELAXATION_CHANGES,
                 "problem": PROBLEM,
             }
+        ),
+    ),
+    # a variant's `events:` (spec §10): what happened to the plan of front point `point`, and
+    # the front of plans for the rest of the mission (kanoa/replan.py); `reason` instead of
+    # the replanning when there was none (no such point, or events that do not fit its plan)
+    "/replan": (
+        "kanoa.Replan",
+        _object(
+            {
+                "point": _COUNT,
+                "events": {"type": "array", "items": EVENT},
+                "time": _COUNT,
+                "broken": _NAMES,
+                "done": _NAMES,
+                "left": _NAMES,
+                "plans": {"type": "array", "items": REPLANNED_PLAN},
+                "relaxation": RELAXATION_CHANGES,
+                "evaluations": _COUNT,
+                "seconds": _SECONDS,
+                "reason": _STR,
+            },
+            optional=(
+                "time",
+                "broken",
+                "done",
+                "left",
+                "plans",
+                "relaxation",
+                "evaluations",
+                "seconds",
+                "reason",
+            ),
         ),
     ),
     "/timing": ("kanoa.Timing", _object({"stage": _STR, "seconds": _SECONDS})),
@@ -434,7 +493,17 @@ SCHEMA_NAMES: dict[str, str] = {topic: name for topic, (name, _) in _TOPIC_SCHEM
 
 # Rare messages that close a stage: flushed at once so a crash never loses them.
 FLUSH_TOPICS = frozenset(
-    {"/run", "/problem", "/distances", "/generation", "/relaxation", "/front", "/usage", "/error"}
+    {
+        "/run",
+        "/problem",
+        "/distances",
+        "/generation",
+        "/relaxation",
+        "/front",
+        "/replan",
+        "/usage",
+        "/error",
+    }
 )
 
 

@@ -18,6 +18,7 @@ from runner.replay.show import (
     front_plan,
     plan_table,
     recorded_windows,
+    replanned_plan,
 )
 
 # ---- the command
@@ -36,6 +37,8 @@ def _argument_error(args: argparse.Namespace) -> str | None:
         return "--model HASH needs --extract DIR (where to write it)"
     if args.out is not None and args.plan is None:
         return "--out PATH goes with --plan N"
+    if args.replanned and args.plan is None:
+        return "--replanned goes with --plan N"
     modes = [
         name
         for name, given in (
@@ -77,14 +80,22 @@ def replay_command(args: argparse.Namespace, console: Console, errors: Console) 
             _line(console, f"storm --prism {prism} --prop {props}")
             return 0
         if args.plan is not None:
-            plan = front_plan(run, args.plan)
+            which = "replanned" if args.replanned else "plan"
+            plan = replanned_plan(run, args.plan) if args.replanned else front_plan(run, args.plan)
             out = (
-                Path(args.out) if args.out else Path(f"{Path(args.file).stem}-plan-{args.plan}.png")
+                Path(args.out)
+                if args.out
+                else Path(f"{Path(args.file).stem}-{which}-{args.plan}.png")
             )
             o = plan.objectives
+            point = (
+                f"replanned point {args.plan} (failure of what is still to come"
+                if args.replanned
+                else f"front point {args.plan} (failure probability"
+            )
             title = (
-                f"{run.path.name}, front point {args.plan}: failure probability "
-                f"{o.failure_probability:.4f}, idle {o.idle:g}, travel {o.travel:g}"
+                f"{run.path.name}, {point} {o.failure_probability:.4f}), "
+                f"idle {o.idle:g}, travel {o.travel:g}"
             )
             draw_plan(plan, out, title, recorded_windows(run, plan))
             console.print(plan_table(plan))

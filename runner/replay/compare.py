@@ -322,6 +322,31 @@ def compare_rerun(logged: Messages, now: Rerun, *, prefix: bool) -> list[Differe
             differences.append(Difference("front", "/front", "logged", "not made by the re-run"))
         else:
             differences += compare_fronts(logged_front[0], made_front[0])
+    logged_replan = logged.get("/replan", ())
+    if logged_replan:
+        made_replan = made.get("/replan", ())
+        if not made_replan:
+            differences.append(Difference("replan", "/replan", "logged", "not made by the re-run"))
+        else:
+            differences += compare_replans(logged_replan[0], made_replan[0])
+    return differences
+
+
+def compare_replans(logged: Mapping[str, Any], now: Mapping[str, Any]) -> list[Difference]:
+    """The replanning after the variant's events: what stood and what was planned again, why
+    nothing was, and the replanned front plan by plan (objectives and steps)."""
+    differences: list[Difference] = []
+    for key in ("point", "events", "time", "broken", "done", "left", "relaxation", "reason"):
+        if key in logged or key in now:
+            differences += _compare("replan", f"/replan.{key}", logged.get(key), now.get(key))
+    a, b = logged.get("plans", []), now.get("plans", [])
+    differences += _compare("replan", "/replan.plans (count)", len(a), len(b))
+    for k, (p, q) in enumerate(zip(a, b, strict=False)):
+        where = f"/replan.plans[{k}]"
+        differences += _compare_objectives(
+            "replan", f"{where}.objectives", p["objectives"], q["objectives"]
+        )
+        differences += _compare("replan", f"{where}.robots", p["robots"], q["robots"])
     return differences
 
 

@@ -13,6 +13,7 @@ from rich.text import Text
 
 from kanoa.check import PROPERTIES_TEXT
 from kanoa.plan import Plan
+from kanoa.replan import replanned_steps
 from runner.files import replacing
 from runner.record import Run, making_folders
 from runner.replay.compare import ReplayError, _add_row
@@ -72,6 +73,9 @@ def event_tables(run: Run) -> Iterator[Table]:
         )
     yield generations
 
+    for message in run["/replan"]:
+        yield replan_events_table(message, front)
+
     timing = Table(title="Timing", title_justify="left")
     timing.add_column("stage")
     timing.add_column("seconds", justify="right")
@@ -93,6 +97,37 @@ def event_tables(run: Run) -> Iterator[Table]:
     for topic, count in run.counts().items():
         _add_row(topics, topic, str(count))
     yield topics
+
+
+def replan_events_table(message: Mapping[str, Any], front: Mapping[str, Any] | None) -> Table:
+    """The plan the variant's events happened to, the events, and the replanned front."""
+    from runner.report.replanning import event_text, relaxed_text
+
+    point = message["point"]
+    points = front["points"] if front else []
+    plan = points[point]["objectives"] if point < len(points) else None
+    table = Table(title="Replanning after events", title_justify="left", show_header=False)
+    table.add_column("field")
+    table.add_column("value", overflow="fold")
+    _add_row(table, "plan", f"front point {point}: {_objectives_text(plan)}")
+    for e in message["events"]:
+        _add_row(table, "event", event_text(e))
+    if "reason" in message:
+        _add_row(table, "not replanned", str(message["reason"]))
+        return table
+    _add_row(table, "replanned at", str(message["time"]))
+    _add_row(table, "broken", ", ".join(message["broken"]) or "-")
+    _add_row(table, "done", f"{len(message['done'])} instances")
+    _add_row(table, "planned again", f"{len(message['left'])} instances")
+    for c in message.get("relaxation", ()):
+        _add_row(table, "relaxed", relaxed_text(c))
+    plans = message["plans"]
+    if not plans:
+        _add_row(table, "replanned", "no plan for the rest of the mission")
+    for k, p in enumerate(plans):
+        _add_row(table, f"replanned {k}", _objectives_text(p["objectives"]))
+    _add_row(table, "seconds", _seconds(message.get("seconds")))
+    return table
 
 
 # ---- --model HASH --extract DIR
@@ -164,11 +199,28 @@ def extract_model(model: Mapping[str, Any], folder: Path) -> Extracted:
 
 def joint_instances(plan: Plan) -> set[str]:
     """Instances done by more than one robot: the joint tasks the chart highlights."""
-    seen: dict[str, int] = {}
-    for _, steps in plan.robots:
-        for s in steps:
-            seen[s.instance] = seen.get(s.instance, 0) + 1
-    return {i for i, n in seen.items() if n > 1}
+    seen: dict[str, set[str]] = {}
+    for robot, steps in plan.robots:
+        for s in steps:  # a replanned plan may list an instance twice: a failed attempt first
+            seen.setdefault(s.instance, set()).add(robot)
+    return {i for i, robots in seen.items() if len(robots) > 1}
+
+
+def replanned_plan(run: Run, n: int) -> Plan:
+    """Plan n of the front replanned after the variant's events (/replan)."""
+    logged = run["/replan"]
+    plans = logged[0].get("plans", []) if logged else []
+    if not 0 <= n < len(plans):
+        if not logged:
+            where = "no /replan message (the variant names no events)"
+        elif "reason" in logged[0]:
+            where = f"nothing was replanned ({logged[0]['reason']})"
+        else:
+            where = "the replanned front has " + (
+                f"points 0 to {len(plans) - 1}" if plans else "no points"
+            )
+        raise ReplayError(run.path, f"--plan {n} --replanned: {where}")
+    return replanned_steps(plans[n])
 
 
 def front_plan(run: Run, n: int) -> Plan:

@@ -159,8 +159,11 @@ def efficiency_row(run: Run) -> dict[str, Any]:
         "hypervolume": hypervolume,
         "first_feasible_s": float(elapsed.iloc[0]) if len(elapsed) else NAN,
         "per_feasible_s": float(search_s) / n_feasible if n_feasible else NAN,
-        # the pipeline without enumerating an exact reference front first (its own stage)
-        "wall_s": timing.get("total", NAN) - timing.get("reference", 0.0),
+        # the pipeline without enumerating an exact reference front first nor replanning
+        # after events (their own stages)
+        "wall_s": timing.get("total", NAN)
+        - timing.get("reference", 0.0)
+        - timing.get("replan", 0.0),
         "cpu_s": float(usage.get("cpu_seconds", NAN)),
         "peak_memory_mb": float(usage.get("peak_memory_mb", NAN)),
         "states_mean": _mean(models["states"]),

@@ -21,6 +21,7 @@ from runner.report.figures import (
     time_per_feasible_figure,
 )
 from runner.report.html import comparison_html, page, runs_html, summary_html
+from runner.report.replanning import replan_html, replan_table
 from runner.report.table import FILES, MARKER, REPORT_OUTPUT, Efficiency
 
 # ---- writing
@@ -49,6 +50,10 @@ def _markdown(eff: Efficiency) -> str:
         _for_display(eff.table).to_markdown(index=False, floatfmt=".6g", missingval=""),
         "",
     ]
+    replanned = replan_table(eff.runs, list(eff.table["variant"].astype(str)))
+    if len(replanned):
+        parts += ["## Replanning after events (failure of what is still to come, idle, travel)"]
+        parts += ["", _for_display(replanned).to_markdown(index=False, floatfmt=".4g"), ""]
     if eff.skipped:
         parts += ["## Skipped files", ""]
         parts += [f"- `{path}`: {reason}" for path, reason in eff.skipped]
@@ -119,6 +124,14 @@ def _html(eff: Efficiency, figures: Sequence[tuple[str, bytes]]) -> str:
             )
         )
     sections.append(("Runs", runs_html(eff.table, _HTML_RUNS)))
+    replanned = replan_table(eff.runs, list(eff.table["variant"].astype(str)))
+    if len(replanned):
+        sections.append(
+            (
+                "Replanning after events (failure of what is still to come, idle, travel)",
+                replan_html(replanned),
+            )
+        )
     return page(len(eff.table), eff.skipped, sections, figures)
 
 

@@ -18,6 +18,7 @@ from kanoa.problem import (
     Problem,
     ProblemError,
 )
+from kanoa.replan import Event
 from kanoa.search import Settings, sized_settings
 from kanoa.semantics import check_supported, semantics_named
 from kanoa.transform import (
@@ -127,6 +128,8 @@ def _expand_spec(doc: _Doc, sweep: Sweep, spec: VariantSpec) -> list[Variant]:
         name = "-".join([spec.name, *tags])
         problem = _finish(doc, spec, edit.finish(name), combo)
         search = _resolved_search(base, spec.search, problem)
+        if spec.events is not None:
+            _check_events(doc, spec, problem, search["semantics"])
         edits: dict[str, Any] = {}
         if spec.mission is not None:
             edits["mission"] = list(spec.mission)
@@ -145,6 +148,8 @@ def _expand_spec(doc: _Doc, sweep: Sweep, spec: VariantSpec) -> list[Variant]:
                 "seed": seed,
                 "limits": limits,
             }
+            if spec.events is not None:
+                params["events"] = dict(spec.events)
             if spec.reference is not None:
                 params["reference"] = (
                     spec.reference
@@ -169,6 +174,38 @@ def _expand_spec(doc: _Doc, sweep: Sweep, spec: VariantSpec) -> list[Variant]:
                 )
             )
     return out
+
+
+def _check_events(doc: _Doc, spec: VariantSpec, problem: Problem, semantics: str) -> None:
+    """The events name robots and instances of the variant's problem (their times and steps
+    are checked against the plan they happen to, once it is found)."""
+    assert spec.events is not None
+    events = [Event.from_json(e) for e in spec.events["events"]]
+    if semantics != "kanoa":
+        raise doc.error(
+            f"events are replanned under the kanoa semantics, not {semantics}",
+            (*spec.path, "events"),
+        )
+    robots = [r.name for r in problem.robots]
+    instances = {i.id for i in expand_mission(problem).instances}
+    broken: set[str] = set()
+    for e, where in zip(events, spec.event_paths, strict=True):
+        if e.robot not in robots:
+            raise doc.error(
+                f"unknown robot {e.robot!r} in an event of variant {spec.name!r} "
+                f"(its robots: {', '.join(robots)})",
+                (*where, "robot"),
+            )
+        if e.instance is not None and e.instance not in instances:
+            raise doc.error(
+                f"unknown instance {e.instance!r} in an event of variant {spec.name!r} "
+                f"(instances look like {min(instances)})",
+                (*where, "instance"),
+            )
+        if e.kind == "broken":
+            if e.robot in broken:
+                raise doc.error(f"robot {e.robot!r} breaks twice", (*where, "robot"))
+            broken.add(e.robot)
 
 
 def _file_order(spec: VariantSpec) -> Any:

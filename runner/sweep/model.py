@@ -30,6 +30,7 @@ TOP_KEYS = (
     "limits",
     "axes",
     "reference",
+    "events",
     "variants",
 )
 VARIANT_KEYS = (
@@ -45,6 +46,7 @@ VARIANT_KEYS = (
     "limits",
     "axes",
     "reference",
+    "events",
 )
 SEARCH_KEYS = (
     "strategy",
@@ -156,6 +158,10 @@ class VariantSpec:
     path: YamlPath  # the entry in the file
     description: str | None = None
     reference: str | None = None  # "exact", or a front file as opened
+    # `events:` (spec §10): {"point": k, "events": [...]} as in /run's params, and where each
+    # event stands in the sweep file (for errors found against the variant's problem)
+    events: Mapping[str, Any] | None = field(default=None, hash=False)
+    event_paths: tuple[YamlPath, ...] = ()
 
 
 @dataclass(frozen=True)

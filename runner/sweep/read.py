@@ -19,6 +19,7 @@ from kanoa.problem import (
 )
 from kanoa.search import STRATEGIES
 from kanoa.semantics import SEMANTICS
+from runner.events_file import EVENT_KEYS, event_of, read_events
 from runner.front_file import read_front
 from runner.sweep.doc import _Doc, _label, _name, _positions
 from runner.sweep.expand import expand
@@ -74,6 +75,7 @@ def _read_sweep(doc: _Doc, data: Any, path: Path) -> Sweep:
     limits = _limits(doc, top["limits"], ("limits",)) if "limits" in top else {}
     axes = _axes(doc, top["axes"], ("axes",)) if "axes" in top else Axes()
     reference = _reference(doc, top, (), path.parent)
+    events = _events(doc, top["events"], ("events",), path.parent) if "events" in top else None
     problems: dict[str, Problem] = {}
     digests: dict[str, str] = {}
     folder = path.parent
@@ -115,7 +117,15 @@ def _read_sweep(doc: _Doc, data: Any, path: Path) -> Sweep:
             )
             own = _reference(doc, spec, where, path.parent) if "reference" in spec else reference
             at = (*where, "reference") if "reference" in spec else ("reference",)
-            specs.append(_one_problem(doc, replace(made, reference=own), at))
+            happen = (
+                _events(doc, spec["events"], (*where, "events"), path.parent)
+                if "events" in spec
+                else events
+            )
+            made = replace(made, reference=own)
+            if happen is not None:
+                made = replace(made, events=happen[0], event_paths=happen[1])
+            specs.append(_one_problem(doc, made, at))
     else:
         if default_problem is None:
             raise doc.error("missing key 'problem' (the base problem file)", ())
@@ -137,6 +147,8 @@ def _read_sweep(doc: _Doc, data: Any, path: Path) -> Sweep:
                 axes,
                 (),
                 reference=reference,
+                events=events[0] if events else None,
+                event_paths=events[1] if events else (),
             )
         )
         _one_problem(doc, specs[-1], ("reference",))
@@ -254,6 +266,40 @@ def _reference(doc: _Doc, spec: Mapping[str, Any], where: YamlPath, folder: Path
     except ProblemError as e:
         raise doc.error(f"reference front {value!r}: {e}", here) from None
     return str(target)
+
+
+def _events(
+    doc: _Doc, value: Any, path: YamlPath, folder: Path
+) -> tuple[dict[str, Any], tuple[YamlPath, ...]]:
+    """`events:` (spec §10), what happens to the plan of front point `point` (0, the first,
+    unless given) once the front is found: a list of events, an events file (relative to the
+    sweep file, as `kanoa replan` reads it) or {point, events}. Returns the params' form and
+    where each event stands."""
+    point = 0
+    if isinstance(value, dict):
+        spec = doc.mapping(value, path, ("point", "events"), required=("events",))
+        if "point" in spec:
+            point = doc.integer(spec["point"], (*path, "point"), 0)
+        value, path = spec["events"], (*path, "events")
+    if isinstance(value, str):
+        target = folder / value
+        if not target.is_file():
+            raise doc.error(f"events file {value!r} not found (looked for {target})", path)
+        events, _ = read_events(str(target))  # its defects at its own lines
+        paths: tuple[YamlPath, ...] = (path,) * len(events)
+    else:
+        items = doc.items(value, path, "events")
+        events = []
+        for i, item in enumerate(items):
+            here = (*path, i)
+            fields = doc.mapping(item, here, EVENT_KEYS)
+
+            def fail(message: str, key: str | None, here: YamlPath = here) -> Exception:
+                return doc.error(message, here if key is None else (*here, key))
+
+            events.append(event_of(fields, fail))
+        paths = tuple((*path, i) for i in range(len(events)))
+    return {"point": point, "events": [e.to_json() for e in events]}, paths
 
 
 def _one_problem(doc: _Doc, spec: VariantSpec, where: YamlPath) -> VariantSpec:
