@@ -2,12 +2,15 @@
 of the mission as a problem of its own, and the two put back together.
 
 At the replanning time t (the latest event):
-- a step that started before t stands (done, or going on to its end), unless its robot broke
-  before it ended (then it is not done) or it failed; a robot's steps after a delayed or failed
-  step of its own are planned again;
-- `delayed`: the step ends `by` later (a step delayed at its start has started; one that
-  starts after t is planned again, with its usual time); `failed`: the attempt stops at the
-  event's time, for every robot of the instance, and the instance is to be done again;
+- a step stands (done, or going on to its end) once its robot set out for it before t: it is
+  done, under way, or the robot is waiting at its place or travelling to it (a robot
+  travelling arrives as planned and does it) -- unless its robot broke before it ended (then
+  it is not done) or it failed; a robot's steps after a delayed or failed step of its own are
+  planned again;
+- `delayed`: the step ends `by` later (a step delayed at t, when it starts, stands too; one
+  the robot had not set out for is planned again, with its usual time); `failed`: the attempt
+  stops at the event's time, for every robot of the instance, and the instance is to be done
+  again;
 - a joint step stands only if it stands for all its robots, and a step only if its
   predecessors' steps do (repeated until nothing changes);
 - the rest of the mission (every instance not done) is planned again: each robot that works
@@ -152,8 +155,11 @@ def underway(problem: Problem, mission: Mission, plan: Plan, events: Sequence[Ev
         n = 0
         for s in seq:
             delayed = (r, s.instance) in delays
-            # a step delayed at its start has started
-            if s.start > t or (s.start == t and not delayed and s.end > t):
+            # The robot's current step: the one it is doing, waiting at, or travelling to (it
+            # set out at its previous step's end: a robot travelling arrives as planned, spec
+            # §10), or one that starts and ends at t, or is delayed at its start.
+            current = s.depart < t or (s.start == t and (delayed or s.end == t))
+            if not current:
                 break
             end = s.end + delays.get((r, s.instance), 0)
             if r in broken and end > broken[r]:

@@ -90,7 +90,7 @@ def replan_command(
         console.print(f"relaxed: {change}", markup=False)
     console.print(_table(list(done.plans)), markup=False)
     console.print(
-        f"replanned at {state.time}: {len(state.problem.done)} instances done, "
+        f"replanned at {state.time}: {len(state.problem.done)} instances done or under way, "
         f"{len(done.left)} planned again; written to {folder}",
         markup=False,
     )
