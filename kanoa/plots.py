@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Collection, Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -93,14 +94,19 @@ def gantt_figure(
     *,
     windows: Mapping[str, tuple[int, int]] | None = None,
     metadata: dict[str, str] | None = None,
+    failed: Collection[tuple[str, int]] = (),
+    replanned_at: int | None = None,
 ) -> None:
     """Per robot: travel, idle and task bars labelled by instance; joint tasks highlighted;
     behind each step with a time window (spec §7: instance -> (opens, closes)) the window.
-    `metadata`: text written into the file (savefig's), e.g. which command drew it."""
+    A replanned plan (spec §10): its failed attempts, (robot, step index), hatched, and a line
+    at the replanning time. `metadata`: text written into the file (savefig's), e.g. which
+    command drew it."""
     windows = windows or {}
+    failed = set(failed)
     robots = [r for r, steps in plan.robots if steps]
     fig, ax = plt.subplots(figsize=(11, 0.7 * len(robots) + 1.6), constrained_layout=True)
-    for y, (_, steps) in enumerate(reversed(plan.robots)):
+    for y, (robot, steps) in enumerate(reversed(plan.robots)):
         # one bar per window on the robot's row (the instances of a mission task share one)
         shown = dict.fromkeys(windows[s.instance] for s in steps if s.instance in windows)
         for opens, closes in shown:
@@ -115,7 +121,7 @@ def gantt_figure(
                 linewidth=1,
                 zorder=0,
             )
-        for s in steps:
+        for k, s in enumerate(steps):
             if s.arrive > s.depart:
                 ax.barh(
                     y, s.arrive - s.depart, left=s.depart, height=0.25, color="tab:gray", alpha=0.6
@@ -131,6 +137,7 @@ def gantt_figure(
                 color=colour,
                 edgecolor="black",
                 linewidth=0.5,
+                hatch="xx" if (robot, k) in failed else None,
             )
             ax.text(
                 s.start + (s.end - s.start) / 2,
@@ -141,6 +148,8 @@ def gantt_figure(
                 fontsize=7,
                 color="white" if s.end - s.start >= 2 else "black",
             )
+    if replanned_at is not None:
+        ax.axvline(replanned_at, color="tab:red", linestyle="--", linewidth=1)
     ax.set_yticks(range(len(plan.robots)), [r for r, _ in reversed(plan.robots)])
     ax.set_xlabel("time")
     o = plan.objectives
@@ -153,13 +162,22 @@ def gantt_figure(
     kinds.append(("tab:orange", 1, "joint task"))
     if any(s.instance in windows for _, steps in plan.robots for s in steps):
         kinds.append(("tab:green", 0.3, "time window"))
-    handles = [plt.Rectangle((0, 0), 1, 1, color=c, alpha=a) for c, a, _ in kinds]
+    handles: list[Any] = [plt.Rectangle((0, 0), 1, 1, color=c, alpha=a) for c, a, _ in kinds]
+    labels = [label for _, _, label in kinds]
+    if failed:
+        handles.append(
+            plt.Rectangle((0, 0), 1, 1, facecolor="white", edgecolor="black", hatch="xx")
+        )
+        labels.append("failed attempt")
+    if replanned_at is not None:
+        handles.append(plt.Line2D([0], [0], color="tab:red", linestyle="--"))
+        labels.append(f"replanned at {replanned_at}")
     # below the axis label, with room made by the layout engine
     fig.legend(
         handles,
-        [label for _, _, label in kinds],
+        labels,
         loc="outside lower center",
-        ncol=len(kinds),
+        ncol=len(labels),
         fontsize=8,
     )
     ax.grid(axis="x", alpha=0.3)

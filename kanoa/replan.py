@@ -410,3 +410,13 @@ def replanned_steps(content: Mapping[str, Any]) -> Plan:
             for r, steps in content["robots"].items()
         ),
     )
+
+
+def failed_attempts(content: Mapping[str, Any]) -> set[tuple[str, int]]:
+    """The (robot, step index) of a replanned plan file's failed attempts."""
+    return {
+        (r, k)
+        for r, steps in content["robots"].items()
+        for k, s in enumerate(steps)
+        if s.get("failed")
+    }

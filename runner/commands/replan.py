@@ -14,7 +14,7 @@ from kanoa.instances import expand_mission
 from kanoa.plan import Plan
 from kanoa.problem import Problem, ProblemError
 from kanoa.relax import CannotRelax
-from kanoa.replan import ReplanError, replan, replanned_steps, underway
+from kanoa.replan import ReplanError, failed_attempts, replan, replanned_steps, underway
 from kanoa.search import Settings, sized_settings
 from kanoa.semantics import KANOA, check_supported
 from kanoa.world import distances, needed_pairs
@@ -111,7 +111,15 @@ def _gantt(plan: dict[str, Any], mission: Any, path: Path, since: int) -> None:
         f"{plan['problem']}, replanned at {since}: still to come fails with "
         f"{o['failure_probability']:.4f}; idle {o['idle']:g}, travel {o['travel']:g}"
     )
-    gantt_figure(drawn, path, set(mission.joint), title, windows=windows)
+    gantt_figure(
+        drawn,
+        path,
+        set(mission.joint),
+        title,
+        windows=windows,
+        failed=failed_attempts(plan),
+        replanned_at=since,
+    )
 
 
 def _table(plans: list[dict[str, Any]]) -> Table:

@@ -81,7 +81,11 @@ def replay_command(args: argparse.Namespace, console: Console, errors: Console) 
             return 0
         if args.plan is not None:
             which = "replanned" if args.replanned else "plan"
-            plan = replanned_plan(run, args.plan) if args.replanned else front_plan(run, args.plan)
+            plan, marks = (
+                replanned_plan(run, args.plan)
+                if args.replanned
+                else (front_plan(run, args.plan), None)
+            )
             out = (
                 Path(args.out)
                 if args.out
@@ -97,7 +101,7 @@ def replay_command(args: argparse.Namespace, console: Console, errors: Console) 
                 f"{run.path.name}, {point} {o.failure_probability:.4f}), "
                 f"idle {o.idle:g}, travel {o.travel:g}"
             )
-            draw_plan(plan, out, title, recorded_windows(run, plan))
+            draw_plan(plan, out, title, recorded_windows(run, plan), marks)
             console.print(plan_table(plan))
             _line(console, f"plan {args.plan} drawn in {out}")
             return 0

@@ -13,7 +13,7 @@ from rich.text import Text
 
 from kanoa.check import PROPERTIES_TEXT
 from kanoa.plan import Plan
-from kanoa.replan import replanned_steps
+from kanoa.replan import failed_attempts, replanned_steps
 from runner.files import replacing
 from runner.record import Run, making_folders
 from runner.replay.compare import ReplayError, _add_row
@@ -206,8 +206,9 @@ def joint_instances(plan: Plan) -> set[str]:
     return {i for i, robots in seen.items() if len(robots) > 1}
 
 
-def replanned_plan(run: Run, n: int) -> Plan:
-    """Plan n of the front replanned after the variant's events (/replan)."""
+def replanned_plan(run: Run, n: int) -> tuple[Plan, dict[str, Any]]:
+    """Plan n of the front replanned after the variant's events (/replan), and what the chart
+    marks on it (its failed attempts, the replanning time)."""
     logged = run["/replan"]
     plans = logged[0].get("plans", []) if logged else []
     if not 0 <= n < len(plans):
@@ -220,7 +221,8 @@ def replanned_plan(run: Run, n: int) -> Plan:
                 f"points 0 to {len(plans) - 1}" if plans else "no points"
             )
         raise ReplayError(run.path, f"--plan {n} --replanned: {where}")
-    return replanned_steps(plans[n])
+    marks = {"failed": failed_attempts(plans[n]), "replanned_at": plans[n]["replanned_at"]}
+    return replanned_steps(plans[n]), marks
 
 
 def front_plan(run: Run, n: int) -> Plan:
@@ -279,7 +281,11 @@ def recorded_windows(run: Run, plan: Plan) -> dict[str, tuple[int, int]]:
 
 
 def draw_plan(
-    plan: Plan, out: Path, title: str, windows: dict[str, tuple[int, int]] | None = None
+    plan: Plan,
+    out: Path,
+    title: str,
+    windows: dict[str, tuple[int, int]] | None = None,
+    marks: Mapping[str, Any] | None = None,
 ) -> Path:
     """The plan as a Gantt chart PNG at `out` (once check_plan_out allows it), written beside
     it and renamed into place, marked as drawn by --plan; nothing is left when it fails."""
@@ -293,7 +299,13 @@ def draw_plan(
             with replacing(out) as tmp:
                 metadata = {"Software": PLAN_SOFTWARE, "Title": title}
                 gantt_figure(
-                    plan, tmp, joint_instances(plan), title, windows=windows, metadata=metadata
+                    plan,
+                    tmp,
+                    joint_instances(plan),
+                    title,
+                    windows=windows,
+                    metadata=metadata,
+                    **(marks or {}),
                 )
         except OSError as e:
             raise ReplayError(out, f"cannot write in {out.parent}: {e.strerror or e}") from None
