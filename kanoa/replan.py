@@ -420,3 +420,58 @@ def failed_attempts(content: Mapping[str, Any]) -> set[tuple[str, int]]:
         for k, s in enumerate(steps)
         if s.get("failed")
     }
+
+
+def check_plan(problem: Problem, mission: Mission, table: Distances, plan: Plan) -> None:
+    """ReplanError (with no event index) unless `plan` is a plan of `problem` as kanoa makes
+    them (what `kanoa solve` writes): known robots and instances, each step of its instance's
+    type and place, orders that keep the order rules, and times that are the earliest
+    schedule of those orders (spec §4; the time limits aside: a relaxed problem's plan is
+    replanned as it stands)."""
+    from kanoa.allocate import Allocation
+    from kanoa.evaluate import cluster_jobs
+    from kanoa.orders import Orders, check_orders
+    from kanoa.semantics import KANOA, earliest_schedule
+
+    robot_names = [r.name for r in problem.robots]
+    listed: dict[str, list[str]] = {}
+    for r, steps in plan.robots:
+        if r not in problem.robot:
+            raise ReplanError(f"robot {r!r} of the plan is not a robot of {problem.name}")
+        for k, s in enumerate(steps, 1):
+            inst = mission.instance.get(s.instance)
+            if inst is None:
+                raise ReplanError(
+                    f"{r}'s step {k}: {s.instance!r} is not an instance of {problem.name}"
+                )
+            if (s.type, s.location) != (inst.type, inst.location):
+                raise ReplanError(
+                    f"{r}'s step {k} ({s.instance}) is a {s.type} at {s.location}; the "
+                    f"problem's is a {inst.type} at {inst.location}"
+                )
+            listed.setdefault(s.instance, []).append(r)
+    allocation = Allocation(
+        tuple(
+            (i.id, tuple(sorted(listed[i.id], key=robot_names.index)))
+            for i in mission.instances
+            if i.id in listed
+        )
+    )
+    orders = Orders(tuple((r, tuple(s.instance for s in steps)) for r, steps in plan.robots))
+    verdict = check_orders(mission, allocation, orders)
+    if not verdict:
+        raise ReplanError(f"the plan's orders break the {verdict.rule} rule: {verdict.reason}")
+    steps_of = dict(plan.robots)
+    for job in cluster_jobs(problem, mission, table, allocation, orders, KANOA):
+        schedule = earliest_schedule(job) or {}
+        for r, timings in schedule.items():
+            before = 0
+            for k, (s, t) in enumerate(zip(steps_of[r], timings, strict=True), 1):
+                if (s.depart, s.arrive, s.start, s.end) != (before, t.arrive, t.start, t.end):
+                    raise ReplanError(
+                        f"{r}'s step {k} ({s.instance}) departs, arrives, starts and ends at "
+                        f"{s.depart}, {s.arrive}, {s.start}, {s.end}; the plan of these orders "
+                        f"at {before}, {t.arrive}, {t.start}, {t.end} (give a plan kanoa solve "
+                        "wrote)"
+                    )
+                before = t.end

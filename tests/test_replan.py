@@ -22,7 +22,7 @@ from kanoa.instances import expand_mission
 from kanoa.language import parse_file
 from kanoa.orders import random_orders
 from kanoa.problem import Problem
-from kanoa.replan import Event, ReplanError, underway
+from kanoa.replan import Event, ReplanError, check_plan, underway
 from kanoa.semantics import KANOA
 from kanoa.world import distances, needed_pairs
 
@@ -134,6 +134,44 @@ def test_bad_events_are_one_line_and_nothing_is_written(
     assert not (tmp_path / "out").exists()
 
 
+def _late_start(plan: dict) -> None:
+    step = plan["robots"]["r3"][0]
+    step["start"] += 1
+    step["end"] += 1
+
+
+def _swapped(plan: dict) -> None:
+    steps = plan["robots"]["r3"]
+    steps[0], steps[1] = steps[1], steps[0]
+
+
+BAD_PLANS = [
+    (_late_start, "r3's step 1 (m3/0) departs, arrives, starts and ends at"),
+    (lambda p: p["robots"].update(r9=p["robots"].pop("r3")), "robot 'r9' of the plan"),
+    (lambda p: p["robots"]["r3"][0].update(instance="m9"), "'m9' is not an instance"),
+    (lambda p: p["robots"]["r3"][0].update(type="move"), "is a move at"),
+    (_swapped, "the plan's orders break the"),
+]
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"), BAD_PLANS, ids=[str(i) for i in range(len(BAD_PLANS))]
+)
+def test_a_plan_that_is_not_the_problems_is_refused_in_one_line(
+    front: Path, tmp_path: Path, edit, message: str
+) -> None:
+    plan = json.loads((front / "plan-1.json").read_text())
+    edit(plan)
+    path = tmp_path / "plan.json"
+    path.write_text(json.dumps(plan))
+    events = tmp_path / "events.yaml"
+    events.write_text("- {at: 15, robot: r1, event: broken}\n")
+    code, _, err = replan(str(HOSPITAL), str(path), str(events), "--out", str(tmp_path / "out"))
+    assert code == 2 and err.count("\n") == 1, err
+    assert "not a plan of the problem" in err and message in err and str(path) in err, err
+    assert not (tmp_path / "out").exists()
+
+
 @st.composite
 def plans_and_events(draw: st.DrawFn) -> tuple[Problem, dict, list[Event]]:
     problem = draw(small_problems(max_robots=3, max_mission=3, areas=False))
@@ -183,6 +221,8 @@ def test_replanned_plans_keep_the_past_and_the_rules(case) -> None:
     ):
         return
     mission = expand_mission(problem)
+    # every plan kanoa makes is one check_plan accepts (the earliest schedule of its orders)
+    check_plan(problem, mission, distances(problem, needed_pairs(problem, mission.sites)), plan)
     try:
         state = underway(problem, mission, plan, events)
     except ReplanError as e:

@@ -14,7 +14,7 @@ from kanoa.instances import expand_mission
 from kanoa.plan import Plan
 from kanoa.problem import Problem, ProblemError
 from kanoa.relax import CannotRelax
-from kanoa.replan import ReplanError, failed_attempts, replan, replanned_steps, underway
+from kanoa.replan import ReplanError, check_plan, failed_attempts, replan, replanned_steps, underway
 from kanoa.search import Settings, sized_settings
 from kanoa.semantics import KANOA, check_supported
 from kanoa.world import distances, needed_pairs
@@ -60,6 +60,10 @@ def replan_command(
     mission = expand_mission(problem)
     folder = Path(out) if out else Path("results") / "replan" / problem.name
     table = distances(problem, needed_pairs(problem, mission.sites))
+    try:
+        check_plan(problem, mission, table, plan)
+    except ReplanError as e:
+        raise ProblemError(f"not a plan of the problem: {e}", plan_path) from None
     try:
         rest = underway(problem, mission, plan, events).problem
         population, generations = sized_settings(rest, expand_mission(rest))
