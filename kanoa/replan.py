@@ -369,25 +369,31 @@ def replan(
 def replanned_plan(
     problem: Problem, table: Distances, state: Underway, new: Plan | None
 ) -> dict[str, Any]:
-    """The plan file of what stands and `new`: objectives of the whole (failure probability of
-    the steps still to come, spec §5)."""
+    """The plan file of what stands and `new`. Objectives of the whole: the failure probability
+    of what is still to come (spec §5: the new plan's, the expected one under recovery, and
+    the steps that stand but start at the replanning time or later), idle (what stands, plus
+    the new plan's, expected under recovery) and travel."""
     body = merged(state, new)
     robots: Mapping[str, list[dict[str, Any]]] = body["robots"]  # type: ignore[assignment]
-    success = 1.0
+    success = 1.0 if new is None else 1.0 - new.objectives.failure_probability
+    idle = 0.0 if new is None else new.objectives.idle
     travel = 0.0
     for r, steps in robots.items():
-        skills = problem.robot[r].skills
         here = problem.robot[r].start
         for s in steps:
-            if s["start"] >= state.time and not s.get("failed"):
-                success *= skills[s["type"]].success
             travel += table(here, s["location"])
             here = s["location"]
-    idle = sum(s["start"] - s["arrive"] for steps in robots.values() for s in steps)
+    for r, kept in state.kept.items():
+        skills = problem.robot[r].skills
+        for k in kept:
+            if k.step.start >= state.time and not k.failed:
+                success *= skills[k.step.type].success
+            idle += k.step.start - k.step.arrive
     return {
         "format": "kanoa-plan/1",
         "problem": problem.name,
         "semantics": "kanoa",
+        **({"recovery": True} if new is not None and new.recovery else {}),
         "feasible": True,
         "objectives": {"failure_probability": 1.0 - success, "idle": idle, "travel": travel},
         **body,

@@ -300,3 +300,23 @@ def test_a_broken_mover_leaves_no_plan_until_the_moves_are_dropped(
     plan = json.loads((tmp_path / "relaxed" / "plans" / "plan-1.json").read_text())
     assert "r1" not in plan["robots"] and "r2" not in plan["robots"]
     assert (tmp_path / "relaxed" / "gantt.png").stat().st_size > 0
+
+
+def test_a_replanned_plan_with_recovery_has_its_expected_objectives(tmp_path: Path) -> None:
+    """The hospital whose cleaners retry: the failure of what is still to come is the expected
+    one under recovery (far below the plan's own 0.2526 without retries), the plan says so."""
+    from runner.cli import main
+
+    problem = PROBLEMS / "hospital-retry.mydsl"
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        assert main(["solve", str(problem), "--out", str(tmp_path / "solve")]) == 0
+    events = tmp_path / "events.yaml"
+    events.write_text("- {at: 15, robot: r3, event: broken}\n")
+    plan = tmp_path / "solve" / "plans" / "plan-1.json"
+    code, _, err = replan(str(problem), str(plan), str(events), "--out", str(tmp_path / "out"))
+    assert code == 0, err
+    written = json.loads((tmp_path / "out" / "plans" / "plan-1.json").read_text())
+    assert written["recovery"] is True
+    assert 0 < written["objectives"]["failure_probability"] < 0.1
+    rules = [v for v in plan_violations(parse_file(problem), written) if "objectives" not in v]
+    assert rules == [], rules

@@ -101,6 +101,7 @@ REPLANNED_PLAN = _object(
         "format": {"const": "kanoa-plan/1"},
         "problem": _STR,
         "semantics": _STR,
+        "recovery": {"const": True},
         "feasible": _BOOL,
         "objectives": OBJECTIVES,
         "replanned_at": _COUNT,
@@ -114,7 +115,8 @@ REPLANNED_PLAN = _object(
                 ),
             }
         ),
-    }
+    },
+    optional=("recovery",),
 )
 EVENT = _object(
     {
