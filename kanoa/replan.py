@@ -12,7 +12,8 @@ At the replanning time t (the latest event):
   stops at the event's time, for every robot of the instance, and the instance is to be done
   again;
 - a joint step stands only if it stands for all its robots, and a step only if its
-  predecessors' steps do (repeated until nothing changes);
+  predecessors' steps do and end (delays included) by its start (repeated until nothing
+  changes);
 - the rest of the mission (every instance not done) is planned again: each robot that works
   departs from where its last step that stands ended, when it ended (from its start at 0 if
   none), and no new step starts before t nor before the end of a predecessor that stands.
@@ -183,14 +184,22 @@ def underway(problem: Problem, mission: Mission, plan: Plan, events: Sequence[Ev
     changed = True
     while changed:
         changed = False
-        stands = {s.instance for r, seq in lists.items() for s in seq[: length[r]]}
+        # when each standing instance ends, its delays included
+        ends_by: dict[str, int] = {}
+        for r, seq in lists.items():
+            for s in seq[: length[r]]:
+                end = s.end + delays.get((r, s.instance), 0)
+                ends_by[s.instance] = max(ends_by.get(s.instance, 0), end)
         for r, seq in lists.items():
             for k, s in enumerate(seq[: length[r]]):
                 partners_stand = all(
                     position[q][s.instance] < length[q] for q in robots_of[s.instance]
                 )
+                # a successor stands only after its predecessors' real ends: a delay that
+                # pushes one past its planned start means it did not start as planned
                 preds_stand = all(
-                    p in stands and p not in failures for p in mission.predecessors[s.instance]
+                    p in ends_by and p not in failures and s.start >= ends_by[p]
+                    for p in mission.predecessors[s.instance]
                 )
                 if not (partners_stand and preds_stand):
                     length[r] = k

@@ -37,7 +37,7 @@ def replan_message(
     start = time.perf_counter()
     how = "drop-critical" if relax == "drop-critical" else ("on" if relax else None)
     try:
-        done = replan(problem, mission, table, plans[point], events, settings, relax=how)  # type: ignore[arg-type]
+        done = replan(problem, mission, table, plans[point], events, settings, relax=how)
     except ReplanError as e:
         which = "" if e.index is None else f"event {e.index}: "
         return {**out, "reason": f"{which}{e}"}
