@@ -170,6 +170,55 @@ class FrontImprover(PlanImprover):
             plans.append((*self._handed(allocation, orders, {a: sb, b: sa}), swapped, swapped))
         return self._scored(allocation, orders, rules, base, plans)
 
+    def partner_swaps(
+        self, allocation: Allocation, orders: Orders, rules: Rules
+    ) -> list[tuple[Allocation, Orders, tuple[float, float, float]]]:
+        """Plans with two robots' whole routes exchanged where one of them works on joint
+        instances: each takes the other's place in every instance, partners and orders kept,
+        so the plan's structure (who waits for whom) is the same under other names. No other
+        move hands joint work to another robot (`neighbours` moves lone units only): this one
+        lets an idle robot, or one elsewhere, stand in for a partner, a robot from nearer by.
+        Robots that are partners somewhere, or alike and starting at the same place, are not
+        exchanged. With their objectives, as `neighbours` gives them."""
+        base = self._base_score(allocation, orders)
+        if base is None:
+            return []
+        eligible = {i: frozenset(e) for i, e in zip(rules.instances, rules.eligible, strict=True)}
+        required = dict(zip(rules.instances, rules.required, strict=True))
+        cluster_of = self._cluster_of(allocation)
+        robot = self.problem.robot
+        rank = {r.name: k for k, r in enumerate(self.problem.robots)}
+        partners = {frozenset(p) for _, p in allocation.robots if len(p) > 1}
+        joint = sorted({r for p in partners for r in p}, key=rank.__getitem__)
+
+        def may_take(a: str, b: str) -> bool:
+            """Whether b may do every instance of a's route in a's place."""
+            return all(b in eligible[x] and a not in required[x] for x in orders.of.get(a, ()))
+
+        plans = []
+        for a in joint:
+            for b in (q.name for q in self.problem.robots):
+                if b == a or (b in joint and rank[b] < rank[a]):
+                    continue  # each pair once
+                if any(a in p and b in p for p in partners):
+                    continue
+                if (robot[a].start, _ability(robot[a])) == (robot[b].start, _ability(robot[b])):
+                    continue  # interchangeable: nothing can change
+                if not (may_take(a, b) and may_take(b, a)):
+                    continue
+                name = {a: b, b: a}
+                new_alloc = Allocation(
+                    tuple(
+                        (i, tuple(sorted((name.get(r, r) for r in p), key=rank.__getitem__)))
+                        for i, p in allocation.robots
+                    )
+                )
+                seqs = {name.get(r, r): seq for r, seq in orders.sequences}
+                new_orders = Orders(tuple((r, seqs[r]) for r in new_alloc.deployed))
+                robots = cluster_of.get(a, frozenset((a,))) | cluster_of.get(b, frozenset((b,)))
+                plans.append((new_alloc, new_orders, robots, frozenset()))
+        return self._scored(allocation, orders, rules, base, plans)
+
     def _reorders(
         self, allocation: Allocation, orders: Orders
     ) -> list[tuple[dict[str, tuple[str, ...]], frozenset[str]]]:
@@ -499,6 +548,11 @@ def pareto_local_search(
                         todo.append((new_alloc, new_orders))
                     else:
                         offer(new_alloc, new_orders, vector)
+                for new_alloc, new_orders, vector in improver.partner_swaps(
+                    allocation, orders, rules
+                ):
+                    scored += 1
+                    offer(new_alloc, new_orders, rounded(vector))
         elif rng is not None and archive and idle < patience:
             # a local optimum: ruin and recreate a plan of the archive, and explore from there
             # (a plan as good as the one it came from replaces it: ties are many in routing)

@@ -85,7 +85,9 @@ def test_neighbours_keep_the_rules_and_their_objectives_are_storms(
     if every:
         swaps = improver.route_swaps(allocation, orders, rules)
         event(f"route swaps: {min(len(swaps), 2)}{'+' if len(swaps) >= 2 else ''}")
-        found += swaps
+        partners = improver.partner_swaps(allocation, orders, rules)
+        event(f"partner swaps: {min(len(partners), 2)}{'+' if len(partners) >= 2 else ''}")
+        found += swaps + partners
     event(f"neighbours: {min(len(found), 3)}{'+' if len(found) >= 3 else ''}")
     if found:  # only from a plan that fits its limits
         assert evaluate(problem, mission, table, allocation, orders, KANOA).feasible
@@ -226,3 +228,53 @@ def _storm_agrees(problem, mission, table, rules, allocation, orders, vector) ->
     o = got.objectives
     assert abs(o.failure_probability - vector[0]) < 1e-9
     assert abs(o.idle - vector[1]) < 1e-9 and abs(o.travel - vector[2]) < 1e-9
+
+
+def test_an_idle_robot_stands_in_for_a_partner_from_nearer_by() -> None:
+    """Two joint jobs need two robots each, one at dock a, one at dock b; r0 and r2 start at
+    a, r1 at b. From r1 and r2 doing both jobs (b first), r0 standing in for r1 (a partner
+    swap, the only move that hands joint work to another robot) trades r2's wait for r1 at b
+    against travel; from there the Pareto local search reaches a point of the exact front
+    that no other move leads to."""
+    text = """ProblemSpecification {
+WorldModel:
+    a : (x 0.0 y 0.0)
+    b : (x 0.0 y 1.0)
+TasksModel:
+    lift : 2 robots needed
+RobotsModel:
+  robots:
+    r0: at initial location a has velocity 1.0
+        can do (lift - time required: 1.0, success probability: 0.9)
+    r1: at initial location b has velocity 1.0
+        can do (lift - time required: 1.0, success probability: 0.9)
+    r2: at initial location a has velocity 1.0
+        can do (lift - time required: 1.0, success probability: 0.9)
+Mission:
+    ja: atomic task lift at a
+    jb: atomic task lift at b
+    time available: 20
+}"""
+    problem = parse(text, "partners.mydsl")
+    mission = expand_mission(problem)
+    table = distances(problem, needed_pairs(problem, mission.sites))
+    rules = allocation_rules(problem, mission)
+    allocation = Allocation((("ja", ("r1", "r2")), ("jb", ("r1", "r2"))))
+    orders = Orders.of_mapping({"r1": ("jb", "ja"), "r2": ("jb", "ja")})
+    improver = FrontImprover(problem, mission, table, KANOA)
+    swaps = improver.partner_swaps(allocation, orders, rules)
+    assert [(a.of, o.of) for a, o, _ in swaps] == [
+        ({"ja": ("r0", "r2"), "jb": ("r0", "r2")}, {"r0": ("jb", "ja"), "r2": ("jb", "ja")})
+    ]
+    (vector,) = [v for _, _, v in swaps]
+    # r0 and r2 go to b and back together: no waiting, travel 4 (r1 waited 1 for r2, 3)
+    assert rounded(vector)[1:] == (0.0, 4.0)
+    assert rounded(improver.objectives(allocation, orders))[1:] == (1.0, 3.0)
+    for moved, new_orders, v in swaps:
+        _storm_agrees(problem, mission, table, rules, moved, new_orders, v)
+    found = pareto_local_search(improver, [(allocation, orders)], rules, budget=1_000)
+    exact = [rounded(p.vector) for p in exact_front(problem, mission, table, KANOA).points]
+    # r0 and r2 do a's job first and then b's, together: idle 0, travel 2, a point of the
+    # exact front (without the move the search stays at its start, (1, 3))
+    assert [v[1:] for _, _, v in found.plans] == [(0.0, 2.0)]
+    assert all(v in exact for _, _, v in found.plans)
