@@ -11,7 +11,9 @@ joins the archive, pushing out what it dominates; it is explored in its turn, un
 new is found or the budget of scored neighbours is spent (Paquete, Chiarandini and Stützle's
 Pareto local search). Exchanges of two lone robots' whole routes that change no objective
 (robots better at one task and worse at another) are explored too, once: from there a move
-that was a loss can be a gain. Before a plan is explored, the routes of its lone robots are
+that was a loss can be a gain. Joint work moves by partner swaps (two robots' whole routes
+exchanged where one of them works on joint instances: each takes the other's place). Before a
+plan is explored, the routes of its lone robots are
 shortened as a vehicle routing problem (`FrontImprover.rerouted`, `kanoa.routing`): what
 neighbours cannot do one move at a time (three routes exchanging rooms at once) would
 otherwise cost travel on every point of the front. At a local optimum, ruin and recreate
