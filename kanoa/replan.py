@@ -321,9 +321,10 @@ def replan(
     relax: str | None = None,
 ) -> Replanned:
     """Plan the rest of the mission after `events` with the search of `settings` (a
-    kanoa.search.Settings); no plans when the rest has none (and `relax` did not apply).
-    ReplanError for events that do not fit the plan, kanoa.relax.CannotRelax when nothing
-    helps."""
+    kanoa.search.Settings, or a function of the rest's problem and mission giving one, to
+    size the search to the rest); no plans when the rest has none (and `relax` did not
+    apply). ReplanError for events that do not fit the plan, kanoa.relax.CannotRelax when
+    nothing helps."""
     from kanoa.evaluate import Limits, evaluate
     from kanoa.exhaustive import DEFAULT_MAX_CANDIDATES
     from kanoa.relax import front_finder
@@ -336,6 +337,8 @@ def replan(
     rest_mission = expand_mission(rest)
     if not rest_mission.instances:  # every instance done or under way: the plan as it stands
         return Replanned(state, (), (replanned_plan(problem, table, state, None),))
+    if callable(settings):
+        settings = settings(rest, rest_mission)
 
     def front(p: Problem, m: Mission) -> tuple[list[Any], int]:
         try:

@@ -14,7 +14,7 @@ from kanoa.instances import expand_mission
 from kanoa.plan import Plan
 from kanoa.problem import Problem, ProblemError
 from kanoa.relax import CannotRelax
-from kanoa.replan import ReplanError, check_plan, failed_attempts, replan, replanned_steps, underway
+from kanoa.replan import ReplanError, check_plan, failed_attempts, replan, replanned_steps
 from kanoa.search import Settings, sized_settings
 from kanoa.semantics import KANOA, check_supported
 from kanoa.world import distances, needed_pairs
@@ -64,11 +64,13 @@ def replan_command(
         check_plan(problem, mission, table, plan)
     except ReplanError as e:
         raise ProblemError(f"not a plan of the problem: {e}", plan_path) from None
+
+    def sized(rest: Problem, rest_mission: Any) -> Settings:
+        population, generations = sized_settings(rest, rest_mission)
+        return Settings(seed=seed, population=population, generations=generations)
+
     try:
-        rest = underway(problem, mission, plan, events).problem
-        population, generations = sized_settings(rest, expand_mission(rest))
-        settings = Settings(seed=seed, population=population, generations=generations)
-        done = replan(problem, mission, table, plan, events, settings, relax=relax)
+        done = replan(problem, mission, table, plan, events, sized, relax=relax)
     except ReplanError as e:
         raise ProblemError(str(e), events_path, event_node(nodes, e.index, e.key)) from None
     except CannotRelax as e:
