@@ -107,3 +107,12 @@ def rewrite(
     if abort is not None:
         return rec.abort(abort, stage="run", kind="variant failed")
     return rec.finish()
+
+
+def replay(capsys: pytest.CaptureFixture[str], *args: str | Path) -> tuple[int, str, str]:
+    """`kanoa replay ARGS` in this process: exit code, stdout, stderr."""
+    from runner.cli import main
+
+    code = main(["replay", *map(str, args)])
+    out, err = capsys.readouterr()
+    return code, out, err

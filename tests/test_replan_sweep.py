@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from conftest import PROBLEMS, ROOT, rewrite
+from conftest import PROBLEMS, ROOT, replay, rewrite
 from plan_rules import plan_violations
 
 from kanoa.language import parse_file
@@ -111,12 +111,6 @@ def test_the_report_shows_the_plan_the_events_and_the_replanned_front(
     assert "not replanned: event 0: time 500 is outside the plan" in rows[1]
     html = (tmp_path / "report" / "report.html").read_text()
     assert 'id="replanning"' in html and "r3 broken at 15" in html
-
-
-def replay(capsys: pytest.CaptureFixture[str], *args: str | Path) -> tuple[int, str, str]:
-    code = main(["replay", *map(str, args)])
-    out, err = capsys.readouterr()
-    return code, out, err
 
 
 def test_replay_lists_and_draws_the_replanned_plan(

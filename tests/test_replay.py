@@ -16,13 +16,12 @@ from typing import Any
 
 import pytest
 import stormpy
-from conftest import rewrite
+from conftest import replay, rewrite
 from mcap.reader import make_reader
 from mcap.writer import Writer
 from PIL import Image
 
 from kanoa.language import parse, parse_file
-from runner.cli import main
 from runner.record import problem_from_json, problem_to_json, read_run, recover
 from runner.sweep import expand, load_sweep, settings_of
 
@@ -35,12 +34,6 @@ SMOKE_FILES = ("movers-s1", "cleaner-s1", "wings-tasks2-robots2-s1", "warehouse-
 def wide_console(monkeypatch: pytest.MonkeyPatch) -> None:
     """rich sizes its tables to COLUMNS when not on a terminal: room for whole values."""
     monkeypatch.setenv("COLUMNS", "250")
-
-
-def replay(capsys: pytest.CaptureFixture[str], *args: str | Path) -> tuple[int, str, str]:
-    code = main(["replay", *map(str, args)])
-    out, err = capsys.readouterr()
-    return code, out, err
 
 
 def rewrite_raw(

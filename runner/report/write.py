@@ -32,7 +32,7 @@ def _for_display(table: pd.DataFrame) -> pd.DataFrame:
     return table.astype(object).where(table.notna(), None)
 
 
-def _markdown(eff: Efficiency) -> str:
+def _markdown(eff: Efficiency, replanned: pd.DataFrame) -> str:
     summarised = summary(eff.table)
     compared = comparison(summarised)
     parts = [
@@ -50,7 +50,6 @@ def _markdown(eff: Efficiency) -> str:
         _for_display(eff.table).to_markdown(index=False, floatfmt=".6g", missingval=""),
         "",
     ]
-    replanned = replan_table(eff.runs, list(eff.table["variant"].astype(str)))
     if len(replanned):
         parts += ["## Replanning after events (failure of what is still to come, idle, travel)"]
         parts += ["", _for_display(replanned).to_markdown(index=False, floatfmt=".4g"), ""]
@@ -111,7 +110,7 @@ _SHOWN = _columns(
 )
 
 
-def _html(eff: Efficiency, figures: Sequence[tuple[str, bytes]]) -> str:
+def _html(eff: Efficiency, figures: Sequence[tuple[str, bytes]], replanned: pd.DataFrame) -> str:
     summarised = summary(eff.table)
     compared = comparison(summarised)
     sections = [("Summary per variant (median [min-max] over seeds)", summary_html(summarised))]
@@ -124,7 +123,6 @@ def _html(eff: Efficiency, figures: Sequence[tuple[str, bytes]]) -> str:
             )
         )
     sections.append(("Runs", runs_html(eff.table, _HTML_RUNS)))
-    replanned = replan_table(eff.runs, list(eff.table["variant"].astype(str)))
     if len(replanned):
         sections.append(
             (
@@ -148,8 +146,9 @@ def write_report(eff: Efficiency, out: Path) -> list[Path]:
             ("Front quality against search time", quality_figure(eff.runs)),
         ]
         eff.table.to_csv(tmp / "efficiency.csv", index=False)
-        (tmp / "efficiency.md").write_text(_markdown(eff), encoding="utf-8")
-        (tmp / "report.html").write_text(_html(eff, figures), encoding="utf-8")
+        replanned = replan_table(eff.runs, list(eff.table["variant"].astype(str)))
+        (tmp / "efficiency.md").write_text(_markdown(eff, replanned), encoding="utf-8")
+        (tmp / "report.html").write_text(_html(eff, figures, replanned), encoding="utf-8")
         marker = {
             "kanoa": REPORT_OUTPUT.signature,
             "runs": [str(r.path) for r in eff.runs],
