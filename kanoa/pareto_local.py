@@ -225,13 +225,16 @@ class FrontImprover(PlanImprover):
         self, allocation: Allocation, orders: Orders
     ) -> list[tuple[dict[str, tuple[str, ...]], frozenset[str]]]:
         """The same allocation with one unit moved in the joint order of a cluster of several
-        robots (`_cluster_moves`, routes lengthened or not): the orders in which robots wait
-        more and travel less, or the other way round, are trade-offs of the front. Each with
-        the cluster's robots."""
+        robots, or of a lone robot with time windows (`_cluster_moves`, routes lengthened or
+        not): the orders in which robots wait more and travel less, or the other way round,
+        are trade-offs of the front. Each with the cluster's robots."""
         out = []
         for cluster in cluster_robots(self.mission, allocation):
             mine = {r: orders.of[r] for r in cluster.robots if r in orders.of}
-            if len(mine) < 2:
+            # a lone robot waits only at time windows (§7): there too, waiting trades against
+            # travel (going elsewhere first rather than waiting for a window to open)
+            windowed = any(self.mission.instance[i].window for i in cluster.instances)
+            if len(mine) < 2 and not (mine and windowed):
                 continue
             job = self._cluster_job(allocation, cluster, mine)
             robots = frozenset(cluster.robots)
@@ -522,7 +525,9 @@ def pareto_local_search(
                     vector = improver.objectives(*shorter)
                     if vector is not None:
                         offer(*shorter, rounded(vector))
-                        if shorter in archive:
+                        # explored instead when it pushed this plan out (with time windows a
+                        # shorter route may wait more: then both stand)
+                        if shorter in archive and (allocation, orders) not in archive:
                             continue
             for new_alloc, new_orders, vector in improver.neighbours(
                 allocation, orders, rules, None, touching=swapped

@@ -312,3 +312,42 @@ def test_evaluate_draws_the_windows_of_the_lunch_plan(tmp_path) -> None:
         36,
         40,
     )
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_a_lone_robot_goes_elsewhere_rather_than_wait_for_a_window(seed: int) -> None:
+    """Jobs at the robots' start whose window opens at 9 (one that only r0 can do) and jobs 9
+    away: waiting for the window and going then (idle 9, travel 9), or r0 doing everything,
+    going first and coming back when the window is open (idle 0, travel 18), are the exact
+    front. For a lone robot only windows make it wait, and the search finds both (it found
+    only the first, before reorders of a lone robot's route counted waiting; hypothesis)."""
+    text = """ProblemSpecification {
+WorldModel:
+    a : (x 0.0 y 0.0)
+    b : (x 0.0 y 9.0)
+TasksModel:
+    wipe : 1 robots needed
+    check : 1 robots needed
+    three : subtasks [wipe, check, wipe] ordered: false consecutive: false
+    two : subtasks [wipe, wipe] ordered: false consecutive: false
+RobotsModel:
+  robots:
+    r0: at initial location a has velocity 1.0
+        can do (wipe - time required: 0.0, success probability: 0.8,
+                check - time required: 2.0, success probability: 0.9)
+    r1: at initial location a has velocity 1.0
+        can do (wipe - time required: 0.0, success probability: 0.8)
+    r2: at initial location a has velocity 1.0
+        can do (wipe - time required: 0.0, success probability: 0.8)
+Mission:
+    early: compound task three at a window [9, 20]
+    far: compound task two at b
+    time available: 20
+}"""
+    problem = parse(text, "lone.mydsl")
+    mission = expand_mission(problem)
+    table = distances(problem, needed_pairs(problem, mission.sites))
+    exact = exact_front(problem, mission, table, KANOA)
+    assert [x.vector[1:] for x in exact.points] == [(0.0, 18.0), (9.0, 9.0)]
+    found = search(problem, mission, table, KANOA, Settings(seed=seed, population=16))
+    assert _same([c.vector for c in found.front], [x.vector for x in exact.points])
