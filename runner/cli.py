@@ -89,7 +89,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="solve N disjoint copies of the problem, 300 apart in x (kanoa/copies.py): their "
         "exact front follows from the problem's",
     )
-    sv.add_argument("--strategy", default="direct", choices=["direct", "pool", "exhaustive"])
+    sv.add_argument(
+        "--strategy",
+        default="direct",
+        choices=["direct", "pool", "exhaustive", "exact"],
+        help="direct (default) or pool: NSGA-II; exhaustive: the exact front by enumeration; "
+        "exact: the exact front by constraint programming (CP-SAT), anytime: each point "
+        "printed as found, said proven or not, and whether the front is proven complete",
+    )
     sv.add_argument(
         "--max-candidates",
         type=_positive,
@@ -149,6 +156,31 @@ def build_parser() -> argparse.ArgumentParser:
         "mission tasks; 'drop-critical' may drop critical ones too) and solve that",
     )
     sv.add_argument("--out", metavar="DIR", help="output folder (default results/solve/NAME)")
+    bd = sub.add_parser(
+        "bound",
+        help="proven lower bounds of the objectives, and a front's proven gap to them",
+        description="Prove a lower bound of each objective (the ideal point): combinatorial "
+        "bounds and the constraint model's (CP-SAT), each objective minimised alone. With "
+        "--front, the proven gap of the front's best value in each objective. Writes JSON.",
+    )
+    bd.add_argument("problem", help="problem file (.mydsl)")
+    bd.add_argument(
+        "--front",
+        metavar="FRONT.csv",
+        help="a front (failure_probability, idle, travel columns); a pareto.csv of kanoa "
+        "solve also gives its plans as the solver's first guesses",
+    )
+    bd.add_argument(
+        "--time-limit",
+        type=_seconds,
+        default=60.0,
+        metavar="SECONDS",
+        help="the constraint solver's time, shared by the three objectives (default 60)",
+    )
+    bd.add_argument("--semantics", default="kanoa", choices=["kanoa", "kanoa-2022"])
+    bd.add_argument(
+        "--out", metavar="FILE.json", help="where to write (default results/bound/NAME.json)"
+    )
     sw = sub.add_parser(
         "sweep",
         help="run a sweep of scenario variants, recording each into an MCAP file",
@@ -360,6 +392,18 @@ def main(argv: Sequence[str] | None = None) -> int:
                 max_candidates=args.max_candidates,
                 copies=args.copies,
                 relax=args.relax,
+                console=console,
+                errors=errors,
+            )
+        elif args.command == "bound":
+            from runner.commands.bound import bound_command
+
+            return bound_command(
+                args.problem,
+                front=args.front,
+                time_limit=args.time_limit,
+                semantics=args.semantics,
+                out=args.out,
                 console=console,
                 errors=errors,
             )

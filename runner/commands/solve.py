@@ -7,6 +7,7 @@ import io
 import json
 import math
 import re
+from dataclasses import replace
 from pathlib import Path
 
 from rich.console import Console
@@ -16,10 +17,18 @@ from rich.table import Table
 from kanoa.allocate import allocation_rules
 from kanoa.allocate import allocations as draw_allocations
 from kanoa.candidacy import unmeetable
+from kanoa.certified import CertifiedPoint, certified_front
+from kanoa.constraint_model import ConstraintModel, NotModelled
 from kanoa.copies import disjoint_copies
 from kanoa.evaluate import Evaluation, Limits, evaluate
 from kanoa.exhaustive import DEFAULT_MAX_CANDIDATES, TooManyCandidates, Unbounded, exact_front
-from kanoa.front import Candidate, evaluated_reference, hypervolume, reference_point
+from kanoa.front import (
+    Candidate,
+    evaluated_reference,
+    hypervolume,
+    pareto_front,
+    reference_point,
+)
 from kanoa.instances import Mission, expand_mission
 from kanoa.plan import Plan
 from kanoa.plots import pareto_figure, plan_figures
@@ -117,9 +126,12 @@ def solve_command(
             return _empty_result(problem, mission, table), no_allocation
         if strategy == "exhaustive":
             return _exhaustive(problem, mission, table, sem, limit, builder), None
+        if strategy == "exact":
+            return _certified(problem, mission, table, sem, settings, console, proof), None
         return _search_with_progress(problem, mission, table, sem, settings, console), None
 
     relaxation = None
+    proof: dict[str, object] = {}  # the exact strategy's certificate, for summary.json
     with OutputFolder(folder, SOLVE_OUTPUT) as tmp:
         result, no_allocation = solved(problem, mission)
         if relax and not result.front and not result.interrupted:
@@ -131,7 +143,7 @@ def solve_command(
         found = [c.vector for c in result.front if c.vector is not None]
         judged = None if front_file is None else quality(found, front_file)
         written = None if judged is None else {**judged.to_json(), "reference": str(reference)}
-        _write(tmp, problem, mission, result, evaluations, written, relaxation)
+        _write(tmp, problem, mission, result, evaluations, written, relaxation, proof)
     if relaxation is not None:
         for change in relaxation.changes:
             console.print(f"relaxed: {change}", markup=False)
@@ -185,7 +197,8 @@ def _relaxed(
     try:
         return relax_problem(
             problem,
-            front_finder(table, sem, settings, limit),
+            # a relaxed problem too large to enumerate is searched (by NSGA-II)
+            front_finder(table, sem, replace(settings, strategy="direct"), limit),
             drop_critical=relax == "drop-critical",
         )
     except CannotRelax as e:
@@ -252,6 +265,80 @@ def _exhaustive(
         exact.seconds,
         False,
         parts=parts if len(parts) > 1 else (),
+    )
+
+
+def _certified(
+    problem: Problem,
+    mission: Mission,
+    table: Distances,
+    sem: Semantics,
+    settings: Settings,
+    console: Console,
+    proof: dict[str, object],
+) -> SearchResult:
+    """The exact front by constraint programming (kanoa/certified.py) as a search result;
+    each point is printed as it is found, and `proof` gets what was proven."""
+    try:
+        model = ConstraintModel(problem, mission, table, sem)
+    except NotModelled as e:
+        raise ProblemError(str(e), "--strategy exact") from None
+
+    def found(point: CertifiedPoint) -> None:
+        f, i, t = point.vector
+        state = "proven Pareto-optimal" if point.proven else "not proven (out of time)"
+        console.print(
+            f"point {f:.9f} idle {i:g} travel {t:g}: {state} ({point.seconds:.1f} s)",
+            markup=False,
+        )
+
+    exact = certified_front(
+        problem,
+        mission,
+        table,
+        sem,
+        time_limit=settings.time_limit,
+        workers=max(2, settings.jobs),
+        on_point=found,
+        model=model,
+    )
+    front = tuple(
+        Candidate(
+            k, 0, (), p.allocation, p.orders, True, p.evaluation.objectives, None, 0,
+            len(p.evaluation.clusters), p.seconds, p.evaluation,
+        )
+        for k, p in enumerate(exact.points)
+    )  # fmt: skip
+    proof.update(
+        complete=exact.complete,
+        proven=exact.proven,
+        points=len(exact.points),
+        solves=exact.solves,
+        stopped=exact.stopped,
+    )
+    if exact.complete:
+        console.print(
+            f"the front is proven complete: {len(front)} points, {exact.solves} solves",
+            markup=False,
+        )
+    else:
+        console.print(
+            f"the front is not proven complete ({exact.stopped}): {exact.proven} of "
+            f"{len(front)} points proven, {exact.solves} solves",
+            markup=False,
+        )
+    front = pareto_front(front)
+    ref = evaluated_reference(front)
+    return SearchResult(
+        front,
+        front,
+        (),
+        hypervolume(front, ref),
+        ref,
+        0,
+        0,
+        exact.seconds,
+        exact.stopped == "interrupted",
     )
 
 
@@ -401,6 +488,7 @@ def _write(
     evaluations: list[Evaluation],
     judged: dict[str, object] | None = None,
     relaxation: Relaxation | None = None,
+    proof: dict[str, object] | None = None,
 ) -> None:
     """Write every output file into `folder` (a fresh temporary folder swapped in later)."""
     plans = [ev.plan for ev in evaluations]
@@ -441,6 +529,8 @@ def _write(
         content["quality"] = judged
     if relaxation is not None:
         content["relaxation"] = [c.to_json() for c in relaxation.changes]
+    if proof:
+        content["certificate"] = proof
     (folder / "summary.json").write_text(json.dumps(content, indent=2) + "\n")
 
 
