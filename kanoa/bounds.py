@@ -1,0 +1,271 @@
+"""Proven lower bounds of the three objectives (the ideal point) and the gap of a front to them.
+
+Two kinds of bound, the larger wins:
+- combinatorial, from the rules alone: failure with each instance done by its most reliable
+  allowed robots (time, orders and task limits ignored); travel by spanning trees where the
+  distances obey the triangle inequality (a path skipping a site is no longer): the robots
+  of a group G visit between them every location whose instances only robots of G may do,
+  and shortcutting their paths past other locations leaves a connected graph over those
+  locations and G's starts (contracted to one node), so its minimum spanning tree is below
+  their travel. Groups are
+  tried as one group of every robot, the groups of robots with the same skills, and single
+  robots that every plan must send somewhere (a joint instance needing all its robots);
+- the constraint model's (kanoa/constraint_model.py): CP-SAT's proven bound of each objective
+  minimised alone, within a time limit; optimal where it finishes.
+Idle is bounded by 0 and by the model.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from kanoa.allocate import Rules
+from kanoa.candidacy import reachable_rules
+from kanoa.constraint_model import (
+    OBJECTIVES,
+    ConstraintModel,
+    Solution,
+    failure_of_cost,
+)
+from kanoa.instances import Mission
+from kanoa.problem import Problem
+from kanoa.semantics import Semantics
+from kanoa.world import Distances
+
+_METRIC_TOLERANCE = 1e-9
+
+
+@dataclass(frozen=True)
+class Bound:
+    """One objective's proven lower bound, where it comes from, and the best value known."""
+
+    objective: str
+    lower: float
+    source: str  # "constraint model", "spanning trees", "most reliable robots", "zero"
+    best: float | None = None  # least value of a plan found (the constraint model's)
+    optimal: bool = False  # lower == best, proven
+
+    def gap(self, value: float) -> float | None:
+        """How far `value` is above the bound, relative to the bound (None when the bound
+        is 0 and the value is not)."""
+        if value <= self.lower + 1e-9:
+            return 0.0
+        return None if self.lower <= 0 else (value - self.lower) / self.lower
+
+    def to_json(self) -> dict[str, object]:
+        return {
+            "objective": self.objective,
+            "lower_bound": self.lower,
+            "source": self.source,
+            "best_known": self.best,
+            "optimal": self.optimal,
+        }
+
+
+@dataclass(frozen=True)
+class Gap:
+    """A front's best value in one objective against that objective's proven bound."""
+
+    best: float
+    lower: float
+    relative: float | None  # (best - lower) / lower; None when the bound is 0 and best is not
+    optimal: bool  # the bound is the proven optimum (a plan reaches it)
+
+    @property
+    def absolute(self) -> float:
+        return max(0.0, self.best - self.lower)
+
+    def __str__(self) -> str:
+        if self.absolute <= 1e-9:
+            return "optimal (proven)"
+        what = "the optimum" if self.optimal else "the proven bound"
+        if self.relative is None:
+            return f"{self.absolute:g} above {what} {self.lower:g}"
+        return f"within {100 * self.relative:.1f}% of {what} ({self.lower:.9g})"
+
+    def to_json(self) -> dict[str, object]:
+        return {
+            "best": self.best,
+            "lower_bound": self.lower,
+            "absolute": self.absolute,
+            "relative": self.relative,
+            "bound_is_optimum": self.optimal,
+        }
+
+
+@dataclass(frozen=True)
+class IdealPoint:
+    """Per objective its proven lower bound: no plan is below it in that objective."""
+
+    bounds: Mapping[str, Bound] = field(default_factory=dict)
+
+    @property
+    def vector(self) -> tuple[float, float, float]:
+        return tuple(self.bounds[o].lower for o in OBJECTIVES)  # type: ignore[return-value]
+
+    def gaps(self, front: Sequence[Sequence[float]]) -> dict[str, Gap]:
+        """Per objective, the proven gap of a front's best value in it."""
+        out: dict[str, Gap] = {}
+        for k, name in enumerate(OBJECTIVES):
+            if front:
+                b = self.bounds[name]
+                best = min(p[k] for p in front)
+                out[name] = Gap(best, b.lower, b.gap(best), b.optimal)
+        return out
+
+    def to_json(self) -> dict[str, object]:
+        return {name: b.to_json() for name, b in self.bounds.items()}
+
+
+def failure_bound(problem: Problem, mission: Mission, rules: Rules) -> float:
+    """Least failure probability ignoring time: each instance done by its most reliable
+    allowed robots (a forced robot counted as forced)."""
+    success = 1.0
+    for k, inst_id in enumerate(rules.instances):
+        kind = mission.instance[inst_id].type
+        p = {r: problem.robot[r].skills[kind].success for r in rules.eligible[k]}
+        forced = [p[r] for r in rules.required[k] if r in p]
+        free = sorted((q for r, q in p.items() if r not in rules.required[k]), reverse=True)
+        success *= math.prod(forced) * math.prod(free[: max(0, rules.needed[k] - len(forced))])
+    return 1.0 - success
+
+
+def shortcuts(distances: Distances, starts: Iterable[str], sites: Iterable[str]) -> bool:
+    """Whether a path may skip any site without getting longer: d(a, b) <= d(a, x) + d(x, b)
+    for a a start or site and x, b sites (the triangle inequality where paths go)."""
+    places = sorted(set(sites))
+    sources = sorted(set(starts) | set(places))
+    if not places:
+        return True
+    among = np.array([[distances(x, b) for b in places] for x in places])
+    for a in sources:
+        row = np.array([distances(a, x) for x in places])
+        via = np.min(row[:, None] + among, axis=0)
+        if np.any(row > via + _METRIC_TOLERANCE * np.maximum(1.0, row)):
+            return False
+    return True
+
+
+def _spanning_tree(nodes: Sequence[str], root: Mapping[str, float], distances: Distances) -> float:
+    """Weight of a minimum spanning tree over `nodes` plus a root whose distance to each
+    node is `root[node]` (Prim's algorithm)."""
+    if not nodes:
+        return 0.0
+    best = {v: root[v] for v in nodes}
+    total = 0.0
+    while best:
+        v = min(best, key=best.__getitem__)
+        total += best.pop(v)
+        for u in best:  # a hop either way between the two: the shorter bounds it
+            best[u] = min(best[u], distances(v, u), distances(u, v))
+    return total
+
+
+def travel_bound(
+    problem: Problem, mission: Mission, distances: Distances, rules: Rules
+) -> float | None:
+    """The spanning-tree bound of the module's text; None where the distances are no metric."""
+    robots = rules.robots
+    start = {r: problem.robot[r].start for r in robots}
+    sites = [mission.instance[i].location for i in rules.instances]
+    if not shortcuts(distances, start.values(), sites):
+        return None
+
+    def group_bound(group: frozenset[str]) -> float:
+        must = {
+            mission.instance[i].location
+            for k, i in enumerate(rules.instances)
+            if rules.eligible[k] and set(rules.eligible[k]) <= group
+        }
+        root = {v: min(distances(start[r], v) for r in group) for v in must}
+        return _spanning_tree(sorted(must), root, distances)
+
+    def forced_bound(robot: str) -> float:
+        must = {
+            mission.instance[i].location
+            for k, i in enumerate(rules.instances)
+            if robot in rules.required[k]
+            or (robot in rules.eligible[k] and len(rules.eligible[k]) == rules.needed[k])
+        }
+        root = {v: distances(start[robot], v) for v in must}
+        return _spanning_tree(sorted(must), root, distances)
+
+    skills: dict[frozenset[str], set[str]] = {}
+    for r in robots:
+        skills.setdefault(frozenset(problem.robot[r].skills), set()).add(r)
+    partitions = [
+        [frozenset(robots)],
+        [frozenset(g) for g in skills.values()],
+    ]
+    best = sum(forced_bound(r) for r in robots)
+    for partition in partitions:
+        total = 0.0
+        for group in partition:
+            total += max(group_bound(group), sum(forced_bound(r) for r in group))
+        best = max(best, total)
+    return best
+
+
+def ideal_point(
+    problem: Problem,
+    mission: Mission,
+    distances: Distances,
+    semantics: Semantics,
+    *,
+    time_limit: float = 60.0,
+    workers: int = 2,
+    hints: Mapping[str, Solution] | None = None,
+    model: ConstraintModel | None = None,
+) -> IdealPoint:
+    """Each objective's proven lower bound: the combinatorial bounds and the constraint
+    model's, each objective minimised alone for a third of `time_limit`."""
+    model = model or ConstraintModel(problem, mission, distances, semantics)
+    rules = reachable_rules(problem, mission, distances, semantics)
+    combinatorial = {
+        "failure": (failure_bound(problem, mission, rules), "most reliable robots"),
+        "idle": (0.0, "zero"),
+        "travel": (travel_bound(problem, mission, distances, rules), "spanning trees"),
+    }
+    bounds = {}
+    for name in OBJECTIVES:
+        outcome = model.solve(
+            name,
+            time_limit=time_limit / len(OBJECTIVES),
+            workers=workers,
+            hint=(hints or {}).get(name),
+        )
+        value, source = combinatorial[name]
+        lower = -math.inf if value is None else value
+        best = None
+        if outcome.status == "infeasible":
+            raise ValueError("the problem has no plan: no bound to give")
+        if outcome.solution is not None:
+            found = outcome.solution
+            best = (
+                model.failure_probability(found.allocation)
+                if name == "failure"
+                else _in_units(model, name, found.values[OBJECTIVES.index(name)])
+            )
+        if outcome.bound is not None:
+            proven = _in_units(model, name, outcome.bound, lower=True)
+            if proven > lower + 1e-12:
+                lower, source = proven, "constraint model"
+        if lower == -math.inf:
+            lower, source = 0.0, "zero"
+        optimal = best is not None and best <= lower + 1e-9
+        bounds[name] = Bound(name, lower, source, best, optimal)
+    return IdealPoint(bounds)
+
+
+def _in_units(model: ConstraintModel, name: str, value: int, *, lower: bool = False) -> float:
+    """A model value in the objective's units; a lower bound of failure less the rounding of
+    its terms (each assignment's cost is rounded by at most 1/2), so that it stays proven."""
+    if name == "failure":
+        return failure_of_cost(max(0, value - (model.assignments + 1) // 2 if lower else value))
+    if name == "travel":
+        return value / model.travel_scale
+    return float(value)
