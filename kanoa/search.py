@@ -40,8 +40,10 @@ from pymoo.operators.sampling.rnd import IntegerRandomSampling
 
 from kanoa.allocate import Allocation, allocation_rules, allocations
 from kanoa.candidacy import reachable_rules
+from kanoa.certified import lexicographic_minimum
 from kanoa.combine import Point, combine
 from kanoa.combine import non_dominated as non_dominated_points
+from kanoa.constraint_model import ConstraintModel, NotModelled
 from kanoa.encoding import DirectEncoding, PlanSearch, PoolEncoding
 from kanoa.evaluate import (
     Limits,
@@ -74,6 +76,14 @@ from kanoa.world import Distances
 STRATEGIES = ("direct", "pool")
 
 
+ANCHOR_ORDERS = (("idle", "failure", "travel"), ("idle", "travel", "failure"))
+# CP-SAT's deterministic time (one worker, so that a replay repeats the anchors): on floor6
+# least idle took 0.19 of it, 1.9 s of the clock
+ANCHOR_SECONDS_PER_INSTANCE = 0.25
+ANCHOR_MAX_SECONDS = 8.0
+# beyond this many instances CP-SAT did not better a search's least idle within seconds
+# (floor24, 64 instances: not in 30 s from idle 1), and building its model costs seconds
+ANCHOR_MAX_INSTANCES = 48
 POLISH_BUDGET = 400  # neighbours a polish (Pareto local search) scores, per instance
 
 
@@ -101,6 +111,9 @@ class Settings:
     # direct: the greedy constructions in the first population (off: all of it random, to
     # see what the search does on its own)
     greedy_seeds: bool = True
+    # direct: seconds of the constraint model's anchors (`offer_anchors`): None sizes them
+    # from the mission (`anchor_seconds`), 0 turns them off
+    anchors: float | None = None
 
 
 @dataclass(frozen=True)
@@ -490,6 +503,56 @@ def polish_front(
     return len(after - before)
 
 
+def anchor_seconds(mission: Mission) -> float:
+    """The anchors' time in a search, sized from the mission (0: none)."""
+    n = len(mission.instances)
+    if n > ANCHOR_MAX_INSTANCES:
+        return 0.0
+    return min(ANCHOR_MAX_SECONDS, ANCHOR_SECONDS_PER_INSTANCE * n)
+
+
+def anchor_model(target: PlanSearch, settings: Settings) -> ConstraintModel | None:
+    """The constraint model of a search's anchors, if it has any."""
+    if not isinstance(target.encoding, DirectEncoding) or not settings.local_search:
+        return None
+    if target.semantics.predecessor_clock:
+        return None
+    if settings.anchors == 0 or (settings.anchors is None and not anchor_seconds(target.mission)):
+        return None
+    try:
+        model = ConstraintModel(target.kanoa, target.mission, target.distances, target.semantics)
+    except NotModelled:
+        return None
+    return model
+
+
+def offer_anchors(
+    algorithm: Any, target: PlanSearch, improver: FrontImprover, model: Any, seconds: float
+) -> int:
+    """Anchors: the constraint model's lexicographic minima with idle first (then failure,
+    then travel; then travel, then failure), each hinted with the front's least-idle plan and
+    solved within half of `seconds` of CP-SAT's deterministic time, offered to the
+    population (the polish then explores around them). Least failure and least travel the
+    search finds by itself; least idle is a matter of timing (partners of a joint task
+    arriving together when the earlier one has something worth doing first) that is several
+    moves from any plan it holds. Returns how many plans it offered."""
+    front = sorted(
+        (c for c in pareto_front(target.archive) if c.vector is not None),
+        key=lambda c: c.vector[1],  # type: ignore[index]
+    )
+    hint = model.hint_of(front[0].allocation, front[0].orders) if front else None
+    plans = []
+    for order in ANCHOR_ORDERS:
+        found, _, _, _ = lexicographic_minimum(
+            model, order, work_limit=seconds / len(ANCHOR_ORDERS), hint=hint
+        )
+        if found is not None:
+            plans.append((found.allocation, found.orders))
+            hint = found
+    fresh = [p for p in dict.fromkeys(plans) if p not in target.seen]
+    return _offer(algorithm, target, improver, fresh, improve=False)
+
+
 def _run(
     algorithm: Any,
     target: PlanSearch,
@@ -512,6 +575,15 @@ def _run(
     polished: set[Any] = set()  # plans whose neighbours the last local search saw
     polishes = 0
     first_polished = False
+    anchorer = anchor_model(target, settings)
+    anchor_time = (
+        0.0
+        if anchorer is None
+        else settings.anchors
+        if settings.anchors is not None
+        else anchor_seconds(mission)
+    )
+    anchored = False
     previous: list[tuple[float, float, float]] = []  # the last generation's front
     rng = random.Random(settings.seed)  # the same moves again when a run is replayed
     improver = FrontImprover(target.kanoa, mission, distances, target.semantics)
@@ -535,6 +607,11 @@ def _run(
                 settings.time_limit is not None
                 and time.perf_counter() - start > settings.time_limit
             )
+            # once, with the first polish: the constraint model's plans of least idle
+            if (last or stood) and anchor_time > 0 and not anchored and not late:
+                anchored = True
+                offer_anchors(algorithm, target, improver, anchorer, anchor_time)
+                front = pareto_front(target.archive)
             # before stopping, the front to a local optimum; if that moved it and more
             # polishes are allowed (Settings.polishes), the generations go on
             if last and not late and settings.local_search and polishes < settings.polishes:
