@@ -1,14 +1,24 @@
-# Large connected missions: the hospital's floor grown to 24, 36 and 48 rooms (sweeps/large/,
-# written by make.py): 64, 96 and 128 task instances, 10, 16 and 20 robots, joint moves and
+# Connected missions: the hospital's floor grown to 6, 12, 24, 36 and 48 rooms (sweeps/large/,
+# written by make.py): 16, 28, 64, 96 and 128 task instances, 6 to 20 robots, joint moves and
 # ordered patient jobs, every room within reach of every robot. The search runs at its default
 # settings (population and generations sized from the mission), three seeds each, and is scored
-# against best-known fronts (make.py fronts: searches of up to 600 s, 10 to 30 times a default
-# search's time, merged with the fronts of other searches), committed beside the problems.
+# against the fronts committed beside the problems: floor6's exact front (make.py exact: proven
+# complete by the constraint model), and best-known fronts elsewhere (make.py fronts: searches
+# of up to 600 s, 10 to 30 times a default search's time, merged with the fronts of other
+# searches and of the exact strategy's proven points).
 name: large
 search: {strategy: direct, semantics: kanoa}
 seeds: [1, 2, 3]
 limits: {time: 900, memory: 4096}
 variants:
+  - name: floor6
+    description: 6 rooms, 6 robots, 16 instances
+    problem: large/floor6.mydsl
+    reference: large/floor6-front.csv
+  - name: floor12
+    description: 12 rooms, 6 robots, 28 instances
+    problem: large/floor12.mydsl
+    reference: large/floor12-front.csv
   - name: floor24
     description: 24 rooms, 10 robots, 64 instances
     problem: large/floor24.mydsl

@@ -21,7 +21,14 @@ from runner.front_file import read_front
 from runner.sweep import expand, load_sweep
 
 LARGE = ROOT / "sweeps" / "large"
-SIZES = {"floor24": (10, 64), "floor36": (16, 96), "floor48": (20, 128)}
+SIZES = {
+    "floor6": (6, 16),
+    "floor12": (6, 28),
+    "floor24": (10, 64),
+    "floor36": (16, 96),
+    "floor48": (20, 128),
+}
+EXACT = {"floor6"}  # references proven complete (make.py exact)
 
 
 def _make():
@@ -44,7 +51,8 @@ def test_a_floor_is_one_part_within_every_robots_reach(name: str) -> None:
     problem = parse_file(LARGE / f"{name}.mydsl")
     mission = expand_mission(problem)
     assert (len(problem.robots), len(mission.instances)) == SIZES[name]
-    assert sum(i.joint for i in mission.instances) == {24: 4, 36: 6, 48: 8}[int(name[5:])]
+    joint = {6: 1, 12: 4, 24: 4, 36: 6, 48: 8}[int(name[5:])]
+    assert sum(i.joint for i in mission.instances) == joint
     parts = independent_parts(problem, mission, allocation_rules(problem, mission))
     assert len(parts) == 1
     table = distances(problem, needed_pairs(problem, mission.sites))
@@ -65,9 +73,10 @@ def test_the_sweep_scores_each_floor_against_its_best_known_front() -> None:
         name = v.name.rsplit("-", 1)[0]
         assert v.reference == str(LARGE / f"{name}-front.csv")
         assert v.settings.local_search and v.settings.stall == 8
-        # sized from the mission: 48, 64 and 80 candidates for 64, 96 and 128 instances
-        assert v.settings.population == {64: 48, 96: 64, 128: 80}[SIZES[name][1]]
+        # sized from the mission: 32 up to 32 instances, 48, 64 and 80 for 64, 96 and 128
+        assert v.settings.population == {16: 32, 28: 32, 64: 48, 96: 64, 128: 80}[SIZES[name][1]]
         front = read_front(v.reference)
         assert front and all(0 < f < 1 and i >= 0 and t > 0 for f, i, t in front)
         first = (LARGE / f"{name}-front.csv").read_text().splitlines()[0]
-        assert first.startswith(f"# best-known front of {name}: merges ")
+        kind = "exact front of" if name in EXACT else "best-known front of"
+        assert first.startswith(f"# {kind} {name}: "), first

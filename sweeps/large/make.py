@@ -4,6 +4,10 @@
     python sweeps/large/make.py fronts [SECONDS] # long searches into floorN-front.csv
 
     python sweeps/large/make.py merge NAME FRONT.csv ... # add other searches' fronts
+    python sweeps/large/make.py exact NAME [SECONDS]     # the exact front, where it is proven
+
+`exact` runs the exact strategy (kanoa/certified.py: constraint programming) and writes its
+front as NAME-front.csv only when it proves the front complete (floor6: 7 points in 150-300 s).
 
 `fronts` builds the best-known reference fronts of the sweep: per floor, a search with twice
 the default population, a stall rule of 20 generations, up to 20 polishes of its front
@@ -46,6 +50,8 @@ class Floor:
 
 
 FLOORS = {
+    "floor6": Floor(rooms=6, moves=1, movers=2, cleaners=4, time_available=150),
+    "floor12": Floor(rooms=12, moves=4, movers=2, cleaners=4, time_available=150),
     "floor24": Floor(rooms=24, moves=4, movers=2, cleaners=8, time_available=150),
     "floor36": Floor(rooms=36, moves=6, movers=4, cleaners=12, time_available=150),
     "floor48": Floor(rooms=48, moves=8, movers=4, cleaners=16, time_available=150),
@@ -205,6 +211,36 @@ def _write(name: str, runs: int, points: list[tuple[float, float, float]]) -> No
     print(f"{out.name}: {len(front)} points from {runs} searches")
 
 
+def exact(name: str, seconds: float | None) -> bool:
+    """The certified front of a floor, written when proven complete."""
+    from kanoa.certified import certified_front
+    from kanoa.instances import expand_mission
+    from kanoa.language import parse_file
+    from kanoa.semantics import KANOA
+    from kanoa.world import distances, needed_pairs
+
+    problem = parse_file(HERE / f"{name}.mydsl")
+    mission = expand_mission(problem)
+    table = distances(problem, needed_pairs(problem, mission.sites))
+    front = certified_front(problem, mission, table, KANOA, time_limit=seconds)
+    print(f"{name}: {len(front.points)} points, complete {front.complete}, {front.seconds:.0f} s")
+    if not front.complete:
+        return False
+    write_exact(name, [p.vector for p in front.points])
+    return True
+
+
+def write_exact(name: str, points: list[tuple[float, float, float]]) -> None:
+    out = HERE / f"{name}-front.csv"
+    text = [
+        f"# exact front of {name}: proven complete by the constraint model (make.py exact, "
+        "kanoa solve --strategy exact)",
+        "failure_probability,idle,travel",
+        *(f"{f!r},{i:g},{t:g}" for f, i, t in sorted(points)),
+    ]
+    out.write_text("\n".join(text) + "\n")
+
+
 def merge(name: str, files: list[str]) -> None:
     import csv
 
@@ -223,6 +259,8 @@ def main(argv: list[str]) -> int:
     if argv[:1] == ["merge"] and len(argv) >= 3:
         merge(argv[1], argv[2:])
         return 0
+    if argv[:1] == ["exact"] and len(argv) >= 2:
+        return 0 if exact(argv[1], float(argv[2]) if len(argv) > 2 else None) else 1
     if argv[:1] == ["fronts"]:
         seconds = float(argv[1]) if len(argv) > 1 else 600.0
         names = argv[2:] or list(FLOORS)
