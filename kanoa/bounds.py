@@ -9,7 +9,8 @@ Two kinds of bound, the larger wins:
   locations and G's starts (contracted to one node), so its minimum spanning tree is below
   their travel. Groups are
   tried as one group of every robot, the groups of robots with the same skills, and single
-  robots that every plan must send somewhere (a joint instance needing all its robots);
+  robots that every plan must send somewhere (a joint instance needing all its robots), whose
+  shortest path through those places is computed exactly when they are few;
 - the constraint model's (kanoa/constraint_model.py): CP-SAT's proven bound of each objective
   minimised alone, within a time limit; optimal where it finishes.
 Idle is bounded by 0 and by the model.
@@ -37,6 +38,7 @@ from kanoa.semantics import Semantics
 from kanoa.world import Distances
 
 _METRIC_TOLERANCE = 1e-9
+EXACT_PATH_SITES = 10  # a robot's forced sites up to this many: its shortest path exactly
 
 
 @dataclass(frozen=True)
@@ -165,6 +167,31 @@ def _spanning_tree(nodes: Sequence[str], root: Mapping[str, float], distances: D
     return total
 
 
+def shortest_path(source: str, sites: Sequence[str], distances: Distances) -> float:
+    """The length of the shortest path from `source` through every site (Held and Karp's
+    dynamic programme over subsets: exact, for a few sites)."""
+    n = len(sites)
+    if n == 0:
+        return 0.0
+    d = [[distances(a, b) for b in sites] for a in sites]
+    # best[mask][j]: shortest path from source through the sites of mask, ending at j
+    best = [[math.inf] * n for _ in range(1 << n)]
+    for j, v in enumerate(sites):
+        best[1 << j][j] = distances(source, v)
+    for mask in range(1, 1 << n):
+        row = best[mask]
+        for j in range(n):
+            here = row[j]
+            if here == math.inf or not mask >> j & 1:
+                continue
+            for k in range(n):
+                if not mask >> k & 1:
+                    nxt = mask | 1 << k
+                    if here + d[j][k] < best[nxt][k]:
+                        best[nxt][k] = here + d[j][k]
+    return min(best[(1 << n) - 1])
+
+
 def travel_bound(
     problem: Problem, mission: Mission, distances: Distances, rules: Rules
 ) -> float | None:
@@ -190,7 +217,9 @@ def travel_bound(
             for k, i in enumerate(rules.instances)
             if robot in rules.required[k]
             or (robot in rules.eligible[k] and len(rules.eligible[k]) == rules.needed[k])
-        }
+        } - {start[robot]}
+        if len(must) <= EXACT_PATH_SITES:
+            return shortest_path(start[robot], sorted(must), distances)
         root = {v: distances(start[robot], v) for v in must}
         return _spanning_tree(sorted(must), root, distances)
 
