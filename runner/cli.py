@@ -155,6 +155,13 @@ def build_parser() -> argparse.ArgumentParser:
         "available, then max idle, minimum success, task limits, then drop the least critical "
         "mission tasks; 'drop-critical' may drop critical ones too) and solve that",
     )
+    sv.add_argument(
+        "--bound",
+        type=_seconds,
+        metavar="SECONDS",
+        help="after the search, prove a lower bound of each objective (as kanoa bound, within "
+        "SECONDS) and print the front's proven gap to it; summary.json gets it too",
+    )
     sv.add_argument("--out", metavar="DIR", help="output folder (default results/solve/NAME)")
     bd = sub.add_parser(
         "bound",
@@ -392,6 +399,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 max_candidates=args.max_candidates,
                 copies=args.copies,
                 relax=args.relax,
+                bound=args.bound,
                 console=console,
                 errors=errors,
             )

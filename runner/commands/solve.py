@@ -16,9 +16,10 @@ from rich.table import Table
 
 from kanoa.allocate import allocation_rules
 from kanoa.allocate import allocations as draw_allocations
+from kanoa.bounds import Gap, ideal_point
 from kanoa.candidacy import unmeetable
 from kanoa.certified import CertifiedPoint, certified_front
-from kanoa.constraint_model import ConstraintModel, NotModelled
+from kanoa.constraint_model import OBJECTIVES, ConstraintModel, NotModelled
 from kanoa.copies import disjoint_copies
 from kanoa.evaluate import Evaluation, Limits, evaluate
 from kanoa.exhaustive import DEFAULT_MAX_CANDIDATES, TooManyCandidates, Unbounded, exact_front
@@ -84,6 +85,7 @@ def solve_command(
     max_candidates: int | None = None,
     copies: int = 1,
     relax: str | None = None,
+    bound: float | None = None,
     console: Console,
     errors: Console,
 ) -> int:
@@ -143,6 +145,9 @@ def solve_command(
         found = [c.vector for c in result.front if c.vector is not None]
         judged = None if front_file is None else quality(found, front_file)
         written = None if judged is None else {**judged.to_json(), "reference": str(reference)}
+        gaps = _gaps(problem, mission, table, sem, result, bound) if bound and found else None
+        if gaps is not None:
+            proof["gaps"] = {k: g.to_json() for k, g in gaps.items()}
         _write(tmp, problem, mission, result, evaluations, written, relaxation, proof)
     if relaxation is not None:
         for change in relaxation.changes:
@@ -167,6 +172,12 @@ def solve_command(
         console.print("interrupted: wrote the best front found so far", markup=False)
     if judged is not None:
         console.print(f"quality against {reference}: {judged}", markup=False, soft_wrap=True)
+    if gaps is not None:
+        console.print(
+            "proven gaps: " + "; ".join(f"{k} {g}" for k, g in gaps.items()),
+            markup=False,
+            soft_wrap=True,
+        )
     console.print(f"written to {folder}", markup=False)
     if no_allocation is not None:
         errors.print(f"no feasible plan: {no_allocation}", markup=False)
@@ -183,6 +194,30 @@ def solve_command(
         errors.print(f"no feasible plan: {tightest(result)}", markup=False)
         return EXIT_NO_PLAN
     return 0
+
+
+def _gaps(
+    problem: Problem,
+    mission: Mission,
+    table: Distances,
+    sem: Semantics,
+    result: SearchResult,
+    seconds: float,
+) -> dict[str, Gap] | None:
+    """The front's proven gap per objective (kanoa/bounds.py), the constraint model hinted
+    with the front's best plan in each objective; None where the model does not apply."""
+    try:
+        model = ConstraintModel(problem, mission, table, sem)
+    except NotModelled:
+        return None
+    front = [c for c in result.front if c.vector is not None]
+    hints = {
+        name: model.hint_of(best.allocation, best.orders)
+        for k, name in enumerate(OBJECTIVES)
+        for best in [min(front, key=lambda c: c.vector[k])]  # type: ignore[index]
+    }
+    ideal = ideal_point(problem, mission, table, sem, time_limit=seconds, hints=hints, model=model)
+    return ideal.gaps([c.vector for c in front])  # type: ignore[misc]
 
 
 def _relaxed(
