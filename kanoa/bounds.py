@@ -81,7 +81,17 @@ class Gap:
     def absolute(self) -> float:
         return max(0.0, self.best - self.lower)
 
+    @property
+    def below(self) -> bool:
+        """The front is better than the proven bound: not a front of this problem."""
+        return self.best < self.lower - 1e-9 * max(1.0, abs(self.lower))
+
     def __str__(self) -> str:
+        if self.below:
+            return (
+                f"{self.best:.9g} is below the proven bound {self.lower:.9g}: not a plan of "
+                "this problem"
+            )
         if self.absolute <= 1e-9:
             return "optimal (proven)"
         what = "the optimum" if self.optimal else "the proven bound"
@@ -96,6 +106,7 @@ class Gap:
             "absolute": self.absolute,
             "relative": self.relative,
             "bound_is_optimum": self.optimal,
+            "below_bound": self.below,
         }
 
 
@@ -261,23 +272,31 @@ def ideal_point(
     }
     bounds = {}
     for name in OBJECTIVES:
-        outcome = model.solve(
-            name,
-            time_limit=time_limit / len(OBJECTIVES),
-            workers=workers,
-            hint=(hints or {}).get(name),
-        )
+        while True:
+            outcome = model.solve(
+                name,
+                time_limit=time_limit / len(OBJECTIVES),
+                workers=workers,
+                hint=(hints or {}).get(name),
+            )
+            found = outcome.solution
+            if found is None or not model.below_minimum_success(found.allocation):
+                break
+            # the model's bound on the failure cost allows for the rounding of its terms:
+            # an allocation below the minimum success has no feasible plan
+            model.exclude_allocation(found.allocation)
         value, source = combinatorial[name]
         lower = -math.inf if value is None else value
         best = None
         if outcome.status == "infeasible":
             raise ValueError("the problem has no plan: no bound to give")
-        if outcome.solution is not None:
-            found = outcome.solution
+        if found is not None:
             best = (
                 model.failure_probability(found.allocation)
                 if name == "failure"
-                else _in_units(model, name, found.values[OBJECTIVES.index(name)])
+                else model.travel_of(found.orders)
+                if name == "travel"
+                else float(found.values[OBJECTIVES.index(name)])
             )
         if outcome.bound is not None:
             proven = _in_units(model, name, outcome.bound, lower=True)
@@ -291,10 +310,12 @@ def ideal_point(
 
 
 def _in_units(model: ConstraintModel, name: str, value: int, *, lower: bool = False) -> float:
-    """A model value in the objective's units; a lower bound of failure less the rounding of
-    its terms (each assignment's cost is rounded by at most 1/2), so that it stays proven."""
+    """A model value in the objective's units; a lower bound less the rounding of its terms
+    (each assignment's cost, each hop's travel where distances are not whole in the model's
+    units: by at most 1/2 each), so that it stays proven."""
     if name == "failure":
         return failure_of_cost(max(0, value - (model.assignments + 1) // 2 if lower else value))
     if name == "travel":
-        return value / model.travel_scale
+        slack = 0 if model.travel_exact or not lower else (model.assignments + 1) / 2
+        return max(0.0, value - slack) / model.travel_scale
     return float(value)

@@ -155,6 +155,10 @@ class ConstraintModel:
         ]
         self.travel_scale = _travel_scale(hops)
         scale = self.travel_scale
+        # every distance whole in the model's units: its travel is exact, not rounded per hop
+        self.travel_exact = all(
+            abs(h * scale - round(h * scale)) < 1e-9 * max(1.0, h * scale) for h in hops
+        )
 
         def deadline(k: int) -> int | None:
             w = inst[k].window
@@ -463,6 +467,16 @@ class ConstraintModel:
             round(-math.log(success) * SUCCESS_SCALE),
             round(idle),
             round(travel * self.travel_scale),
+        )
+
+    def travel_of(self, orders: Orders) -> float:
+        """The travel of orders (spec §5), unrounded."""
+        return sum(
+            self.distances(a, b)
+            for r, seq in orders.sequences
+            for a, b in pairwise(
+                [self.problem.robot[r].start, *(self.mission.instance[i].location for i in seq)]
+            )
         )
 
     def below_minimum_success(self, allocation: Allocation) -> bool:

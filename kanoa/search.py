@@ -40,7 +40,7 @@ from pymoo.operators.sampling.rnd import IntegerRandomSampling
 
 from kanoa.allocate import Allocation, allocation_rules, allocations
 from kanoa.candidacy import reachable_rules
-from kanoa.certified import lexicographic_minimum
+from kanoa.certified import CertifiedPoint, certified_front, lexicographic_minimum
 from kanoa.combine import Point, combine
 from kanoa.combine import non_dominated as non_dominated_points
 from kanoa.constraint_model import ConstraintModel, NotModelled
@@ -73,7 +73,7 @@ from kanoa.reassign import PlanImprover
 from kanoa.semantics import Semantics
 from kanoa.world import Distances
 
-STRATEGIES = ("direct", "pool")
+STRATEGIES = ("direct", "pool", "exact")
 
 
 ANCHOR_ORDERS = (("idle", "failure", "travel"), ("idle", "travel", "failure"))
@@ -144,6 +144,8 @@ class SearchResult:
     # the independent parts with instances, as (robots, instances), when there are several
     parts: tuple[tuple[int, int], ...] = ()
     recombined: int = 0  # candidates made by putting parts of others together
+    # the exact strategy's: complete (proven), proven (points), solves, stopped (why, if early)
+    certificate: dict[str, Any] | None = None
 
     @property
     def cache_hit_rate(self) -> float:
@@ -177,6 +179,10 @@ def search(
     found so far."""
     if settings.strategy not in STRATEGIES:
         raise ValueError(f"unknown strategy {settings.strategy!r}; choose one of {STRATEGIES}")
+    if settings.strategy == "exact":
+        return exact_search(
+            problem, mission, distances, semantics, settings, on_candidate=on_candidate
+        )
     start = time.perf_counter()
     rules = allocation_rules(problem, mission)
     if settings.strategy == "pool":
@@ -264,6 +270,69 @@ def search(
     finally:
         if target.pool is not None:
             target.pool.__exit__(None, None, None)
+
+
+def exact_search(
+    problem: Problem,
+    mission: Mission,
+    distances: Distances,
+    semantics: Semantics,
+    settings: Settings,
+    *,
+    on_candidate: Callable[[Candidate], None] | None = None,
+    on_point: Callable[[CertifiedPoint], None] | None = None,
+) -> SearchResult:
+    """The exact strategy: the certified front (kanoa/certified.py) within
+    `settings.time_limit`, CP-SAT on `settings.jobs` workers (at least 2), each point a
+    candidate as it is found (and to `on_point`, which says whether it is proven); the
+    result's `certificate` says what was proven. Raises NotModelled (one line) for what the
+    constraint model does not express."""
+    model = ConstraintModel(problem, mission, distances, semantics)
+    points: list[Candidate] = []
+
+    def found(p: Any) -> None:
+        c = Candidate(
+            len(points), 0, (), p.allocation, p.orders, True, p.evaluation.objectives, None,
+            0, len(p.evaluation.clusters), p.seconds, p.evaluation,
+        )  # fmt: skip
+        points.append(c)
+        if on_candidate is not None:
+            on_candidate(c)
+        if on_point is not None:
+            on_point(p)
+
+    exact = certified_front(
+        problem,
+        mission,
+        distances,
+        semantics,
+        time_limit=settings.time_limit,
+        workers=max(2, settings.jobs),
+        limits=settings.limits,
+        on_point=found,
+        model=model,
+    )
+    kept = {(p.allocation, p.orders) for p in exact.points}
+    front = pareto_front([c for c in points if (c.allocation, c.orders) in kept])
+    ref = evaluated_reference(points)
+    return SearchResult(
+        front,
+        tuple(points),
+        (),
+        hypervolume(front, ref),
+        ref,
+        0,
+        0,
+        exact.seconds,
+        exact.stopped == "interrupted",
+        certificate={
+            "complete": exact.complete,
+            "proven": exact.proven,
+            "points": len(exact.points),
+            "solves": exact.solves,
+            "stopped": exact.stopped,
+        },
+    )
 
 
 def recombine_parts(target: PlanSearch) -> int:

@@ -318,3 +318,43 @@ def test_a_memory_limit_the_process_already_exceeds_fails_the_variant_saying_so(
     done = sweep(str(small), "--out", str(tmp_path / "out"))
     assert done.returncode == 2 and "limits.memory 1 MiB is not above" in done.stderr
     assert not (tmp_path / "out").exists()
+
+
+EXACT_SWEEP = """name: exact
+search: {{strategy: {strategy}, semantics: kanoa}}
+seeds: [1]
+reference: {reference}
+variants:
+  - name: hospital
+    problem: {problem}
+"""
+
+
+@pytest.mark.parametrize(
+    ("strategy", "reference"), [("exact", "certified"), ("direct", "certified")]
+)
+def test_a_sweep_with_the_exact_strategy_or_a_certified_reference(
+    tmp_path, strategy, reference
+) -> None:
+    """`strategy: exact` runs kanoa.search.exact_search as `kanoa solve --strategy exact`
+    does, and records its certificate in /front; `reference: certified` scores a front
+    against the exact strategy's (the hospital's two points, proven complete)."""
+    problem = ROOT / "sweeps" / "problems" / "hospital.mydsl"
+    file = tmp_path / "exact.yaml"
+    file.write_text(EXACT_SWEEP.format(strategy=strategy, reference=reference, problem=problem))
+    done = sweep(str(file), "--out", str(tmp_path / "out"), "--jobs", "1")
+    assert done.returncode == 0, done.stderr
+    (path,) = sorted((tmp_path / "out").glob("*.mcap"))
+    assert validate_run(path) == []
+    run = read_run(path)
+    (front,) = run["/front"]
+    points = sorted(tuple(p["objectives"].values()) for p in front["points"])
+    assert [p[1:] for p in points] == [(1, 57), (2, 56)]
+    assert front["quality"]["reference"] == "certified"
+    assert front["quality"]["exact_points"] == 2
+    stages = [t["stage"] for t in run["/timing"]]
+    assert "reference" in stages
+    if strategy == "exact":
+        assert front["certificate"] == {"complete": True, "proven": 2, "points": 2, "solves": 10}
+    else:
+        assert "certificate" not in front

@@ -54,6 +54,10 @@ def bound_command(
         errors.print(f"{problem.file}: {e}", markup=False)
         return 3
     gaps = ideal.gaps(points) if points else {}
+    below = next((name for name, gap in gaps.items() if gap.below), None)
+    if below is not None:  # better than proven possible: the front is not this problem's
+        errors.print(f"error: {front}: {NAMES[below]} {gaps[below]}", markup=False)
+        return 2
     console.print(_table(ideal, points, gaps))
     for name, gap in gaps.items():
         console.print(f"{NAMES[name]}: {gap}", markup=False)

@@ -18,7 +18,7 @@ from kanoa.allocate import allocation_rules
 from kanoa.allocate import allocations as draw_allocations
 from kanoa.bounds import Gap, ideal_point
 from kanoa.candidacy import unmeetable
-from kanoa.certified import CertifiedPoint, certified_front
+from kanoa.certified import CertifiedPoint
 from kanoa.constraint_model import OBJECTIVES, ConstraintModel, NotModelled
 from kanoa.copies import disjoint_copies
 from kanoa.evaluate import Evaluation, Limits, evaluate
@@ -27,7 +27,6 @@ from kanoa.front import (
     Candidate,
     evaluated_reference,
     hypervolume,
-    pareto_front,
     reference_point,
 )
 from kanoa.instances import Mission, expand_mission
@@ -37,7 +36,14 @@ from kanoa.problem import Problem, ProblemError
 from kanoa.quality import quality
 from kanoa.relax import CannotRelax, Relaxation, front_finder
 from kanoa.relax import relax as relax_problem
-from kanoa.search import GenerationStats, SearchResult, Settings, search, sized_settings
+from kanoa.search import (
+    GenerationStats,
+    SearchResult,
+    Settings,
+    exact_search,
+    search,
+    sized_settings,
+)
 from kanoa.semantics import Semantics, check_supported, semantics_named
 from kanoa.world import Distances, distances, needed_pairs
 from runner.commands.problem_file import read_problem
@@ -190,6 +196,14 @@ def solve_command(
             markup=False,
         )
         return EXIT_INTERRUPTED
+    if not result.front and result.certificate and not result.certificate["complete"]:
+        # the exact strategy out of time before its first plan: nothing said of the problem
+        errors.print(
+            f"no plan found within the time limit ({result.certificate.get('stopped')}); the "
+            "problem may still have one",
+            markup=False,
+        )
+        return EXIT_NO_PLAN
     if not result.front:
         errors.print(f"no feasible plan: {tightest(result)}", markup=False)
         return EXIT_NO_PLAN
@@ -312,12 +326,8 @@ def _certified(
     console: Console,
     proof: dict[str, object],
 ) -> SearchResult:
-    """The exact front by constraint programming (kanoa/certified.py) as a search result;
-    each point is printed as it is found, and `proof` gets what was proven."""
-    try:
-        model = ConstraintModel(problem, mission, table, sem)
-    except NotModelled as e:
-        raise ProblemError(str(e), "--strategy exact") from None
+    """The exact strategy (kanoa.search.exact_search); each point is printed as it is
+    found, and `proof` gets what was proven."""
 
     def found(point: CertifiedPoint) -> None:
         f, i, t = point.vector
@@ -327,54 +337,24 @@ def _certified(
             markup=False,
         )
 
-    exact = certified_front(
-        problem,
-        mission,
-        table,
-        sem,
-        time_limit=settings.time_limit,
-        workers=max(2, settings.jobs),
-        on_point=found,
-        model=model,
-    )
-    front = tuple(
-        Candidate(
-            k, 0, (), p.allocation, p.orders, True, p.evaluation.objectives, None, 0,
-            len(p.evaluation.clusters), p.seconds, p.evaluation,
-        )
-        for k, p in enumerate(exact.points)
-    )  # fmt: skip
-    proof.update(
-        complete=exact.complete,
-        proven=exact.proven,
-        points=len(exact.points),
-        solves=exact.solves,
-        stopped=exact.stopped,
-    )
-    if exact.complete:
+    try:
+        result = exact_search(problem, mission, table, sem, settings, on_point=found)
+    except NotModelled as e:
+        raise ProblemError(str(e), "--strategy exact") from None
+    proof.update(result.certificate or {})
+    c = result.certificate or {}
+    if c.get("complete"):
         console.print(
-            f"the front is proven complete: {len(front)} points, {exact.solves} solves",
+            f"the front is proven complete: {len(result.front)} points, {c['solves']} solves",
             markup=False,
         )
     else:
         console.print(
-            f"the front is not proven complete ({exact.stopped}): {exact.proven} of "
-            f"{len(front)} points proven, {exact.solves} solves",
+            f"the front is not proven complete ({c.get('stopped')}): {c.get('proven')} of "
+            f"{len(result.front)} points proven Pareto-optimal, {c.get('solves')} solves",
             markup=False,
         )
-    front = pareto_front(front)
-    ref = evaluated_reference(front)
-    return SearchResult(
-        front,
-        front,
-        (),
-        hypervolume(front, ref),
-        ref,
-        0,
-        0,
-        exact.seconds,
-        exact.stopped == "interrupted",
-    )
+    return result
 
 
 def _empty_result(problem: Problem, mission: Mission, table: Distances) -> SearchResult:

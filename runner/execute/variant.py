@@ -24,6 +24,7 @@ from runner.record import (
 )
 from runner.sweep import Variant, process_address_space_mb
 
+CERTIFIED_SECONDS = 300.0  # `reference: certified` without a search time limit
 Emit = Callable[[str, dict[str, Any]], None]  # a message of the variant: topic, body
 Emitter = Callable[[Any], None]  # what the search reports (a candidate, a generation) goes to
 
@@ -86,12 +87,24 @@ def pipeline(variant: Variant, emit: Emit) -> None:
                 raise
             used = "best-known"
         emit("/timing", {"stage": "reference", "seconds": time.perf_counter() - t})
+    if variant.reference == "certified":  # the exact strategy's front first
+        from kanoa.search import exact_search
+
+        t = time.perf_counter()
+        limit = variant.settings.time_limit or CERTIFIED_SECONDS
+        exact = exact_search(
+            problem, mission, table, semantics, replace(variant.settings, time_limit=limit)
+        )
+        reference = [c.vector for c in exact.front if c.vector is not None]
+        complete = bool(exact.certificate and exact.certificate["complete"])
+        used = "certified" if complete else "certified (incomplete)"
+        emit("/timing", {"stage": "reference", "seconds": time.perf_counter() - t})
     if used == "best-known":  # what earlier runs found, if any
         from runner.best_known import read_best_known
 
         known = read_best_known(Path(variant.best_known or ""))
         reference = known[0] if known else None
-    elif variant.reference not in (None, "exact", "exact-or-best-known"):
+    elif variant.reference not in (None, "exact", "exact-or-best-known", "certified"):
         from runner.front_file import read_front
 
         reference = read_front(variant.reference)
@@ -175,6 +188,11 @@ def pipeline(variant: Variant, emit: Emit) -> None:
             quality=judged,
             parts=[{"robots": r, "instances": i} for r, i in result.parts],
             recombined=result.recombined,
+            **(
+                {"certificate": {k: v for k, v in result.certificate.items() if v is not None}}
+                if result.certificate
+                else {}
+            ),
         ),
     )
     emit("/timing", {"stage": "plans", "seconds": time.perf_counter() - t})

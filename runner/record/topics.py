@@ -426,8 +426,26 @@ _TOPIC_SCHEMAS: dict[str, tuple[str, dict[str, Any]]] = {
                     "items": _object({"robots": _COUNT, "instances": _COUNT}),
                 },
                 "recombined": _COUNT,
+                # the exact strategy's (kanoa.search.exact_search): what it proved
+                "certificate": _object(
+                    {
+                        "complete": _BOOL,
+                        "proven": _COUNT,
+                        "points": _COUNT,
+                        "solves": _COUNT,
+                        "stopped": _STR,
+                    },
+                    optional=("stopped",),
+                ),
             },
-            optional=("evaluations", "interrupted", "quality", "parts", "recombined"),
+            optional=(
+                "evaluations",
+                "interrupted",
+                "quality",
+                "parts",
+                "recombined",
+                "certificate",
+            ),
         ),
     ),
     # search.relax: no plan met the constraints; what was relaxed (kanoa/relax.py) and the

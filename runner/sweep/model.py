@@ -87,7 +87,7 @@ MAX_REPEATS = 1000
 
 
 # what a sweep's `reference:` may name besides a front file
-REFERENCE_KINDS = ("exact", "best-known", "exact-or-best-known")
+REFERENCE_KINDS = ("exact", "best-known", "exact-or-best-known", "certified")
 
 
 @dataclass(frozen=True)
@@ -105,7 +105,8 @@ class Variant:
     problem_file: str  # the base problem file as opened
     description: str | None = field(default=None, compare=False)
     # the front the result is scored against: "exact" (enumerated first), "best-known" (every
-    # front recorded for the problem, runner/best_known.py), "exact-or-best-known" or a file
+    # front recorded for the problem, runner/best_known.py), "exact-or-best-known",
+    # "certified" (the exact strategy first, kanoa/certified.py) or a file
     reference: str | None = field(default=None, compare=False)
     best_known: str | None = field(default=None, compare=False)  # its file, set by the runner
 

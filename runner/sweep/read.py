@@ -252,8 +252,9 @@ def _reference(doc: _Doc, spec: Mapping[str, Any], where: YamlPath, folder: Path
     """`reference: exact` (the front enumerated before the search, kanoa/exhaustive.py),
     `best-known` (every front recorded for the same problem, runner/best_known.py),
     `exact-or-best-known` (exact where the enumeration is within its limit, else best-known:
-    for families whose small members can be enumerated) or a front file relative to the
-    sweep file (read here: its defects before any work)."""
+    for families whose small members can be enumerated), `certified` (the exact strategy's
+    front first, kanoa/certified.py, within the variant's search time limit or 300 s) or a
+    front file relative to the sweep file (read here: its defects before any work)."""
     if "reference" not in spec:
         return None
     here = (*where, "reference")
