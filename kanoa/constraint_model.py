@@ -30,6 +30,7 @@ order: neither is modelled (`NotModelled`, one line).
 from __future__ import annotations
 
 import math
+import threading
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from itertools import pairwise
@@ -77,6 +78,25 @@ class Outcome:
     def proven(self) -> bool:
         """The solve finished: optimal, or infeasible."""
         return self.status in ("optimal", "infeasible")
+
+
+def _interruptible(solver: cp_model.CpSolver, model: cp_model.CpModel) -> Any:
+    """`solver.solve(model)` that Ctrl-C stops: CP-SAT would otherwise take the signal itself
+    and end its search quietly (the caller never hears of it), or, told not to, keep Python
+    from seeing it until the solve ends. So the solve runs in a thread, the main thread waits,
+    and on KeyboardInterrupt the search is stopped and the interrupt goes on."""
+    solver.parameters.catch_sigint_signal = False
+    done: list[Any] = []
+    worker = threading.Thread(target=lambda: done.append(solver.solve(model)), daemon=True)
+    worker.start()
+    try:
+        while worker.is_alive():
+            worker.join(0.05)
+    except KeyboardInterrupt:
+        solver.stop_search()
+        worker.join()
+        raise
+    return done[0]
 
 
 def modelled(problem: Problem, semantics: Semantics) -> None:
@@ -376,7 +396,7 @@ class ConstraintModel:
             solver.parameters.cp_model_probing_level = 0  # presolve 30 s -> 3 s on floors
         for key, value in self.parameters.items():
             setattr(solver.parameters, key, value)
-        status = solver.solve(model)
+        status = _interruptible(solver, model)
         name = solver.status_name(status)
         seconds = solver.wall_time
         if name in ("OPTIMAL", "FEASIBLE"):

@@ -76,11 +76,12 @@ from kanoa.world import Distances
 STRATEGIES = ("direct", "pool", "exact")
 
 
-ANCHOR_ORDERS = (("idle", "failure", "travel"), ("idle", "travel", "failure"))
-# CP-SAT's deterministic time (one worker, so that a replay repeats the anchors): on floor6
-# least idle took 0.19 of it, 1.9 s of the clock
-ANCHOR_SECONDS_PER_INSTANCE = 0.25
-ANCHOR_MAX_SECONDS = 8.0
+ANCHOR_ORDERS = (("idle", "failure", "travel"),)
+# CP-SAT's deterministic time (one worker, so that a replay repeats the anchors): floor6's
+# three solves took 0.17, 0.18 and 0.23 of it (1.7-3.1 s of the clock, busy), the hospital's
+# about 0.06 each
+ANCHOR_SECONDS_PER_INSTANCE = 0.1
+ANCHOR_MAX_SECONDS = 4.0
 # beyond this many instances CP-SAT did not better a search's least idle within seconds
 # (floor24, 64 instances: not in 30 s from idle 1), and building its model costs seconds
 ANCHOR_MAX_INSTANCES = 48
@@ -598,13 +599,13 @@ def anchor_model(target: PlanSearch, settings: Settings) -> ConstraintModel | No
 def offer_anchors(
     algorithm: Any, target: PlanSearch, improver: FrontImprover, model: Any, seconds: float
 ) -> int:
-    """Anchors: the constraint model's lexicographic minima with idle first (then failure,
-    then travel; then travel, then failure), each hinted with the front's least-idle plan and
-    solved within half of `seconds` of CP-SAT's deterministic time, offered to the
-    population (the polish then explores around them). Least failure and least travel the
-    search finds by itself; least idle is a matter of timing (partners of a joint task
-    arriving together when the earlier one has something worth doing first) that is several
-    moves from any plan it holds. Returns how many plans it offered."""
+    """Anchors: the constraint model's lexicographic minimum with idle first (then failure,
+    then travel), hinted with the front's least-idle plan and solved within `seconds` of
+    CP-SAT's deterministic time, offered to the population (the polish then explores around
+    them). Least failure and least travel the search finds by itself; least idle is a matter
+    of timing (partners of a joint task arriving together when the earlier one has something
+    worth doing first) that is several moves from any plan it holds. Returns how many plans
+    it offered."""
     front = sorted(
         (c for c in pareto_front(target.archive) if c.vector is not None),
         key=lambda c: c.vector[1],  # type: ignore[index]

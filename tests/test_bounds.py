@@ -12,6 +12,7 @@ import pytest
 from conftest import PROBLEMS
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
+from lone_robot import lone
 from strategies import small_problems, trade_off_problems
 
 from kanoa.allocate import count_allocations
@@ -292,32 +293,6 @@ def test_a_gap_from_its_bound() -> None:
 
 # ---- faults of kanoa/bounds.py found on the way
 
-LONE = """ProblemSpecification {
-WorldModel:
-    a : (x 0.0 y 0.0)
-    b : (x 0.0 y 1.0)
-    c : (x 0.0 y 2.0)
-    a to b, distance DISTANCE
-    b to c, distance DISTANCE
-    a to c, distance 5.0
-    c to b, distance 5.0
-TasksModel:
-    t : 1 robots needed
-RobotsModel:
-  robots:
-    r1: at initial location a has velocity 1.0
-        can do (t - time required: 1.0, success probability: 0.9)
-Mission:
-    m1: atomic task t at b
-    m2: atomic task t at c
-    time available: 50
-    MINIMUM
-}"""
-
-
-def _lone(distance: str = "3.0", minimum: str = "") -> Problem:
-    return parse(LONE.replace("DISTANCE", distance).replace("MINIMUM", minimum), "lone.mydsl")
-
 
 # the model rounds each hop to 1e-6 travel units: its travel bound less half a unit per
 # assignment, and the plan's travel unrounded (2 x 0.1000006 once counted 0.200002, above the
@@ -325,7 +300,7 @@ def _lone(distance: str = "3.0", minimum: str = "") -> Problem:
 @pytest.mark.parametrize("distance", ["0.1000006", "0.1000004"])
 def test_seven_decimal_distances_keep_the_travel_bound_proven(distance: str) -> None:
     """r1 goes a -> b -> c (the only plan with less travel than 10): travel 2 x distance."""
-    p = _lone(distance)
+    p = lone(distance)
     mission, table = _setup(p)
     least = _least([pt.vector for pt in exact_front(p, mission, table, KANOA).points])
     assert least["travel"] == pytest.approx(2 * float(distance), abs=1e-12)
@@ -339,7 +314,7 @@ def test_seven_decimal_distances_keep_the_travel_bound_proven(distance: str) -> 
 def test_a_minimum_success_no_plan_meets_has_no_ideal_point() -> None:
     """The only plans succeed with 0.81 < 0.8100000002: no plan (tests/test_certified.py's
     test_a_minimum_success), so no bound to give."""
-    p = _lone(minimum="minimum success probability: 0.8100000002")
+    p = lone(minimum="minimum success probability: 0.8100000002")
     mission, table = _setup(p)
     assert exact_front(p, mission, table, KANOA).points == ()
     with pytest.raises(ValueError, match="the problem has no plan"):

@@ -14,6 +14,7 @@ import pytest
 from conftest import PROBLEMS
 from hypothesis import HealthCheck, assume, event, given, settings
 from hypothesis import strategies as st
+from lone_robot import lone
 from plan_rules import plan_violations
 from strategies import small_problems, trade_off_problems
 from test_exhaustive import _same, brute_force
@@ -359,35 +360,7 @@ def test_the_movers_run_ends_in_a_proof(hospital_file) -> None:
     _proven_as_solved(model, front, MOVERS_FRONT)
 
 
-# ---- known faults of kanoa/certified.py and kanoa/constraint_model.py (strict: fixing one
-# turns its test red, and the mark is then to go)
-
-LONE = """ProblemSpecification {
-WorldModel:
-    a : (x 0.0 y 0.0)
-    b : (x 0.0 y 1.0)
-    c : (x 0.0 y 2.0)
-    a to b, distance DISTANCE
-    b to c, distance DISTANCE
-    a to c, distance 5.0
-    c to b, distance 5.0
-TasksModel:
-    t : 1 robots needed
-RobotsModel:
-  robots:
-    r1: at initial location a has velocity 1.0
-        can do (t - time required: 1.0, success probability: 0.9)
-Mission:
-    m1: atomic task t at b
-    m2: atomic task t at c
-    time available: 50
-    MINIMUM
-}"""
-
-
-def _lone(distance: str = "3.0", minimum: str = "") -> Problem:
-    text = LONE.replace("DISTANCE", distance).replace("MINIMUM", minimum)
-    return parse(text, "lone.mydsl")
+# ---- faults of kanoa/certified.py and kanoa/constraint_model.py found on the way
 
 
 def _stop_at_a_repeat(front: list):
@@ -414,7 +387,7 @@ def _stop_at_a_repeat(front: list):
 def test_fractional_distances(distance: str) -> None:
     """Given distances are whole in the model's travel units up to six decimals and rounded
     beyond; the front is m1 then m2 (travel twice the distance), once."""
-    p = _lone(distance)
+    p = lone(distance)
     mission, table = _setup(p)
     seen: list = []
     front = certified_front(
@@ -437,7 +410,7 @@ def test_fractional_distances(distance: str) -> None:
 def test_a_minimum_success(minimum: str) -> None:
     """The only plans succeed with 0.81: the front is theirs at a minimum of 0.81, empty
     above it."""
-    p = _lone(minimum=f"minimum success probability: {minimum}")
+    p = lone(minimum=f"minimum success probability: {minimum}")
     mission, table = _setup(p)
     front = certified_front(p, mission, table, KANOA, workers=1)
     exact = exact_front(p, mission, table, KANOA)

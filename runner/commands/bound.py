@@ -60,7 +60,7 @@ def bound_command(
         return 2
     console.print(_table(ideal, points, gaps))
     for name, gap in gaps.items():
-        console.print(f"{NAMES[name]}: {gap}", markup=False)
+        console.print(f"{NAMES[name]}: {gap}", markup=False, soft_wrap=True)
     target = Path(out) if out else Path("results") / "bound" / f"{problem.name}.json"
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
@@ -78,7 +78,7 @@ def bound_command(
         ),
     }
     write_text(target, json.dumps(content, indent=2) + "\n")
-    console.print(f"written to {target}", markup=False)
+    console.print(f"written to {target}", markup=False, soft_wrap=True)
     return 0
 
 
