@@ -80,8 +80,8 @@ ANCHOR_ORDERS = (("idle", "failure", "travel"),)
 # CP-SAT's deterministic time (one worker, so that a replay repeats the anchors): floor6's
 # three solves took 0.17, 0.18 and 0.23 of it (1.7-3.1 s of the clock, busy), the hospital's
 # about 0.06 each
-ANCHOR_SECONDS_PER_INSTANCE = 0.1
-ANCHOR_MAX_SECONDS = 4.0
+ANCHOR_SECONDS_PER_INSTANCE = 0.25
+ANCHOR_MAX_SECONDS = 8.0
 # beyond this many instances CP-SAT did not better a search's least idle within seconds
 # (floor24, 64 instances: not in 30 s from idle 1), and building its model costs seconds
 ANCHOR_MAX_INSTANCES = 48
