@@ -85,6 +85,9 @@ ANCHOR_MAX_SECONDS = 8.0
 # beyond this many instances CP-SAT did not better a search's least idle within seconds
 # (floor24, 64 instances: not in 30 s from idle 1), and building its model costs seconds
 ANCHOR_MAX_INSTANCES = 48
+# below this the search's polish reached the exact front on every problem of the tests and
+# sweeps (the hospital, 14 instances, for every seed), and an anchor only cost time
+ANCHOR_MIN_INSTANCES = 16
 POLISH_BUDGET = 400  # neighbours a polish (Pareto local search) scores, per instance
 
 
@@ -574,11 +577,16 @@ def polish_front(
 
 
 def anchor_seconds(mission: Mission) -> float:
-    """The anchors' time in a search, sized from the mission (0: none)."""
+    """The anchors' time in a search, sized from the mission (0: none). None where no robot
+    can ever wait (no joint instance, no ordered task, no window: every plan has idle 0),
+    nor outside ANCHOR_MIN_INSTANCES..ANCHOR_MAX_INSTANCES."""
     n = len(mission.instances)
-    if n > ANCHOR_MAX_INSTANCES:
+    if not ANCHOR_MIN_INSTANCES <= n <= ANCHOR_MAX_INSTANCES:
         return 0.0
-    return min(ANCHOR_MAX_SECONDS, ANCHOR_SECONDS_PER_INSTANCE * n)
+    waits = any(
+        i.joint or i.window is not None or mission.predecessors[i.id] for i in mission.instances
+    )
+    return min(ANCHOR_MAX_SECONDS, ANCHOR_SECONDS_PER_INSTANCE * n) if waits else 0.0
 
 
 def anchor_model(target: PlanSearch, settings: Settings) -> ConstraintModel | None:
