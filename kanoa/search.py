@@ -115,7 +115,7 @@ class Settings:
     # direct: the greedy constructions in the first population (off: all of it random, to
     # see what the search does on its own)
     greedy_seeds: bool = True
-    # direct: seconds of the constraint model's anchors (`offer_anchors`): None sizes them
+    # direct: CP-SAT's deterministic time for the anchors (`offer_anchors`): None sizes it
     # from the mission (`anchor_seconds`), 0 turns them off
     anchors: float | None = None
 
@@ -577,9 +577,9 @@ def polish_front(
 
 
 def anchor_seconds(mission: Mission) -> float:
-    """The anchors' time in a search, sized from the mission (0: none). None where no robot
-    can ever wait (no joint instance, no ordered task, no window: every plan has idle 0),
-    nor outside ANCHOR_MIN_INSTANCES..ANCHOR_MAX_INSTANCES."""
+    """The anchors' deterministic time in a search, sized from the mission; 0 (none) where no
+    robot can ever wait (no joint instance, no ordered task, no window: every plan has idle
+    0), and outside ANCHOR_MIN_INSTANCES..ANCHOR_MAX_INSTANCES."""
     n = len(mission.instances)
     if not ANCHOR_MIN_INSTANCES <= n <= ANCHOR_MAX_INSTANCES:
         return 0.0
@@ -590,13 +590,20 @@ def anchor_seconds(mission: Mission) -> float:
 
 
 def anchor_model(target: PlanSearch, settings: Settings) -> ConstraintModel | None:
-    """The constraint model of a search's anchors, if it has any."""
+    """The constraint model of a search's anchors, if it has any: by default only on a
+    connected mission (one independent part), where the search is blind to low idle; a
+    mission of several parts has its parts' fronts recombined exactly instead."""
     if not isinstance(target.encoding, DirectEncoding) or not settings.local_search:
         return None
     if target.semantics.predecessor_clock:
         return None
     if settings.anchors == 0 or (settings.anchors is None and not anchor_seconds(target.mission)):
         return None
+    parts = [
+        p for p in independent_parts(target.kanoa, target.mission, target.rules) if p.instances
+    ]
+    if settings.anchors is None and len(parts) > 1:
+        return None  # parts apart: the search recombines their fronts (recombine_parts)
     try:
         model = ConstraintModel(target.kanoa, target.mission, target.distances, target.semantics)
     except NotModelled:
@@ -610,7 +617,7 @@ def offer_anchors(
     """Anchors: the constraint model's lexicographic minimum with idle first (then failure,
     then travel), hinted with the front's least-idle plan and solved within `seconds` of
     CP-SAT's deterministic time, offered to the population (the polish then explores around
-    them). Least failure and least travel the search finds by itself; least idle is a matter
+    it). Least failure and least travel the search finds by itself; least idle is a matter
     of timing (partners of a joint task arriving together when the earlier one has something
     worth doing first) that is several moves from any plan it holds. Returns how many plans
     it offered."""
@@ -685,7 +692,7 @@ def _run(
                 settings.time_limit is not None
                 and time.perf_counter() - start > settings.time_limit
             )
-            # once, with the first polish: the constraint model's plans of least idle
+            # once, with the first polish: the constraint model's plan of least idle
             if (last or stood) and anchor_time > 0 and not anchored and not late:
                 anchored = True
                 offer_anchors(algorithm, target, improver, anchorer, anchor_time)
