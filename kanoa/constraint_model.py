@@ -32,7 +32,7 @@ from __future__ import annotations
 import math
 import threading
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from itertools import pairwise
 from typing import Any
 
@@ -341,11 +341,7 @@ class ConstraintModel:
             m.add(self.failure <= math.floor(allowed + self.assignments / 2))
         self.cuts = 0
         # CP-SAT parameters of every solve
-        self.parameters: dict[str, Any] = {
-            # OR-Tools 9.15.6755's presolve (ProcessSetPPC) removed a satisfiable exclusion as
-            # infeasible on a three-job problem (tests/test_certified.py); this skips that step
-            "presolve_inclusion_work_limit": 0,
-        }
+        self.parameters: dict[str, Any] = {}
 
     def objective(self, name: str) -> Any:
         return {"failure": self.failure, "idle": self.idle, "travel": self.travel}[name]
@@ -385,6 +381,25 @@ class ConstraintModel:
         model.minimize(self.objective(objective))
         if hint is not None:
             self._hint(model, hint)
+        outcome = self._run(model, time_limit, work_limit, workers, {})
+        if outcome.status != "infeasible":
+            return outcome
+        # OR-Tools 9.15.6755's presolve (ProcessSetPPC) declared a satisfiable exclusion
+        # infeasible on a three-job problem (tests/test_certified.py): an infeasibility is
+        # confirmed without that step (which, on every solve, made floor6's proof slower)
+        again = self._run(
+            model, time_limit, work_limit, workers, {"presolve_inclusion_work_limit": 0}
+        )
+        return replace(again, seconds=outcome.seconds + again.seconds)
+
+    def _run(
+        self,
+        model: cp_model.CpModel,
+        time_limit: float | None,
+        work_limit: float | None,
+        workers: int,
+        extra: Mapping[str, Any],
+    ) -> Outcome:
         solver = cp_model.CpSolver()
         solver.parameters.num_workers = max(1, workers)
         if time_limit is not None:
@@ -394,7 +409,7 @@ class ConstraintModel:
             solver.parameters.max_deterministic_time = max(0.01, work_limit)
         if len(self.instances) >= 64:
             solver.parameters.cp_model_probing_level = 0  # presolve 30 s -> 3 s on floors
-        for key, value in self.parameters.items():
+        for key, value in {**self.parameters, **extra}.items():
             setattr(solver.parameters, key, value)
         status = _interruptible(solver, model)
         name = solver.status_name(status)

@@ -22,6 +22,7 @@ from kanoa.orders import random_orders
 from kanoa.semantics import KANOA, make_job
 from kanoa.world import distances, needed_pairs
 from runner.bench.backends import backends
+from runner.bench.certified import certified_fronts
 from runner.bench.models import cluster_scaling
 from runner.bench.recovery import recovery_models, recovery_search
 from runner.bench.scale import growing_missions, memetic_step, parts_together
@@ -131,6 +132,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     console.print(copies_search(p, targets))
     console.print(exact_fronts(p, targets))
     console.print(copies_fronts(p, targets))
+    console.print(certified_fronts(targets))
     console.print(growing_missions())
     console.print(memetic_step())
     console.print(parts_together())

@@ -1,0 +1,76 @@
+"""The bench's table of certified fronts: the exact strategy (kanoa/certified.py) on the
+hospital and floor6, against the exhaustive strategy's and the committed exact front, and the
+search's anchors on floor6, with and without them in the same run."""
+
+from __future__ import annotations
+
+import time
+
+from rich.table import Table
+
+from kanoa.certified import certified_front
+from kanoa.exhaustive import exact_front
+from kanoa.instances import expand_mission
+from kanoa.language import parse_file
+from kanoa.quality import quality, same_point
+from kanoa.search import Settings, search
+from kanoa.semantics import KANOA
+from kanoa.world import distances, needed_pairs
+from runner.bench.targets import PROBLEMS, Targets
+from runner.front_file import read_front
+
+FLOOR6 = PROBLEMS.parent / "large" / "floor6.mydsl"
+FLOOR6_FRONT = PROBLEMS.parent / "large" / "floor6-front.csv"
+EXACT_TARGET_SECONDS = 600.0  # issue 31: floor6's exact front proven within 10 minutes
+
+
+def certified_fronts(targets: Targets) -> Table:
+    t = Table(
+        title="Certified fronts (--strategy exact) and the search's anchors; targets: the known "
+        "fronts, floor6 proven within 600 s",
+        title_justify="left",
+    )
+    for col in ("case", "result", "time", ""):
+        t.add_column(col, justify="right")
+    for name, path, known in (
+        ("hospital", PROBLEMS / "hospital.mydsl", None),
+        ("floor6", FLOOR6, read_front(FLOOR6_FRONT)),
+    ):
+        problem = parse_file(path)
+        mission = expand_mission(problem)
+        table = distances(problem, needed_pairs(problem, mission.sites))
+        start = time.perf_counter()
+        front = certified_front(problem, mission, table, KANOA)
+        seconds = time.perf_counter() - start
+        if known is None:
+            known = [p.vector for p in exact_front(problem, mission, table, KANOA).points]
+        found = [p.vector for p in front.points]
+        same = len(found) == len(known) and all(any(same_point(a, b) for b in known) for a in found)
+        met = front.complete and same and seconds <= EXACT_TARGET_SECONDS
+        t.add_row(
+            f"{name} exact",
+            f"{len(found)} points, complete {front.complete}, {front.solves} solves",
+            f"{seconds:.1f} s",
+            targets.mark(f"certified front of {name}", met),
+        )
+    problem = parse_file(FLOOR6)
+    mission = expand_mission(problem)
+    table = distances(problem, needed_pairs(problem, mission.sites))
+    reference = read_front(FLOOR6_FRONT)
+    for seed in (1, 2, 3):
+        cells = []
+        for anchors in (None, 0):
+            start = time.perf_counter()
+            result = search(problem, mission, table, KANOA, Settings(seed=seed, anchors=anchors))
+            seconds = time.perf_counter() - start
+            q = quality([c.vector for c in result.front if c.vector is not None], reference)
+            cells.append((q, seconds))
+        (q1, s1), (q0, s0) = cells
+        t.add_row(
+            f"floor6 search s{seed}",
+            f"hv/ref {q1.hypervolume_ratio:.3f} ({q1.exact_points}/{len(reference)}) with "
+            f"anchors, {q0.hypervolume_ratio:.3f} ({q0.exact_points}) without",
+            f"{s1:.1f} s / {s0:.1f} s ({s1 / s0:.1f}x)",
+            "",
+        )
+    return t
