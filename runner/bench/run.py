@@ -145,7 +145,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def _verdict(console: Console, targets: Targets) -> int:
     if targets.missed:
-        console.print(f"targets missed: {'; '.join(targets.missed)}", markup=False)
+        console.print(f"targets missed: {'; '.join(targets.missed)}", markup=False, soft_wrap=True)
         return 1
     console.print("every target met", markup=False)
     return 0
