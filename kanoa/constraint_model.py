@@ -342,6 +342,9 @@ class ConstraintModel:
         self.cuts = 0
         # CP-SAT parameters of every solve
         self.parameters: dict[str, Any] = {}
+        # stop(): from another thread, the solve under way ends and no other starts
+        self.stopped = False
+        self.solver: cp_model.CpSolver | None = None
 
     def objective(self, name: str) -> Any:
         return {"failure": self.failure, "idle": self.idle, "travel": self.travel}[name]
@@ -400,7 +403,10 @@ class ConstraintModel:
         workers: int,
         extra: Mapping[str, Any],
     ) -> Outcome:
+        if self.stopped:
+            return Outcome("unknown", None, None, 0.0)
         solver = cp_model.CpSolver()
+        self.solver = solver
         solver.parameters.num_workers = max(1, workers)
         if time_limit is not None:
             solver.parameters.max_time_in_seconds = max(0.01, time_limit)
@@ -411,6 +417,8 @@ class ConstraintModel:
             solver.parameters.cp_model_probing_level = 0  # presolve 30 s -> 3 s on floors
         for key, value in {**self.parameters, **extra}.items():
             setattr(solver.parameters, key, value)
+        if self.stopped:  # stopped while this solve was being set up
+            return Outcome("unknown", None, None, 0.0)
         status = _interruptible(solver, model)
         name = solver.status_name(status)
         seconds = solver.wall_time
@@ -425,6 +433,14 @@ class ConstraintModel:
         if name == "MODEL_INVALID":
             raise AssertionError(f"invalid constraint model: {model.validate()}")
         return Outcome("unknown", None, None, seconds)
+
+    def stop(self) -> None:
+        """End the solve under way (one in another thread, say) and refuse new ones: each
+        then returns status "unknown" with nothing found."""
+        self.stopped = True
+        solver = self.solver
+        if solver is not None:
+            solver.stop_search()
 
     def _solution(self, solver: cp_model.CpSolver) -> Solution:
         alloc = []

@@ -39,8 +39,9 @@ from pymoo.operators.repair.rounding import RoundingRepair
 from pymoo.operators.sampling.rnd import IntegerRandomSampling
 
 from kanoa.allocate import Allocation, allocation_rules, allocations
+from kanoa.anchors import Beside, anchor_seconds, model_plans
 from kanoa.candidacy import reachable_rules
-from kanoa.certified import CertifiedPoint, certified_front, lexicographic_minimum
+from kanoa.certified import CertifiedPoint, certified_front
 from kanoa.combine import Point, combine
 from kanoa.combine import non_dominated as non_dominated_points
 from kanoa.constraint_model import ConstraintModel, NotModelled
@@ -76,18 +77,6 @@ from kanoa.world import Distances
 STRATEGIES = ("direct", "pool", "exact")
 
 
-ANCHOR_ORDERS = (("idle", "failure", "travel"),)
-# CP-SAT's deterministic time (one worker, so that a replay repeats the anchors): floor6's
-# three solves took 0.17, 0.18 and 0.23 of it (1.7-3.1 s of the clock, busy), the hospital's
-# about 0.06 each
-ANCHOR_SECONDS_PER_INSTANCE = 0.25
-ANCHOR_MAX_SECONDS = 8.0
-# beyond this many instances CP-SAT did not better a search's least idle within seconds
-# (floor24, 64 instances: not in 30 s from idle 1), and building its model costs seconds
-ANCHOR_MAX_INSTANCES = 48
-# below this the search's polish reached the exact front on every problem of the tests and
-# sweeps (the hospital, 14 instances, for every seed), and an anchor only cost time
-ANCHOR_MIN_INSTANCES = 16
 POLISH_BUDGET = 400  # neighbours a polish (Pareto local search) scores, per instance
 
 
@@ -115,8 +104,8 @@ class Settings:
     # direct: the greedy constructions in the first population (off: all of it random, to
     # see what the search does on its own)
     greedy_seeds: bool = True
-    # direct: CP-SAT's deterministic time for the anchors (`offer_anchors`): None sizes it
-    # from the mission (`anchor_seconds`), 0 turns them off
+    # direct: CP-SAT's deterministic time for the anchor and again for the boxes
+    # (kanoa/anchors.py): None sizes it from the mission (`anchor_seconds`), 0 turns them off
     anchors: float | None = None
 
 
@@ -576,19 +565,6 @@ def polish_front(
     return len(after - before)
 
 
-def anchor_seconds(mission: Mission) -> float:
-    """The anchors' deterministic time in a search, sized from the mission; 0 (none) where no
-    robot can ever wait (no joint instance, no ordered task, no window: every plan has idle
-    0), and outside ANCHOR_MIN_INSTANCES..ANCHOR_MAX_INSTANCES."""
-    n = len(mission.instances)
-    if not ANCHOR_MIN_INSTANCES <= n <= ANCHOR_MAX_INSTANCES:
-        return 0.0
-    waits = any(
-        i.joint or i.window is not None or mission.predecessors[i.id] for i in mission.instances
-    )
-    return min(ANCHOR_MAX_SECONDS, ANCHOR_SECONDS_PER_INSTANCE * n) if waits else 0.0
-
-
 def anchor_model(target: PlanSearch, settings: Settings) -> ConstraintModel | None:
     """The constraint model of a search's anchors, if it has any: by default only on a
     connected mission (one independent part), where the search is blind to low idle; a
@@ -611,31 +587,18 @@ def anchor_model(target: PlanSearch, settings: Settings) -> ConstraintModel | No
     return model
 
 
-def offer_anchors(
-    algorithm: Any, target: PlanSearch, improver: FrontImprover, model: Any, seconds: float
-) -> int:
-    """Anchors: the constraint model's lexicographic minimum with idle first (then failure,
-    then travel), hinted with the front's least-idle plan and solved within `seconds` of
-    CP-SAT's deterministic time, offered to the population (the polish then explores around
-    it). Least failure and least travel the search finds by itself; least idle is a matter
-    of timing (partners of a joint task arriving together when the earlier one has something
-    worth doing first) that is several moves from any plan it holds. Returns how many plans
-    it offered."""
-    front = sorted(
-        (c for c in pareto_front(target.archive) if c.vector is not None),
-        key=lambda c: c.vector[1],  # type: ignore[index]
-    )
-    hint = model.hint_of(front[0].allocation, front[0].orders) if front else None
-    plans = []
-    for order in ANCHOR_ORDERS:
-        found, _, _, _ = lexicographic_minimum(
-            model, order, work_limit=seconds / len(ANCHOR_ORDERS), hint=hint
-        )
-        if found is not None:
-            plans.append((found.allocation, found.orders))
-            hint = found
-    fresh = [p for p in dict.fromkeys(plans) if p not in target.seen]
-    return _offer(algorithm, target, improver, fresh, improve=False)
+def _model_plans(
+    target: PlanSearch, model: ConstraintModel, seconds: float
+) -> Beside[list[tuple[Allocation, Orders]]]:
+    """The anchor and the boxes around the front (kanoa/anchors.py), solving in a thread."""
+    known = [model.hint_of(c.allocation, c.orders) for c in pareto_front(target.archive)]
+    return Beside(model, model_plans, model, known, seconds, seconds)
+
+
+def _fresh(
+    target: PlanSearch, plans: Sequence[tuple[Allocation, Orders]]
+) -> list[tuple[Allocation, Orders]]:
+    return [p for p in dict.fromkeys(plans) if p not in target.seen]
 
 
 def _run(
@@ -668,7 +631,10 @@ def _run(
         if settings.anchors is not None
         else anchor_seconds(mission)
     )
-    anchored = False
+    # the constraint model's plans (kanoa/anchors.py), solved beside the generations: started
+    # after the early polish, around the front it left, and offered before the last polish
+    modelled: Beside[list[tuple[Allocation, Orders]]] | None = None
+    offered = anchor_time <= 0
     previous: list[tuple[float, float, float]] = []  # the last generation's front
     rng = random.Random(settings.seed)  # the same moves again when a run is replayed
     improver = FrontImprover(target.kanoa, mission, distances, target.semantics)
@@ -692,10 +658,13 @@ def _run(
                 settings.time_limit is not None
                 and time.perf_counter() - start > settings.time_limit
             )
-            # once, with the first polish: the constraint model's plan of least idle
-            if (last or stood) and anchor_time > 0 and not anchored and not late:
-                anchored = True
-                offer_anchors(algorithm, target, improver, anchorer, anchor_time)
+            if last and not late and not offered and anchorer is not None:
+                offered = True
+                if modelled is None:  # the front never stood: solved now
+                    modelled = _model_plans(target, anchorer, anchor_time)
+                _offer(
+                    algorithm, target, improver, _fresh(target, modelled.result()), improve=False
+                )
                 front = pareto_front(target.archive)
             # before stopping, the front to a local optimum; if that moved it and more
             # polishes are allowed (Settings.polishes), the generations go on
@@ -712,6 +681,8 @@ def _run(
                 first_polished = True
                 if polish_front(algorithm, target, improver, rng, polished):
                     front = pareto_front(target.archive)
+                if not offered and anchorer is not None:
+                    modelled = _model_plans(target, anchorer, anchor_time)
             best = front[0].vector if front else None
             ref = evaluated_reference(target.archive)
             stats.append(
@@ -734,6 +705,9 @@ def _run(
                 break
     except KeyboardInterrupt:
         interrupted = True
+    finally:
+        if modelled is not None:
+            modelled.stop()
     front = pareto_front(target.archive)
     ref = evaluated_reference(target.archive)
     return SearchResult(

@@ -529,25 +529,27 @@ def test_the_local_search_gives_the_same_candidates_again() -> None:
 
 
 FLOOR6 = PROBLEMS.parent / "large" / "floor6.mydsl"
-FLOOR6_IDLE_0 = (0.317355335704551, 0.0, 74.0)  # on its exact front (sweeps/large/floor6-front.csv)
 
 
-def test_the_anchors_reach_the_least_idle_point_of_a_connected_floor() -> None:
+def test_the_default_search_finds_the_exact_front_of_a_connected_floor() -> None:
     """The default search on floor6 never went below idle 5 (4 of the 7 exact points, every
-    seed); the constraint model's anchors (kanoa.search.offer_anchors) bring the idle-0 point,
-    and they repeat exactly: CP-SAT runs on one worker within deterministic time."""
+    seed); with the constraint model's anchor and boxes (kanoa/anchors.py) it finds all 7
+    (sweeps/large/floor6-front.csv, proven complete), and they repeat exactly: CP-SAT runs on
+    one worker within deterministic time."""
+    from kanoa.anchors import ANCHOR_ORDER
     from kanoa.certified import lexicographic_minimum
     from kanoa.constraint_model import ConstraintModel
-    from kanoa.search import ANCHOR_ORDERS
+    from runner.front_file import read_front
 
     problem = parse_file(FLOOR6)
     mission = expand_mission(problem)
     table = distances(problem, needed_pairs(problem, mission.sites))
     result = search(problem, mission, table, KANOA, Settings(seed=1))
-    vectors = [c.vector for c in result.front]
-    assert any(
-        abs(v[0] - FLOOR6_IDLE_0[0]) < 1e-9 and v[1:] == FLOOR6_IDLE_0[1:] for v in vectors
-    ), vectors
+    vectors = sorted(c.vector for c in result.front)
+    exact = sorted(read_front(FLOOR6.with_name("floor6-front.csv")))
+    assert len(vectors) == len(exact) == 7, vectors
+    for got, want in zip(vectors, exact, strict=True):
+        assert all(abs(g - w) < 1e-9 for g, w in zip(got, want, strict=True)), (got, want)
     model = ConstraintModel(problem, mission, table, KANOA)
-    runs = [lexicographic_minimum(model, ANCHOR_ORDERS[0], work_limit=0.6)[0] for _ in range(2)]
+    runs = [lexicographic_minimum(model, ANCHOR_ORDER, work_limit=0.6)[0] for _ in range(2)]
     assert runs[0] is not None and runs[0] == runs[1]

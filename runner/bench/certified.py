@@ -1,6 +1,6 @@
 """The bench's table of certified fronts: the exact strategy (kanoa/certified.py) on the
 hospital and floor6, against the exhaustive strategy's and the committed exact front, and the
-search's anchors on floor6, with and without them in the same run."""
+search's anchor and boxes (kanoa/anchors.py) on floor6, with and without them in the same run."""
 
 from __future__ import annotations
 
@@ -22,12 +22,16 @@ from runner.front_file import read_front
 FLOOR6 = PROBLEMS.parent / "large" / "floor6.mydsl"
 FLOOR6_FRONT = PROBLEMS.parent / "large" / "floor6-front.csv"
 EXACT_TARGET_SECONDS = 600.0  # issue 31: floor6's exact front proven within 10 minutes
+# issue 31: the default solve finds floor6's exact front within 15 s of wall time; the search
+# alone is measured here (imports and writing took 3-4 s more)
+SEARCH_TARGET_SECONDS = 11.0
 
 
 def certified_fronts(targets: Targets) -> Table:
     t = Table(
-        title="Certified fronts (--strategy exact) and the search's anchors; targets: the known "
-        "fronts, floor6 proven within 600 s",
+        title="Certified fronts (--strategy exact) and the search's anchors and boxes; targets: "
+        "the known fronts, floor6 proven within 600 s, found by the search (hv/ref >= 0.999) "
+        f"within {SEARCH_TARGET_SECONDS:.0f} s",
         title_justify="left",
     )
     for col in ("case", "result", "time", ""):
@@ -71,6 +75,9 @@ def certified_fronts(targets: Targets) -> Table:
             f"hv/ref {q1.hypervolume_ratio:.3f} ({q1.exact_points}/{len(reference)}) with "
             f"anchors, {q0.hypervolume_ratio:.3f} ({q0.exact_points}) without",
             f"{s1:.1f} s / {s0:.1f} s ({s1 / s0:.1f}x)",
-            "",
+            targets.mark(
+                f"floor6 search s{seed}",
+                q1.hypervolume_ratio >= 0.999 and s1 <= SEARCH_TARGET_SECONDS,
+            ),
         )
     return t

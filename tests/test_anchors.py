@@ -1,0 +1,93 @@
+"""The constraint model's plans inside the search (kanoa/anchors.py): the anchor's size from
+the mission, the boxes' plans (inside their bounds, shorter than what they started from, and
+what Storm says of them), the repeat of a replay, and a solve in a thread that stop() ends.
+That the default search finds floor6's exact front with them: tests/test_search.py."""
+
+from __future__ import annotations
+
+import pytest
+from conftest import PROBLEMS
+
+from kanoa.anchors import ANCHOR_ORDER, Beside, anchor_seconds, box_solutions, model_plans
+from kanoa.certified import lexicographic_minimum
+from kanoa.constraint_model import ConstraintModel
+from kanoa.evaluate import evaluate
+from kanoa.instances import expand_mission
+from kanoa.language import parse_file
+from kanoa.semantics import KANOA
+from kanoa.world import distances, needed_pairs
+
+LARGE = PROBLEMS.parent / "large"
+
+
+def _model(name: str) -> ConstraintModel:
+    problem = parse_file(LARGE / f"{name}.mydsl")
+    mission = expand_mission(problem)
+    table = distances(problem, needed_pairs(problem, mission.sites))
+    return ConstraintModel(problem, mission, table, KANOA)
+
+
+@pytest.fixture(scope="module")
+def floor6() -> ConstraintModel:
+    return _model("floor6")
+
+
+def test_the_anchor_is_sized_from_the_mission(floor6: ConstraintModel) -> None:
+    """0.25 units per instance on floor6 (16), none below 16 instances (the hospital) or
+    where no robot can ever wait."""
+    assert anchor_seconds(floor6.mission) == pytest.approx(4.0)
+    hospital = expand_mission(parse_file(PROBLEMS / "hospital.mydsl"))
+    assert len(hospital.instances) < 16 and anchor_seconds(hospital) == 0.0
+
+
+def test_boxes_find_shorter_plans_inside_their_bounds_and_storm_agrees(
+    floor6: ConstraintModel,
+) -> None:
+    """From the least-travel plan (idle 13) and the least-idle one (idle 0) alone, the box of
+    idle <= 12 holds a plan shorter than the idle-0 one; every plan a box returns keeps its
+    bounds, is shorter than its hint, and evaluates (Storm) to the values the model gave."""
+    shortest = floor6.solve("travel", work_limit=1.0, workers=1).solution
+    least_idle, _, _, _ = lexicographic_minimum(floor6, ANCHOR_ORDER, work_limit=2.0)
+    assert shortest is not None and least_idle is not None
+    assert least_idle.values[1] < shortest.values[1]
+    known = [shortest, least_idle]
+    found = box_solutions(floor6, known, 1.6)
+    assert found, "no box found anything"
+    top = max(h.values[1] for h in known)
+    for s in found:
+        assert s.values[1] < top, s.values
+        assert s.values[2] < least_idle.values[2], s.values
+        ev = evaluate(
+            floor6.problem, floor6.mission, floor6.distances, s.allocation, s.orders, KANOA
+        )
+        assert ev.feasible, ev.reason
+        o = ev.objectives
+        # failure by the allocation's costs (a sum of rounded logs), idle and travel exactly
+        assert floor6.failure_probability(s.allocation) == pytest.approx(o.failure_probability)
+        assert floor6.values_of(o.failure_probability, o.idle, o.travel)[1:] == s.values[1:]
+
+
+def test_the_model_plans_repeat_exactly(floor6: ConstraintModel) -> None:
+    """One worker within deterministic time: a replay gets the same plans."""
+    runs = [model_plans(floor6, [], 0.5, 0.5) for _ in range(2)]
+    assert runs[0] and runs[0] == runs[1]
+
+
+def test_stop_ends_a_solve_in_a_thread_and_refuses_the_next() -> None:
+    """A proof that would take minutes, stopped at once: result() returns what the solve had
+    (nothing proven), and every later solve of the model returns at once, unknown."""
+    model = _model("floor12")
+    beside = Beside(model, model.solve, "travel", work_limit=600.0, workers=1)
+    beside.stop()
+    outcome = beside.result()
+    assert not outcome.proven, outcome
+    later = model.solve("idle", work_limit=600.0, workers=1)
+    assert later.status == "unknown" and later.solution is None and later.seconds == 0.0
+
+
+def test_a_failure_in_the_thread_is_raised_in_the_caller(floor6: ConstraintModel) -> None:
+    def broken() -> None:
+        raise ValueError("no such objective")
+
+    with pytest.raises(ValueError, match="no such objective"):
+        Beside(floor6, broken).result()
