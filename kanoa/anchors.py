@@ -7,8 +7,10 @@ holds. So the search asks the constraint model (kanoa/constraint_model.py) for:
 
 - the **anchor**: the lexicographic minimum of idle, then failure, then travel;
 - **boxes**, the epsilon-constraint method's steps without its proofs: for each gap between two
-  idle levels of the front (a < b), the least travel with idle <= b - 1, and the least travel
-  with idle <= b - 1 and failure at most that of the front's most reliable plan there.
+  idle levels of the front (a < b), the least travel (then the least idle at it) with idle
+  <= b - 1 and failure at most that of the most reliable plan there, and then at any failure.
+  The first is the one that pays: floor12's box of idle <= 7 at the front's failure gave its
+  missing point (5, 172), optimal, in 1.4 s, while at any failure 5 s gave nothing better.
 
 Each solve runs on one worker within CP-SAT's deterministic time, so a replay repeats it. They
 run in a thread beside the search (CP-SAT releases the GIL, so they take the second core),
@@ -83,40 +85,57 @@ def model_plans(
 def box_solutions(
     model: ConstraintModel, known: Sequence[Solution], seconds: float
 ) -> list[Solution]:
-    """The boxes' plans around the `known` ones, lowest gaps first, within `seconds` of
-    deterministic time in all."""
-    levels = sorted({h.values[1] for h in known})
+    """The boxes' plans around the non-dominated `known` ones, lowest gaps first, within
+    `seconds` of deterministic time in all."""
+    front = non_dominated(known)
+    levels = sorted({h.values[1] for h in front})
     caps = [b - 1 for _, b in pairwise(levels)]
     if not caps:
         return []
     boxes = max(1, min(len(caps), int(seconds / (2 * BOX_LEAST_SECONDS))))
     each = seconds / (2 * boxes)
-    pool = list(known)
+    pool = list(front)
     found: list[Solution] = []
     for cap in caps[:boxes]:
-        inside = [h for h in pool if h.values[1] <= cap]
-        shortest = min(inside, key=lambda h: (h.values[2], h.values[0]))
-        s = _shorter(model, {"idle": cap}, shortest, each)
-        if s is not None:
-            found.append(s)
-            pool.append(s)
-            inside.append(s)
-        # at the most reliable plan's failure, when something inside is shorter than it
-        reliable = min(inside, key=lambda h: (h.values[0], h.values[2]))
-        if any(h.values[2] < reliable.values[2] for h in inside):
-            s = _shorter(model, {"idle": cap, "failure": reliable.values[0]}, reliable, each)
+        # at the failure of the most reliable plan inside, then at any failure
+        for bounded in (True, False):
+            inside = [h for h in pool if h.values[1] <= cap]
+            if bounded:
+                hint = min(inside, key=lambda h: (h.values[0], h.values[2], h.values[1]))
+                bounds = {"idle": cap, "failure": hint.values[0]}
+            else:
+                hint = min(inside, key=lambda h: (h.values[2], h.values[0], h.values[1]))
+                bounds = {"idle": cap}
+            s = _shorter(model, bounds, hint, each)
             if s is not None:
                 found.append(s)
-                pool.append(s)
+                pool = non_dominated([*pool, s])
     return found
+
+
+def non_dominated(plans: Sequence[Solution]) -> list[Solution]:
+    """The plans no other plan weakly dominates in the model's values (the first of equals)."""
+    kept: list[Solution] = []
+    for k, h in enumerate(plans):
+        beaten = any(
+            all(a <= b for a, b in zip(o.values, h.values, strict=True))
+            and (o.values != h.values or j < k)
+            for j, o in enumerate(plans)
+            if j != k
+        )
+        if not beaten:
+            kept.append(h)
+    return kept
 
 
 def _shorter(
     model: ConstraintModel, at_most: dict[str, int], hint: Solution, seconds: float
 ) -> Solution | None:
-    """The least travel within the bounds, if shorter than the hint's."""
-    s = model.solve("travel", at_most=at_most, work_limit=seconds, hint=hint).solution
-    return s if s is not None and s.values[2] < hint.values[2] else None
+    """The least travel within the bounds and then the least idle at it, if better than the
+    hint (shorter, or as short with less idle)."""
+    s = model.solve("travel", at_most=at_most, work_limit=seconds, hint=hint, then="idle").solution
+    better = s is not None and (s.values[2], s.values[1]) < (hint.values[2], hint.values[1])
+    return s if better else None
 
 
 class Beside(Generic[T]):

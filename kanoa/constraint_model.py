@@ -374,25 +374,40 @@ class ConstraintModel:
         work_limit: float | None = None,
         workers: int = 2,
         hint: Solution | None = None,
+        then: str | None = None,
     ) -> Outcome:
-        """Minimise one objective with the others at most the given values. `work_limit`:
-        CP-SAT's deterministic time instead of the clock, on one worker, so that the outcome
-        repeats exactly (a search's replay)."""
+        """Minimise one objective with the others at most the given values; with `then` (an
+        objective bounded in `at_most`), the least of it among the plans least in the first,
+        in one solve (the first weighted by the second's range). `work_limit`: CP-SAT's
+        deterministic time instead of the clock, on one worker, so that the outcome repeats
+        exactly (a search's replay). The bound is the first objective's."""
+        bounds = dict(at_most or {})
         model = self.model.clone()
-        for name, v in (at_most or {}).items():
+        for name, v in bounds.items():
             model.add(self.objective(name) <= v)
-        model.minimize(self.objective(objective))
+        weight = 1
+        if then is None:
+            model.minimize(self.objective(objective))
+        else:
+            weight = bounds[then] + 1  # `then` lies in 0..bounds[then]: lexicographic
+            model.minimize(self.objective(objective) * weight + self.objective(then))
         if hint is not None:
             self._hint(model, hint)
-        outcome = self._run(model, time_limit, work_limit, workers, {})
+
+        def run(extra: Mapping[str, Any]) -> Outcome:
+            outcome = self._run(model, time_limit, work_limit, workers, extra)
+            if weight == 1 or outcome.bound is None:
+                return outcome
+            # weight * first + then >= bound, with then <= weight - 1
+            return replace(outcome, bound=-((weight - 1 - outcome.bound) // weight))
+
+        outcome = run({})
         if outcome.status != "infeasible":
             return outcome
         # OR-Tools 9.15.6755's presolve (ProcessSetPPC) declared a satisfiable exclusion
         # infeasible on a three-job problem (tests/test_certified.py): an infeasibility is
         # confirmed without that step (which, on every solve, made floor6's proof slower)
-        again = self._run(
-            model, time_limit, work_limit, workers, {"presolve_inclusion_work_limit": 0}
-        )
+        again = run({"presolve_inclusion_work_limit": 0})
         return replace(again, seconds=outcome.seconds + again.seconds)
 
     def _run(

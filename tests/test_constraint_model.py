@@ -120,3 +120,25 @@ def test_success_costs_multiply_back() -> None:
     assert success_cost(1.0) == 0
     cost = success_cost(0.9) * 4
     assert abs(failure_of_cost(cost) - 0.3439) < 1e-9
+
+
+def test_then_is_the_least_second_objective_among_the_least_first() -> None:
+    """floor6's least travel is 52, and its exact front's only plan of travel 52 has idle 13
+    (failure 0.303352733): with idle <= 40 and failure at most 0.4531, the least travel then
+    idle in one solve gives (13, 52), proven, with the bound in travel's units (the travel
+    alone gave a plan of idle 25 in this box)."""
+    from conftest import PROBLEMS
+
+    from kanoa.language import parse_file
+
+    problem = parse_file(PROBLEMS.parent / "large" / "floor6.mydsl")
+    mission = expand_mission(problem)
+    model = ConstraintModel(
+        problem, mission, distances(problem, needed_pairs(problem, mission.sites)), KANOA
+    )
+    failure = model.values_of(0.4531013399555772, 0, 0)[0] + 1000  # within rounding of it
+    outcome = model.solve(
+        "travel", at_most={"idle": 40, "failure": failure}, then="idle", workers=1
+    )
+    assert outcome.status == "optimal" and outcome.solution is not None, outcome
+    assert outcome.solution.values[1:] == (13, 52) and outcome.bound == 52, outcome
