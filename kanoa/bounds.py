@@ -21,23 +21,36 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 
-from kanoa.allocate import Rules
+from kanoa.allocate import Allocation, Rules
 from kanoa.candidacy import reachable_rules
 from kanoa.constraint_model import (
     OBJECTIVES,
     ConstraintModel,
+    NotModelled,
     Solution,
     failure_of_cost,
 )
 from kanoa.instances import Mission
+from kanoa.orders import Orders
 from kanoa.problem import Problem
 from kanoa.semantics import Semantics
 from kanoa.world import Distances
 
 _METRIC_TOLERANCE = 1e-9
+
+
+class Planned(Protocol):
+    """A plan with its objectives (kanoa.search's Candidate)."""
+
+    allocation: Allocation
+    orders: Orders
+    vector: tuple[float, float, float] | None
+
+
 EXACT_PATH_SITES = 10  # a robot's forced sites up to this many: its shortest path exactly
 
 
@@ -307,6 +320,33 @@ def ideal_point(
         optimal = best is not None and best <= lower + 1e-9
         bounds[name] = Bound(name, lower, source, best, optimal)
     return IdealPoint(bounds)
+
+
+def front_gaps(
+    problem: Problem,
+    mission: Mission,
+    distances: Distances,
+    semantics: Semantics,
+    front: Sequence[Planned],
+    seconds: float,
+) -> dict[str, Gap] | None:
+    """A front's proven gap per objective: the ideal point within `seconds`, the constraint
+    model hinted with the front's best plan in each objective. `front`: its evaluated plans
+    (a search's candidates), at least one; None where the model does not apply."""
+    plans = [(c.allocation, c.orders, c.vector) for c in front if c.vector is not None]
+    try:
+        model = ConstraintModel(problem, mission, distances, semantics)
+    except NotModelled:
+        return None
+    hints = {
+        name: model.hint_of(best[0], best[1])
+        for k, name in enumerate(OBJECTIVES)
+        for best in [min(plans, key=lambda p: p[2][k])]
+    }
+    ideal = ideal_point(
+        problem, mission, distances, semantics, time_limit=seconds, hints=hints, model=model
+    )
+    return ideal.gaps([p[2] for p in plans])
 
 
 def _in_units(model: ConstraintModel, name: str, value: int, *, lower: bool = False) -> float:

@@ -37,6 +37,10 @@ class Quality:
     epsilon: float | None  # None for an empty front
     exact_points: int
     reference_points: int
+    # found points that no reference point dominates or equals: the reference misses them, so
+    # it is not the exact front (a best-known one to rebuild), and a ratio of 1 against it
+    # proves nothing
+    beyond_reference: int = 0
 
     def to_json(self) -> dict[str, float | int | None]:
         return {
@@ -45,14 +49,20 @@ class Quality:
             "epsilon": self.epsilon,
             "exact_points": self.exact_points,
             "reference_points": self.reference_points,
+            "beyond_reference": self.beyond_reference,
         }
 
     def __str__(self) -> str:
         igd = "-" if self.igd_plus is None else f"{self.igd_plus:.6f}"
         eps = "-" if self.epsilon is None else f"{self.epsilon:.6f}"
+        beyond = (
+            f"; {self.beyond_reference} beyond the reference (it is not the exact front)"
+            if self.beyond_reference
+            else ""
+        )
         return (
             f"hypervolume ratio {self.hypervolume_ratio:.6f}, IGD+ {igd}, epsilon {eps}, "
-            f"exact points {self.exact_points}/{self.reference_points}"
+            f"exact points {self.exact_points}/{self.reference_points}{beyond}"
         )
 
 
@@ -105,10 +115,14 @@ def quality(found: Sequence[Point], reference: Sequence[Point]) -> Quality:
         return Quality(0.0, None, None, 0, len(ref))
     f = (np.asarray(found, dtype=float) - ideal) / divisor
     ratio = float(moocore.hypervolume(f, ref=box)) / float(moocore.hypervolume(r, ref=box))
+    beyond = sum(
+        not any(dominates(q, p) or same_point(q, p) for q in ref) for p in non_dominated(found)
+    )
     return Quality(
         ratio,
         float(moocore.igd_plus(f, ref=r)),
         float(moocore.epsilon_additive(f, ref=r)),
         exact,
         len(ref),
+        beyond,
     )

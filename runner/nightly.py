@@ -110,6 +110,9 @@ FIGURES: tuple[Figure, ...] = (
     # against the variant's reference front (variants that name one): the front's quality
     Figure("hv_ratio", "higher", "hypervolume ratio to the reference front"),
     Figure("igd_plus", "lower", "IGD+ to the reference front"),
+    # proven gaps of the front's best values to the objectives' bounds (search.bound)
+    Figure("travel_gap", "lower", "proven travel gap to optimal (relative)"),
+    Figure("idle_gap", "lower", "proven idle gap to optimal"),
 )
 FIGURE_BY_NAME = {f.name: f for f in FIGURES}
 STATUS = "status"  # the pseudo-figure of a variant that did not finish

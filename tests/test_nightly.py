@@ -42,6 +42,8 @@ TYPICAL = {  # one night's figures of a variant of size 1
     "feasible": 500.0,
     "hv_ratio": 0.9,
     "igd_plus": 0.05,
+    "travel_gap": 0.03,
+    "idle_gap": 2.0,
 }
 NOISE = 0.025  # normal, so about +-5% (two standard deviations)
 
@@ -183,7 +185,7 @@ def test_the_baseline_comes_from_the_same_host() -> None:
     # a host with no runs of its own: the baseline is every host's (wall 1 on one, 2 on the
     # other), within whose spread the current 2.0 is steady; judged, not left to build one
     other = judge(history, current, host="new")
-    assert len(other) == 3 * 11 and {f.kind for f in other} == {"steady"}
+    assert len(other) == 3 * len(TYPICAL) and {f.kind for f in other} == {"steady"}
     assert {(f.variant, f.figure) for f in other} >= {(v, "wall_s") for v in VARIANTS}
 
 

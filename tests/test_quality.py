@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from operator import le
 
 import pytest
 from hypothesis import given, settings
@@ -99,6 +100,9 @@ def test_the_indicators_follow_their_definitions(
     q = quality(found, reference)
     assert q.reference_points == len(ref)
     assert q.exact_points == sum(p in found for p in ref)
+    # the found front's points that no reference point weakly dominates
+    front = {p for p in found if not any(o != p and all(map(le, o, p)) for o in found)}
+    assert q.beyond_reference == sum(not any(all(map(le, r, p)) for r in ref) for p in front)
     if not found:
         return
     r, f = scaled(ref, ref), scaled(found, ref)

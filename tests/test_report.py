@@ -56,6 +56,10 @@ EXPECTED_COLUMNS = [
     "epsilon",
     "exact_points",
     "reference_points",
+    "beyond_reference",
+    "failure_gap",
+    "idle_gap",
+    "travel_gap",
     "file",
     "source",
     "problem",
@@ -420,3 +424,48 @@ def test_a_run_that_finds_no_plan_says_so(tmp_path: Path) -> None:
     assert table.loc["movers-s1", "status"] == "ok"
     written = write_report(efficiency([folder]), tmp_path / "report")
     assert "no plan" in next(p for p in written if p.name == "efficiency.md").read_text()
+
+
+def test_a_stale_reference_and_the_proven_gaps_are_recorded_and_reported(tmp_path: Path) -> None:
+    """Against a file whose one point both found points dominate, the front is marked as
+    beyond its reference (2 points: the file is not the exact front, whatever its ratio
+    says); `search.bound` proves the gaps of the front's best values, recorded in /front and
+    reported beside the ratio (a plain run has none)."""
+    from runner.execute import run_sweep
+    from runner.record import read_run
+    from runner.report.command import efficiency_table
+    from runner.sweep import expand, load_sweep
+
+    stale = tmp_path / "stale.csv"
+    stale.write_text("failure_probability,idle,travel\n0.3439,2,33\n")
+    movers = "    mission: [m1, m2]\n    robots: [r1, r2]\n"
+    sweep = tmp_path / "gaps.yaml"
+    sweep.write_text(
+        f"name: gaps\nproblem: {HOSPITAL}\n"
+        "search: {strategy: direct, population: 8, generations: 6, semantics: kanoa}\n"
+        "variants:\n"
+        f"  - name: bounded\n    reference: stale.csv\n"
+        "    search: {strategy: direct, population: 8, generations: 6, semantics: kanoa, "
+        f"bound: 20}}\n{movers}"
+        f"  - name: plain\n{movers}"
+    )
+    folder = tmp_path / "runs"
+    run_sweep(expand(load_sweep(sweep)), "gaps", folder, console=Console(file=io.StringIO()))
+    (front,) = read_run(folder / "bounded-s1.mcap")["/front"]
+    assert front["quality"]["beyond_reference"] == 2 and front["quality"]["exact_points"] == 0
+    gaps = front["gaps"]
+    assert sorted(gaps) == ["failure", "idle", "travel"]
+    assert gaps["travel"]["best"] == 32 and not any(g["below_bound"] for g in gaps.values())
+    assert all(g["lower_bound"] <= g["best"] for g in gaps.values())
+    (plain,) = read_run(folder / "plain-s1.mcap")["/front"]
+    assert "gaps" not in plain
+    eff = efficiency([folder])
+    table = eff.table.set_index("variant")
+    bounded, unbounded = table.loc["bounded-s1"], table.loc["plain-s1"]
+    assert bounded["beyond_reference"] == 2
+    assert bounded["travel_gap"] == pytest.approx(gaps["travel"]["relative"])
+    assert bounded["idle_gap"] == pytest.approx(gaps["idle"]["absolute"])
+    assert pd.isna(unbounded["travel_gap"]) and pd.isna(unbounded["beyond_reference"])
+    out = Console(file=io.StringIO(), width=200)
+    out.print(efficiency_table(eff))
+    assert "trav gap" in out.file.getvalue() and "beyond ref" in out.file.getvalue()

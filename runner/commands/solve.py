@@ -16,10 +16,10 @@ from rich.table import Table
 
 from kanoa.allocate import allocation_rules
 from kanoa.allocate import allocations as draw_allocations
-from kanoa.bounds import Gap, ideal_point
+from kanoa.bounds import front_gaps
 from kanoa.candidacy import unmeetable
 from kanoa.certified import CertifiedPoint
-from kanoa.constraint_model import OBJECTIVES, ConstraintModel, NotModelled
+from kanoa.constraint_model import NotModelled
 from kanoa.copies import disjoint_copies
 from kanoa.evaluate import Evaluation, Limits, evaluate
 from kanoa.exhaustive import DEFAULT_MAX_CANDIDATES, TooManyCandidates, Unbounded, exact_front
@@ -151,7 +151,11 @@ def solve_command(
         found = [c.vector for c in result.front if c.vector is not None]
         judged = None if front_file is None else quality(found, front_file)
         written = None if judged is None else {**judged.to_json(), "reference": str(reference)}
-        gaps = _gaps(problem, mission, table, sem, result, bound) if bound and found else None
+        gaps = (
+            front_gaps(problem, mission, table, sem, result.front, bound)
+            if bound and found
+            else None
+        )
         if gaps is not None:
             proof["gaps"] = {k: g.to_json() for k, g in gaps.items()}
         _write(tmp, problem, mission, result, evaluations, written, relaxation, proof)
@@ -208,30 +212,6 @@ def solve_command(
         errors.print(f"no feasible plan: {tightest(result)}", markup=False)
         return EXIT_NO_PLAN
     return 0
-
-
-def _gaps(
-    problem: Problem,
-    mission: Mission,
-    table: Distances,
-    sem: Semantics,
-    result: SearchResult,
-    seconds: float,
-) -> dict[str, Gap] | None:
-    """The front's proven gap per objective (kanoa/bounds.py), the constraint model hinted
-    with the front's best plan in each objective; None where the model does not apply."""
-    try:
-        model = ConstraintModel(problem, mission, table, sem)
-    except NotModelled:
-        return None
-    front = [c for c in result.front if c.vector is not None]
-    hints = {
-        name: model.hint_of(best.allocation, best.orders)
-        for k, name in enumerate(OBJECTIVES)
-        for best in [min(front, key=lambda c: c.vector[k])]  # type: ignore[index]
-    }
-    ideal = ideal_point(problem, mission, table, sem, time_limit=seconds, hints=hints, model=model)
-    return ideal.gaps([c.vector for c in front])  # type: ignore[misc]
 
 
 def _relaxed(

@@ -176,6 +176,16 @@ def pipeline(variant: Variant, emit: Emit) -> None:
         reference = [*(reference or []), *found]
     if reference:
         judged = {**quality(found, reference).to_json(), "reference": used}
+    gaps = None
+    if variant.params["search"].get("bound") and found:  # kanoa solve --bound: proven gaps
+        from kanoa.bounds import front_gaps
+
+        proof_start = time.perf_counter()
+        proven = front_gaps(
+            problem, mission, table, semantics, result.front, variant.params["search"]["bound"]
+        )
+        gaps = None if proven is None else {k: g.to_json() for k, g in proven.items()}
+        emit("/timing", {"stage": "bound", "seconds": time.perf_counter() - proof_start})
     emit(
         "/front",
         front_message(
@@ -188,6 +198,7 @@ def pipeline(variant: Variant, emit: Emit) -> None:
             quality=judged,
             parts=[{"robots": r, "instances": i} for r, i in result.parts],
             recombined=result.recombined,
+            **({"gaps": gaps} if gaps is not None else {}),
             **(
                 {"certificate": {k: v for k, v in result.certificate.items() if v is not None}}
                 if result.certificate

@@ -270,9 +270,23 @@ QUALITY = _object(
         "epsilon": _nullable(_NUM),
         "exact_points": _COUNT,
         "reference_points": _COUNT,
+        # found points no reference point dominates or equals: the reference is not exact
+        "beyond_reference": _COUNT,
         "reference": _STR,
     },
-    optional=("reference",),
+    optional=("reference", "beyond_reference"),
+)
+
+# A front's best value in one objective against its proven lower bound (kanoa/bounds.py Gap).
+GAP = _object(
+    {
+        "best": _NUM,
+        "lower_bound": _NUM,
+        "absolute": {"type": "number", "minimum": 0},
+        "relative": _nullable(_NUM),
+        "bound_is_optimum": _BOOL,
+        "below_bound": _BOOL,
+    }
 )
 
 _TOPIC_SCHEMAS: dict[str, tuple[str, dict[str, Any]]] = {
@@ -437,6 +451,8 @@ _TOPIC_SCHEMAS: dict[str, tuple[str, dict[str, Any]]] = {
                     },
                     optional=("stopped",),
                 ),
+                # search.bound: the proven gaps of the front's best values
+                "gaps": _object({"failure": GAP, "idle": GAP, "travel": GAP}),
             },
             optional=(
                 "evaluations",
@@ -445,6 +461,7 @@ _TOPIC_SCHEMAS: dict[str, tuple[str, dict[str, Any]]] = {
                 "parts",
                 "recombined",
                 "certificate",
+                "gaps",
             ),
         ),
     ),

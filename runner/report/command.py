@@ -26,7 +26,7 @@ from runner.report.compare import (
 )
 from runner.report.figures import _labels
 from runner.report.table import DEFAULT_OUT, REPORT_OUTPUT, Efficiency, efficiency
-from runner.report.write import _SHOWN, write_report
+from runner.report.write import OPTIONAL_COLUMNS, SHOWN_COLUMNS, write_report
 from runner.sweep_folder import REPORT
 
 # ---- the command
@@ -62,10 +62,21 @@ def _plain_table(title: str) -> Table:
     )
 
 
+def _any(table: pd.DataFrame, column: str) -> bool:
+    """Some run has a value (a gap of 0 says something; no point beyond the reference not)."""
+    if column not in table:
+        return False
+    values = table[column]
+    return bool(
+        (values.fillna(0) > 0).any() if column == "beyond_reference" else values.notna().any()
+    )
+
+
 def efficiency_table(eff: Efficiency) -> Table:
     """The readable subset of the efficiency columns, as a rich table."""
     t = _plain_table("Efficiency")
-    for column, heading, _ in _SHOWN:
+    shown = SHOWN_COLUMNS + tuple(c for c in OPTIONAL_COLUMNS if _any(eff.table, c[0]))
+    for column, heading, _ in shown:
         if column == "variant":
             t.add_column(heading, overflow="fold", min_width=10)
         else:
@@ -75,7 +86,7 @@ def efficiency_table(eff: Efficiency) -> Table:
     for label, (_, row) in zip(labels, eff.table.iterrows(), strict=True):
         cells = [Text(label)]
         cells.append(Text(row["status"], style=_STATUS_STYLES.get(row["status"], "")))
-        cells += [_cell(row[column], kind) for column, _, kind in _SHOWN[2:]]
+        cells += [_cell(row[column], kind) for column, _, kind in shown[2:]]
         t.add_row(*cells)
     return t
 
@@ -83,7 +94,9 @@ def efficiency_table(eff: Efficiency) -> Table:
 def summary_table(summarised: pd.DataFrame) -> Table:
     """Per variant and configuration, the median of its seeds and their range."""
     t = _plain_table("Summary per variant (median \\[min-max] over seeds)")
-    shown = [f for f in FIGURES if f[0] in ("pareto_size", "hv_ratio", "wall_s", "feasible")]
+    gaps = "travel_gap_max" in summarised and summarised["travel_gap_max"].notna().any()
+    names = ("pareto_size", "hv_ratio", *(("travel_gap",) if gaps else ()), "wall_s", "feasible")
+    shown = [f for f in FIGURES if f[0] in names]
     several = summarised["config"].nunique() > 1
     for heading in ("variant", *(("config",) if several else ()), "runs"):
         t.add_column(heading, overflow="fold")

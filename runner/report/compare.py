@@ -29,6 +29,7 @@ import pandas as pd
 FIGURES: tuple[tuple[str, str, str, bool | None], ...] = (
     ("pareto_size", "front", "count", None),
     ("hv_ratio", "hv/ref", "ratio", True),
+    ("travel_gap", "travel gap", "ratio", False),  # proven, to the bound (search.bound)
     ("hypervolume", "hv", "ratio", True),
     ("feasible", "feasible", "count", True),
     ("candidates", "candidates", "count", False),

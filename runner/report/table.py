@@ -60,6 +60,12 @@ COLUMNS = (
     "epsilon",
     "exact_points",
     "reference_points",
+    "beyond_reference",
+    # proven gaps of the front's best values to the objectives' lower bounds (search.bound):
+    # failure and travel relative, idle in time units
+    "failure_gap",
+    "idle_gap",
+    "travel_gap",
     "file",
     # what compares (runner/report/compare.py): the results argument the file was found under, the
     # problem solved (a hash), the search settings, and the configuration's label
@@ -69,7 +75,15 @@ COLUMNS = (
     "config",
 )
 # Counts that may be unknown (a run stopped before its problem or allocations were recorded).
-_NULLABLE_INTS = ("seed", "instances", "robots", "states_max", "exact_points", "reference_points")
+_NULLABLE_INTS = (
+    "seed",
+    "instances",
+    "robots",
+    "states_max",
+    "exact_points",
+    "reference_points",
+    "beyond_reference",
+)
 _COUNTS = ("allocations", "candidates", "feasible", "pareto_size")
 
 # An aborted run's /error message when a variant hit its time or memory limit (runner/execute).
@@ -159,10 +173,11 @@ def efficiency_row(run: Run) -> dict[str, Any]:
         "hypervolume": hypervolume,
         "first_feasible_s": float(elapsed.iloc[0]) if len(elapsed) else NAN,
         "per_feasible_s": float(search_s) / n_feasible if n_feasible else NAN,
-        # the pipeline without enumerating an exact reference front first nor replanning
-        # after events (their own stages)
+        # the pipeline without enumerating an exact reference front first, proving bounds
+        # (search.bound) nor replanning after events (their own stages)
         "wall_s": timing.get("total", NAN)
         - timing.get("reference", 0.0)
+        - timing.get("bound", 0.0)
         - timing.get("replan", 0.0),
         "cpu_s": float(usage.get("cpu_seconds", NAN)),
         "peak_memory_mb": float(usage.get("peak_memory_mb", NAN)),
@@ -191,6 +206,24 @@ def _quality(front: dict[str, Any] | None) -> dict[str, Any]:
         "epsilon": number("epsilon"),
         "exact_points": q.get("exact_points"),
         "reference_points": q.get("reference_points"),
+        "beyond_reference": q.get("beyond_reference"),
+        **_gaps(front),
+    }
+
+
+def _gaps(front: dict[str, Any] | None) -> dict[str, float]:
+    """The front's proven gaps (search.bound): relative for failure and travel, absolute
+    for idle (its bound is often 0); NaN where none was proven."""
+    gaps = (front or {}).get("gaps") or {}
+
+    def gap(name: str, key: str) -> float:
+        value = (gaps.get(name) or {}).get(key)
+        return NAN if value is None else float(value)
+
+    return {
+        "failure_gap": gap("failure", "relative"),
+        "idle_gap": gap("idle", "absolute"),
+        "travel_gap": gap("travel", "relative"),
     }
 
 

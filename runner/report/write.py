@@ -77,6 +77,10 @@ _HEADINGS: dict[str, tuple[str, str]] = {
     "epsilon": ("eps+", "ratio"),
     "exact_points": ("exact", ""),
     "reference_points": ("ref pts", ""),
+    "beyond_reference": ("beyond ref", ""),
+    "failure_gap": ("fail gap", "ratio"),
+    "idle_gap": ("idle gap", ""),
+    "travel_gap": ("trav gap", "ratio"),
     "first_feasible_s": ("1st feas s", ""),
     "per_feasible_s": ("s/feas", ""),
     "wall_s": ("wall s", ""),
@@ -94,7 +98,7 @@ def _columns(*names: str) -> tuple[tuple[str, str, str], ...]:
 # the runs' columns in the page (the CSV has them all), and in the terminal (kept narrow: the
 # table should fit 80 columns)
 _HTML_RUNS = _columns(*_HEADINGS)
-_SHOWN = _columns(
+SHOWN_COLUMNS = _columns(
     "variant",
     "status",
     "instances",
@@ -108,6 +112,9 @@ _SHOWN = _columns(
     "states_max",
     "hv_ratio",
 )
+# shown in the terminal too when some run has them: the proven travel gap (search.bound) and
+# the points beyond a reference (one that is not the exact front)
+OPTIONAL_COLUMNS = _columns("travel_gap", "beyond_reference")
 
 
 def _html(eff: Efficiency, figures: Sequence[tuple[str, bytes]], replanned: pd.DataFrame) -> str:

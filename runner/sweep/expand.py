@@ -243,6 +243,7 @@ def _resolved_search(base: Problem, search: Mapping[str, Any], problem: Problem)
         "builder": search.get("builder", "explicit"),
         # only when asked: the parameters (and resume keys) of every other variant stay
         **({"relax": search["relax"]} if search.get("relax") else {}),
+        **({"bound": search["bound"]} if search.get("bound") else {}),
     }
 
 

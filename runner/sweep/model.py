@@ -61,6 +61,7 @@ SEARCH_KEYS = (
     "jobs",
     "builder",
     "relax",
+    "bound",
 )
 LIMIT_KEYS = ("time", "memory")
 CONSTRAINT_KEYS = ("time_available", "max_idle", "robots_needed", "all_deployed", "min_success")

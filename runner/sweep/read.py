@@ -325,7 +325,7 @@ def _search(doc: _Doc, value: Any, path: YamlPath) -> dict[str, Any]:
             out[key] = doc.string(v, here, BUILDERS)
         elif key == "semantics":
             out[key] = doc.string(v, here, tuple(SEMANTICS))
-        elif key == "time_limit":
+        elif key in ("time_limit", "bound"):  # bound: seconds (kanoa solve --bound)
             out[key] = doc.number(v, here, positive=True)
         elif key == "population":
             out[key] = doc.integer(v, here, 2)  # NSGA-II needs two parents
