@@ -7,7 +7,9 @@
 # of up to 600 s, 10 to 30 times a default search's time, merged with the fronts of other
 # searches and of the exact strategy's proven points).
 name: large
-search: {strategy: direct, semantics: kanoa}
+# bound: after each search, its front's proven gaps (kanoa solve --bound 60; the report's
+# trav gap and idle gap columns): spanning trees and CP-SAT's bounds, 20 s per objective
+search: {strategy: direct, semantics: kanoa, bound: 60}
 seeds: [1, 2, 3]
 limits: {time: 900, memory: 4096}
 variants:
