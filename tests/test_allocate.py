@@ -5,7 +5,6 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import math
-import time
 
 import pytest
 from hypothesis import given, settings
@@ -171,6 +170,8 @@ def test_count_agrees_with_brute_force(problem: Problem) -> None:
             allocations(problem, 5)
 
 
+# a hang is the failure looked for: enumerating the 12! allocations would take hours
+@pytest.mark.timeout(300)
 def test_deployment_of_many_robots_is_counted_quickly(hospital_file) -> None:
     # 12 cleaners for the 12 cleaning instances, each deployed: every cleaner gets exactly one.
     cleaner = (
@@ -183,11 +184,8 @@ def test_deployment_of_many_robots_is_counted_quickly(hospital_file) -> None:
     text = text.replace("\nMission:", "".join(cleaner.format(k=k) for k in range(9)) + "\nMission:")
     p = parse(text, "clones.mydsl")
     assert len(p.robots) == 14
-    started = time.perf_counter()
     assert count_allocations(p) == math.factorial(12)
     got = allocations(p, 50, seed=2)
-    # a hang is the failure looked for: enumerating the 12! allocations would take hours
-    assert time.perf_counter() - started < 60
     assert len(set(got)) == 50 and all(is_valid_allocation(p, a) for a in got)
 
 

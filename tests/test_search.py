@@ -5,7 +5,6 @@ hypervolume."""
 from __future__ import annotations
 
 import dataclasses
-import time
 from collections import Counter
 
 import numpy as np
@@ -52,14 +51,11 @@ def rounded(front):
 
 def test_hospital_front_with_default_settings(hospital_file) -> None:
     p, m, d = setup(hospital_file)
-    start = time.perf_counter()
     result = search(p, m, d, KANOA, Settings(seed=3))
-    elapsed = time.perf_counter() - start
     assert rounded(result.front) == FRONT
     assert all(c.feasible for c in result.front)
     assert 0 < result.cache_hit_rate < 1 and result.hypervolume > 0.47
-    assert result.generations[-1].front_size == 2
-    assert elapsed < 60  # the 10 s figure is measured by `make bench`
+    assert result.generations[-1].front_size == 2  # its time: `make bench`
 
 
 @pytest.mark.parametrize(("name", "seed"), [("hospital", 1), ("hospital", 2), ("warehouse", 1)])

@@ -7,6 +7,9 @@ import csv
 import io
 import json
 import os
+import pty
+import re
+import select
 import signal
 import subprocess
 import sys
@@ -103,8 +106,30 @@ def test_bad_arguments_are_one_line(tmp_path, hospital_file) -> None:
     assert "--orders applies to --strategy pool" in done.stderr
 
 
+def _read_until(fd: int, pattern: re.Pattern[bytes], seconds: float) -> bytes:
+    """What the terminal at `fd` shows until `pattern` appears (or the process ends, or
+    `seconds` pass: that bounds a hang, the test then fails on what it read)."""
+    seen = b""
+    deadline = time.monotonic() + seconds
+    while not pattern.search(seen) and time.monotonic() < deadline:
+        ready, _, _ = select.select([fd], [], [], 0.5)
+        if ready:
+            try:
+                chunk = os.read(fd, 65536)
+            except OSError:  # the other end closed: the process ended
+                break
+            if not chunk:
+                break
+            seen += chunk
+    return seen
+
+
 def test_ctrl_c_still_writes_the_best_front(tmp_path, hospital_file) -> None:
+    """Ctrl-C once the search shows a front (its progress line, on a terminal: the command
+    runs in a pseudo-terminal, so the test waits for that event instead of a fixed sleep that
+    a busy machine outlasts): the best front is written, exit 0."""
     out = tmp_path / "solve"
+    terminal, child = pty.openpty()
     proc = subprocess.Popen(
         [
             sys.executable,
@@ -121,22 +146,28 @@ def test_ctrl_c_still_writes_the_best_front(tmp_path, hospital_file) -> None:
             "--jobs",
             "1",
         ],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
+        stdin=subprocess.DEVNULL,
+        stdout=child,
+        stderr=child,
+        env={**os.environ, "TERM": "xterm", "COLUMNS": "200"},
         # A shell running the tests in the background ignores SIGINT, and children inherit
         # that (Python then installs no Ctrl-C handler): give the command the default back.
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
+    os.close(child)
     try:
-        time.sleep(6)
+        shown = _read_until(terminal, re.compile(rb"front [1-9]"), 300)
+        assert re.search(rb"front [1-9]", shown), shown[-2000:]
         proc.send_signal(signal.SIGINT)
-        stdout, stderr = proc.communicate(timeout=120)
+        shown += _read_until(terminal, re.compile(rb"written to"), 120)
+        proc.wait(timeout=120)
     finally:  # never leave an endless search behind when the test fails
         proc.kill()
         proc.wait()
-    assert proc.returncode == 0, stderr
-    assert "interrupted" in stdout
+        os.close(terminal)
+    text = shown.decode(errors="replace")
+    assert proc.returncode == 0, text[-2000:]
+    assert "interrupted" in text
     assert (out / "pareto.csv").exists() and (out / "summary.json").exists()
     assert json.loads((out / "summary.json").read_text())["interrupted"] is True
 
@@ -416,14 +447,21 @@ def test_jobs_2_checks_in_two_processes_and_finds_the_same_front(tmp_path, hospi
 
 
 def test_a_time_limit_stops_the_search_with_the_front_it_has(tmp_path) -> None:
-    """`--time-limit 2` on floor24 (a default search takes 15-40 s): it stops after about 2 s
-    of search with a front whose plans keep every rule (10 s bounds a hang, not a speed)."""
-    problem = ROOT / "sweeps" / "large" / "floor24.mydsl"
+    """`--time-limit 2` on floor6 (connected, 16 instances) with generations enough for hours:
+    the limit, checked after each generation, stops it with the front it has, whose plans
+    keep every rule. Its first generation holds feasible plans (the greedy seeds), so a busy
+    machine only gets fewer generations; no assertion on the clock."""
+    problem = ROOT / "sweeps" / "large" / "floor6.mydsl"
     out = tmp_path / "limited"
-    done = run("solve", str(problem), "--time-limit", "2", "--out", str(out))
+    done = run(
+        "solve",
+        str(problem),
+        *("--time-limit", "2", "--generations", "100000", "--stall", "0"),
+        *("--out", str(out)),
+    )
     assert done.returncode == 0, done.stderr
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["seconds"] < 10 and summary["interrupted"] is False
+    assert 1 <= summary["generations"] < 100000 and summary["interrupted"] is False
     rows = list(csv.DictReader((out / "pareto.csv").open()))
     assert rows and len(rows) == len(summary["front"])
     parsed = parse_file(problem)

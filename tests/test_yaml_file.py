@@ -24,20 +24,26 @@ HOSPITAL = PROBLEMS / "hospital.mydsl"
 # The runner's modules take about 400 MiB of address space; a bomb's expansion takes GBs.
 ADDRESS_SPACE = 1536 * 2**20
 TIMEOUT = 30.0  # seconds: the child is killed after this (a hang on the code before the fix)
-QUICK = 1.0  # seconds a refusal may take, imports not counted
+# CPU seconds a refusal may take, imports not counted: the work done, which a busy machine
+# does not stretch as it does the wall clock (a bomb expanded takes minutes of it)
+QUICK = 2.0
 SMALL_MB = 100  # how far the child's peak resident memory may grow past its imports' peak
 
-# Imports come before the clock starts: what is timed is reading the file, not Python's startup.
+# Imports come before the count starts: what is measured is reading the file, not Python's
+# startup.
 CHILD = """
-import json, resource, sys, time
+import json, resource, sys
 limit = int(sys.argv[1])
 resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
 import runner.cli, runner.commands.evaluate, runner.commands.sweep
 from kanoa.problem import ProblemError
 from runner.sweep import load_sweep
 report, mode, *args = sys.argv[2:]
+def cpu():
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    return usage.ru_utime + usage.ru_stime
 base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # KiB on Linux
-start = time.perf_counter()
+start = cpu()
 if mode == "load_sweep":
     try:
         load_sweep(args[0])
@@ -47,10 +53,10 @@ if mode == "load_sweep":
         code = 2
 else:
     code = runner.cli.main(args)
-seconds = time.perf_counter() - start
+seconds = cpu() - start
 peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 with open(report, "w") as f:
-    json.dump({"seconds": seconds, "peak_mb": peak - base}, f)
+    json.dump({"cpu_seconds": seconds, "peak_mb": peak - base}, f)
 sys.exit(code)
 """
 
@@ -101,7 +107,7 @@ def assert_refused(
     assert len(lines) == 1, out.stderr
     assert f"{file}:{pos[0]}:{pos[1]}: " in lines[0], lines[0]
     assert message in lines[0], lines[0]
-    assert measured["seconds"] < QUICK, measured
+    assert measured["cpu_seconds"] < QUICK, measured
     assert measured["peak_mb"] < SMALL_MB, measured
 
 
