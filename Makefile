@@ -7,7 +7,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-stamp
 SWEEP ?= scaling.yaml
 
-.PHONY: install test sweep report replay nightly bench reference lint clean
+.PHONY: install test test-slow test-all sweep report replay nightly bench reference lint clean
 
 $(STAMP): pyproject.toml constraints.txt
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -16,10 +16,17 @@ $(STAMP): pyproject.toml constraints.txt
 
 install: $(STAMP)
 
-# The suite on every core (pytest-xdist): on this 2-core machine 5 minutes instead of 10.
+# The suite on every core (pytest-xdist), without the slow end-to-end cases (marked
+# `slow`: whole sweeps, CLI runs, dask); `make test-slow` runs only those, `make test-all`
+# both. .ci/run runs both.
 test: $(STAMP)
 	$(BIN)/ruff check kanoa runner tests
-	$(BIN)/python -m pytest -q -n auto
+	$(BIN)/python -m pytest -q -n auto -m "not slow"
+
+test-slow: $(STAMP)
+	$(BIN)/python -m pytest -q -n auto -m slow
+
+test-all: test test-slow
 
 lint: $(STAMP)
 	$(BIN)/ruff check kanoa runner tests

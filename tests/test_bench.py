@@ -9,6 +9,7 @@ import re
 import subprocess
 import sys
 
+import pytest
 from conftest import REFERENCE, ROOT, reference
 
 
@@ -23,6 +24,7 @@ def _run(*args: str) -> subprocess.CompletedProcess[str]:
     )
 
 
+@pytest.mark.slow
 def test_the_quick_bench_prints_its_first_tables() -> None:
     done = _run("runner.bench", "--quick")
     assert done.returncode in (0, 1), done.stderr  # 1: a speed target missed on a busy machine

@@ -64,6 +64,7 @@ def test_smoke_sweep_records_valid_files_and_resumes(tmp_path) -> None:
     assert again.returncode == 0 and "0 run, 4 skipped" in again.stdout
 
 
+@pytest.mark.slow
 def test_same_seeds_same_vectors_and_models(tmp_path) -> None:
     a, b = tmp_path / "a", tmp_path / "b"
     assert sweep(str(SMOKE), "--out", str(a)).returncode == 0
@@ -71,6 +72,7 @@ def test_same_seeds_same_vectors_and_models(tmp_path) -> None:
     assert vectors(a) == vectors(b)
 
 
+@pytest.mark.slow
 def test_dask_backend_gives_the_same_vectors(tmp_path) -> None:
     distributed = pytest.importorskip("dask.distributed")
     a, b, c = tmp_path / "loky", tmp_path / "dask", tmp_path / "cluster"
@@ -131,6 +133,7 @@ def _wait_for(predicate, timeout: float = 60) -> bool:
     return False
 
 
+@pytest.mark.slow
 def test_a_killed_variant_is_marked_and_the_rest_complete(tmp_path) -> None:
     proc = _start(tmp_path)
     parent = psutil.Process(proc.pid)
@@ -153,6 +156,7 @@ def test_a_killed_variant_is_marked_and_the_rest_complete(tmp_path) -> None:
     assert len(list(tmp_path.glob("*.mcap"))) == 4 and not list(tmp_path.glob("*.failed.mcap"))
 
 
+@pytest.mark.slow
 def test_a_killed_sweep_resumes_with_only_what_is_missing(tmp_path) -> None:
     proc = _start(tmp_path, "--jobs", "1")
     # a small variant's messages may all arrive at once, so a partial file need not be seen
@@ -176,6 +180,7 @@ def test_a_killed_sweep_resumes_with_only_what_is_missing(tmp_path) -> None:
         assert validate_run(recovered) == []
 
 
+@pytest.mark.slow
 def test_only_runs_the_variants_it_names_and_dry_run_shows_them(tmp_path) -> None:
     """`--only` selects by glob on the variant's name, with its seed or without; the dry run
     lists what it selects, a real run records just those, and a pattern that matches nothing
@@ -226,6 +231,7 @@ def test_bad_sweep_file_fails_before_any_work(tmp_path) -> None:
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.slow
 def test_unreachable_dask_scheduler_is_one_line_and_writes_nothing(tmp_path) -> None:
     pytest.importorskip("dask.distributed")
     out = tmp_path / "out"
@@ -276,6 +282,7 @@ print(json.dumps(out))
 """
 
 
+@pytest.mark.slow
 def test_a_memory_limit_stops_a_variant_that_outgrows_it() -> None:
     """The hospital's run needs 60-100 MiB beyond its parent's address space (measured, with
     the pipeline's modules already loaded): under a limit 40 MiB above it the variant starts
@@ -327,6 +334,7 @@ variants:
 """
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("strategy", "reference"), [("exact", "certified"), ("direct", "certified")]
 )

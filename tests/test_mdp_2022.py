@@ -179,6 +179,7 @@ def small_jobs() -> list[tuple[str, Job]]:
     return _small_reference_jobs()
 
 
+@pytest.mark.slow
 def test_reduced_equals_unreduced_on_reference_clusters(small_jobs) -> None:
     assert len(small_jobs) == 16
     outcomes = set()
@@ -213,6 +214,7 @@ def test_reduced_equals_unreduced_on_random_problems(
         assert same(red, unred), build_mdp_2022(job).text
 
 
+@pytest.mark.slow
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(ordered_jobs())
 def test_reduced_equals_unreduced_on_random_ordered_jobs(job: Job) -> None:

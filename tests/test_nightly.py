@@ -285,6 +285,7 @@ def _run(args: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str,
     return code, out.out, out.err
 
 
+@pytest.mark.slow
 def test_first_runs_append_rows_and_exit_0(
     smoke_results: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch
 ) -> None:
@@ -467,6 +468,7 @@ def test_a_worse_front_is_flagged_as_a_quality_drop(
     assert flagged == {"hv_ratio", "igd_plus"}, out
 
 
+@pytest.mark.slow
 def test_a_real_nightly_run_of_part_of_the_nightly_sweep(tmp_path: Path) -> None:
     """`python -m runner.nightly` as make runs it, on sweeps/nightly.yaml cut to two of its
     quickest variants (the whole takes minutes): the variants run and are recorded, the

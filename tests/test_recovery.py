@@ -423,6 +423,7 @@ def recovering_problems(draw: st.DrawFn) -> Problem:
     return _recovering(draw, problem, draw(st.integers(10, 50)))
 
 
+@pytest.mark.slow
 @settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(recovering_problems(), st.integers(1, 3))
 def test_the_search_comes_near_the_brute_forces_front_of_tiny_recovering_problems(
@@ -486,6 +487,7 @@ def test_large_recovery_models_go_to_storms_builder_with_the_same_values() -> No
         assert math.isclose(getattr(explicit, field), getattr(prism, field), abs_tol=1e-9)
 
 
+@pytest.mark.slow
 def test_a_sweep_with_windows_and_retries_records_and_replays(tmp_path: Path) -> None:
 
     from runner.record import read_recording

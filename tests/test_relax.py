@@ -43,6 +43,7 @@ def hospital(time: int = 100, extra: str = "") -> Problem:
     return parse(text, "hospital.mydsl")
 
 
+@pytest.mark.slow
 def test_the_hospital_gets_the_least_time_it_needs() -> None:
     front_of, table = finder(hospital(30))
     r = relax(hospital(30), front_of)
@@ -59,6 +60,7 @@ def test_a_feasible_problem_is_left_alone() -> None:
     assert relax(hospital(), front_of).changes == ()
 
 
+@pytest.mark.slow
 def test_max_idle_is_raised_when_time_alone_cannot_help() -> None:
     # the movers wait 1 for each other at best: max idle 0 admits no plan, whatever the time
     p = hospital(30, "max idle: 0")
@@ -178,6 +180,7 @@ def solve(*args: str) -> tuple[int, str, str]:
     return code, out.getvalue(), err.getvalue()
 
 
+@pytest.mark.slow
 def test_solve_relax_writes_the_relaxation(tmp_path: Path) -> None:
     problem = tmp_path / "hospital.mydsl"
     problem.write_text(

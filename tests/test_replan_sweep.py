@@ -140,6 +140,7 @@ def test_replay_lists_and_draws_the_replanned_plan(
     assert code == 2 and "no /replan message" in err
 
 
+@pytest.mark.slow
 def test_replay_reruns_the_replanning_and_finds_a_changed_plan(
     recorded: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

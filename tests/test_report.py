@@ -264,6 +264,7 @@ def test_status_label() -> None:
     assert status_label("aborted", []) == "failed"
 
 
+@pytest.mark.slow
 def test_cli_on_a_folder_writes_into_its_report_folder(smoke_results: Path, tmp_path: Path) -> None:
     folder = tmp_path / "run"
     shutil.copytree(smoke_results, folder)
@@ -387,6 +388,7 @@ def test_a_variants_quality_against_its_reference_is_recorded_and_reported(tmp_p
     assert "Front quality against search time" in html
 
 
+@pytest.mark.slow
 def test_a_run_that_finds_no_plan_says_so(tmp_path: Path) -> None:
     """Movers with 5 time units: nothing is feasible. The run finishes (the sweep does not
     fail), and the sweep's table and the report say `no plan`, not a plain ok. The whole

@@ -442,6 +442,7 @@ def test_independent_parts_planned_well_apart_are_put_together(hospital_file) ->
         assert direct.decode(np.array(c.genes)) == (c.allocation, c.orders)
 
 
+@pytest.mark.slow
 def test_the_scaling_sweeps_largest_variants_get_a_front() -> None:
     """48 instances: two cleaners over two rooms' chains of eight patient jobs (time 120),
     and eight wings (time 40 and 100). Each has a feasible plan (for the chains: each cleaner

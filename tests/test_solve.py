@@ -16,6 +16,7 @@ import sys
 import time
 
 import matplotlib.image as mpimg
+import pytest
 from conftest import ROOT
 from plan_rules import plan_violations
 
@@ -322,6 +323,7 @@ def test_a_minimum_success_no_plan_meets_is_named(tmp_path, hospital_file) -> No
     assert "no feasible plan: success probability below the minimum 0.9" in err
 
 
+@pytest.mark.slow
 def test_solve_reports_its_quality_against_a_reference_front(tmp_path, hospital_file) -> None:
     """The hospital's exact front written out: ratio 1, IGD+ 0 and 2/2 points; with a planted
     better point the same front scores below 1 and holds 2 of 3."""
@@ -357,6 +359,7 @@ def test_a_bad_reference_front_fails_before_the_search(tmp_path, hospital_file) 
     assert not out.exists()
 
 
+@pytest.mark.slow
 def test_solve_exhaustive_writes_the_exact_front_or_refuses(tmp_path, hospital_file) -> None:
     """The hospital's exact front, enumerated (two parts; the bound leaves almost nothing of
     the cleaners' 531,441 allocations), is what the search finds: as its reference, ratio 1,
@@ -431,6 +434,7 @@ def test_solve_copies_against_their_exact_front(tmp_path, hospital_file) -> None
     assert one.exact_points == 1 and one.hypervolume_ratio < 0.7
 
 
+@pytest.mark.slow
 def test_jobs_2_checks_in_two_processes_and_finds_the_same_front(tmp_path, hospital_file) -> None:
     """`--jobs 2`: the cluster models are checked by two processes; the search and its
     candidates are the same as with one."""

@@ -10,6 +10,7 @@ import pytest
 from conftest import ROOT
 
 
+@pytest.mark.slow
 def test_a_clone_without_the_shared_data_skips_what_needs_it_with_a_reason(tmp_path) -> None:
     if not (ROOT / ".git").exists():
         pytest.skip("not a git checkout: nothing to clone")

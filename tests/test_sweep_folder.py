@@ -90,6 +90,7 @@ def test_a_new_folder_is_marked_as_the_sweeps_own(recorded: Path) -> None:
     assert SWEEP_OUTPUT.is_result(recorded)
 
 
+@pytest.mark.slow
 def test_a_changed_setting_keeps_the_earlier_recording_in_superseded(
     recorded: Path, tmp_path: Path
 ) -> None:
@@ -118,6 +119,7 @@ def test_a_changed_setting_keeps_the_earlier_recording_in_superseded(
     assert third["superseded/movers-s1-2.mcap"] == after["movers-s1.mcap"]
 
 
+@pytest.mark.slow
 def test_a_failing_rerun_never_removes_the_finished_recording(
     recorded: Path, tmp_path: Path
 ) -> None:
