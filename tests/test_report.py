@@ -318,6 +318,21 @@ def test_cli_bad_arguments(smoke_results: Path, tmp_path: Path) -> None:
     assert sorted(p.name for p in tmp_path.iterdir()) == ["file.txt"]
 
 
+# the hospital's two movers and their two rooms: a front of 2 points in a second
+MOVERS = "    mission: [m1, m2]\n    robots: [r1, r2]\n"
+
+
+def _movers_sweep(tmp_path: Path, name: str, variants: str) -> Path:
+    """A sweep file of the hospital's variants given, with a short search."""
+    sweep = tmp_path / f"{name}.yaml"
+    sweep.write_text(
+        f"name: {name}\nproblem: {HOSPITAL}\n"
+        "search: {strategy: direct, population: 8, generations: 6, semantics: kanoa}\n"
+        f"variants:\n{variants}"
+    )
+    return sweep
+
+
 def test_a_variants_quality_against_its_reference_is_recorded_and_reported(tmp_path: Path) -> None:
     """`reference: exact` enumerates the movers' front (2 points) before the search, which finds
     both; against a file that plants a third, non-dominated point the same front holds 2/3."""
@@ -327,20 +342,17 @@ def test_a_variants_quality_against_its_reference_is_recorded_and_reported(tmp_p
 
     planted = tmp_path / "planted.csv"
     planted.write_text("failure_probability,idle,travel\n0.3439,1,33\n0.3439,2,32\n0.2,9,90\n")
-    movers = "    mission: [m1, m2]\n    robots: [r1, r2]\n"
-    sweep = tmp_path / "quality.yaml"
-    sweep.write_text(
-        f"name: quality\nproblem: {HOSPITAL}\n"
-        "search: {strategy: direct, population: 8, generations: 6, semantics: kanoa}\n"
-        "variants:\n"
-        f"  - name: exact\n    reference: exact\n{movers}"
-        f"  - name: planted\n    reference: planted.csv\n{movers}"
-        f"  - name: none\n{movers}"
-        f"  - name: either\n    reference: exact-or-best-known\n{movers}"
+    sweep = _movers_sweep(
+        tmp_path,
+        "quality",
+        f"  - name: exact\n    reference: exact\n{MOVERS}"
+        f"  - name: planted\n    reference: planted.csv\n{MOVERS}"
+        f"  - name: none\n{MOVERS}"
+        f"  - name: either\n    reference: exact-or-best-known\n{MOVERS}"
         # four cleaners over the four rooms: 4^12 allocations, over the enumeration's limit
         "  - name: fallback\n    reference: exact-or-best-known\n"
         "    mission: [m3, m4, m5, m6]\n    robots: [r3, r4, r5]\n"
-        "    axes: {robots: {clone: [r3], times: [2]}}\n"
+        "    axes: {robots: {clone: [r3], times: [2]}}\n",
     )
     folder = tmp_path / "runs"
     run_sweep(
@@ -440,16 +452,13 @@ def test_a_stale_reference_and_the_proven_gaps_are_recorded_and_reported(tmp_pat
 
     stale = tmp_path / "stale.csv"
     stale.write_text("failure_probability,idle,travel\n0.3439,2,33\n")
-    movers = "    mission: [m1, m2]\n    robots: [r1, r2]\n"
-    sweep = tmp_path / "gaps.yaml"
-    sweep.write_text(
-        f"name: gaps\nproblem: {HOSPITAL}\n"
-        "search: {strategy: direct, population: 8, generations: 6, semantics: kanoa}\n"
-        "variants:\n"
+    sweep = _movers_sweep(
+        tmp_path,
+        "gaps",
         f"  - name: bounded\n    reference: stale.csv\n"
         "    search: {strategy: direct, population: 8, generations: 6, semantics: kanoa, "
-        f"bound: 20}}\n{movers}"
-        f"  - name: plain\n{movers}"
+        f"bound: 20}}\n{MOVERS}"
+        f"  - name: plain\n{MOVERS}",
     )
     folder = tmp_path / "runs"
     run_sweep(expand(load_sweep(sweep)), "gaps", folder, console=Console(file=io.StringIO()))
