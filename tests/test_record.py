@@ -14,6 +14,7 @@ import json
 import math
 import os
 import random
+import re
 import shutil
 import subprocess
 import sys
@@ -904,3 +905,68 @@ def test_many_messages_are_written_compressed(tmp_path: Path) -> None:
     rec.finish()
     assert os.path.getsize(tmp_path / "speed.mcap") < 2000 * 800  # zstd chunks
     assert read_run(tmp_path / "speed.mcap").counts() == {"/evaluation": 2000}
+
+
+def _copy_planting(src: Path, dst: Path) -> None:
+    """`src` copied record by record with the mcap library's own writer (the recorder refuses
+    what is planted here): the first /evaluation with a string for its index, the second
+    /evaluation's sequence number skipped ahead, the first /generation logged at the time of
+    the message before it, and one channel's encoding renamed."""
+    from mcap.writer import Writer
+
+    with open(src, "rb") as f:
+        reader = make_reader(f, validate_crcs=True)
+        summary = reader.get_summary()
+        assert summary is not None
+        stream = list(reader.iter_messages(log_time_order=True))
+        f.seek(0)
+        metadata = [(m.name, m.metadata) for m in make_reader(f).iter_metadata()]
+    with open(dst, "wb") as out:
+        w = Writer(out)
+        w.start()
+        schemas = {
+            sid: w.register_schema(s.name, s.encoding, s.data) for sid, s in summary.schemas.items()
+        }
+        channels = {
+            cid: w.register_channel(
+                c.topic, "cbor" if c.topic == "/usage" else c.message_encoding, schemas[c.schema_id]
+            )
+            for cid, c in summary.channels.items()
+        }
+        evaluations = generations = 0
+        last = 0
+        for _, channel, message in stream:
+            data, sequence, log_time = message.data, message.sequence, message.log_time
+            if channel.topic == "/evaluation":
+                evaluations += 1
+                if evaluations == 1:
+                    decoded = json.loads(data)
+                    decoded["index"] = "first"
+                    data = json.dumps(decoded).encode()
+                elif evaluations == 2:
+                    sequence += 5
+            if channel.topic == "/generation":
+                generations += 1
+                if generations == 1:
+                    log_time = last
+            w.add_message(channels[channel.id], log_time, data, log_time, sequence)
+            last = log_time
+        for name, values in metadata:
+            w.add_metadata(name, values)
+        w.finish()
+
+
+def test_validate_run_reports_each_planted_defect_and_nothing_else(
+    smoke_results: Path, tmp_path: Path
+) -> None:
+    """Every other test expects [] of validate_run; here it must find what was planted in a
+    real recording, each once, and name where."""
+    planted = tmp_path / "planted.mcap"
+    _copy_planting(smoke_results / "movers-s1.mcap", planted)
+    problems = validate_run(planted)
+    assert len(problems) == 4, problems
+    joined = "\n".join(problems)
+    assert "/usage: message encoding 'cbor'" in joined
+    assert "/evaluation #0: at index: 'first' is not of type 'integer'" in joined, joined
+    assert "/evaluation #1: sequence 6, expected 1" in joined, joined
+    assert re.search(r"/generation #0: log time (\d+) not after \1", joined), joined
