@@ -6,6 +6,7 @@ No search runs here: a sweep is only loaded, expanded and checked.
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 import pytest
@@ -638,3 +639,41 @@ def test_generated_places_with_work_areas_are_refused_at_the_at_key(tmp_path: Pa
         f"{path}:{line}:{column}: at: generated cannot be combined with work areas (the problem "
         "has 1); use at: existing"
     )
+
+
+def test_resume_keys_change_with_the_problem_file_a_setting_and_the_code(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """What decides that a recording is of this variant (runner/execute/schedule.py: the
+    params, with the problem file's hash, and the code version): the same files give the same
+    keys; one byte more in the problem file, another setting, or a changed source of the
+    pipeline (a module in one of its packages too) give others; a reader's source does not."""
+    from runner.execute import provenance
+
+    problem = tmp_path / "p.mydsl"
+    problem.write_text(HOSPITAL.read_text())
+    sweep = tmp_path / "s.yaml"
+
+    def keys(population: int) -> list[str]:
+        sweep.write_text(
+            f"name: s\nproblem: p.mydsl\nsearch: {{population: {population}, generations: 2}}\n"
+        )
+        return [v.key for v in expand(load_sweep(sweep))]
+
+    first = keys(8)
+    assert keys(8) == first
+    assert keys(10) != first
+    problem.write_text(HOSPITAL.read_text() + "\n")
+    assert keys(8) != first
+
+    code = tmp_path / "code"
+    for name in ("kanoa", "runner"):
+        shutil.copytree(ROOT / name, code / name, ignore=shutil.ignore_patterns("__pycache__"))
+    monkeypatch.setattr(provenance, "ROOT", code)
+    version = provenance.code_version()
+    assert provenance.code_version() == version
+    (code / "runner" / "report" / "table.py").write_text("# a reader\n", "utf-8")
+    assert provenance.code_version() == version
+    (code / "kanoa" / "engines").mkdir()
+    (code / "kanoa" / "engines" / "new.py").write_text("x = 1\n")
+    assert provenance.code_version() != version

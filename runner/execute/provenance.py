@@ -23,8 +23,8 @@ PACKAGES = ("kanoa", "stormpy", "ompl", "pymoo", "mcap", "joblib", "numpy", "lar
 # Readers of recordings (report, replay, nightly) and the command line are left out, so that
 # changing them does not make a resumed sweep redo every variant.
 _RECORDING_SOURCES = (
-    "kanoa/*.py",
-    "kanoa/*.lark",
+    "kanoa/**/*.py",  # the pipeline's packages too
+    "kanoa/**/*.lark",
     "runner/execute/*.py",
     "runner/record/*.py",
     "runner/sweep/*.py",
