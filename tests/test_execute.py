@@ -363,3 +363,48 @@ def test_a_sweep_with_the_exact_strategy_or_a_certified_reference(
         assert front["certificate"] == {"complete": True, "proven": 2, "points": 2, "solves": 10}
     else:
         assert "certificate" not in front
+
+
+def test_a_message_the_recording_refuses_fails_its_variant_and_the_sweep_goes_on(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A pipeline bug that breaks a message's schema (planted: /front gets a key it does not
+    have) fails that variant, saying which message, in a failed recording; before, the
+    consuming thread died on it, the variant waited for messages that never came and was
+    then recorded as finished without its front."""
+    import io
+
+    from rich.console import Console
+
+    import runner.execute.variant as variant_module
+    from runner.execute import run_sweep
+    from runner.record import read_run
+    from runner.sweep import expand, load_sweep
+
+    planted = variant_module.front_message
+
+    def broken(*args, **kwargs):
+        message = planted(*args, **kwargs)
+        return {**message, "bogus": 1} if "movers" in str(message) else message
+
+    monkeypatch.setattr(variant_module, "front_message", broken)
+    sweep_file = tmp_path / "two.yaml"
+    sweep_file.write_text(
+        f"name: two\nproblem: {ROOT / 'sweeps' / 'problems' / 'hospital.mydsl'}\n"
+        "search: {strategy: direct, population: 8, generations: 2, semantics: kanoa}\n"
+        "variants:\n"
+        "  - name: movers\n    mission: [m1, m2]\n    robots: [r1, r2]\n"
+        "  - name: cleaners\n    mission: [m3]\n    robots: [r3]\n"
+    )
+    folder = tmp_path / "run"
+    summary = run_sweep(
+        expand(load_sweep(sweep_file)), "two", folder, jobs=1, console=Console(file=io.StringIO())
+    )
+    outcomes = {o.variant: o for o in summary.outcomes}
+    assert outcomes["cleaners-s1"].status == "ok"
+    failed = outcomes["movers-s1"]
+    assert failed.status == "failed" and "refused a message" in (failed.reason or "")
+    assert "bogus" in (failed.reason or ""), failed.reason
+    assert (folder / "cleaners-s1.mcap").exists() and not (folder / "movers-s1.mcap").exists()
+    (recording,) = folder.glob("movers-s1*.mcap")
+    assert read_run(recording).status != "finished"

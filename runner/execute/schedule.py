@@ -15,6 +15,7 @@ from typing import Any
 from runner.execute.provenance import code_version, run_message
 from runner.execute.variant import Outcome, run_isolated
 from runner.record import (
+    MessageError,
     Recorder,
     problem_message,
     resume_info,
@@ -200,6 +201,17 @@ def run_sweep(
     sink = manager.Queue() if manager is not None else None
     finished: dict[str, threading.Event] = {v.name: threading.Event() for v in todo}
     stop = threading.Event()
+    # a message the recorder refused (a bug of the pipeline: it broke its schema): the
+    # variant fails saying so, and its later messages are dropped; the sweep goes on
+    refused: dict[str, str] = {}
+
+    def write(name: str, messages: Iterable[tuple[str, dict[str, Any]]]) -> None:
+        if name in refused:
+            return
+        try:
+            recorder.write(name, messages)
+        except MessageError as e:
+            refused[name] = f"the recording refused a message: {e}"
 
     def consume() -> None:
         while not stop.is_set():
@@ -215,7 +227,7 @@ def run_sweep(
             if messages is None:
                 finished[name].set()
             else:
-                recorder.write(name, messages)
+                write(name, messages)
 
     thread = threading.Thread(target=consume, daemon=True) if streamed else None
     client = None
@@ -238,7 +250,9 @@ def run_sweep(
                     recorder.start(by_name[outcome.variant])
                     progress.variant_started(outcome.variant)
                 if outcome.messages:
-                    recorder.write(outcome.variant, outcome.messages)
+                    write(outcome.variant, outcome.messages)
+                if outcome.variant in refused and outcome.status == "ok":
+                    outcome = replace(outcome, status="failed", reason=refused[outcome.variant])
                 front = recorder.open[outcome.variant].front
                 recorder.finish(outcome)
                 if front is not None:
