@@ -14,6 +14,7 @@ from kanoa.problem import (
     Location,
     MissionTask,
     Problem,
+    ProblemError,
     Robot,
     TaskLimit,
 )
@@ -129,7 +130,7 @@ def small_problems(
     )
     try:
         validate(problem)
-    except Exception:  # e.g. an assignment to a robot that cannot do the task
+    except ProblemError:  # e.g. an assignment to a robot that cannot do the task
         from hypothesis import reject
 
         reject()

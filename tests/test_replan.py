@@ -21,7 +21,7 @@ from kanoa.evaluate import evaluate
 from kanoa.instances import expand_mission
 from kanoa.language import parse_file
 from kanoa.orders import random_orders
-from kanoa.problem import Problem
+from kanoa.problem import Problem, ProblemError
 from kanoa.replan import Event, ReplanError, check_plan, underway
 from kanoa.semantics import KANOA
 from kanoa.world import distances, needed_pairs
@@ -183,7 +183,7 @@ def plans_and_events(draw: st.DrawFn) -> tuple[Problem, dict, list[Event]]:
     seed = draw(st.integers(0, 50))
     try:
         allocation = allocations(problem, 1, seed)[0]
-    except Exception:
+    except ProblemError:  # no valid allocation
         assume(False)
     orders = random_orders(mission, allocation, 1, seed=seed)[0]
     ev = evaluate(problem, mission, table, allocation, orders, KANOA, plan=True)
@@ -192,10 +192,19 @@ def plans_and_events(draw: st.DrawFn) -> tuple[Problem, dict, list[Event]]:
     steps = [(r, s) for r, seq in plan.robots for s in seq]
     assume(steps)
     end = max(s.end for _, s in steps)
+    # a robot breaks only where two others have each of its skills: most of the rest can
+    # then be allocated, and the property reaches the replanned plan (not "no allocation")
+    replaceable = {
+        r.name
+        for r in problem.robots
+        if all(sum(o.can_do(t) for o in problem.robots if o is not r) >= 2 for t in r.skills)
+    }
     events = []
     for _ in range(draw(st.integers(1, 3))):
         kind = draw(st.sampled_from(["broken", "delayed", "failed"]))
         r, s = draw(st.sampled_from(steps))
+        if kind == "broken" and r not in replaceable:
+            kind = "delayed"
         if kind == "broken":
             events.append(Event(draw(st.integers(0, end)), r, "broken"))
         elif kind == "delayed":
@@ -245,7 +254,7 @@ def test_replanned_plans_keep_the_past_and_the_rules(case) -> None:
         result = search(
             state.problem, rest_mission, table, KANOA, Settings(seed=1, population=8, generations=5)
         )
-    except Exception as e:  # no allocation for the rest (a broken robot was needed)
+    except ProblemError as e:  # no allocation for the rest (a broken robot was needed)
         event(f"no allocation: {type(e).__name__}")
         return
     if not result.front:
