@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 
-from hypothesis import HealthCheck, event, given, settings
+from hypothesis import HealthCheck, assume, event, given, settings
 from hypothesis import strategies as st
 from oracle import feasible_plans
 from strategies import small_problems
@@ -37,12 +37,29 @@ def test_the_hospital_with_little_time(hospital_file) -> None:
 
 
 @settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(small_problems(max_robots=3, max_mission=3), st.integers(1, 20))
-def test_no_feasible_plan_needs_a_robot_taken_out(problem, time) -> None:
-    c = dataclasses.replace(problem.constraints, time_available=time)
-    problem = dataclasses.replace(problem, constraints=c)
+@given(small_problems(max_robots=3, max_mission=3, min_robots=2), st.data())
+def test_no_feasible_plan_needs_a_robot_taken_out(problem, data) -> None:
+    """Pruning by reachability never removes a robot that some feasible plan uses. The time
+    available is drawn, mostly, between what two robots need to finish one instance going
+    straight to it (less one than the slower: it, at least, is pruned while enough robots
+    stay), so that most cases prune (2% did when it was drawn from 1..20)."""
     mission = expand_mission(problem)
     table = distances(problem, needed_pairs(problem, mission.sites))
+    between = set()
+    for i in mission.instances:
+        finish = sorted(
+            KANOA.travel_time(table(r.start, i.location), r.velocity)
+            + KANOA.duration(r.skills[i.type].time)
+            for r in problem.robots
+            if r.can_do(i.type)
+        )
+        n = i.robots_needed
+        between |= {f - 1 for f in finish[n:] if f - 1 >= finish[n - 1]}
+    assume(between)  # one robot per task, or robots as fast as each other: nothing to prune
+    near = st.sampled_from(sorted(between))
+    time = data.draw(st.one_of(near, near, near, st.integers(1, 20)), label="time available")
+    c = dataclasses.replace(problem.constraints, time_available=time)
+    problem = dataclasses.replace(problem, constraints=c)
     full = allocation_rules(problem, mission)
     narrow = reachable_rules(problem, mission, table, KANOA, full)
     event("pruned" if narrow != full else "kept")
