@@ -44,7 +44,8 @@ def certified_fronts(targets: Targets) -> Table:
         mission = expand_mission(problem)
         table = distances(problem, needed_pairs(problem, mission.sites))
         start = time.perf_counter()
-        front = certified_front(problem, mission, table, KANOA)
+        # within the target's time: past it the proof is a miss, not a wait
+        front = certified_front(problem, mission, table, KANOA, time_limit=EXACT_TARGET_SECONDS)
         seconds = time.perf_counter() - start
         if known is None:
             known = [p.vector for p in exact_front(problem, mission, table, KANOA).points]
