@@ -114,16 +114,11 @@ def box_solutions(
 
 
 def non_dominated(plans: Sequence[Solution]) -> list[Solution]:
-    """The plans no other plan weakly dominates in the model's values (the first of equals)."""
+    """The plans no other plan weakly dominates in the model's values (one of equals), by
+    value: a plan can only be dominated by one before it."""
     kept: list[Solution] = []
-    for k, h in enumerate(plans):
-        beaten = any(
-            all(a <= b for a, b in zip(o.values, h.values, strict=True))
-            and (o.values != h.values or j < k)
-            for j, o in enumerate(plans)
-            if j != k
-        )
-        if not beaten:
+    for h in sorted(plans, key=lambda h: h.values):
+        if not any(all(a <= b for a, b in zip(o.values, h.values, strict=True)) for o in kept):
             kept.append(h)
     return kept
 
