@@ -1,12 +1,14 @@
 """The exact Pareto front by constraint programming (kanoa/constraint_model.py), anytime.
 
-Lexicographic solves with exclusion: the plans that no point found so far weakly dominates form
-a region R (a disjunction per point: better in failure, or in idle, or in travel). The
-lexicographic minimum of R (least failure, then least idle at that failure, then least travel
-at both) is non-dominated: a plan dominating it would lie in R too (whatever weakly dominates it
-would weakly dominate the minimum) and come first. So each round adds one point of the exact
-front, and a round that proves R empty proves the front complete. A round stopped by the time
-limit still yields a plan (not proven optimal) or ends the run (nothing found in time).
+Lexicographic solves in the search region (kanoa/region.py): the plans that no point found so
+far weakly dominates are a union of boxes (each objective below a bound). A box's lexicographic
+minimum (least failure, then least idle at that failure, then least travel at both) is
+non-dominated: a plan dominating it would lie in the same box and come first. So each round
+asks one open box, and either adds a point of the exact front (which splits the boxes it lies
+in) or proves the box empty; when every box is empty the front is complete. Each solve only
+bounds the objectives: no disjunction of exclusions, which made the last proof of a front dear
+(floor6's: over 10 minutes against 12 s by boxes). A round stopped by the time limit still
+yields a plan (not proven optimal) or ends the run (nothing found in time).
 
 Each point is a plan checked by Storm (kanoa/evaluate.py); its objectives are Storm's. The
 excluded region uses them too: a plan's earliest schedule never idles more than the solver's
@@ -26,10 +28,12 @@ from kanoa.evaluate import Cache, Evaluation, Limits, evaluate
 from kanoa.instances import Mission
 from kanoa.orders import Orders
 from kanoa.problem import Problem
+from kanoa.region import add_point, mark_empty, whole_region
 from kanoa.semantics import Semantics
 from kanoa.world import Distances
 
 STAGES = ("failure", "idle", "travel")
+UNBOUNDED = 2**62  # a box bound beyond every plan's objectives: no bound
 DEFAULT_LIMITS = Limits()
 
 
@@ -71,12 +75,14 @@ def lexicographic_minimum(
     work_limit: float | None = None,
     workers: int = 2,
     hint: Solution | None = None,
+    at_most: Mapping[str, int] | None = None,
 ) -> tuple[Solution | None, bool, str, int]:
-    """The plan least in the first objective, then the next at that value, and so on:
-    (the plan or None, whether every solve was optimal, the first solve's status when it
-    found nothing, the number of solves). Out of time, the best plan found so far."""
+    """The plan least in the first objective, then the next at that value, and so on, among
+    the plans with objectives at most `at_most`: (the plan or None, whether every solve was
+    optimal, the first solve's status when it found nothing, the number of solves). Out of
+    time, the best plan found so far."""
     start = time.perf_counter()
-    bounds: dict[str, int] = {}
+    bounds: dict[str, int] = dict(at_most or {})
     found: Solution | None = None
     solves = 0
     for stage in order:
@@ -118,17 +124,17 @@ def certified_front(
     on_point: Callable[[CertifiedPoint], None] | None = None,
     model: ConstraintModel | None = None,
 ) -> CertifiedFront:
-    """The exact front by lexicographic solves with exclusion (see the module's text); each
-    point goes to `on_point` as it is found. Ctrl-C ends it with the points found.
+    """The exact front by lexicographic solves in the search region's boxes (see the module's
+    text); each point goes to `on_point` as it is found. Ctrl-C ends it with the points found.
 
-    `known` plans (allocation, orders and objectives: a search's front, say) are excluded from
-    the start, with what they dominate: the points found are then only plans that none of them
-    weakly dominates, and `complete` says that no more exist (the known points and the new
-    ones hold the exact front). A round out of its time (`round_limit`, or what is left of
-    `time_limit`) gives the best plan it found, not proven, and the next round goes on from
-    there. `ideal`: first each objective's least value (proven bounds prune the exclusions
-    below them). `objective_orders`: the objectives' order in each round, taken in turn (any
-    order gives a non-dominated plan)."""
+    `known` plans (allocation, orders and objectives: a search's front, say) are taken out of
+    the region from the start, with what they dominate: the points found are then only plans
+    that none of them weakly dominates, and `complete` says that no more exist (the known
+    points and the new ones hold the exact front). A round out of its time (`round_limit`, or
+    what is left of `time_limit`) gives the best plan it found, not proven, and the next round
+    goes on from there. `ideal`: first each objective's least value (proven bounds close the
+    boxes below them). `objective_orders`: the objectives' order in each round, taken in turn
+    (any order gives a non-dominated plan)."""
     start = time.perf_counter()
     model = model or ConstraintModel(problem, mission, distances, semantics)
     cache = cache or Cache()
@@ -139,12 +145,13 @@ def certified_front(
     hint: Solution | None = None
     least: dict[str, int] = {}
     rounds = 0
+    region = whole_region((UNBOUNDED,) * len(OBJECTIVES))
     for allocation, orders, (_, idle, _) in known:
         # failure and travel as the model counts them (each hop rounded to its units)
         known_plan = model.hint_of(allocation, orders)
         hint = hint or known_plan
         failure, _, travel = known_plan.values
-        model.exclude_dominated_by((failure, math.ceil(idle - 1e-9), travel))
+        region = add_point(region, (failure, math.ceil(idle - 1e-9), travel))
 
     def left(cap: float | None = None) -> float | None:
         rest = None if time_limit is None else time_limit - (time.perf_counter() - start)
@@ -160,7 +167,7 @@ def certified_front(
             outcome = model.solve(name, time_limit=remaining, workers=workers, hint=hint)
             solves += 1
             if outcome.status == "infeasible":
-                complete = True  # no plan at all (or none outside the known points)
+                complete = True  # no plan at all
                 break
             if outcome.solution is not None:
                 hint = outcome.solution
@@ -168,6 +175,16 @@ def certified_front(
                 least[name] = outcome.bound
                 model.at_least(name, outcome.bound)
         while not complete:
+            boxes = region.open
+            if not boxes:
+                complete = True  # every box proven empty: nothing left outside the points
+                break
+            box = boxes[0]
+            bounded = zip(OBJECTIVES, box.upper, strict=True)
+            at_most = {n: u - 1 for n, u in bounded if u < UNBOUNDED}
+            if any(v < least.get(n, v) for n, v in at_most.items()):
+                region = mark_empty(region, box)  # below a proven least value
+                continue
             remaining = left(round_limit)
             if remaining is not None and remaining <= 0:
                 stopped = "time limit"
@@ -175,14 +192,14 @@ def certified_front(
             order = objective_orders[rounds % len(objective_orders)]
             rounds += 1
             found, proven, status, n = lexicographic_minimum(
-                model, order, time_limit=remaining, workers=workers, hint=hint
+                model, order, time_limit=remaining, workers=workers, hint=hint, at_most=at_most
             )
             solves += n
             if found is None:
-                complete = status == "infeasible"  # nothing left outside the points found
-                if not complete:
+                if status != "infeasible":
                     stopped = "time limit"
                     break
+                region = mark_empty(region, box)
                 continue
             hint = found
             ev = evaluate(
@@ -211,7 +228,7 @@ def certified_front(
             points.append(point)
             if on_point is not None:
                 on_point(point)
-            model.exclude_dominated_by(values)
+            region = add_point(region, values)
     except KeyboardInterrupt:
         stopped = "interrupted"
     # a point found out of time may be dominated by a later one

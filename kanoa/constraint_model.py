@@ -339,7 +339,6 @@ class ConstraintModel:
             # never excludes a plan that meets it (each term is rounded by at most 1/2)
             allowed = -math.log(max(c.min_success - 1e-12, 1e-300)) * SUCCESS_SCALE
             m.add(self.failure <= math.floor(allowed + self.assignments / 2))
-        self.cuts = 0
         # CP-SAT parameters of every solve
         self.parameters: dict[str, Any] = {}
         # stop(): from another thread, the solve under way ends and no other starts
@@ -353,17 +352,6 @@ class ConstraintModel:
         """A proven lower bound of an objective, as a constraint: it costs the solver nothing
         to know and prunes the exclusions that ask for less."""
         self.model.add(self.objective(name) >= bound)
-
-    def exclude_dominated_by(self, values: Sequence[int]) -> None:
-        """From now on only plans that no plan with these values weakly dominates: better in
-        at least one objective."""
-        better = []
-        for name, v in zip(OBJECTIVES, values, strict=True):
-            b = self.model.new_bool_var(f"cut{self.cuts}_{name}")
-            self.model.add(self.objective(name) <= v - 1).only_enforce_if(b)
-            better.append(b)
-        self.model.add_bool_or(better)
-        self.cuts += 1
 
     def solve(
         self,

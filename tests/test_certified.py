@@ -22,7 +22,7 @@ from test_windows import windowed_problems
 
 from kanoa.allocate import all_allocations, count_allocations
 from kanoa.certified import CertifiedFront, certified_front
-from kanoa.constraint_model import ConstraintModel, NotModelled, Outcome
+from kanoa.constraint_model import OBJECTIVES, ConstraintModel, NotModelled, Outcome
 from kanoa.evaluate import evaluate
 from kanoa.exhaustive import TooManyCandidates, exact_front
 from kanoa.instances import Mission, expand_mission
@@ -226,17 +226,18 @@ def test_retry_0_is_no_recovery(hospital_file) -> None:
 @dataclasses.dataclass(frozen=True)
 class _Solve:
     objective: str
-    at_most: tuple[tuple[str, int], ...]  # the bounds on the other objectives
-    cuts: int  # points excluded when it ran: it is in the round of point `cuts` (from 0)
+    at_most: tuple[tuple[str, int], ...]  # the bounds on the objectives
+    round: int  # -1: the ideal point's solves; then the rounds of the boxes, from 0
     status: str
     plan: tuple | None  # (allocation, orders) of its solution
     values: tuple[int, int, int] | None
 
 
 class _Recording(ConstraintModel):
-    """The model, with every solve kept; `stop` = (round, objective, status) makes the time run
-    out in that solve of that round (counted from 0; the failure stage of a round after the
-    first, or a later stage): it ends with `status` ("feasible": its plan, not proven
+    """The model, with every solve kept. The first solves, one per objective and unbounded,
+    are the ideal point's; after them each failure solve starts a round (a box's
+    lexicographic minimum). `stop` = (round, objective, status) makes the time run out in
+    that solve of that round: it ends with `status` ("feasible": its plan, not proven
     optimal; "unknown": nothing), and every later solve finds nothing ("unknown")."""
 
     def __init__(self, *args, stop: tuple[int, str, str] | None = None, **kwargs) -> None:
@@ -244,50 +245,60 @@ class _Recording(ConstraintModel):
         self.stop = stop
         self.out_of_time = False
         self.log: list[_Solve] = []
+        self.round = -1
 
     def solve(self, objective: str, **kwargs) -> Outcome:
         at_most = tuple(sorted((kwargs.get("at_most") or {}).items()))
+        n = len(self.log)
+        ideal = self.round == -1 and not at_most and n < 3 and objective == OBJECTIVES[n]
+        if not ideal:
+            self.round += objective == "failure" or self.round == -1
         out = super().solve(objective, **kwargs)
         if self.stop is not None and not self.out_of_time:
-            rnd, stage, status = self.stop
-            staged = bool(at_most) or self.cuts > 0  # not the first round's failure stage
-            if (self.cuts, objective) == (rnd, stage) and staged:
+            if (self.round, objective) == self.stop[:2] and not ideal:
                 self.out_of_time = True
-                solution = None if status == "unknown" else out.solution
-                out = dataclasses.replace(out, status=status, solution=solution)
+                solution = None if self.stop[2] == "unknown" else out.solution
+                out = dataclasses.replace(out, status=self.stop[2], solution=solution)
         elif self.out_of_time:
             out = dataclasses.replace(out, status="unknown", solution=None, bound=None)
         s = out.solution
         plan = None if s is None else (s.allocation, s.orders)
         values = None if s is None else s.values
-        self.log.append(_Solve(objective, at_most, self.cuts, out.status, plan, values))
+        rnd = -1 if ideal else self.round
+        self.log.append(_Solve(objective, at_most, rnd, out.status, plan, values))
         return out
 
-    def proved(self, k: int, plan: tuple) -> bool:
-        """Whether the log has the k-th round's three solves, each optimal, the last with
-        this plan: least failure, least idle at that failure, least travel at both."""
-        mine = [s for s in self.log if s.cuts == k and s.status == "optimal"]
-        for f in (s for s in mine if s.objective == "failure" and not s.at_most):
-            least = (("failure", f.values[0]),)
-            for i in (s for s in mine if s.objective == "idle" and s.at_most == least):
-                both = (("failure", f.values[0]), ("idle", i.values[1]))
-                if any(
-                    s.objective == "travel" and s.at_most == both and s.plan == plan for s in mine
-                ):
-                    return True
+    def proved(self, plan: tuple) -> bool:
+        """Whether a round has its three solves, each optimal, the last with this plan: least
+        failure in its box, least idle at that failure, least travel at both."""
+        for k in {s.round for s in self.log if s.round >= 0}:
+            mine = [s for s in self.log if s.round == k]
+            if [s.objective for s in mine] != list(OBJECTIVES):
+                continue
+            if any(s.status != "optimal" for s in mine) or mine[-1].plan != plan:
+                continue
+            box = dict(mine[0].at_most)
+            f, i = mine[0].values[0], mine[1].values[1]
+            if dict(mine[1].at_most) == {**box, "failure": f} and dict(mine[2].at_most) == {
+                **box,
+                "failure": f,
+                "idle": i,
+            }:
+                return True
         return False
 
 
 def _proven_as_solved(model: _Recording, front: CertifiedFront, exact: list) -> None:
     """A point is proven exactly when its round's three solves were optimal, and the front is
-    complete exactly when the last solve proved that nothing is left; a proven point is on the
-    exact front, and every point is a plan that Storm finds feasible."""
-    for k, pt in enumerate(front.points):
-        assert pt.proven == model.proved(k, (pt.allocation, pt.orders)), (k, pt, model.log)
+    complete only when every solve finished (optimal, or proving its box empty); a proven
+    point is on the exact front, and every point is a plan that Storm finds feasible."""
+    for pt in front.points:
+        assert pt.proven == model.proved((pt.allocation, pt.orders)), (pt, model.log)
         assert pt.evaluation.feasible
         if pt.proven:
             assert any(_same([pt.vector], [v]) for v in exact), pt.vector
-    assert front.complete == (model.log[-1].status == "infeasible"), model.log
+    finished = all(s.status in ("optimal", "infeasible") for s in model.log)
+    assert front.complete <= finished, model.log
     if front.complete:
         assert front.stopped is None and _same([pt.vector for pt in front.points], exact)
         assert all(pt.proven for pt in front.points)
