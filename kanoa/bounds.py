@@ -10,7 +10,9 @@ Two kinds of bound, the larger wins:
   their travel. Groups are
   tried as one group of every robot, the groups of robots with the same skills, and single
   robots that every plan must send somewhere (a joint instance needing all its robots), whose
-  shortest path through those places is computed exactly when they are few;
+  shortest path through those places is computed exactly when they are few; and, where the
+  triangle inequality holds too, the routes relaxation (kanoa/route_bound.py: each location
+  visited by as many allowed robots as its instances need, time left out), solved by CP-SAT;
 - the constraint model's (kanoa/constraint_model.py): CP-SAT's proven bound of each objective
   minimised alone, within a time limit; optimal where it finishes.
 Idle is bounded by 0 and by the model.
@@ -19,6 +21,7 @@ Idle is bounded by 0 and by the model.
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Protocol
@@ -37,6 +40,7 @@ from kanoa.constraint_model import (
 from kanoa.instances import Mission
 from kanoa.orders import Orders
 from kanoa.problem import Problem
+from kanoa.route_bound import route_bound
 from kanoa.semantics import Semantics
 from kanoa.world import Distances
 
@@ -60,7 +64,7 @@ class Bound:
 
     objective: str
     lower: float
-    source: str  # "constraint model", "spanning trees", "most reliable robots", "zero"
+    source: str  # "constraint model", "routes", "spanning trees", "most reliable robots", "zero"
     best: float | None = None  # least value of a plan found (the constraint model's)
     optimal: bool = False  # lower == best, proven
 
@@ -274,21 +278,34 @@ def ideal_point(
     hints: Mapping[str, Solution] | None = None,
     model: ConstraintModel | None = None,
 ) -> IdealPoint:
-    """Each objective's proven lower bound: the combinatorial bounds and the constraint
-    model's, each objective minimised alone for a third of `time_limit`."""
+    """Each objective's proven lower bound: the combinatorial bounds (the routes relaxation
+    within a quarter of `time_limit`) and the constraint model's, each objective minimised
+    alone for a third of what is left."""
+    start = time.monotonic()
     model = model or ConstraintModel(problem, mission, distances, semantics)
     rules = reachable_rules(problem, mission, distances, semantics)
+    travel: tuple[float | None, str] = (
+        travel_bound(problem, mission, distances, rules),
+        "spanning trees",
+    )
+    if travel[0] is not None:  # the distances obey the triangle inequality
+        routes = route_bound(
+            problem, mission, distances, rules, time_limit=time_limit / 4, workers=workers
+        )
+        if routes.travel > travel[0] + 1e-9:
+            travel = (routes.travel, "routes")
     combinatorial = {
         "failure": (failure_bound(problem, mission, rules), "most reliable robots"),
         "idle": (0.0, "zero"),
-        "travel": (travel_bound(problem, mission, distances, rules), "spanning trees"),
+        "travel": travel,
     }
+    per_objective = (time_limit - (time.monotonic() - start)) / len(OBJECTIVES)
     bounds = {}
     for name in OBJECTIVES:
         while True:
             outcome = model.solve(
                 name,
-                time_limit=time_limit / len(OBJECTIVES),
+                time_limit=max(0.05, per_objective),
                 workers=workers,
                 hint=(hints or {}).get(name),
             )

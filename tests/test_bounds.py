@@ -23,6 +23,7 @@ from kanoa.exhaustive import TooManyCandidates, exact_front
 from kanoa.instances import Mission, expand_mission
 from kanoa.language import parse, parse_file
 from kanoa.problem import Problem
+from kanoa.route_bound import route_bound
 from kanoa.semantics import KANOA
 from kanoa.world import Distances, distances, needed_pairs
 
@@ -68,6 +69,10 @@ def _bounds_hold(problem: Problem, max_candidates: int) -> None:
     if travel is not None:
         assert 0.0 <= travel <= least["travel"] + TOLERANCE, (travel, front)
         event(f"travel_bound {'tight' if travel >= least['travel'] - TOLERANCE else 'below'}")
+        routes = route_bound(problem, mission, table, rules, time_limit=5, workers=1)
+        assert 0.0 <= routes.travel <= least["travel"] + TOLERANCE, (routes, front)
+        tight = routes.travel >= least["travel"] - 1e-3  # hops rounded down to 1/1000
+        event(f"route_bound {'tight' if tight else 'below'}")
     ideal = ideal_point(problem, mission, table, KANOA, time_limit=3, workers=1)
     assert set(ideal.bounds) == set(OBJECTIVES)
     assert ideal.vector == tuple(ideal.bounds[name].lower for name in OBJECTIVES)
