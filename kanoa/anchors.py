@@ -6,6 +6,9 @@ when the earlier one has something worth doing first), several moves from any pl
 holds. So the search asks the constraint model (kanoa/constraint_model.py) for:
 
 - the **anchor**: the lexicographic minimum of idle, then failure, then travel;
+- the **routes seed**, before the first generation: the plan that follows the routes of travel's
+  relaxation (kanoa/route_bound.py), the least travel there is where it is feasible (floor36:
+  341, found by no search before; floor12, floor24, floor48: their best-known least travel);
 - **boxes**, the epsilon-constraint method's steps without its proofs: for each gap between two
   idle levels of the front (a < b), the least travel (then the least idle at it) with idle
   <= b - 1 and failure at most that of the most reliable plan there, and then at any failure.
@@ -25,11 +28,19 @@ from collections.abc import Callable, Sequence
 from itertools import pairwise
 from typing import Any, Generic, TypeVar
 
+import numpy as np
+
 from kanoa.allocate import Allocation
 from kanoa.certified import lexicographic_minimum
 from kanoa.constraint_model import ConstraintModel, Solution
+from kanoa.encoding import DirectEncoding
+from kanoa.improve import order_priorities
 from kanoa.instances import Mission
 from kanoa.orders import Orders
+from kanoa.problem import Problem
+from kanoa.route_bound import routes_plan, solve_relaxation
+from kanoa.semantics import Semantics
+from kanoa.world import Distances
 
 ANCHOR_ORDER = ("idle", "failure", "travel")
 # CP-SAT's deterministic time (one worker, so that a replay repeats the anchors): floor6's
@@ -50,6 +61,10 @@ BOX_LEAST_SECONDS = 0.4
 # CP-SAT's parameters for these solves: without probing, floor6's anchor and boxes took 9.6 s
 # against 17.3 s (the same run), and found the same plans; a proof (kanoa/certified.py) keeps it
 PARAMETERS = {"cp_model_probing_level": 0}
+# the routes seed's deterministic time (one worker: a replay repeats it), per instance and at
+# most: floor48's (128 instances) routes were its least travel within 3 of it (8 s busy)
+ROUTES_SECONDS_PER_INSTANCE = 0.025
+ROUTES_MAX_SECONDS = 3.0
 
 Plan = tuple[Allocation, Orders]
 T = TypeVar("T")
@@ -66,6 +81,28 @@ def anchor_seconds(mission: Mission) -> float:
         i.joint or i.window is not None or mission.predecessors[i.id] for i in mission.instances
     )
     return min(ANCHOR_MAX_SECONDS, ANCHOR_SECONDS_PER_INSTANCE * n) if waits else 0.0
+
+
+def routes_seed(
+    problem: Problem,
+    mission: Mission,
+    distances: Distances,
+    semantics: Semantics,
+    encoding: DirectEncoding,
+) -> list[np.ndarray]:
+    """The routes relaxation's plan as genes of `encoding` (none where it has no plan, where
+    its orders deadlock, or where the genes cannot say them)."""
+    work = min(ROUTES_MAX_SECONDS, ROUTES_SECONDS_PER_INSTANCE * len(mission.instances))
+    relaxed = solve_relaxation(problem, mission, distances, encoding.rules, work_limit=work)
+    plan = routes_plan(problem, mission, encoding.rules, relaxed.routes)
+    if plan is None:
+        return []
+    allocation, orders = plan
+    rank = order_priorities(problem, mission, distances, allocation, orders, semantics)
+    if rank is None:
+        return []
+    x = encoding.encode(allocation, rank)
+    return [x] if encoding.decode(x) == plan else []
 
 
 def model_plans(

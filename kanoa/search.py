@@ -39,7 +39,7 @@ from pymoo.operators.repair.rounding import RoundingRepair
 from pymoo.operators.sampling.rnd import IntegerRandomSampling
 
 from kanoa.allocate import Allocation, allocation_rules, allocations
-from kanoa.anchors import Beside, anchor_seconds, model_plans
+from kanoa.anchors import Beside, anchor_seconds, model_plans, routes_seed
 from kanoa.candidacy import reachable_rules
 from kanoa.certified import CertifiedPoint, certified_front
 from kanoa.combine import Point, combine
@@ -101,8 +101,8 @@ class Settings:
     # one that moved the front the generations go on (besides the early polish, see _run)
     polishes: int = 1
     builder: str = "explicit"  # how cluster models reach Storm (kanoa.evaluate.BUILDERS)
-    # direct: the greedy constructions in the first population (off: all of it random, to
-    # see what the search does on its own)
+    # direct: the greedy constructions and the routes seed (kanoa/anchors.py) in the first
+    # population (off: all of it random, to see what the search does on its own)
     greedy_seeds: bool = True
     # direct: CP-SAT's deterministic time for the anchor and again for the boxes
     # (kanoa/anchors.py): None sizes it from the mission (`anchor_seconds`), 0 turns them off
@@ -201,7 +201,16 @@ def search(
         algorithm = NSGA2(
             pop_size=settings.population,
             sampling=_Seeded(
-                greedy_seeds(problem, mission, distances, direct) if settings.greedy_seeds else []
+                [
+                    *greedy_seeds(problem, mission, distances, direct),
+                    *(
+                        []
+                        if semantics.predecessor_clock
+                        else routes_seed(problem, mission, distances, semantics, direct)
+                    ),
+                ]
+                if settings.greedy_seeds
+                else []
             ),
             crossover=InstanceCrossover(direct.n),
             mutation=InstanceMutation(direct),

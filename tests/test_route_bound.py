@@ -9,12 +9,14 @@ import csv
 from pathlib import Path
 
 import pytest
+from plan_rules import plan_violations
 
 from kanoa.bounds import travel_bound
 from kanoa.candidacy import reachable_rules
+from kanoa.evaluate import evaluate
 from kanoa.instances import expand_mission
 from kanoa.language import parse_file
-from kanoa.route_bound import RouteBound, relaxed_parts, route_bound
+from kanoa.route_bound import RouteBound, relaxed_parts, route_bound, routes_plan, solve_relaxation
 from kanoa.semantics import KANOA
 from kanoa.world import distances, needed_pairs
 
@@ -56,26 +58,50 @@ def test_what_the_relaxation_keeps() -> None:
     assert len({loc for loc, _, _ in cleaners.visits}) == 8
 
 
-def test_floor6_is_tight() -> None:
-    """The exact front's least travel (52) is the relaxation's."""
-    routes, spanning = _bound("floor6")
-    assert routes.optimal and routes.travel == pytest.approx(52.0)
-    assert routes.travel == pytest.approx(_least_travel("floor6"))
-    assert spanning <= routes.travel
+def _plan_travel(name: str, relaxed) -> float:
+    """The travel of the routes' plan, as Storm checks it (it must be feasible)."""
+    problem, mission, table, rules = _floor(name)
+    plan = routes_plan(problem, mission, rules, relaxed.routes)
+    assert plan is not None
+    ev = evaluate(problem, mission, table, *plan, KANOA, plan=True)
+    assert ev.feasible and ev.objectives is not None and ev.plan is not None, ev.reason
+    assert plan_violations(problem, ev.plan.to_json(), mission=mission, distances=table) == []
+    return ev.objectives.travel
 
 
-@pytest.mark.parametrize("name", ["floor12", "floor24"])
-def test_between_the_spanning_trees_and_the_best_known(name: str) -> None:
-    routes, spanning = _bound(name)
-    assert routes.optimal and routes.parts == 2
-    assert spanning < routes.travel <= _least_travel(name) + 1e-9
+@pytest.mark.parametrize(
+    ("name", "least"), [("floor6", 52.0), ("floor12", 166.0), ("floor24", 273.0)]
+)
+def test_the_relaxation_is_the_optimum(name: str, least: float) -> None:
+    """The routes' plan is feasible and travels what the relaxation proves: the least travel
+    there is, and the committed fronts' least (floor6's exact front, floor12's proven
+    optimum by the constraint model, floor24's best-known)."""
+    problem, mission, table, rules = _floor(name)
+    relaxed = solve_relaxation(problem, mission, table, rules, time_limit=120)
+    assert relaxed.optimal and relaxed.travel == pytest.approx(least)
+    assert relaxed.travel == pytest.approx(_least_travel(name))
+    assert _plan_travel(name, relaxed) == pytest.approx(least)
+    spanning = travel_bound(problem, mission, table, rules)
+    assert spanning is not None and spanning <= relaxed.travel
+
+
+def test_meetings_keep_one_order() -> None:
+    """Without one order where the movers meet, floor12's routes send its two movers round
+    the four storage rooms in opposite orders (161, no schedule): the meetings are its part of
+    the movers."""
+    _, mission, _, rules = _floor("floor12")
+    movers = min(relaxed_parts(mission, rules), key=lambda p: len(p.visits))
+    assert len(movers.meetings) == 4 == len(movers.visits)
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize(("name", "least"), [("floor36", 341.0), ("floor48", 412.0)])
 def test_the_big_floors(name: str, least: float) -> None:
-    """floor36's relaxation is 341 (against 225 by spanning trees); floor48's is its best-known
-    front's least travel, 412: proven optimal."""
-    routes, spanning = _bound(name)
-    assert routes.optimal and routes.travel == pytest.approx(least)
-    assert spanning < routes.travel <= _least_travel(name) + 1e-9
+    """floor36's least travel is 341 (225 by spanning trees, 357 in the front of 26 searches
+    before), floor48's 412, its best-known front's: both proven, and reached by the routes'
+    plan."""
+    problem, mission, table, rules = _floor(name)
+    relaxed = solve_relaxation(problem, mission, table, rules, time_limit=120)
+    assert relaxed.optimal and relaxed.travel == pytest.approx(least)
+    assert relaxed.travel <= _least_travel(name) + 1e-9
+    assert _plan_travel(name, relaxed) == pytest.approx(least)
