@@ -80,7 +80,7 @@ class Outcome:
         return self.status in ("optimal", "infeasible")
 
 
-def _interruptible(solver: cp_model.CpSolver, model: cp_model.CpModel) -> Any:
+def solve_interruptibly(solver: cp_model.CpSolver, model: cp_model.CpModel) -> Any:
     """`solver.solve(model)` that Ctrl-C stops: CP-SAT would otherwise take the signal itself
     and end its search quietly (the caller never hears of it), or, told not to, keep Python
     from seeing it until the solve ends. So the solve runs in a thread, the main thread waits,
@@ -422,7 +422,7 @@ class ConstraintModel:
             setattr(solver.parameters, key, value)
         if self.stopped:  # stopped while this solve was being set up
             return Outcome("unknown", None, None, 0.0)
-        status = _interruptible(solver, model)
+        status = solve_interruptibly(solver, model)
         name = solver.status_name(status)
         seconds = solver.wall_time
         if name in ("OPTIMAL", "FEASIBLE"):

@@ -43,6 +43,7 @@ from typing import Any
 from ortools.sat.python import cp_model
 
 from kanoa.allocate import Allocation, Rules
+from kanoa.constraint_model import solve_interruptibly
 from kanoa.instances import Mission
 from kanoa.orders import Orders
 from kanoa.problem import Problem
@@ -280,7 +281,7 @@ def solve_relaxation(
                 solver.parameters.max_deterministic_time = share
             else:
                 solver.parameters.max_time_in_seconds = share
-        status = solver.solve(m)
+        status = solve_interruptibly(solver, m)
         spent += solver.deterministic_time if work_limit is not None else solver.wall_time
         if status in (cp_model.OPTIMAL, cp_model.FEASIBLE) and routes is not None:
             routes.update(read(solver))
