@@ -1,6 +1,7 @@
 """The bench's table of certified fronts: the exact strategy (kanoa/certified.py) on the
 hospital and floor6, against the exhaustive strategy's and the committed exact front, and the
-search's anchor and boxes (kanoa/anchors.py) on floor6, with and without them in the same run."""
+search's anchor and boxes (kanoa/anchors.py) on floor6, with and without them in the same run;
+travel's routes relaxation on the larger floors."""
 
 from __future__ import annotations
 
@@ -8,11 +9,15 @@ import time
 
 from rich.table import Table
 
+from kanoa.bounds import travel_bound
+from kanoa.candidacy import reachable_rules
 from kanoa.certified import certified_front
+from kanoa.evaluate import evaluate
 from kanoa.exhaustive import exact_front
 from kanoa.instances import expand_mission
 from kanoa.language import parse_file
 from kanoa.quality import quality, same_point
+from kanoa.route_bound import routes_plan, solve_relaxation
 from kanoa.search import Settings, search
 from kanoa.semantics import KANOA
 from kanoa.world import distances, needed_pairs
@@ -25,13 +30,17 @@ EXACT_TARGET_SECONDS = 600.0  # issue 31: floor6's exact front proven within 10 
 # issue 31: the default solve finds floor6's exact front within 15 s of wall time; the search
 # alone is measured here (imports and writing took 3-4 s more)
 SEARCH_TARGET_SECONDS = 11.0
+# travel's routes relaxation: the floors' least travel proven (and reached by its plan) within
+ROUTES_TARGET_SECONDS = 30.0
+ROUTE_FLOORS = ("floor12", "floor24", "floor36", "floor48")
 
 
 def certified_fronts(targets: Targets) -> Table:
     t = Table(
         title="Certified fronts (--strategy exact) and the search's anchors and boxes; targets: "
         "the known fronts, floor6 proven within 600 s, found by the search (hv/ref >= 0.999) "
-        f"within {SEARCH_TARGET_SECONDS:.0f} s",
+        f"within {SEARCH_TARGET_SECONDS:.0f} s; the least travel proven within "
+        f"{ROUTES_TARGET_SECONDS:.0f} s",
         title_justify="left",
     )
     for col in ("case", "result", "time", ""):
@@ -81,4 +90,34 @@ def certified_fronts(targets: Targets) -> Table:
                 q1.hypervolume_ratio >= 0.999 and s1 <= SEARCH_TARGET_SECONDS,
             ),
         )
+    for name in ROUTE_FLOORS:
+        t.add_row(*_routes_row(name, targets))
     return t
+
+
+def _routes_row(name: str, targets: Targets) -> tuple[str, str, str, str]:
+    """Travel's routes relaxation (kanoa/route_bound.py) against the spanning trees, and its
+    plan checked by Storm: the least travel proven where the plan travels the bound."""
+    path = PROBLEMS.parent / "large" / f"{name}.mydsl"
+    problem = parse_file(path)
+    mission = expand_mission(problem)
+    table = distances(problem, needed_pairs(problem, mission.sites))
+    rules = reachable_rules(problem, mission, table, KANOA)
+    spanning = travel_bound(problem, mission, table, rules)
+    start = time.perf_counter()
+    relaxed = solve_relaxation(problem, mission, table, rules, time_limit=ROUTES_TARGET_SECONDS)
+    seconds = time.perf_counter() - start
+    plan = routes_plan(problem, mission, rules, relaxed.routes)
+    travel = None
+    if plan is not None:
+        ev = evaluate(problem, mission, table, *plan, KANOA)
+        travel = ev.objectives.travel if ev.feasible and ev.objectives is not None else None
+    proven = relaxed.optimal and travel is not None and travel <= relaxed.travel + 1e-9
+    best = min(p[2] for p in read_front(path.with_name(f"{name}-front.csv")))
+    return (
+        f"{name} routes",
+        f"travel bound {relaxed.travel:g} (spanning trees {spanning:g}), plan "
+        f"{'none' if travel is None else f'{travel:g}'}, best known {best:g}",
+        f"{seconds:.1f} s",
+        targets.mark(f"{name} least travel proven", proven and seconds <= ROUTES_TARGET_SECONDS),
+    )
