@@ -10,6 +10,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import branches
 import pytest
 from hypothesis import settings
 
@@ -20,6 +21,18 @@ settings.register_profile("explore", print_blob=True)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "explore"))
 
 ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture(autouse=True)
+def branch_share(request: pytest.FixtureRequest):
+    """A property that says which branch makes it discriminate (tests/branches.py) fails
+    when too few of its examples reached it."""
+    yield
+    why = branches.shortfall(request.node.nodeid)
+    if why is not None:
+        pytest.fail(why, pytrace=False)
+
+
 PROBLEMS = ROOT / "sweeps" / "problems"
 REFERENCE = ROOT.parent / "shared" / "reference" / "kanoa"
 

@@ -8,6 +8,7 @@ import itertools
 import math
 
 import pytest
+from branches import reached
 from hypothesis import HealthCheck, assume, event, given, settings
 from hypothesis import strategies as st
 from oracle import feasible_plans
@@ -78,6 +79,7 @@ def test_enumeration_equals_a_brute_force(problem, time, max_idle, semantics) ->
         exact = exact_front(problem, mission, table, semantics, max_candidates=5_000)
     except TooManyCandidates:
         event("too many candidates")
+        reached(False, "a non-empty front")
         return
     # the brute force tries every permutation of every robot's instances: a drawn problem
     # with a robot of ten instances ran for more than five minutes in a fresh clone
@@ -90,6 +92,7 @@ def test_enumeration_equals_a_brute_force(problem, time, max_idle, semantics) ->
     found = [p.vector for p in exact.points]
     assert _same(found, brute_force(problem, semantics)), (found, brute_force(problem, semantics))
     event(f"{len(found)} points")
+    reached(bool(found), "a non-empty front")  # an empty front on both sides checks little
 
 
 @pytest.mark.parametrize(

@@ -1,0 +1,62 @@
+"""How often a property test reaches the branch that makes it discriminate (issue 32).
+
+A property whose generator mostly draws cases where nothing interesting happens (an empty
+front on both sides, nothing pruned, no shorter route) passes whatever the code does there. So
+each property says, once per example, whether it reached its branch:
+
+    reached(bool(front), "a non-empty front")
+
+which is also a hypothesis event (`--hypothesis-show-statistics` lists it), and after the test
+the autouse fixture `branch_share` in conftest.py fails it when fewer than `SHARE` of its
+examples reached the branch (over at least `LEAST_EXAMPLES` examples: a run of one example,
+say a replayed failure, proves nothing either way).
+"""
+
+from __future__ import annotations
+
+import os
+from collections import Counter
+
+from hypothesis import event
+from hypothesis.control import currently_in_test_context
+
+SHARE = 0.5
+LEAST_EXAMPLES = 10
+
+# test id -> [examples that reached the branch, examples]
+counts: dict[str, list[int]] = {}
+names: dict[str, str] = {}
+
+
+def current_test() -> str:
+    """The running test's id, as pytest sets it ("tests/x.py::test_y (call)")."""
+    return os.environ.get("PYTEST_CURRENT_TEST", "").rsplit(" ", 1)[0]
+
+
+def reached(hit: bool, branch: str) -> bool:
+    """Count one example of the running property: whether it reached `branch`. Returns hit."""
+    test = current_test()
+    tally = counts.setdefault(test, [0, 0])
+    tally[0] += bool(hit)
+    tally[1] += 1
+    names[test] = branch
+    if currently_in_test_context():  # a statistic of hypothesis's too
+        event(f"{branch}: {'reached' if hit else 'not reached'}")
+    return hit
+
+
+def shortfall(test: str) -> str | None:
+    """Why `test` reached its branch too rarely, or None (also when it never said)."""
+    hits, total = counts.get(test, (0, 0))
+    if total < LEAST_EXAMPLES or hits >= SHARE * total:
+        return None
+    return (
+        f"{test} reached its branch ({names[test]}) in {hits} of {total} examples "
+        f"({100 * hits / total:.0f}%), below {100 * SHARE:.0f}%: the generator mostly draws "
+        "cases where the property checks little"
+    )
+
+
+def shares() -> Counter[str]:
+    """Per test, the percentage of its examples that reached its branch."""
+    return Counter({t: round(100 * h / n) for t, (h, n) in counts.items() if n})
