@@ -7,21 +7,19 @@ from __future__ import annotations
 import dataclasses
 import math
 
+from branches import reached
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 from jobs import jobs_of, ordered_jobs
 from oracle import earliest_schedule as oracle_schedule
-from strategies import small_problems
+from test_oracle import job_windows, near_limits, waiting_problems
 
 from kanoa.check import CheckResult, check_cluster, check_explicit
 from kanoa.evaluate import Cache, Limits, check_job, diagnosis, run_check
 from kanoa.explicit import ModelLimit, explicit_model
 from kanoa.mdp import build_mdp, robot_ids
 from kanoa.plan import objectives_of, steps_from_path
-from kanoa.problem import Problem
 from kanoa.semantics import KANOA, KANOA_2022, Job, earliest_schedule
-
-MAX_IDLE = st.one_of(st.none(), st.integers(0, 8))
 
 
 def by_prism(job: Job, plan: bool = True) -> CheckResult:
@@ -34,7 +32,13 @@ def by_explicit(job: Job, plan: bool = True) -> CheckResult:
     return check_explicit(explicit_model(job), scheduler=ids)
 
 
-def assert_same(job: Job) -> None:
+def interacts(job: Job) -> bool:
+    """Some step waits for another: a joint instance or an ordered one."""
+    return bool(job.awaited) or any(len(rs) > 1 for rs in job.partners.values())
+
+
+def assert_same(job: Job) -> CheckResult:
+    """The explicit model is Storm's build of the PRISM text; returns Storm's result."""
     e, p = by_explicit(job), by_prism(job)
     assert (e.status, p.status) == ("ok", "ok"), (e.message, p.message)
     assert (e.states, e.transitions, e.choices) == (p.states, p.transitions, p.choices), build_mdp(
@@ -55,35 +59,48 @@ def assert_same(job: Job) -> None:
             assert mine == storms
     event(f"{job.semantics.name}: {'feasible' if p.is_feasible else 'infeasible'}")
     event(f"states {'< 10' if p.states < 10 else '>= 10'}")
+    return p
 
 
-def _limits(problem: Problem, time: int, max_idle: int | None) -> Problem:
-    c = dataclasses.replace(problem.constraints, time_available=time, max_idle=max_idle)
-    return dataclasses.replace(problem, constraints=c)
-
-
-@settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(
-    small_problems(max_robots=4, global_rules=False, areas=False),
-    st.integers(0, 100),
-    st.integers(5, 60),
-    MAX_IDLE,
-    st.sampled_from([KANOA, KANOA_2022]),
-)
-def test_explicit_models_equal_storms_build_of_the_prism_text(
-    problem: Problem, seed: int, time: int, max_idle: int | None, semantics
-) -> None:
-    """Joint, ordered and consecutive tasks, with and without max idle, tight and loose time."""
-    for job in jobs_of(_limits(problem, time, max_idle), seed, semantics):
-        assert_same(job)
+@st.composite
+def limited_jobs(draw: st.DrawFn) -> list[Job]:
+    """The jobs of a problem whose robots wait for each other, under either semantics, each
+    with a time available and a max idle near its earliest schedule's, and under `kanoa`
+    some instances in time windows."""
+    semantics = draw(st.sampled_from([KANOA, KANOA_2022]))
+    problem = draw(waiting_problems(max_robots=4))
+    jobs = jobs_of(problem, draw(st.integers(0, 100)), semantics)
+    if semantics is KANOA:
+        jobs = [job_windows(draw, job) for job in jobs]
+    return [near_limits(draw, job) for job in jobs]
 
 
 @settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(st.sampled_from([KANOA, KANOA_2022]).flatmap(lambda s: ordered_jobs(semantics=s)))
+@given(limited_jobs())
+def test_explicit_models_equal_storms_build_of_the_prism_text(jobs: list[Job]) -> None:
+    """Joint, ordered and consecutive tasks, windows, with and without max idle, tight and
+    loose time."""
+    hit = False
+    for job in jobs:
+        hit |= assert_same(job).is_feasible and interacts(job)
+    # a plan is compared only when feasible; robots that never wait make it a sum of steps
+    reached(hit, "a feasible job with joint or ordered steps")
+
+
+@st.composite
+def order_sensitive_jobs(draw: st.DrawFn) -> Job:
+    """tests/jobs.py's `ordered_jobs` with limits near its earliest schedule's (theirs, drawn
+    blind, make half of them infeasible)."""
+    job = draw(ordered_jobs(semantics=draw(st.sampled_from([KANOA, KANOA_2022]))))
+    return near_limits(draw, job)
+
+
+@settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(order_sensitive_jobs())
 def test_explicit_models_equal_storms_on_order_sensitive_jobs(job: Job) -> None:
     """Predecessors of other robots, joint predecessors, tight limits: where kanoa-2022's
     models have real choices."""
-    assert_same(job)
+    reached(assert_same(job).is_feasible, "a feasible job")  # its plan is compared too
 
 
 def test_the_cap_and_the_time_limit_apply(hospital_file) -> None:
@@ -122,10 +139,21 @@ def test_a_cache_hit_costs_no_model_text(hospital_file) -> None:
     assert "prism" in again[0].model.__dict__
 
 
+@st.composite
+def opening_jobs(draw: st.DrawFn) -> list[Job]:
+    """The jobs of a problem whose robots wait for each other, some instances in windows that
+    open late and never close."""
+    problem = draw(waiting_problems(max_robots=4))
+    return [
+        job_windows(draw, j, closing=False) for j in jobs_of(problem, draw(st.integers(0, 100)))
+    ]
+
+
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(small_problems(max_robots=4, global_rules=False, areas=False), st.integers(0, 100))
-def test_the_earliest_schedule_is_the_oracles(problem: Problem, seed: int) -> None:
-    for job in jobs_of(problem, seed):
+@given(opening_jobs())
+def test_the_earliest_schedule_is_the_oracles(jobs: list[Job]) -> None:
+    waits = False
+    for job in jobs:
         loose = dataclasses.replace(job, time_available=10**6, max_idle=None)
         mine, theirs = earliest_schedule(loose), oracle_schedule(loose)
         assert (mine is not None) == theirs.feasible
@@ -133,23 +161,34 @@ def test_the_earliest_schedule_is_the_oracles(problem: Problem, seed: int) -> No
             assert max((t[-1].end for t in mine.values() if t), default=0) == theirs.makespan
             idle = sum(t.start - t.arrive for ts in mine.values() for t in ts)
             assert idle == theirs.idle
+        waits |= theirs.idle > 0
+    # without a wait each start is the arrival: a planted bug in the joint start, a
+    # predecessor's end or a window's opening shows only where some robot waits
+    reached(waits, "a robot waits")
+
+
+@st.composite
+def squeezed_jobs(draw: st.DrawFn) -> list[Job]:
+    """The jobs of a problem whose robots wait for each other, with a time available and a
+    max idle around their earliest schedule's: short of it in about half the jobs."""
+    problem = draw(waiting_problems(max_robots=3))
+    jobs = jobs_of(problem, draw(st.integers(0, 100)))
+    time, idle = st.sampled_from([-1, 0, -2, 1, -4]), st.sampled_from([-1, 0, -3])
+    return [near_limits(draw, job, time_slack=time, idle_slack=idle) for job in jobs]
 
 
 @settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(
-    small_problems(max_robots=3, global_rules=False, areas=False),
-    st.integers(0, 100),
-    st.integers(3, 30),
-    st.integers(0, 4),
-)
+@given(squeezed_jobs())
 def test_a_diagnosis_needs_no_storm_call_and_says_what_model_checking_says(
-    problem: Problem, seed: int, time: int, max_idle: int
+    jobs: list[Job],
 ) -> None:
     """Under kanoa the diagnosis comes from the earliest schedule alone; relaxing the limit it
     names makes the model feasible, and the relaxations it rules out do not."""
-    for job in jobs_of(_limits(problem, time, max_idle), seed):
+    diagnosed = False
+    for job in jobs:
         if by_explicit(job, plan=False).is_feasible:
             continue
+        diagnosed = True
         cache = Cache()
         found = diagnosis(job, cache=cache)
         assert cache.lookups == 0  # not one model checked
@@ -170,3 +209,4 @@ def test_a_diagnosis_needs_no_storm_call_and_says_what_model_checking_says(
             assert not no_idle and not more_time
             event("both")
         assert found.excess > 0
+    reached(diagnosed, "an infeasible job diagnosed")

@@ -8,6 +8,7 @@ import re
 
 import pytest
 import stormpy
+from branches import reached
 from hypothesis import HealthCheck, assume, event, given, reject, settings
 from hypothesis import strategies as st
 from jobs import jobs_of
@@ -15,6 +16,14 @@ from oracle import earliest_schedule, oracle_objectives, plan_from_schedule
 from plan_rules import plan_violations
 from storm_warnings import assert_storm_reads_cleanly
 from strategies import small_problems
+from test_explicit import interacts
+from test_oracle import (
+    IDLE_SLACK,
+    fractional_times,
+    job_windows,
+    near_limits,
+    waiting_problems,
+)
 
 from kanoa.allocate import Allocation, allocations
 from kanoa.check import PROPERTIES, check_cluster
@@ -94,37 +103,50 @@ def test_compact_models_grow_with_steps_not_their_product(hospital_file) -> None
     assert max(sizes) < 40
 
 
-MAX_IDLE = st.one_of(st.none(), st.integers(0, 4))
+@st.composite
+def limited_jobs(
+    draw: st.DrawFn,
+    max_mission: int = 4,
+    windows: bool = False,
+    idle_slack: st.SearchStrategy[int | None] = IDLE_SLACK,
+) -> list[Job]:
+    """The jobs of a problem whose robots wait for each other (with `windows`, some
+    instances in time windows), each with a time available and a max idle near its earliest
+    schedule's: mostly just enough, often exactly, sometimes a little short."""
+    problem = draw(waiting_problems(max_mission=max_mission))
+    jobs = jobs_of(problem, draw(st.integers(0, 100)))
+    if windows:
+        jobs = [job_windows(draw, job) for job in jobs]
+    return [near_limits(draw, job, idle_slack=idle_slack) for job in jobs]
 
 
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(
-    small_problems(max_robots=3, max_mission=3, global_rules=False, areas=False),
-    st.integers(0, 100),
-    MAX_IDLE,
-)
-def test_reduction_1_blocked_idle_equals_unreduced(
-    problem: Problem, seed: int, max_idle: int | None
-) -> None:
-    problem = _tight(problem, 18, max_idle)
-    for job in jobs_of(problem, seed):
-        assert job.max_idle == max_idle
+@given(limited_jobs(max_mission=3, idle_slack=st.none() | st.integers(0, 4)))
+def test_reduction_1_blocked_idle_equals_unreduced(jobs: list[Job]) -> None:
+    """Under a max idle that the earliest schedule keeps (a shorter one makes both models
+    infeasible alike) and a time available near its end."""
+    blocked = False
+    for job in jobs:
         steps = sum(len(r.steps) for r in job.robots)
         # the unreduced model grows exponentially with the steps that can run side by side:
         # past 8 steps Storm can need most of its time limit on a loaded machine
         event(f"steps: {'9+' if steps > 8 else steps}")
         if steps > 8:
             continue
-        assert values(job, "blocked") == values(job, "full"), build_mdp(job, variant="full").text
+        found = values(job, "blocked")
+        assert found == values(job, "full"), build_mdp(job, variant="full").text
+        blocked |= found[0] == 1.0 and _waits(job)
+    # the reduction takes away idling where a robot is not blocked: only a robot that is
+    # blocked some time (waits for a partner or a predecessor) tells it from the full model,
+    # and only in a feasible job can the blocked model lose a schedule
+    reached(blocked, "a feasible job where a robot is blocked")
 
 
 @settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(small_problems(max_robots=3, global_rules=False, areas=False), st.integers(0, 100), MAX_IDLE)
-def test_reduction_2_compact_equals_blocked_and_the_oracle(
-    problem: Problem, seed: int, max_idle: int | None
-) -> None:
-    for job in jobs_of(_tight(problem, 30, max_idle), seed):
-        assert job.max_idle == max_idle
+@given(limited_jobs(windows=True))
+def test_reduction_2_compact_equals_blocked_and_the_oracle(jobs: list[Job]) -> None:
+    waits = False
+    for job in jobs:
         compact = values(job, "compact")
         assert compact == values(job, "blocked")
         oracle = earliest_schedule(job)
@@ -138,19 +160,22 @@ def test_reduction_2_compact_equals_blocked_and_the_oracle(
             assert compact[2] == oracle.idle and math.isclose(
                 compact[3], oracle.travel, abs_tol=1e-6
             )
+        waits |= oracle.feasible and oracle.idle > 0
+    # the compact model computes a start as the latest arrival, predecessor end or window
+    # opening: a robot that never waits makes every start its arrival; idle and travel are
+    # compared only when feasible
+    reached(waits, "a feasible job where a robot waits")
 
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(
-    small_problems(max_robots=4, global_rules=False, areas=False),
-    st.integers(0, 100),
-    st.integers(0, 6),
-)
+@given(waiting_problems(max_robots=4), st.integers(0, 100), st.integers(0, 6))
 def test_storm_agrees_with_the_earliest_schedule_under_tight_limits(
     problem: Problem, seed: int, max_idle: int
 ) -> None:
+    waits = False
     for job in jobs_of(problem, seed):
         oracle = earliest_schedule(dataclasses.replace(job, time_available=10**6))
+        waits |= oracle.idle > 0
         # squeeze the time to just around the earliest makespan, and bound idle
         for limit in {oracle.makespan - 1, oracle.makespan, oracle.makespan + 1}:
             tight = dataclasses.replace(job, time_available=max(limit, 0), max_idle=max_idle)
@@ -160,6 +185,14 @@ def test_storm_agrees_with_the_earliest_schedule_under_tight_limits(
             if expected.feasible:
                 assert idle == expected.idle and math.isclose(s, expected.success, abs_tol=1e-9)
                 assert math.isclose(travel, expected.travel, abs_tol=1e-6)
+    # the time limit is squeezed in every example; the max idle can bind only where some
+    # robot waits
+    reached(waits, "a robot waits")
+
+
+def _waits(job: Job) -> bool:
+    """Some robot of the job's earliest schedule (time limits lifted) waits."""
+    return earliest_schedule(dataclasses.replace(job, time_available=10**6, max_idle=None)).idle > 0
 
 
 def _tight(problem: Problem, time: int, max_idle: int | None = None) -> Problem:
@@ -388,6 +421,17 @@ NASTY_POOL += ["end_x", "x_t", "t", "m_1", "m/1", "R0_a", "I0_a", "a", "a_b", "b
 NASTY_NAMES = st.one_of(st.sampled_from(NASTY_POOL), st.text("aRI01t_/", min_size=1, max_size=4))
 
 
+@st.composite
+def nasty_names(draw: st.DrawFn) -> list[str]:
+    """40 distinct names, the first three for robots: half the time the first robot's is one
+    that clashes whatever the others are (a keyword, a fixed name of one of the encodings)."""
+    names = draw(st.lists(NASTY_NAMES, min_size=40, max_size=40, unique=True))
+    if draw(st.booleans()):
+        first = draw(st.sampled_from(NASTY_POOL[:7]))
+        names = [first, *(n for n in names if n != first)][:40]
+    return names
+
+
 def _rename(job: Job, robots: list[str], instances: list[str]) -> Job:
     r_map = dict(zip([r.robot for r in job.robots], robots, strict=False))
     i_map = dict(zip(job.instances, instances, strict=False))
@@ -412,16 +456,18 @@ def _rename(job: Job, robots: list[str], instances: list[str]) -> Job:
 @given(
     small_problems(max_robots=3, global_rules=False, areas=False),
     st.integers(0, 100),
-    st.lists(NASTY_NAMES, min_size=40, max_size=40, unique=True),
+    nasty_names(),
 )
 def test_any_names_give_the_same_models_up_to_ids(
     problem: Problem, seed: int, names: list[str]
 ) -> None:
-    for semantics in (KANOA, KANOA_2022):
+    indexed = False
+    for semantics, naming in ((KANOA, NAMING), (KANOA_2022, NAMING_2022)):
         for job in jobs_of(_tight(problem, 30), seed, semantics):
             renamed = _rename(job, names[:3], names[3:])
             for one in (job, renamed):
                 assert len(set(prism_ids(one, NAMING).robot.values())) == len(one.robots)
+            indexed |= prism_ids(renamed, naming).indexed
             before, after = build_mdp(job), build_mdp(renamed)
             a = check_cluster(before.text, state_bound=before.state_bound)
             b = check_cluster(after.text, state_bound=after.state_bound)
@@ -433,9 +479,20 @@ def test_any_names_give_the_same_models_up_to_ids(
                 b.states,
             )
             assert math.isclose(a.success, b.success, abs_tol=1e-12)
+    # names that clash (with each other, a keyword, Storm's reserved prefix) are what the ids
+    # must get around; readable names only test `ident`
+    reached(indexed, "the names clash")
 
 
 # ---- plans from Storm's min-idle policy on random problems
+
+
+@st.composite
+def plan_problems(draw: st.DrawFn) -> Problem:
+    """Problems with the allocation rules, whose robots wait for each other, some task times
+    fractional."""
+    problem = draw(waiting_problems(max_robots=4, global_rules=True, areas=True))
+    return fractional_times(draw, problem)
 
 
 @settings(
@@ -444,15 +501,16 @@ def test_any_names_give_the_same_models_up_to_ids(
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much],
 )
 @given(
-    small_problems(max_robots=4),
+    plan_problems(),
     st.integers(0, 100),
-    st.integers(20, 80),
-    st.one_of(st.none(), st.integers(0, 6)),
+    st.integers(0, 12),
+    st.one_of(st.none(), st.integers(0, 4)),
 )
 def test_storm_plans_pass_the_validator_and_equal_the_oracle(
-    problem: Problem, seed: int, time_available: int, max_idle: int | None
+    problem: Problem, seed: int, time_slack: int, idle_slack: int | None
 ) -> None:
-    problem = _tight(problem, time_available, max_idle)
+    """Under a time available and a max idle (None: none) just enough for the earliest
+    schedule (slack 0: exactly), so that it is feasible and the limits bind."""
     mission = expand_mission(problem)
     table = distances(problem, needed_pairs(problem, mission.sites))
     try:
@@ -460,11 +518,18 @@ def test_storm_plans_pass_the_validator_and_equal_the_oracle(
     except ProblemError:  # the problem's rules admit no allocation
         reject()
     orders = random_orders(mission, allocation, 1, seed=seed)[0]
+    loose = cluster_jobs(_tight(problem, 10**6), mission, table, allocation, orders, KANOA)
+    schedules = [earliest_schedule(j) for j in loose]
+    most_idle = max(s.idle_of(r) for s in schedules for r in s.steps)
+    time_available = max(s.makespan for s in schedules) + time_slack
+    max_idle = None if idle_slack is None else most_idle + idle_slack
+    problem = _tight(problem, time_available, max_idle)
     jobs = cluster_jobs(problem, mission, table, allocation, orders, KANOA)
     failure, idle, travel, feasible = oracle_objectives(jobs)
-    # feasible, and with joint or ordered instances (most small problems have neither)
+    assert feasible  # the limits are the earliest schedule's own, or more
+    # with joint or ordered instances (most small problems have neither)
     joint = any(len(rs) > 1 for j in jobs for rs in j.partners.values())
-    assume(feasible and (joint or any(j.awaited for j in jobs)))
+    assume(joint or any(j.awaited for j in jobs))
     found = evaluate(problem, mission, table, allocation, orders, KANOA, plan=True)
     assert found.feasible and found.plan is not None, found.reason
     plan = found.plan.to_json()
@@ -476,6 +541,8 @@ def test_storm_plans_pass_the_validator_and_equal_the_oracle(
     # the policy's plan is the earliest schedule, step by step
     assert plan["robots"] == plan_from_schedule(problem, jobs)["robots"]
     event(f"idle {'> 0' if idle else '0'}")
+    # the min-idle policy is a choice only where some robot waits
+    reached(idle > 0, "a robot waits")
 
 
 # words of the PRISM language our models use; every other identifier must come from a Naming
@@ -490,17 +557,23 @@ def _identifiers(text: str) -> set[str]:
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
-    small_problems(max_robots=3, max_mission=3, global_rules=False, areas=False),
+    waiting_problems(max_robots=3, max_mission=3),
     st.integers(0, 100),
     st.one_of(st.none(), st.integers(0, 4)),
+    st.data(),
 )
 def test_every_identifier_of_a_model_is_in_its_naming(
-    problem: Problem, seed: int, max_idle: int | None
+    problem: Problem, seed: int, max_idle: int | None, data: st.DataObject
 ) -> None:
-    """So that the clash check sees every name the builders make."""
+    """So that the clash check sees every name the builders make (of windows too, under
+    kanoa)."""
     problem = _tight(problem, 12, max_idle)
+    waiting = False
     for semantics, naming in ((KANOA, NAMING), (KANOA_2022, NAMING_2022)):
         for job in jobs_of(problem, seed, semantics):
+            if semantics is KANOA:
+                job = job_windows(data.draw, job)
+            waiting |= interacts(job)
             known = set(identifiers(prism_ids(job, naming), naming))
             variants = VARIANTS if semantics is KANOA else ("compact", "full")
             for variant in variants:
@@ -509,3 +582,5 @@ def test_every_identifier_of_a_model_is_in_its_naming(
                 else:
                     text = build_mdp(job, reduced=variant == "compact").text
                 assert _identifiers(text) <= known, _identifiers(text) - known
+    # joint and ordered steps make the identifiers of waiting (ends, joint actions, blocks)
+    reached(waiting, "a job with joint or ordered steps")

@@ -11,18 +11,18 @@ from pathlib import Path
 import pytest
 import reference_data as ref
 import stormpy
+from branches import reached
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 from jobs import hand_job as _job
 from jobs import jobs_of, ordered_jobs
 from storm_warnings import assert_storm_reads_cleanly
-from strategies import small_problems
+from test_oracle import near_limits, waiting_problems
 
 from kanoa.check import check_cluster
 from kanoa.cluster import cluster_robots
 from kanoa.mdp import build_mdp
 from kanoa.mdp_2022 import build_mdp_2022
-from kanoa.problem import Problem
 from kanoa.semantics import KANOA_2022, Job, RobotSteps, make_job
 from kanoa.world import distances, needed_pairs
 
@@ -193,35 +193,60 @@ def test_reduced_equals_unreduced_on_reference_clusters(small_jobs) -> None:
     assert outcomes >= {(1.0, True), (0.0, False)}
 
 
+@st.composite
+def problem_jobs(draw: st.DrawFn) -> list[Job]:
+    """The kanoa-2022 jobs of a problem whose robots wait for each other, with a time
+    available and a max idle near the earliest schedule's (an estimate: `kanoa`'s), the max
+    idle never below the estimate's (the ordered guard can make kanoa-2022's larger) nor
+    none (the unreduced model would have no state bound)."""
+    problem = draw(waiting_problems(max_robots=3, max_mission=3))
+    jobs = jobs_of(problem, draw(st.integers(0, 100)), KANOA_2022)
+    return [near_limits(draw, job, idle_slack=st.integers(0, 4)) for job in jobs]
+
+
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(
-    small_problems(max_robots=3, max_mission=3, global_rules=False, areas=False),
-    st.integers(0, 100),
-    st.integers(0, 4),
-    st.integers(8, 40),
-)
-def test_reduced_equals_unreduced_on_random_problems(
-    problem: Problem, seed: int, max_idle: int, time_available: int
-) -> None:
+@given(problem_jobs())
+def test_reduced_equals_unreduced_on_random_problems(jobs: list[Job]) -> None:
     """Random problems have joint instances with predecessors, predecessors of other robots,
     fractional distances (travel time truncated, travel cost rounded up)."""
-    for job in jobs_of(problem, seed, KANOA_2022):
-        job = dataclasses.replace(job, max_idle=max_idle, time_available=time_available)
+    hit = False
+    for job in jobs:
         bound = build_mdp_2022(job, reduced=False).state_bound
         if bound is not None and bound > 300_000:
             continue  # too slow for the unreduced model
         (red, _), (unred, _) = both(job)
         assert same(red, unred), build_mdp_2022(job).text
+        hit |= red[0] == 1.0 and _order_sensitive(job)
+    # the reduction fires safe steps alone: it can lose a schedule only where robots wait on
+    # each other, and only a feasible job has a schedule to lose
+    reached(hit, "a feasible job whose robots wait on each other")
+
+
+def _order_sensitive(job: Job) -> bool:
+    """Some instance is joint or has a predecessor that another robot does."""
+    return any(
+        len(rs) > 1 or any(set(job.partners[p]) - set(rs) for p in job.predecessors[i])
+        for i, rs in job.partners.items()
+    )
+
+
+@st.composite
+def limited_ordered_jobs(draw: st.DrawFn) -> Job:
+    """tests/jobs.py's `ordered_jobs` with limits near the earliest schedule's (`kanoa`'s, an
+    estimate; theirs, drawn blind, make more than half of them infeasible), always a max idle
+    (without one the unreduced model has no state bound)."""
+    return near_limits(draw, draw(ordered_jobs()), idle_slack=st.integers(-1, 6))
 
 
 @pytest.mark.slow
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(ordered_jobs())
+@given(limited_ordered_jobs())
 def test_reduced_equals_unreduced_on_random_ordered_jobs(job: Job) -> None:
     bound = build_mdp_2022(job, reduced=False).state_bound
     assume(bound is not None and bound <= 400_000)
     (red, _), (unred, _) = both(job)
     assert same(red, unred), build_mdp_2022(job).text
+    reached(red[0] == 1.0, "a feasible job")  # infeasible on both sides checks little
 
 
 # --- hand-made jobs where the firing order decides

@@ -46,7 +46,8 @@ from functools import cache
 from pathlib import Path
 
 import pytest
-from hypothesis import HealthCheck, assume, given, settings
+from branches import reached
+from hypothesis import HealthCheck, assume, given, reject, settings
 from hypothesis import strategies as st
 from oracle import earliest_schedule, oracle_objectives, plan_from_schedule
 from plan_rules import plan_violations
@@ -57,8 +58,19 @@ from kanoa.cluster import Cluster, cluster_robots
 from kanoa.instances import Mission, expand_mission
 from kanoa.language import parse_file
 from kanoa.orders import Orders, random_orders
-from kanoa.problem import Area, Assignment, Problem, ProblemError, TaskLimit
+from kanoa.problem import (
+    Area,
+    Assignment,
+    AtomicTask,
+    Capability,
+    CompoundTask,
+    MissionTask,
+    Problem,
+    ProblemError,
+    TaskLimit,
+)
 from kanoa.semantics import KANOA, Job, make_job
+from kanoa.validate import validate
 from kanoa.world import Distances, distances, needed_pairs
 
 HOSPITAL = Path(__file__).resolve().parent.parent / "sweeps" / "problems" / "hospital.mydsl"
@@ -417,16 +429,156 @@ def test_header() -> None:
     assert any(v.startswith("format: r1 step 0 lacks start") for v in found)
 
 
+# ---- generators (the model tests of other files draw theirs from these too)
+
+
+@st.composite
+def waiting_problems(
+    draw: st.DrawFn,
+    max_robots: int = 3,
+    max_mission: int = 4,
+    global_rules: bool = False,
+    areas: bool = False,
+) -> Problem:
+    """A small problem (tests/strategies.py) of two or more robots that start at different
+    places, with one atomic type that its mission does made joint: partners then arrive at
+    different times and one waits for the other (where most small problems' robots each go
+    their own way, or come from the same place)."""
+    problem = draw(
+        small_problems(
+            max_robots=max_robots,
+            max_mission=max_mission,
+            global_rules=global_rules,
+            areas=areas,
+            min_robots=2,
+        )
+    )
+    used = list(dict.fromkeys(t for m in problem.mission for t in problem.leaf_types(m.task)))
+    joint = draw(st.sampled_from(used))
+    tasks = tuple(
+        replace(t, robots_needed=2) if isinstance(t, AtomicTask) and t.name == joint else t
+        for t in problem.tasks
+    )
+    starts = draw(st.permutations([loc.name for loc in problem.locations]))
+    robots = [replace(r, start=starts[k % len(starts)]) for k, r in enumerate(problem.robots)]
+    for k, robot in enumerate(robots):  # as small_problems does: enough robots able
+        if sum(r.can_do(joint) for r in robots) >= 2:
+            break
+        if not robot.can_do(joint):
+            skill = Capability(joint, float(draw(st.integers(0, 6))), 0.9)
+            robots[k] = replace(robot, capabilities=(*robot.capabilities, skill))
+    return checked(replace(problem, tasks=tasks, robots=tuple(robots)))
+
+
+def checked(problem: Problem) -> Problem:
+    """The problem, or the example rejected when a change broke one of its rules."""
+    try:
+        validate(problem)
+    except ProblemError:  # a rule of the drawn problem that the change broke (rare)
+        reject()
+    return problem
+
+
+def fractional_times(draw: st.DrawFn, problem: Problem) -> Problem:
+    """The problem with some task times fractional (2.5, 3.25): `kanoa` rounds them up, as
+    the validator does, `kanoa-2022` truncates them."""
+    robots = tuple(
+        replace(
+            r,
+            capabilities=tuple(
+                replace(c, time=c.time + draw(st.sampled_from([0.0, 0.5, 0.25])))
+                for c in r.capabilities
+            ),
+        )
+        for r in problem.robots
+    )
+    return replace(problem, robots=robots)
+
+
+def with_windows(draw: st.DrawFn, problem: Problem) -> Problem:
+    """About one mission task in three with a time window (spec §7)."""
+    mission = []
+    for m in problem.mission:
+        if draw(st.integers(0, 2)) == 0:
+            opens = draw(st.integers(0, 12))
+            m = replace(m, window=(opens, opens + draw(st.integers(3, 40))))
+        mission.append(m)
+    return replace(problem, mission=tuple(mission))
+
+
+def with_ordered_task(draw: st.DrawFn, problem: Problem) -> Problem:
+    """The problem's compound tasks ordered, and one more mission task: an ordered compound
+    task of two or three of the mission's atomic types at one place."""
+    tasks = [replace(t, ordered=True) if isinstance(t, CompoundTask) else t for t in problem.tasks]
+    atomic = [t.name for t in tasks if isinstance(t, AtomicTask)]
+    subtasks = tuple(draw(st.lists(st.sampled_from(atomic), min_size=2, max_size=3)))
+    tasks.append(CompoundTask("ordered", subtasks, ordered=True))
+    at = draw(st.sampled_from(problem.locations)).name
+    task = MissionTask(f"m{len(problem.mission)}", "ordered", "compound_at", location=at)
+    return replace(problem, tasks=tuple(tasks), mission=(*problem.mission, task))
+
+
+TIME_SLACK = st.integers(-2, 10)
+IDLE_SLACK = st.none() | st.integers(-1, 4)
+
+
+def job_windows(
+    draw: st.DrawFn, job: Job, closing: bool = True, slack: st.SearchStrategy[int] = TIME_SLACK
+) -> Job:
+    """The job with about one instance in three in a time window (spec §7) that opens at 0 to
+    12 and closes `slack` after the instance ends in the earliest schedule (with the windows
+    open till then), or with `closing` False never."""
+    opens = {i: draw(st.integers(0, 12)) for i in job.instances if draw(st.integers(0, 2)) == 0}
+    job = replace(job, windows={i: (t, 10**6) for i, t in opens.items()})
+    if not closing:
+        return job
+    ends: dict[str, int] = {}
+    loose = earliest_schedule(replace(job, time_available=10**6, max_idle=None))
+    for steps in loose.steps.values():
+        for inst, _, _, _, end in steps:
+            ends[inst] = max(end, ends.get(inst, 0))
+    windows = {i: (t, max(ends.get(i, t) + draw(slack), t + 1)) for i, t in opens.items()}
+    return replace(job, windows=windows)
+
+
+def near_limits(
+    draw: st.DrawFn,
+    job: Job,
+    time_slack: st.SearchStrategy[int] = TIME_SLACK,
+    idle_slack: st.SearchStrategy[int | None] = IDLE_SLACK,
+) -> Job:
+    """The job with a time available and a max idle (None: none) drawn around the end and
+    the most idle of a robot of its earliest schedule (`kanoa`'s, an estimate under
+    `kanoa-2022`): mostly just enough, often exactly, sometimes a little short."""
+    loose = earliest_schedule(replace(job, time_available=10**6, max_idle=None))
+    most_idle = max((loose.idle_of(r.robot) for r in job.robots), default=0)
+    idle = draw(idle_slack)
+    return replace(
+        job,
+        time_available=max(loose.makespan + draw(time_slack), 1),
+        max_idle=None if idle is None else max(most_idle + idle, 0),
+    )
+
+
 # ---- oracle against validator on random problems
 
 
+@st.composite
+def schedule_problems(draw: st.DrawFn) -> Problem:
+    """Problems with the allocation rules, whose robots wait for each other, some task times
+    fractional and some mission tasks in time windows."""
+    problem = draw(waiting_problems(max_robots=4, global_rules=True, areas=True))
+    return checked(with_windows(draw, fractional_times(draw, problem)))
+
+
+# 200 examples, nine in ten of which wait (300 of small problems waited in one in three)
 @settings(
-    max_examples=300,
+    max_examples=200,
     deadline=None,
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much],
 )
 @given(
-    problem=small_problems(),
+    problem=schedule_problems(),
     seed=st.integers(0, 10_000),
     max_idle=st.none() | st.integers(0, 6),
     no_limit=st.booleans(),
@@ -465,7 +617,19 @@ def test_oracle_plans_pass_the_validator(
         claimed = {**plan, "feasible": True}
         broken = plan_violations(problem, claimed, mission=mission, distances=dist)
         assert broken
-        assert all(v.startswith(("time available:", "max idle:")) for v in broken), broken
+        limits = ("time available:", "max idle:", "window:")
+        assert all(v.startswith(limits) for v in broken), broken
+    # a start that is the robot's arrival is checked by any validator; a wait for a partner
+    # or a predecessor is where oracle and validator compute something
+    reached(idle > 0, "a robot waits")
+
+
+@st.composite
+def crossable_problems(draw: st.DrawFn) -> Problem:
+    """Problems with an ordered compound task, half of them with a joint type and robots
+    from different places: what shuffled orders can cross."""
+    base = draw(st.one_of(small_problems(), waiting_problems(global_rules=True)))
+    return checked(with_ordered_task(draw, base))
 
 
 @settings(
@@ -473,10 +637,12 @@ def test_oracle_plans_pass_the_validator(
     deadline=None,
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much],
 )
-@given(problem=small_problems(), seed=st.integers(0, 10_000))
-def test_deadlock_iff_the_orders_have_a_cycle(problem: Problem, seed: int) -> None:
+@given(problem=crossable_problems(), seed=st.integers(0, 10_000), cross=st.booleans())
+def test_deadlock_iff_the_orders_have_a_cycle(problem: Problem, seed: int, cross: bool) -> None:
     """Shuffled (often invalid) orders: the oracle deadlocks exactly when robot sequences plus
-    ordering constraints have a cycle, i.e. no global order of the instances exists."""
+    ordering constraints have a cycle, i.e. no global order of the instances exists. With
+    `cross`, one ordered pair or two shared joint instances are put in crossing order (few
+    shuffles cross on their own)."""
     mission = expand_mission(problem)
     try:
         alloc = allocations(problem, 1, seed)[0]
@@ -488,6 +654,8 @@ def test_deadlock_iff_the_orders_have_a_cycle(problem: Problem, seed: int) -> No
         seq = list(mine)
         rng.shuffle(seq)
         orders[r] = seq
+    if cross:
+        crossing(orders, mission, rng)
     dist = distances(problem, needed_pairs(problem, mission.sites))
     cluster = Cluster(tuple(orders), tuple(i for i, _ in alloc.robots))
     job = make_job(problem, mission, dist, alloc, cluster, Orders.of_mapping(orders), KANOA)
@@ -504,8 +672,33 @@ def test_deadlock_iff_the_orders_have_a_cycle(problem: Problem, seed: int) -> No
         cyclic = True
     schedule = earliest_schedule(job)
     assert (schedule.reason == "deadlock") == cyclic
+    reached(cyclic, "a cycle")  # acyclic shuffles are the common case
     if not cyclic:
         assert violations_of(problem, mission, dist, job, schedule) == []
+
+
+def crossing(orders: dict[str, list[str]], mission: Mission, rng: random.Random) -> None:
+    """Put, in place, one instance of a robot's order before its predecessor, or two joint
+    instances in the other robot's order opposite to the first's: a cycle (if the orders do
+    neither, nothing)."""
+    swaps = []  # (robot, instance, instance) to swap in its order
+    for r, seq in orders.items():
+        at = {x: k for k, x in enumerate(seq)}
+        swaps += [
+            (r, p, x) for x in seq for p in mission.predecessors[x] if at.get(p, len(seq)) < at[x]
+        ]
+    for (_, seq), (q, other) in itertools.permutations(orders.items(), 2):
+        shared = [x for x in seq if x in other]
+        swaps += [
+            (q, a, b)
+            for a, b in itertools.combinations(shared, 2)
+            if other.index(a) < other.index(b)
+        ]
+    if swaps:
+        r, a, b = rng.choice(swaps)
+        seq = orders[r]
+        i, j = seq.index(a), seq.index(b)
+        seq[i], seq[j] = seq[j], seq[i]
 
 
 def violations_of(

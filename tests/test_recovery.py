@@ -12,6 +12,7 @@ from pathlib import Path
 
 import pytest
 import stormpy
+from branches import reached
 from conftest import PROBLEMS, sweep
 from hypothesis import HealthCheck, assume, event, given, settings
 from hypothesis import strategies as st
@@ -21,6 +22,7 @@ from plan_rules import plan_violations
 from recovery_oracle import exact, simulate
 from strategies import small_problems
 from test_exhaustive import _same, brute_force
+from test_oracle import job_windows, near_limits, waiting_problems
 
 from kanoa.allocate import all_allocations, count_allocations
 from kanoa.check import check_cluster, done_by
@@ -242,14 +244,21 @@ def test_out_of_time_robots_stop_and_partners_go_on() -> None:
     assert_as_the_oracle(job)
 
 
-RECOVERIES = st.sampled_from(
-    [("continue", 0), ("retry", 1), ("retry", 2), ("retry", 3), ("help", 0), ("help", 4)]
-)
+# help with three delays: joint partners often get help after different delays
+RECOVERY_LINES = [
+    ("continue", 0),
+    ("retry", 1),
+    ("retry", 2),
+    ("retry", 3),
+    ("help", 0),
+    ("help", 2),
+    ("help", 4),
+]
+RECOVERIES = st.sampled_from(RECOVERY_LINES)
 
 
-def _recovering(draw: st.DrawFn, problem: Problem, time_available: int) -> Problem:
-    """The problem with a random recovery for every capability, the time available and a
-    random max idle."""
+def _with_recovery(draw: st.DrawFn, problem: Problem) -> Problem:
+    """The problem with a random recovery for every capability."""
     robots = tuple(
         dataclasses.replace(
             r,
@@ -259,26 +268,44 @@ def _recovering(draw: st.DrawFn, problem: Problem, time_available: int) -> Probl
         )
         for r in problem.robots
     )
+    return dataclasses.replace(problem, robots=robots)
+
+
+def _recovering(draw: st.DrawFn, problem: Problem, time_available: int) -> Problem:
+    """The problem with a random recovery for every capability, the time available and a
+    random max idle."""
+    problem = _with_recovery(draw, problem)
     c = dataclasses.replace(
         problem.constraints,
         time_available=time_available,
         max_idle=draw(st.one_of(st.none(), st.integers(0, 10))),
     )
-    return dataclasses.replace(problem, robots=robots, constraints=c)
+    return dataclasses.replace(problem, constraints=c)
 
 
 @st.composite
-def recovering_jobs(draw: st.DrawFn) -> Job:
-    problem = draw(small_problems(max_robots=3, max_mission=3, global_rules=False, areas=False))
-    problem = _recovering(draw, problem, draw(st.integers(5, 60)))
-    jobs = jobs_of(problem, draw(st.integers(0, 100)))
+def recovering_jobs(draw: st.DrawFn, least_slack: int = -1) -> Job:
+    """One job of a small problem (half of them with a joint type and robots from different
+    places) whose capabilities recover at random (some step of the job does), a third of its
+    instances in time windows,
+    with the time available, the windows' closes and the max idle drawn around the
+    failure-free schedule's (from `least_slack` short of it, -1: infeasible, to well past
+    it): mostly feasible, often tight, so that retries and help run out of time and stop
+    robots."""
+    small = small_problems(max_robots=3, max_mission=3, global_rules=False, areas=False)
+    problem = draw(st.one_of(small, waiting_problems(max_robots=3, max_mission=3)))
+    jobs = jobs_of(_with_recovery(draw, problem), draw(st.integers(0, 100)))
     job = jobs[draw(st.integers(0, len(jobs) - 1))]
-    windows = {}
-    for inst in job.instances:
-        if draw(st.integers(0, 3)) == 0:
-            opens = draw(st.integers(0, 12))
-            windows[inst] = (opens, opens + draw(st.integers(3, 40)))
-    return dataclasses.replace(job, windows=windows)
+    if not job.recovers:  # one in six: today's model, which tests/test_mdp.py checks
+        first = next(r for r in job.robots if r.steps)
+        line = draw(st.sampled_from([r for r in RECOVERY_LINES if r[0] != "continue"]))
+        step = dataclasses.replace(first.steps[0], recovery=line)
+        first_steps = dataclasses.replace(first, steps=(step, *first.steps[1:]))
+        robots = tuple(first_steps if r is first else r for r in job.robots)
+        job = dataclasses.replace(job, robots=robots)
+    job = job_windows(draw, job, slack=st.integers(least_slack, 12))
+    idle_slack = st.none() | st.integers(least_slack, 6)
+    return near_limits(draw, job, st.integers(least_slack, 15), idle_slack)
 
 
 @settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -302,14 +329,18 @@ def test_storms_values_are_the_exact_sums_over_outcomes(job: Job) -> None:
         got = done_by(build_mdp(job).text, clocks, times)
         assert all(math.isclose(a, b, abs_tol=1e-9) for a, b in zip(got, expected, strict=True))
     event(f"recovers: {job.recovers}; {'feasible' if plain.feasible else plain.reason}")
+    # only a feasible job's values are compared; without recovery they are today's model's
+    reached(plain.feasible and job.recovers, "a feasible job that recovers")
 
 
 @settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(recovering_jobs(), st.integers(0, 1000))
+@given(recovering_jobs(least_slack=0), st.integers(0, 1000))
 def test_a_simulation_agrees_with_storm(job: Job, seed: int) -> None:
     """Seeded Monte Carlo runs of the plan: the success rate and the mean idle fall within
     five standard errors of Storm's values (a false alarm once in millions of runs)."""
     assume(failure_free(job).feasible and job.recovers)
+    # a recovery that never runs (its step cannot fail) simulates as today's model
+    reached(_can_recover(job), "a step that can fail and recover")
     success, idle = storm(job, SUCCESS, IDLE)
     runs = simulate(job, 4000, seed)
     n = len(runs)
@@ -319,6 +350,14 @@ def test_a_simulation_agrees_with_storm(job: Job, seed: int) -> None:
     mean = sum(r.idle for r in runs) / n
     sd = math.sqrt(sum((r.idle - mean) ** 2 for r in runs) / (n - 1))
     assert abs(mean - idle) <= 5 * sd / math.sqrt(n) + 1e-9, (mean, idle, sd)
+
+
+def _can_recover(job: Job) -> bool:
+    return any(
+        s.success < 1 and s.recovery[0] != "continue" and (s.recovery != ("retry", 0))
+        for r in job.robots
+        for s in r.steps
+    )
 
 
 def test_the_retry_hospital_fails_less_and_its_plans_keep_the_rules() -> None:
@@ -419,8 +458,17 @@ def test_recovery_is_recorded_and_read_back() -> None:
 
 @st.composite
 def recovering_problems(draw: st.DrawFn) -> Problem:
+    """Tiny problems with the allocation rules, some capability of which recovers."""
     problem = draw(small_problems(max_robots=3, max_mission=2, areas=False))
-    return _recovering(draw, problem, draw(st.integers(10, 50)))
+    problem = _recovering(draw, problem, draw(st.integers(10, 50)))
+    if not any(c.recovery.kind != "continue" for r in problem.robots for c in r.capabilities):
+        # about one in five: what the exhaustive tests cover (tests/test_exhaustive.py)
+        first, *others = problem.robots
+        line = draw(st.sampled_from([r for r in RECOVERY_LINES if r[0] != "continue"]))
+        capability = dataclasses.replace(first.capabilities[0], recovery=Recovery(*line))
+        first = dataclasses.replace(first, capabilities=(capability, *first.capabilities[1:]))
+        problem = dataclasses.replace(problem, robots=(first, *others))
+    return problem
 
 
 @pytest.mark.slow
@@ -445,6 +493,7 @@ def test_the_search_comes_near_the_brute_forces_front_of_tiny_recovering_problem
     assert (found == [] and exact == []) or quality(found, exact).hypervolume_ratio >= 0.98
     recovers = any(c.recovery.kind != "continue" for r in problem.robots for c in r.capabilities)
     event(f"{len(exact)} points; recovers: {recovers}; the exact front: {_same(found, exact)}")
+    reached(bool(exact) and recovers, "a non-empty front of a recovering problem")
 
 
 @settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -459,6 +508,7 @@ def test_the_explicit_builder_makes_storms_model_of_the_prism_text(job: Job) -> 
         explicit = explicit_model(job, max_states=50_000)
     except ModelLimit:
         event("over 50,000 states")
+        reached(False, "a feasible job that recovers")
         return
     model = build_mdp(job)
     p = check_cluster(model.text, state_bound=model.state_bound)
@@ -471,6 +521,9 @@ def test_the_explicit_builder_makes_storms_model_of_the_prism_text(job: Job) -> 
         if a is not None:
             assert math.isclose(a, b, abs_tol=1e-9), (field, a, b)
     event(f"recovers: {job.recovers}; states {'< 50' if p.states < 50 else '>= 50'}")
+    # the recovery generator runs only for a job that recovers; an infeasible one stops at
+    # its first step
+    reached(job.recovers and p.is_feasible, "a feasible job that recovers")
 
 
 def test_large_recovery_models_go_to_storms_builder_with_the_same_values() -> None:
