@@ -7,7 +7,9 @@ import itertools
 import math
 
 import pytest
+from branches import reached
 from hypothesis import given, settings
+from hypothesis import strategies as st
 from strategies import small_problems
 
 from kanoa.allocate import (
@@ -19,7 +21,8 @@ from kanoa.allocate import (
 )
 from kanoa.instances import expand_mission
 from kanoa.language import parse, parse_file
-from kanoa.problem import Problem, ProblemError
+from kanoa.parts import sub_problem
+from kanoa.problem import AtomicTask, Capability, Problem, ProblemError
 
 
 def hospital(hospital_file) -> Problem:
@@ -154,10 +157,47 @@ def brute_force(problem: Problem) -> list[Allocation]:
     return out
 
 
+# the brute force tries every robot set for every instance: at most this many allocations
+BRUTE_FORCE_SIZE = 729
+
+
+@st.composite
+def capable_problems(draw: st.DrawFn) -> Problem:
+    """A small problem of 3 robots, or 2, that can do most atomic types (most small problems
+    leave one allocation or none, nothing to count or to sample from), its mission cut to
+    what the brute force enumerates quickly."""
+    # mostly 3 robots: 2 leave a joint instance one robot set
+    fleet = draw(st.sampled_from([3, 3, 2]))
+    problem = draw(small_problems(max_robots=3, max_mission=3, min_robots=fleet))
+    types = [t.name for t in problem.tasks if isinstance(t, AtomicTask)]
+    robots = []
+    for r in problem.robots:
+        left_out = draw(st.lists(st.sampled_from(types), unique=True, max_size=len(types) - 1))
+        added = tuple(
+            Capability(t, 2.0, 0.9) for t in types if t not in left_out and not r.can_do(t)
+        )
+        robots.append(dataclasses.replace(r, capabilities=r.capabilities + added))
+    # one more mission task or two, copies of drawn ones (hypothesis draws one task mostly)
+    again = draw(st.lists(st.sampled_from(problem.mission), min_size=1, max_size=2))
+    copies = tuple(
+        dataclasses.replace(m, name=f"m{len(problem.mission) + k}") for k, m in enumerate(again)
+    )
+    problem = dataclasses.replace(problem, robots=tuple(robots), mission=problem.mission + copies)
+    n = len(problem.robots)
+    for k in range(len(problem.mission), 1, -1):
+        part = sub_problem(problem, [m.name for m in problem.mission[:k]], None)
+        sets = [math.comb(n, i.robots_needed) for i in expand_mission(part).instances]
+        if math.prod(sets) <= BRUTE_FORCE_SIZE:
+            return part
+    return sub_problem(problem, [problem.mission[0].name], None)
+
+
 @settings(max_examples=60, deadline=None)
-@given(small_problems(max_robots=3, max_mission=3))
+@given(capable_problems())
 def test_count_agrees_with_brute_force(problem: Problem) -> None:
     everything = brute_force(problem)
+    # one allocation or none: nothing to sample from, and a count of one proves little
+    reached(len(everything) > 1, "several allocations")
     assert count_allocations(problem) == len(everything)
     if everything:
         got = allocations(problem, 5, seed=11)

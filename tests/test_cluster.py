@@ -2,15 +2,19 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import reference_data as ref
-from hypothesis import given, settings
+from branches import reached
+from hypothesis import event, given, settings
+from hypothesis import strategies as st
 from strategies import small_problems
 
 from kanoa.allocate import Allocation, allocations
 from kanoa.cluster import cluster_robots, constrained_subtrees
 from kanoa.instances import expand_mission
 from kanoa.language import parse, parse_file
-from kanoa.problem import Problem
+from kanoa.problem import AtomicTask, Capability, MissionTask, Problem
 
 
 def test_reference_clusters_are_reproduced() -> None:
@@ -40,12 +44,50 @@ def test_cluster_instances_partition_the_mission(hospital_file) -> None:
             assert list(c.robots) == sorted(c.robots, key=robot_order.index)
 
 
+@st.composite
+def shared_problems(draw: st.DrawFn) -> Problem:
+    """A small problem of 2 to 4 robots that can do most atomic types, with a mission task or
+    two more, two times in three one of a joint type: its allocations deploy several robots
+    that constraints tie together (most small problems' deploy one, which shares no
+    constraint with anyone)."""
+    problem = draw(small_problems(global_rules=False, min_robots=2))
+    types = [t.name for t in problem.tasks if isinstance(t, AtomicTask)]
+    tasks, robots = problem.tasks, []
+    for r in problem.robots:
+        left_out = draw(st.lists(st.sampled_from(types), unique=True, max_size=len(types) - 1))
+        added = tuple(
+            Capability(t, 2.0, 0.9) for t in types if t not in left_out and not r.can_do(t)
+        )
+        robots.append(dataclasses.replace(r, capabilities=r.capabilities + added))
+    again = draw(st.lists(st.sampled_from(problem.mission), min_size=1, max_size=2))
+    mission = problem.mission + tuple(
+        dataclasses.replace(m, name=f"m{len(problem.mission) + k}") for k, m in enumerate(again)
+    )
+    if draw(st.integers(0, 2)):
+        where = draw(st.sampled_from(problem.locations)).name
+        tasks += (AtomicTask("lift", 2, where),)
+        robots = [
+            dataclasses.replace(r, capabilities=(*r.capabilities, Capability("lift", 1.0, 0.9)))
+            for r in robots
+        ]
+        mission += (MissionTask(f"m{len(mission)}", "lift", "atomic"),)
+    return dataclasses.replace(problem, tasks=tasks, robots=tuple(robots), mission=mission)
+
+
 @settings(max_examples=60, deadline=None)
-@given(small_problems(global_rules=False))
+@given(shared_problems())
 def test_clusters_share_no_constraint(problem: Problem) -> None:
     mission = expand_mission(problem)
+    linked = False  # robots that a joint or ordered instance ties together
+    several = False
     for a in allocations(problem, 3, seed=0):
         clusters = cluster_robots(mission, a)
+        several |= len(clusters) > 1
+        linked |= any(len(robots) > 1 for _, robots in a.robots) or any(
+            set(a.of[p]) != set(robots)
+            for inst, robots in a.robots
+            for p in mission.predecessors[inst]
+        )
         home = {r: k for k, c in enumerate(clusters) for r in c.robots}
         for inst, robots in a.robots:
             assert len({home[r] for r in robots}) == 1  # joint partners share a cluster
@@ -54,6 +96,8 @@ def test_clusters_share_no_constraint(problem: Problem) -> None:
         assert sorted(i for c in clusters for i in c.instances) == sorted(
             i.id for i in mission.instances
         )
+    event(f"several clusters: {several}")
+    reached(linked, "robots tied by a constraint")
 
 
 def test_unconstrained_leaf_is_its_own_cluster() -> None:

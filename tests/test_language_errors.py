@@ -14,11 +14,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
+from branches import reached
 from conftest import PROBLEMS, REFERENCE, ROOT
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from kanoa.language import parse
+from kanoa.language import parse, read_tree
 from kanoa.problem import Problem, ProblemError
 
 FILE = "base.mydsl"
@@ -446,9 +447,10 @@ _HOSPITAL = PROBLEMS / "hospital.mydsl"
 _REFERENCE_HOSPITAL = REFERENCE / "hospital" / "hospital.mydsl"
 SOURCES = [BASE, _HOSPITAL.read_text(encoding="utf-8")]
 
+KEYWORDS = set(re.findall(r'"([^"\s]+)"', (ROOT / "kanoa" / "problem.lark").read_text()))
 WORDS = sorted(
     {
-        *re.findall(r'"([^"\s]+)"', (ROOT / "kanoa" / "problem.lark").read_text()),
+        *KEYWORDS,
         "time required",
         "greater than",
         "lower than",
@@ -466,15 +468,30 @@ ODD = ["abc", "-", "nan", "inf", "--1", "1..2", "0x10", '"', "'", "«", "\t", "\
 _TOKEN = re.compile(r"\S+")
 _NUMBER = re.compile(r"-?\d+(\.\d*)?")
 _NAME = re.compile(r"\b[A-Za-z_]\w*")
+# per source, the names it declares (places, tasks, robots, mission tasks) wherever they occur
+_DECLARED = [
+    re.compile(
+        r"\b({})\b".format(
+            "|".join(sorted(set(re.findall(r"^\s+([A-Za-z_]\w*)\s*:", text, re.M)) - KEYWORDS))
+        )
+    )
+    for text in SOURCES
+]
+# Mutations that keep the grammar (a number for another, a declared name put where another is
+# used or one nothing declares) take the text past it, to the builder and the validator, which
+# meet the odd values there; the others mostly stop at a syntax error.
+_KEEPING = ["value", "reference"]
+_ANY = ["delete", "duplicate", "insert", "swap", "number", "name", "truncate", *_KEEPING]
 
 
 @st.composite
 def mutated(draw: st.DrawFn) -> str:
-    text = draw(st.sampled_from(SOURCES))
+    source = draw(st.integers(0, len(SOURCES) - 1))
+    text = SOURCES[source]
+    # two texts in three with mutations that keep the grammar only
+    kinds = _KEEPING if draw(st.integers(0, 2)) else _ANY
     for _ in range(draw(st.integers(1, 3))):
-        kind = draw(
-            st.sampled_from(["delete", "duplicate", "insert", "swap", "number", "name", "truncate"])
-        )
+        kind = draw(st.sampled_from(kinds))
         n = len(text)
         i = draw(st.integers(0, n))
         if kind == "delete":
@@ -521,18 +538,31 @@ def mutated(draw: st.DrawFn) -> str:
                 m = draw(st.sampled_from(numbers))
                 value = draw(st.sampled_from(NUMBERS + ODD))
                 text = text[: m.start()] + value + text[m.end() :]
+        elif kind == "value":
+            numbers = list(_NUMBER.finditer(text))
+            if numbers:
+                m = draw(st.sampled_from(numbers))
+                text = text[: m.start()] + draw(st.sampled_from(NUMBERS)) + text[m.end() :]
         elif kind == "name":
             names = list(_NAME.finditer(text))
             if names:
                 m = draw(st.sampled_from(names))
                 other = draw(st.sampled_from(names)).group()
                 text = text[: m.start()] + other + text[m.end() :]
+        elif kind == "reference":
+            uses = list(_DECLARED[source].finditer(text))
+            if uses:
+                m = draw(st.sampled_from(uses))
+                other = draw(st.sampled_from(uses)).group() if draw(st.booleans()) else "nowhere"
+                text = text[: m.start()] + other + text[m.end() :]
         else:
             text = text[:i]
     return text
 
 
-def _check_outcome(text: str) -> None:
+def _check_outcome(text: str) -> bool:
+    """The parse's outcome is a problem or an error at a place of the text; whether the text
+    got past the grammar."""
     try:
         result = parse(text, FILE)
     except ProblemError as e:
@@ -545,8 +575,13 @@ def _check_outcome(text: str) -> None:
         rendered = str(e)
         assert "\n" not in rendered and "\r" not in rendered, repr(rendered)
         assert rendered.startswith(f"{FILE}:{e.line}:{e.column}: "), rendered
-    else:
-        assert isinstance(result, Problem)
+        try:
+            read_tree(text, FILE)  # today's grammar or an earlier dialect's
+        except ProblemError:
+            return False
+        return True
+    assert isinstance(result, Problem)
+    return True
 
 
 @pytest.mark.parametrize("source", ["base", "hospital", "reference-hospital"])
@@ -563,7 +598,9 @@ def test_sources_parse(source: str) -> None:
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(mutated())
 def test_mutations_give_problem_or_problem_error(text: str) -> None:
-    _check_outcome(text)
+    # a syntax error is one code path; past the grammar the builder and the validator run on
+    # the mutated values (a crash there is what the property is after)
+    reached(_check_outcome(text), "a text past the grammar")
 
 
 # ---- the command line: one line on stderr, exit code 2, no traceback

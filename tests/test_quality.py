@@ -8,6 +8,7 @@ import math
 from operator import le
 
 import pytest
+from branches import reached
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -91,11 +92,20 @@ POINTS = st.tuples(
 )
 
 
+@st.composite
+def reference_and_found(draw: st.DrawFn) -> tuple[list[Point], list[Point]]:
+    """A reference front and a found one (up to 6 points each) that often holds some of the
+    reference's own points: exact points, and a found front with the whole reference."""
+    reference = draw(st.lists(POINTS, min_size=1, max_size=6))
+    shared = draw(st.lists(st.sampled_from(reference), unique=True, max_size=len(reference)))
+    others = draw(st.lists(POINTS, max_size=6 - len(shared)))
+    return reference, draw(st.permutations(shared + others))
+
+
 @settings(max_examples=200, deadline=None)
-@given(st.lists(POINTS, min_size=1, max_size=6), st.lists(POINTS, max_size=6))
-def test_the_indicators_follow_their_definitions(
-    reference: list[Point], found: list[Point]
-) -> None:
+@given(reference_and_found())
+def test_the_indicators_follow_their_definitions(case: tuple[list[Point], list[Point]]) -> None:
+    reference, found = case
     ref = non_dominated(reference)
     q = quality(found, reference)
     assert q.reference_points == len(ref)
@@ -104,8 +114,11 @@ def test_the_indicators_follow_their_definitions(
     front = {p for p in found if not any(o != p and all(map(le, o, p)) for o in found)}
     assert q.beyond_reference == sum(not any(all(map(le, r, p)) for r in ref) for p in front)
     if not found:
+        reached(False, "a found front with volume")
         return
     r, f = scaled(ref, ref), scaled(found, ref)
+    # a found front wholly beyond the reference point scores 0 whatever the volume's code does
+    reached(hypervolume(f) > 0, "a found front with volume")
     assert q.hypervolume_ratio == pytest.approx(hypervolume(f) / hypervolume(r), abs=1e-9)
     assert q.igd_plus == pytest.approx(igd_plus(f, r), abs=1e-9)
     assert q.epsilon == pytest.approx(epsilon(f, r), abs=1e-9)

@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from branches import reached
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from jsonschema import Draft202012Validator
@@ -524,11 +525,20 @@ def test_every_complete_chunk_survives_every_cut(written: Written, tmp_path: Pat
 
 
 @settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(fraction=st.floats(min_value=0.0, max_value=1.0))
+@given(data=st.data())
 def test_recovered_count_equals_messages_in_complete_chunks(
-    written: Written, fraction: float
+    written: Written, data: st.DataObject
 ) -> None:
-    cut = max(8, int(fraction * len(written.data)))
+    # mostly a cut among the chunks, where the complete ones must be kept and the torn one
+    # dropped (a cut before the first chunk's end or past the last one's leaves nothing to
+    # tell apart); else anywhere after the magic, as a fraction of the file (an integer up to
+    # its size would be a small one mostly)
+    first, last = written.chunk_ends[0][0], written.chunk_ends[-1][0]
+    among = st.integers(first, last - 1)
+    anywhere = st.floats(0.0, 1.0).map(lambda fraction: max(8, int(fraction * len(written.data))))
+    # (sampled_from, not one_of: one_of counts a strategy repeated once)
+    cut = data.draw(st.sampled_from([among, among, among, anywhere]).flatmap(lambda cuts: cuts))
+    reached(0 < len(written.expected(cut)) < len(written.messages), "a cut between chunks")
     with tempfile.TemporaryDirectory() as tmp:
         src, dst = Path(tmp) / "v.mcap.partial", Path(tmp) / "v.recovered.mcap"
         src.write_bytes(written.data[:cut])
@@ -893,7 +903,10 @@ def test_fast_validator_agrees_with_jsonschema(data: st.DataObject) -> None:
             del parent[last]
         elif isinstance(parent, dict):
             parent[data.draw(st.text(max_size=4))] = data.draw(_JSON)
-    assert _valid(topic, msg) == Draft202012Validator(TOPICS[topic]).is_valid(msg), (topic, msg)
+    valid = Draft202012Validator(TOPICS[topic]).is_valid(msg)
+    # a fast validator that accepts everything passes on valid messages
+    reached(not valid, "a message the schema refuses")
+    assert _valid(topic, msg) == valid, (topic, msg)
 
 
 def test_many_messages_are_written_compressed(tmp_path: Path) -> None:

@@ -12,6 +12,7 @@ import math
 from pathlib import Path
 
 import pytest
+from branches import reached
 from conftest import PROBLEMS, sweep
 from hypothesis import HealthCheck, assume, event, given, settings
 from hypothesis import strategies as st
@@ -124,11 +125,28 @@ time available: 3
 
 @st.composite
 def too_little_time(draw: st.DrawFn) -> Problem:
+    """A small problem with a short time available (mostly too short: the test wants it so),
+    task times that are often fractional (a plan's steps take them rounded up), and global
+    rules that leave some allocation."""
     p = draw(small_problems(max_robots=3, max_mission=2, areas=False))
-    c = dataclasses.replace(
-        p.constraints, time_available=draw(st.integers(1, 12)), max_idle=None, min_success=None
+    robots = tuple(
+        dataclasses.replace(
+            r,
+            capabilities=tuple(
+                dataclasses.replace(c, time=c.time + draw(st.sampled_from([0.5, 0.0])))
+                for c in r.capabilities
+            ),
+        )
+        for r in p.robots
     )
-    return dataclasses.replace(p, constraints=c)
+    c = dataclasses.replace(
+        p.constraints, time_available=draw(st.integers(1, 8)), max_idle=None, min_success=None
+    )
+    p = dataclasses.replace(p, robots=robots, constraints=c)
+    if count_allocations(p) == 0:  # the limits, `allocate` lines or deployment rule it all out
+        c = dataclasses.replace(c, all_deployed=False, task_limits=(), assignments=())
+        p = dataclasses.replace(p, constraints=c)
+    return p
 
 
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -150,8 +168,10 @@ def test_the_relaxed_time_is_the_least_a_brute_force_finds(problem: Problem) -> 
             problem, constraints=dataclasses.replace(problem.constraints, time_available=None)
         )
         assert not brute_force(lifted, KANOA)
+        reached(False, "the least time checked by the brute force")
         return
     kinds = {c.what for c in r.changes}
+    reached(kinds == {"time available"}, "the least time checked by the brute force")
     if kinds == {"time available"}:
         least = r.problem.constraints.time_available
         below = dataclasses.replace(

@@ -10,6 +10,7 @@ import json
 from pathlib import Path
 
 import pytest
+from branches import reached
 from conftest import PROBLEMS
 from hypothesis import HealthCheck, assume, event, given, settings
 from hypothesis import strategies as st
@@ -21,7 +22,7 @@ from kanoa.evaluate import evaluate
 from kanoa.instances import expand_mission
 from kanoa.language import parse_file
 from kanoa.orders import random_orders
-from kanoa.problem import Problem, ProblemError
+from kanoa.problem import AtomicTask, Capability, Problem, ProblemError, Recovery
 from kanoa.replan import Event, ReplanError, check_plan, underway
 from kanoa.semantics import KANOA
 from kanoa.world import distances, needed_pairs
@@ -173,11 +174,55 @@ def test_a_plan_that_is_not_the_problems_is_refused_in_one_line(
 
 
 @st.composite
-def plans_and_events(draw: st.DrawFn) -> tuple[Problem, dict, list[Event]]:
-    problem = draw(small_problems(max_robots=3, max_mission=3, areas=False))
+def replannable_problems(draw: st.DrawFn) -> Problem:
+    """A small problem without time bounds, of mostly 3 robots that can do most atomic types
+    (a broken one can then be replaced), with a mission task more (with a single instance,
+    what stands at the replanning time is mostly all of it: nothing left to plan); task
+    times often fractional (steps take them rounded up), some mission tasks in a time window
+    (spec §7), now and then a person's help for robots that fail a joint task, each robot's
+    taking its own time (spec §8); and global rules that leave some allocation."""
+    fleet = draw(st.sampled_from([3, 3, 2, 1]))
+    problem = draw(small_problems(max_robots=3, max_mission=2, areas=False, min_robots=fleet))
+    types = [t.name for t in problem.tasks if isinstance(t, AtomicTask)]
+    joint = {t.name for t in problem.tasks if isinstance(t, AtomicTask) and t.robots_needed > 1}
+    helped = draw(st.booleans()) and draw(st.booleans())
+    robots = []
+    for r in problem.robots:
+        own = tuple(
+            dataclasses.replace(
+                c,
+                time=c.time + draw(st.sampled_from([0.5, 0.0])),
+                recovery=Recovery("help", draw(st.integers(1, 4)))
+                if helped and c.task in joint
+                else c.recovery,
+            )
+            for c in r.capabilities
+        )
+        left_out = draw(st.lists(st.sampled_from(types), unique=True, max_size=len(types) - 1))
+        added = tuple(
+            Capability(t, 2.0, 0.9) for t in types if t not in left_out and not r.can_do(t)
+        )
+        robots.append(dataclasses.replace(r, capabilities=own + added))
+    again = draw(st.sampled_from(problem.mission))
+    mission = (*problem.mission, dataclasses.replace(again, name=f"m{len(problem.mission)}"))
+    # a window opens late enough to make a robot wait, and closes late enough for a plan
+    mission = tuple(
+        dataclasses.replace(m, window=(opens, opens + draw(st.integers(20, 60))))
+        if (opens := draw(st.sampled_from([None, None, 0, 3, 8]))) is not None
+        else m
+        for m in mission
+    )
     c = dataclasses.replace(problem.constraints, time_available=None, max_idle=None)
-    problem = dataclasses.replace(problem, constraints=c)
-    assume(count_allocations(problem) > 0)
+    problem = dataclasses.replace(problem, robots=tuple(robots), mission=mission, constraints=c)
+    if count_allocations(problem) == 0:  # the limits, `allocate` lines or deployment rule out all
+        c = dataclasses.replace(c, all_deployed=False, task_limits=(), assignments=())
+        problem = dataclasses.replace(problem, constraints=c)
+    return problem
+
+
+@st.composite
+def plans_and_events(draw: st.DrawFn) -> tuple[Problem, dict, list[Event]]:
+    problem = draw(replannable_problems())
     mission = expand_mission(problem)
     table = distances(problem, needed_pairs(problem, mission.sites))
     seed = draw(st.integers(0, 50))
@@ -199,14 +244,17 @@ def plans_and_events(draw: st.DrawFn) -> tuple[Problem, dict, list[Event]]:
         for r in problem.robots
         if all(sum(o.can_do(t) for o in problem.robots if o is not r) >= 2 for t in r.skills)
     }
-    events = []
+    events: list[Event] = []
+    broken: list[Event] = []
     for _ in range(draw(st.integers(1, 3))):
         kind = draw(st.sampled_from(["broken", "delayed", "failed"]))
         r, s = draw(st.sampled_from(steps))
-        if kind == "broken" and r not in replaceable:
+        # a robot breaks once (twice, the events are refused before anything is checked)
+        if kind == "broken" and (r not in replaceable or any(e.robot == r for e in broken)):
             kind = "delayed"
         if kind == "broken":
-            events.append(Event(draw(st.integers(0, end)), r, "broken"))
+            broken.append(Event(draw(st.integers(0, end)), r, "broken"))
+            events.append(broken[-1])
         elif kind == "delayed":
             events.append(
                 Event(
@@ -218,7 +266,12 @@ def plans_and_events(draw: st.DrawFn) -> tuple[Problem, dict, list[Event]]:
     return problem, plan, events
 
 
-@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+# what the property checks most: the merged plan of what stood and what was planned again
+BRANCH = "a replanned plan checked"
+
+
+# 100 examples, four in five of which replan: the replanning's search is what the time goes to
+@settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(plans_and_events())
 def test_replanned_plans_keep_the_past_and_the_rules(case) -> None:
     from kanoa.replan import merged
@@ -228,6 +281,7 @@ def test_replanned_plans_keep_the_past_and_the_rules(case) -> None:
     if sum(e.kind == "broken" for e in events) > len(
         {e.robot for e in events if e.kind == "broken"}
     ):
+        reached(False, BRANCH)
         return
     mission = expand_mission(problem)
     # every plan kanoa makes is one check_plan accepts (the earliest schedule of its orders)
@@ -236,6 +290,7 @@ def test_replanned_plans_keep_the_past_and_the_rules(case) -> None:
         state = underway(problem, mission, plan, events)
     except ReplanError as e:
         event(f"refused: {str(e).split(':')[0][:30]}")
+        reached(False, BRANCH)
         return
     rest_mission = expand_mission(state.problem)
     table = distances(problem, needed_pairs(problem, mission.sites))
@@ -249,6 +304,7 @@ def test_replanned_plans_keep_the_past_and_the_rules(case) -> None:
             assert all(k.step.end <= when for k in kept)
     if not rest_mission.instances:
         event("nothing left")
+        reached(False, BRANCH)
         return
     try:
         result = search(
@@ -256,9 +312,11 @@ def test_replanned_plans_keep_the_past_and_the_rules(case) -> None:
         )
     except ProblemError as e:  # no allocation for the rest (a broken robot was needed)
         event(f"no allocation: {type(e).__name__}")
+        reached(False, BRANCH)
         return
     if not result.front:
         event("no plan for the rest")
+        reached(False, BRANCH)
         return
     c = result.front[0]
     new = evaluate(
@@ -288,6 +346,7 @@ def test_replanned_plans_keep_the_past_and_the_rules(case) -> None:
         when = next(e.at for e in events if e.kind == "broken" and e.robot == r)
         assert all(s["end"] <= when for s in body["robots"].get(r, []))
     event(f"replanned: {len(rest_mission.instances)} left")
+    reached(True, BRANCH)
 
 
 def test_a_broken_mover_leaves_no_plan_until_the_moves_are_dropped(

@@ -9,6 +9,7 @@ from collections import Counter
 
 import numpy as np
 import pytest
+from branches import reached
 from conftest import PROBLEMS, reference
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -137,14 +138,15 @@ def test_pool_strategy_front_and_direct_dominates_it(hospital_file) -> None:
         ), q.vector
 
 
+POINTS = st.tuples(st.integers(0, 5), st.integers(0, 5), st.integers(0, 5))
+
+
+# half the lists of four points or more: of fewer, often none dominates another
 @settings(max_examples=100, deadline=None)
-@given(
-    st.lists(
-        st.tuples(st.integers(0, 5), st.integers(0, 5), st.integers(0, 5)), min_size=1, max_size=12
-    )
-)
+@given(st.lists(POINTS, min_size=1, max_size=12) | st.lists(POINTS, min_size=4, max_size=12))
 def test_non_dominated_filter(points) -> None:
     keep = set(non_dominated(points))
+    reached(len(keep) < len(points), "a point filtered out")  # keeping all checks little
     for i, p in enumerate(points):
         dominated = any(all(a <= b for a, b in zip(q, p, strict=True)) and q != p for q in points)
         assert (i in keep) == (not dominated)
@@ -253,16 +255,35 @@ def test_children_are_valid_allocations_and_orders(tmp_path, hospital_file, cons
         AllocationRepair(enc),
     )
     genes = st.lists(st.floats(-0.2, 1.2), min_size=enc.n_var, max_size=enc.n_var)
+    # three pairs of parents in four from a generator's uniform genes: hypothesis's own lists
+    # repeat a value often, and two like parents have children like them, that the repair
+    # leaves alone
+    uniform = st.integers(0, 2**32 - 1).map(
+        lambda s: tuple(np.random.default_rng(s).uniform(-0.2, 1.2, (2, enc.n_var)))
+    )
+    # (sampled_from, not one_of: one_of counts a strategy repeated once)
+    pairs = st.sampled_from([uniform, uniform, uniform, st.tuples(genes, genes)])
 
     @settings(max_examples=60, deadline=None)
-    @given(genes, genes, st.integers(0, 2**32 - 1))
-    def children_are_valid(a, b, seed) -> None:
+    @given(pairs.flatmap(lambda pair: pair), st.integers(0, 2**32 - 1))
+    def children_are_valid(pair, seed) -> None:
+        a, b = pair
         rng = np.random.default_rng(seed)
-        parents = repair._do(None, np.array([a, b]))
+        drawn = np.array([a, b])
+        parents = repair._do(None, drawn)
         for x in parents:
             assert is_valid_allocation(p, enc.decode(x)[0], rules)
         children = crossover._do(None, parents.reshape(2, 1, -1), random_state=rng).reshape(2, -1)
-        children = repair._do(None, mutation._do(None, children, random_state=rng))
+        mutated = mutation._do(None, children, random_state=rng)
+        children = repair._do(None, mutated)
+        if rules.global_rules:  # else the repair only clips genes into range
+            # the parents' random genes break the rules nearly always; the children of two
+            # repaired parents less often
+            moved = [
+                enc.choice(np.clip(x, 0.0, 1.0 - 1e-9)) != enc.choice(y)
+                for x, y in zip(mutated, children, strict=True)
+            ]
+            reached(any(moved), "the repair moved a child's instance")
         for x in children:
             assert np.all((x >= 0) & (x < 1))
             allocation, orders = enc.decode(x)

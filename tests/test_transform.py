@@ -5,8 +5,9 @@ from __future__ import annotations
 import math
 
 import pytest
+from branches import reached
 from conftest import PROBLEMS
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from kanoa.instances import expand_mission
@@ -127,13 +128,19 @@ def test_a_task_with_a_place_per_subtask_is_copied_place_by_place() -> None:
 
 @settings(max_examples=20, deadline=None)
 @given(
-    tasks=st.integers(1, 3),
-    robots=st.integers(1, 3),
+    # (mission copies, fleet copies): both copied, the case where the copies' names, places
+    # and robots can clash; one side alone, or none, in the examples below
+    counts=st.tuples(st.integers(2, 3), st.integers(2, 3)),
     keep=st.sets(st.sampled_from(["m1", "m2", "m3", "m4", "m5", "m6"]), min_size=1),
 )
-def test_wing_copies_scale_the_mission_and_fleet(tasks: int, robots: int, keep: set[str]) -> None:
+@example(counts=(1, 1), keep={"m1", "m3"})
+@example(counts=(3, 1), keep={"m2", "m4"})
+@example(counts=(1, 2), keep={"m1", "m5", "m6"})
+def test_wing_copies_scale_the_mission_and_fleet(counts: tuple[int, int], keep: set[str]) -> None:
     """Whatever the subset and counts: k times the instances, k times the robots, and a valid
     problem whose originals are untouched."""
+    tasks, robots = counts
+    reached(tasks > 1 and robots > 1, "both the mission and the fleet copied")
     base = sub_problem(HOSPITAL, sorted(keep), None)
     edit = Edit.of(base, HOSPITAL).replicate(sorted(keep), tasks, "generated")
     grown = edit.clone([r.name for r in base.robots], robots, "generated").finish()
