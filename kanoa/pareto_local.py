@@ -549,7 +549,10 @@ def pareto_local_search(
                 ):
                     scored += 1
                     vector = rounded(vector)
-                    if vector == here and (new_alloc, new_orders) not in explored:
+                    # beside the plan only while it stands: an offer of an earlier swap may
+                    # have pushed it out, and its vector with it
+                    stands = (allocation, orders) in archive
+                    if vector == here and stands and (new_alloc, new_orders) not in explored:
                         archive[new_alloc, new_orders] = vector
                         tied[new_alloc, new_orders] = _changed(orders, new_orders)
                         todo.append((new_alloc, new_orders))

@@ -8,10 +8,11 @@ from __future__ import annotations
 import itertools
 from pathlib import Path
 
+from branches import reached
 from hypothesis import given
 from hypothesis import strategies as st
 from random_plans import SLOW, random_plan
-from strategies import small_problems
+from test_orders import larger_problems
 
 from kanoa.allocate import (
     Allocation,
@@ -22,7 +23,13 @@ from kanoa.evaluate import evaluate
 from kanoa.improve import OrderImprover, order_priorities, score
 from kanoa.instances import expand_mission
 from kanoa.language import parse_file
-from kanoa.orders import Orders, check_orders, orders_by_priority, robot_sequences
+from kanoa.orders import (
+    Orders,
+    canonical_orders,
+    check_orders,
+    orders_by_priority,
+    robot_sequences,
+)
 from kanoa.problem import Problem
 from kanoa.reassign import PlanImprover
 from kanoa.semantics import KANOA, KANOA_2022, make_job
@@ -31,8 +38,16 @@ from kanoa.world import distances, needed_pairs
 PROBLEMS = Path(__file__).parent.parent / "sweeps" / "problems"
 
 
+# missions of five tasks at least, spread over the locations, with fractional task times and
+# time windows: with fewer, at fewer places, a random order was the best in four examples of
+# five
+MANY_PLACES = larger_problems(
+    5, spread=True, fractional=True, windows=True, max_robots=3, max_mission=4
+)
+
+
 @SLOW
-@given(small_problems(max_robots=3, max_mission=4), st.integers(0, 1000), st.sampled_from([25, 60]))
+@given(MANY_PLACES, st.integers(0, 1000), st.sampled_from([25, 60]))
 def test_improved_orders_keep_the_rules_and_are_no_worse_under_storm(
     problem: Problem, seed: int, time: int
 ) -> None:
@@ -46,7 +61,8 @@ def test_improved_orders_keep_the_rules_and_are_no_worse_under_storm(
         a, b = after.objectives, before.objectives
         assert abs(a.failure_probability - b.failure_probability) < 1e-12
         assert a.idle <= b.idle + 1e-9 and a.travel <= b.travel + 1e-9
-    if better != orders:  # some cluster got strictly better by the earliest schedule
+    # changed orders: some cluster got strictly better by the earliest schedule
+    if reached(better != orders, "orders improved"):
         gains = []
         for cluster in cluster_robots(mission, allocation):
             old = score(make_job(problem, mission, table, allocation, cluster, orders, KANOA))
@@ -57,11 +73,27 @@ def test_improved_orders_keep_the_rules_and_are_no_worse_under_storm(
         assert any(gains)
 
 
+# a lone robot with four mission tasks at least, at places of their own: with fewer, at fewer
+# places, its random route was the cheapest in nine examples of ten; one robot mostly (two are
+# linked by joint tasks, or by ordered ones split between them), else two with no joint task
+def _alone(robots: int) -> st.SearchStrategy[Problem]:
+    return larger_problems(
+        4,
+        spread=True,
+        alone=robots > 1,
+        max_robots=robots,
+        max_mission=robots + 1,
+        global_rules=False,
+    )
+
+
+# (one_of weighs strategies made apart: the same one repeated counts once)
 @SLOW
-@given(small_problems(max_robots=2, max_mission=3, global_rules=False), st.integers(0, 1000))
+@given(st.one_of(_alone(1), _alone(1), _alone(1), _alone(2)), st.integers(0, 1000))
 def test_a_lone_robot_gets_its_cheapest_valid_route(problem: Problem, seed: int) -> None:
     problem, mission, table, allocation, orders = random_plan(problem, seed, time=10_000)
     better = OrderImprover(problem, mission, table, KANOA).improve(allocation, orders)
+    longer = False  # some lone robot's random route was longer than its cheapest
     for cluster in cluster_robots(mission, allocation):
         if len(cluster.robots) != 1:
             continue
@@ -79,15 +111,25 @@ def test_a_lone_robot_gets_its_cheapest_valid_route(problem: Problem, seed: int)
         if len(every) > 720:  # too many orders to list here (RouteCosts has a state limit)
             continue
         cheapest = min(cost(s) for s in every)
+        longer |= cost(orders.of[r]) > cheapest + 1e-9
         assert abs(cost(better.of[r]) - cheapest) < 1e-9
+    reached(longer, "a lone robot's route longer than its cheapest")
+
+
+# missions of four tasks at least (with fewer, two random orders in three were the canonical
+# ones, and the memetic step changed a fifth of the plans), with fractional task times and
+# time windows
+LARGER = larger_problems(4, fractional=True, windows=True, max_robots=3, max_mission=4)
 
 
 @SLOW
-@given(small_problems(max_robots=3, max_mission=4), st.integers(0, 1000))
+@given(LARGER, st.integers(0, 1000))
 def test_order_priorities_decode_to_the_orders(problem: Problem, seed: int) -> None:
     problem, mission, table, allocation, orders = random_plan(problem, seed)
     rank = order_priorities(problem, mission, table, allocation, orders, KANOA)
     assert rank is not None  # random_orders never deadlock
+    # the canonical orders are what priorities that say little decode to
+    reached(orders != canonical_orders(mission, allocation), "orders other than the canonical")
     assert orders_by_priority(mission, allocation, rank) == orders
 
 
@@ -158,7 +200,7 @@ def test_joint_moves_are_reordered_for_both_robots() -> None:
 
 
 @SLOW
-@given(small_problems(max_robots=3, max_mission=4), st.integers(0, 1000))
+@given(LARGER, st.integers(0, 1000))
 def test_improved_plans_decode_from_their_genes(problem: Problem, seed: int) -> None:
     """What the memetic step writes back into a candidate's genes decodes to the plan it
     made, robots listed as decoding lists them (the search compares plans whole)."""
@@ -167,6 +209,7 @@ def test_improved_plans_decode_from_their_genes(problem: Problem, seed: int) -> 
     improver = PlanImprover(problem, mission, table, KANOA)
     moved, better = improver.relocate(allocation, improver.improve(allocation, orders), rules)
     better = improver.improve(moved, better)
+    reached((moved, better) != (allocation, orders), "a plan the memetic step changed")
     rank = order_priorities(problem, mission, table, moved, better, KANOA)
     assert rank is not None
     assert orders_by_priority(mission, moved, rank) == better

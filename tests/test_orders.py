@@ -3,13 +3,16 @@
 from __future__ import annotations
 
 import collections
+import dataclasses
 import itertools
 import math
 import random
+from typing import Any
 
 import pytest
 import reference_data as ref
-from hypothesis import assume, event, given, settings
+from branches import reached
+from hypothesis import event, given, settings
 from hypothesis import strategies as st
 from strategies import small_problems
 
@@ -17,7 +20,130 @@ from kanoa.allocate import Allocation, allocations
 from kanoa.instances import Mission, expand_mission
 from kanoa.language import parse_file
 from kanoa.orders import Orders, canonical_orders, check_orders, random_orders, robot_sequences
-from kanoa.problem import Problem
+from kanoa.problem import (
+    AtomicTask,
+    Capability,
+    CompoundTask,
+    MissionTask,
+    Problem,
+    ProblemError,
+)
+from kanoa.validate import validate
+
+
+@st.composite
+def larger_problems(
+    draw: st.DrawFn,
+    least: int = 3,
+    *,
+    spread: bool = False,
+    capable: bool = False,
+    alone: bool = False,
+    fractional: bool = False,
+    windows: bool = False,
+    **kwargs: Any,
+) -> Problem:
+    """`small_problems(**kwargs)` with a mission of at least `least` tasks (hypothesis draws a
+    mission of one atomic task in nearly half its examples: an order has nothing to choose).
+    The tasks added are compound ones (a compound task defined if there is none: ordered,
+    consecutive or both), or, with `spread`, atomic tasks at a location of their own; each
+    task added at another location while there are some left, and (with `spread`) no two
+    locations at one point (so that routes differ). Task limits are raised by the instances
+    added, and rules that no allocation keeps are dropped.
+
+    With `capable`, each robot may do each task type it could not, half the time, and robots
+    are as likely to succeed at a type as each other (so that work can move between robots
+    at no loss); with `alone`, every atomic task needs one robot (joint work does not move);
+    with `fractional`, half the task times are half a unit longer (2.5: rounded up to whole
+    durations); with `windows`, a third of the mission tasks have a time window (spec §7)
+    opening at 0..8 and closing 5 to 1000 later."""
+    problem = draw(small_problems(**kwargs))
+    tasks = list(problem.tasks)
+    if alone:
+        tasks = [
+            dataclasses.replace(t, robots_needed=1) if isinstance(t, AtomicTask) else t
+            for t in tasks
+        ]
+    atomic = [t.name for t in tasks if isinstance(t, AtomicTask)]
+    short = len(problem.mission) < least
+    if short and not spread and not any(isinstance(t, CompoundTask) for t in tasks):
+        subtasks = tuple(draw(st.lists(st.sampled_from(atomic), min_size=2, max_size=3)))
+        ordered = draw(st.booleans())
+        consecutive = not ordered or draw(st.booleans())
+        tasks.append(CompoundTask("cx", subtasks, ordered=ordered, consecutive=consecutive))
+    compound = [t.name for t in tasks if isinstance(t, CompoundTask)]
+    locations = problem.locations
+    if spread:  # at points of their own (hypothesis's simplest problems have them all at 0, 0)
+        point = st.tuples(st.integers(0, 9), st.integers(0, 9))
+        n = len(locations)
+        points = draw(st.lists(point, min_size=n, max_size=n, unique=True))
+        locations = tuple(
+            dataclasses.replace(loc, x=float(x), y=float(y))
+            for loc, (x, y) in zip(locations, points, strict=True)
+        )
+    places = draw(st.permutations([loc.name for loc in locations]))
+    mission = list(problem.mission)
+    while len(mission) < least:
+        name, at = f"m{len(mission)}", places[len(mission) % len(places)]
+        if spread:
+            mission.append(MissionTask(name, draw(st.sampled_from(atomic)), "atomic_at", at))
+        else:
+            task = draw(st.sampled_from(compound))
+            mission.append(MissionTask(name, task, "compound_at", location=at))
+    if windows:
+        for k, m in enumerate(mission):
+            if draw(st.sampled_from([True, False, False])):  # one in three
+                opens = draw(st.integers(0, 8))
+                closes = opens + draw(st.sampled_from([5, 15, 30, 1000]))
+                mission[k] = dataclasses.replace(m, window=(opens, closes))
+    robots = list(problem.robots)
+    if capable:
+        success = {c.task: c.success for r in reversed(robots) for c in r.capabilities}
+        for k, r in enumerate(robots):
+            more = [
+                Capability(t, draw(st.sampled_from([1.0, 2.0, 3.0, 4.0])), success[t])
+                for t in atomic
+                if not r.can_do(t) and draw(st.booleans())
+            ]
+            alike = tuple(dataclasses.replace(c, success=success[c.task]) for c in r.capabilities)
+            robots[k] = dataclasses.replace(r, capabilities=(*alike, *more))
+    if fractional:
+        robots = [
+            dataclasses.replace(
+                r,
+                capabilities=tuple(
+                    dataclasses.replace(c, time=c.time + 0.5) if draw(st.booleans()) else c
+                    for c in r.capabilities
+                ),
+            )
+            for r in robots
+        ]
+    grown = dataclasses.replace(
+        problem,
+        locations=locations,
+        tasks=tuple(tasks),
+        mission=tuple(mission),
+        robots=tuple(robots),
+    )
+    # task limits raised by the instances added (else a fifth of the missions grown have no
+    # allocation)
+    added = len(expand_mission(grown).instances) - len(expand_mission(problem).instances)
+    limits = tuple(
+        dataclasses.replace(x, limit=x.limit + added) for x in problem.constraints.task_limits
+    )
+    grown = dataclasses.replace(
+        grown, constraints=dataclasses.replace(problem.constraints, task_limits=limits)
+    )
+    validate(grown)
+    # rules that no allocation keeps are dropped, one kind after the other (a test that needs
+    # an allocation would skip the problem: a third of them, with four tasks and windows)
+    for rule, none in (("areas", ()), ("all_deployed", False), ("task_limits", ())):
+        try:
+            allocations(grown, 1)
+        except ProblemError:
+            c = dataclasses.replace(grown.constraints, **{rule: none})
+            grown = dataclasses.replace(grown, constraints=c)
+    return grown
 
 
 def test_reference_permutations_are_valid_except_for_consecutive() -> None:
@@ -119,10 +245,14 @@ def oracle_valid(mission: Mission, allocation: Allocation, orders: Orders) -> bo
 
 
 @settings(max_examples=80, deadline=None)
-@given(small_problems(global_rules=False), st.integers(0, 1000))
+@given(larger_problems(global_rules=False), st.integers(0, 1000))
 def test_generated_orders_are_valid_and_checks_match_oracle(problem: Problem, seed: int) -> None:
+    """Generated orders keep the rules, and the check agrees with the simulation oracle on
+    random permutations (on missions of three tasks at least, with ordered or consecutive
+    ones, so that some permutations break the rules: with `small_problems` a third did)."""
     mission = expand_mission(problem)
     rng = random.Random(seed)
+    rejected = False  # some shuffled order broke a rule: the check had to say no
     for a in allocations(problem, 3, seed=seed):
         generated = random_orders(mission, a, 10, seed=seed)
         assert generated, "some order always exists for a valid allocation"
@@ -135,38 +265,50 @@ def test_generated_orders_are_valid_and_checks_match_oracle(problem: Problem, se
         for _ in range(20):
             shuffled = {r: tuple(rng.sample(seq, len(seq))) for r, seq in a.tasks.items()}
             o = Orders.of_mapping(shuffled)
-            assert bool(check_orders(mission, a, o)) == oracle_valid(mission, a, o)
+            valid = oracle_valid(mission, a, o)
+            rejected |= not valid
+            assert bool(check_orders(mission, a, o)) == valid
+    reached(rejected, "a shuffled order the check rejects")
 
 
-@settings(max_examples=40, deadline=None)
-@given(small_problems(max_robots=3, max_mission=3, global_rules=False), st.integers(0, 20))
+@settings(max_examples=50, deadline=None)
+@given(larger_problems(2, max_robots=3, max_mission=3, global_rules=False), st.integers(0, 20))
 def test_generation_reaches_every_valid_order(problem: Problem, seed: int) -> None:
     """Random order generation reaches every valid set of orders, the valid ones found by
     the simulation oracle over every permutation of each robot's instances; only problems
     where there is a choice (more than one valid set) count, and those small enough to
-    enumerate."""
+    enumerate (a mission of two tasks at least: most of one task had no choice)."""
     mission = expand_mission(problem)
     a = allocations(problem, 1, seed=seed)[0]
-    assume(math.prod(math.factorial(len(seq)) for seq in a.tasks.values()) <= 5000)
+    if math.prod(math.factorial(len(seq)) for seq in a.tasks.values()) > 5000:
+        reached(False, "a choice of valid orders")  # too many permutations to enumerate
+        return
     per_robot = [itertools.permutations(seq) for seq in a.tasks.values()]
     everything = set()
     for combo in itertools.product(*per_robot):
         o = Orders(tuple(zip(a.tasks, combo, strict=True)))
         if oracle_valid(mission, a, o):
             everything.add(o)
-    assume(1 < len(everything) <= 40)  # a choice, and few enough to reach by sampling
+    # a choice, and few enough to reach by sampling
+    if not reached(1 < len(everything) <= 40, "a choice of valid orders"):
+        return
     event(f"valid order sets: {len(everything) if len(everything) < 6 else '6-40'}")
-    generated = set(random_orders(mission, a, len(everything) + 1, seed=1, attempts=3000))
-    assert generated == everything
+    # as many as there are: the draws stop once all are found, so that a budget that finds
+    # orders the sampler draws once in a thousand costs little (it picks among placeable
+    # instances uniformly: some order sets are 90 times rarer than others, and 3000 draws
+    # of n + 1 missed one in 24 for seed 1)
+    found = random_orders(mission, a, len(everything), seed=1, attempts=30_000)
+    assert set(found) == everything
 
 
 @settings(max_examples=150, deadline=None)
-@given(small_problems(global_rules=False), st.integers(0, 1000), st.data())
+@given(larger_problems(global_rules=False), st.integers(0, 1000), st.data())
 def test_decoding_by_priority_takes_the_least_placeable_instance(
     problem: Problem, seed: int, data: st.DataObject
 ) -> None:
     """The heap that decodes priorities picks what a scan of every placeable instance picks
-    (least priority, the earliest placeable among equals), and gives valid orders."""
+    (least priority, the earliest placeable among equals), and gives valid orders (on
+    missions of three tasks at least: with fewer there is seldom a choice to make)."""
     from kanoa.orders import _place, order_rules, orders_by_priority
 
     mission = expand_mission(problem)
@@ -176,16 +318,30 @@ def test_decoding_by_priority_takes_the_least_placeable_instance(
     keys = data.draw(st.lists(st.sampled_from([0.0, 0.25, 0.5, 1.0]), min_size=len(rules.ids)))
     keys = keys[: len(rules.ids)]
     by_heap = _place(rules, None, keys)
-    by_scan = _place(rules, lambda candidates: min(candidates, key=keys.__getitem__))
+    tied = False  # some choice among placeable instances of equal least priority
+
+    def least(candidates: list[int]) -> int:
+        nonlocal tied
+        low = min(keys[k] for k in candidates)
+        tied |= sum(keys[k] == low for k in candidates) > 1
+        return min(candidates, key=keys.__getitem__)
+
+    by_scan = _place(rules, least)
+    reached(tied, "a tie at the least priority")
     assert by_heap == by_scan
     decoded = orders_by_priority(mission, allocation, dict(zip(rules.ids, keys, strict=True)))
     assert check_orders(mission, allocation, decoded)
 
 
 @settings(max_examples=80, deadline=None)
-@given(small_problems(global_rules=False), st.integers(0, 1000), st.booleans())
+@given(
+    larger_problems(4, spread=True, max_robots=3, global_rules=False),
+    st.integers(0, 1000),
+    st.booleans(),
+)
 def test_route_costs_list_a_robots_orders_cheapest_first(problem, seed, consecutive) -> None:
-    """Every order `robot_sequences` lists, once, in order of route cost, the first the least."""
+    """Every order `robot_sequences` lists, once, in order of route cost, the first the least
+    (on missions spread over the locations: a robot's instances at one place cost alike)."""
     from kanoa.allocate import allocations
     from kanoa.orders import RouteCosts
     from kanoa.world import distances, needed_pairs
@@ -193,6 +349,7 @@ def test_route_costs_list_a_robots_orders_cheapest_first(problem, seed, consecut
     mission = expand_mission(problem)
     table = distances(problem, needed_pairs(problem, mission.sites))
     a = allocations(problem, 1, seed=seed)[0]
+    ranked = False  # some robot's orders listed at different costs: the order of listing matters
     for r, mine in a.tasks.items():
         if len(mine) > 6:
             continue
@@ -214,7 +371,9 @@ def test_route_costs_list_a_robots_orders_cheapest_first(problem, seed, consecut
         assert sorted(s for _, s in listed) == sorted(want)
         assert all(c == pytest.approx(cost(s)) for c, s in listed)
         assert [c for c, _ in listed] == sorted(c for c, _ in listed)
+        ranked |= len({round(c, 9) for c, _ in listed}) > 1
         best = routes.shortest(mine)
         assert (best is None) == (not want)
         if want:
             assert best == pytest.approx(min(cost(s) for s in want))
+    reached(ranked, "a robot's orders at different costs")

@@ -6,10 +6,12 @@ from __future__ import annotations
 
 import random
 
+from branches import reached
 from hypothesis import assume, event, given
 from hypothesis import strategies as st
 from random_plans import SLOW, random_plan
-from strategies import small_problems
+from test_orders import larger_problems
+from test_routing import lone_problems
 
 from kanoa.allocate import Allocation, allocation_rules, is_valid_allocation
 from kanoa.evaluate import evaluate
@@ -23,9 +25,30 @@ from kanoa.semantics import KANOA
 from kanoa.world import distances, needed_pairs
 
 
+def _fractional(windows: bool) -> st.SearchStrategy[Problem]:
+    return larger_problems(
+        1, fractional=True, windows=windows, max_robots=4, max_mission=4, min_robots=2
+    )
+
+
+def _capable(alone: bool) -> st.SearchStrategy[Problem]:
+    return larger_problems(
+        3,
+        capable=True,
+        alone=alone,
+        fractional=True,
+        max_robots=4,
+        max_mission=4,
+        min_robots=3,
+    )
+
+
 @SLOW
 @given(
-    small_problems(max_robots=4, max_mission=4, min_robots=2),
+    # fractional task times too (durations rounded up), and time windows half the time (with
+    # them, a third of the random plans start over their limits); missions as `small_problems`
+    # draws them
+    st.one_of(*(_fractional(windows) for windows in (True, False))),
     st.integers(0, 1000),
     st.sampled_from([40, 1000]),
     st.booleans(),
@@ -44,6 +67,7 @@ def test_the_local_front_keeps_the_rules_and_never_beats_the_exact_front(
     found = pareto_local_search(improver, [(allocation, orders)], rules, budget=400, rng=rng)
     if start is None:  # over its limits: nothing to start from
         assert found.plans == ()
+        reached(False, "an exact front to compare")
         return
     event(f"{min(len(found.plans), 4)}{'+' if len(found.plans) >= 4 else ''} plans")
     vectors = [v for _, _, v in found.plans]
@@ -57,7 +81,9 @@ def test_the_local_front_keeps_the_rules_and_never_beats_the_exact_front(
         exact = exact_front(problem, mission, table, KANOA, max_candidates=3_000)
     except TooManyCandidates:
         event("no exact front (too many candidates)")
+        reached(False, "an exact front to compare")
         return
+    reached(True, "an exact front to compare")
     best = [p.vector for p in exact.points]
     for v in vectors:  # every plan found is weakly dominated by an exact point
         assert any(all(a <= b + 1e-9 for a, b in zip(e, v, strict=True)) for e in best)
@@ -65,7 +91,10 @@ def test_the_local_front_keeps_the_rules_and_never_beats_the_exact_front(
 
 @SLOW
 @given(
-    small_problems(max_robots=4, max_mission=4, min_robots=3),
+    # missions of three tasks at least, robots that may do more tasks (as likely to succeed at
+    # them), fractional task times, and no joint task half the time (joint work does not
+    # move): with one task, few robots able to take it, a third of the plans had no neighbour
+    st.one_of(*(_capable(alone) for alone in (False, True))),
     st.integers(0, 1000),
     st.sampled_from([60, 1000]),
     st.booleans(),
@@ -89,7 +118,7 @@ def test_neighbours_keep_the_rules_and_their_objectives_are_storms(
         event(f"partner swaps: {min(len(partners), 2)}{'+' if len(partners) >= 2 else ''}")
         found += swaps + partners
     event(f"neighbours: {min(len(found), 3)}{'+' if len(found) >= 3 else ''}")
-    if found:  # only from a plan that fits its limits
+    if reached(bool(found), "some neighbours"):  # only from a plan that fits its limits
         assert evaluate(problem, mission, table, allocation, orders, KANOA).feasible
     for moved, new_orders, vector in found:
         assert (moved, new_orders) != (allocation, orders)
@@ -98,14 +127,23 @@ def test_neighbours_keep_the_rules_and_their_objectives_are_storms(
 
 @SLOW
 @given(
-    small_problems(max_robots=4, max_mission=5, min_robots=2),
+    # (one_of weighs strategies made apart: the same one repeated counts once)
+    st.one_of(
+        larger_problems(
+            4, spread=True, capable=True, alone=True, max_robots=4, max_mission=5, min_robots=2
+        ),
+        *(lone_problems() for _ in range(4)),
+    ),
     st.integers(0, 1000),
     st.sampled_from([40, 1000]),
 )
 def test_rerouted_plans_travel_less_and_keep_everything_else(problem, seed, time) -> None:
     """The lone robots' routes rerouted (kanoa/routing.py): the plan keeps the rules, Storm
     finds it feasible with the objectives the earliest schedule gives, the same failure
-    probability and idle, and strictly less travel."""
+    probability and idle, and strictly less travel. Mostly robots that work alone whatever
+    the allocation (`lone_problems`), else missions of four tasks at places of their own and
+    no joint task: with `small_problems` most robots were linked to others, or had one unit,
+    and one plan in twelve got shorter routes."""
     problem, mission, table, allocation, orders = random_plan(problem, seed, time)
     rules = allocation_rules(problem, mission)
     improver = FrontImprover(problem, mission, table, KANOA)
@@ -113,7 +151,7 @@ def test_rerouted_plans_travel_less_and_keep_everything_else(problem, seed, time
     assume(start is not None)
     got = improver.rerouted(allocation, orders, rules, random.Random(seed), iterations=200)
     event("shorter" if got is not None else "none shorter")
-    if got is None:
+    if not reached(got is not None, "a shorter plan"):
         return
     vector = improver.objectives(*got)
     assert vector is not None

@@ -5,12 +5,15 @@ Oracles: real Storm evaluations (kanoa.evaluate) of the plans before and after."
 
 from __future__ import annotations
 
+from branches import reached
 from hypothesis import event, given
 from hypothesis import strategies as st
 from random_plans import SLOW, random_plan
-from strategies import routing_problems, small_problems
+from test_orders import larger_problems
+from test_routing import lone_problems
 
 from kanoa.allocate import Allocation, Rules, allocation_rules, is_valid_allocation
+from kanoa.cluster import cluster_robots
 from kanoa.evaluate import evaluate
 from kanoa.instances import Mission, expand_mission
 from kanoa.language import parse_file
@@ -26,26 +29,71 @@ from kanoa.problem import (
     Robot,
 )
 from kanoa.reassign import PlanImprover
-from kanoa.semantics import KANOA
+from kanoa.semantics import KANOA, earliest_schedule, make_job
 from kanoa.world import Distances, distances, needed_pairs
 
 
+def _tight_plan(
+    problem: Problem, seed: int, slack: int | None
+) -> tuple[Problem, Mission, Distances, Allocation, Orders]:
+    """`random_plan` with the time available `slack` after the plan's earliest schedule ends
+    (None: 1000, no limit that matters): the plan fits, just or with room to spare, and moves
+    are judged against that limit (times drawn on their own left most plans over them)."""
+    problem, mission, table, allocation, orders = random_plan(problem, seed, 1000)
+    if slack is None:
+        return problem, mission, table, allocation, orders
+    ends = [0]
+    for cluster in cluster_robots(mission, allocation):
+        schedule = earliest_schedule(
+            make_job(problem, mission, table, allocation, cluster, orders, KANOA)
+        )
+        assert schedule is not None  # random orders never wait on each other
+        ends += [t.end for steps in schedule.values() for t in steps]
+    return random_plan(problem, seed, max(ends) + slack)
+
+
+# two robots at least, missions of four tasks at least at places of their own, robots that
+# may do more tasks and are as likely to succeed at them, mostly no joint task (and, in the
+# test, robots that work alone whatever the allocation, and a time available the plan fits):
+# with one robot, robots that could not take each other's work or would lose by it, joint work
+# (which does not move) and plans over their limits, one plan in eight was moved
+def _movable(alone: bool) -> st.SearchStrategy[Problem]:
+    return larger_problems(
+        4,
+        spread=True,
+        capable=True,
+        alone=alone,
+        fractional=True,
+        min_robots=2,
+        max_robots=3,
+        max_mission=4,
+    )
+
+
 @SLOW
-@given(small_problems(max_robots=3, max_mission=4), st.integers(0, 1000), st.sampled_from([25, 60]))
+@given(
+    # (one_of weighs strategies made apart: the same one repeated counts once)
+    st.one_of(
+        _movable(True), _movable(True), _movable(False), *(lone_problems() for _ in range(5))
+    ),
+    st.integers(0, 1000),
+    st.sampled_from([0, 5, 10, None]),
+)
 def test_relocated_plans_keep_every_rule_and_dominate_under_storm(
-    problem: Problem, seed: int, time: int
+    problem: Problem, seed: int, slack: int | None
 ) -> None:
     """Moving shares of mission tasks between robots: the new plan obeys the allocation and
     order rules, and when the old one was feasible Storm finds the new one no worse in any
-    objective (it is taken only when the earliest schedule says it dominates)."""
-    problem, mission, table, allocation, orders = random_plan(problem, seed, time)
+    objective (it is taken only when the earliest schedule says it dominates). The time
+    available is just after the plan ends, or a little later (`_tight_plan`)."""
+    problem, mission, table, allocation, orders = _tight_plan(problem, seed, slack)
     rules = allocation_rules(problem, mission)
     improver = PlanImprover(problem, mission, table, KANOA)
     moved, better = improver.relocate(allocation, orders, rules)
     found = _kept_rules_and_no_worse(
         problem, mission, table, rules, (allocation, orders), (moved, better)
     )
-    if found is not None and moved != allocation:
+    if reached(found is not None and moved != allocation, "a feasible plan relocated"):
         a, b = found
         assert (a.failure_probability, a.idle, a.travel) != (
             b.failure_probability,
@@ -104,15 +152,24 @@ def test_a_share_moves_to_the_robot_beside_it(hospital_file) -> None:
 
 
 @SLOW
-@given(routing_problems(), st.integers(0, 1000), st.sampled_from([25, 40, 1000]))
+@given(
+    # (one_of weighs strategies made apart: the same one repeated counts once)
+    st.one_of(lone_problems(ordered=True), *(lone_problems() for _ in range(4))),
+    st.integers(0, 1000),
+    st.sampled_from([0, 5, 10, None]),
+)
 def test_exchanged_tails_keep_every_rule_and_dominate_under_storm(
-    problem: Problem, seed: int, time: int
+    problem: Problem, seed: int, slack: int | None
 ) -> None:
-    """2-opt* between robots that work alone, on robots alike (so a swap is judged on travel
-    and idle): the new plan obeys the allocation and order rules, and when the old one was
-    feasible Storm finds the new one dominating it (it is taken only when the earliest
-    schedule says so)."""
-    problem, mission, table, allocation, orders = random_plan(problem, seed, time)
+    """2-opt* between robots that work alone, on robots as likely to succeed (so a swap is
+    judged on travel and idle): the new plan obeys the allocation and order rules, and when
+    the old one was feasible Storm finds the new one dominating it (it is taken only when the
+    earliest schedule says so). Robots that work alone whatever the allocation, but for an
+    ordered task one time in five (`routing_problems`, whose ordered task links the robots
+    it is split between, had a fifth of its plans changed), and the time available just
+    after the plan ends, or a little later (`_tight_plan`; 25 and 40 left half the plans over
+    it)."""
+    problem, mission, table, allocation, orders = _tight_plan(problem, seed, slack)
     rules = allocation_rules(problem, mission)
     improver = PlanImprover(problem, mission, table, KANOA)
     moved, better = improver.exchange_tails(allocation, orders, rules)
@@ -120,7 +177,7 @@ def test_exchanged_tails_keep_every_rule_and_dominate_under_storm(
     found = _kept_rules_and_no_worse(
         problem, mission, table, rules, (allocation, orders), (moved, better)
     )
-    if found is not None and moved != allocation:
+    if reached(found is not None and moved != allocation, "a feasible plan's tails exchanged"):
         a, b = found
         assert a.travel < b.travel - 1e-9  # only moves that shorten the routes are tried
 

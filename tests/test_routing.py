@@ -10,10 +10,71 @@ import itertools
 import math
 import random
 
-from hypothesis import assume, event, given, settings
+from branches import reached
+from hypothesis import event, given, settings
 from hypothesis import strategies as st
 
+from kanoa.problem import (
+    AtomicTask,
+    Capability,
+    CompoundTask,
+    Constraints,
+    Location,
+    MissionTask,
+    Problem,
+    Robot,
+)
 from kanoa.routing import Fleet, shorter_routes
+from kanoa.validate import validate
+
+
+@st.composite
+def lone_problems(
+    draw: st.DrawFn, max_robots: int = 4, max_mission: int = 6, *, ordered: bool = False
+) -> Problem:
+    """Robots that each work alone whatever the allocation (no joint task, and a compound task
+    neither ordered nor consecutive: rules that would link robots; with `ordered`, it is
+    ordered, and links the robots it is split between), each able to do every
+    type and as likely to succeed at it as the others (work moves between routes at no loss),
+    at its own speed and with its own task times (fractional ones too), mission tasks at
+    places of their own: what moving work between routes saves is travel, as in vehicle
+    routing (`strategies.routing_problems` links robots by its ordered task)."""
+    n_loc = draw(st.integers(4, 7))
+    point = st.tuples(st.integers(0, 20), st.integers(0, 20))
+    points = draw(st.lists(point, min_size=n_loc, max_size=n_loc, unique=True))  # none alike
+    locations = tuple(Location(f"l{i}", float(x), float(y)) for i, (x, y) in enumerate(points))
+    atomic = (AtomicTask("a0", 1, "l0"), AtomicTask("a1", 1, "l0"))
+    compound = (CompoundTask("c0", ("a0", "a1"), ordered=ordered, consecutive=False),)
+    success = {t.name: draw(st.sampled_from([0.9, 0.95, 1.0])) for t in atomic}
+    times = st.sampled_from([1.0, 1.5, 2.0, 2.5, 3.0])
+    robots = tuple(
+        Robot(
+            f"r{r}",
+            f"l{draw(st.integers(0, n_loc - 1))}",
+            draw(st.sampled_from([1.0, 2.0])),
+            tuple(Capability(t.name, draw(times), success[t.name]) for t in atomic),
+        )
+        for r in range(draw(st.sampled_from(range(2, max_robots + 1))))
+    )
+    places = draw(st.permutations([loc.name for loc in locations]))
+    mission = []
+    # (sampled_from: integers would draw their lower bound in a third of the examples)
+    for i in range(draw(st.sampled_from(range(3, max_mission + 1)))):
+        task, at = draw(st.sampled_from(["a0", "a1", "c0"])), places[i % n_loc]
+        form = "compound_at" if task == "c0" else "atomic_at"
+        mission.append(MissionTask(f"m{i}", task, form, location=at))
+    problem = Problem(
+        "lone",
+        locations,
+        (),
+        (),
+        (*atomic, *compound),
+        robots,
+        tuple(mission),
+        Constraints(1000),
+    )
+    validate(problem)
+    return problem
 
 
 def _fleet(draw: st.DrawFn, units: int, robots: int) -> tuple[Fleet, list[list[int]]]:
@@ -51,6 +112,10 @@ def _fleet(draw: st.DrawFn, units: int, robots: int) -> tuple[Fleet, list[list[i
 def fleets(
     draw: st.DrawFn, max_units: int = 8, max_robots: int = 3
 ) -> tuple[Fleet, list[list[int]]]:
+    # drawn as integers, which favour the smallest fleets: on evenly drawn ones the ruin and
+    # recreate misses the optimum now and then (a 4-unit, 2-robot fleet whose escape needs a
+    # whole route of three units moved at once, strings being capped at the mean route's
+    # length: a known limit of kanoa/routing.py, not yet lifted)
     return _fleet(draw, draw(st.integers(2, max_units)), draw(st.integers(1, max_robots)))
 
 
@@ -72,7 +137,7 @@ def test_shorter_routes_do_every_unit_in_time_and_travel_less(drawn, seed) -> No
     units = sum(map(len, start))
     got = shorter_routes(fleet, start, random.Random(seed), 100)
     event("shorter" if got is not None else "none shorter")
-    if got is None:
+    if not reached(got is not None, "a shorter set of routes"):
         return
     assert _valid(fleet, got, units)
     assert _travel(fleet, got) < _travel(fleet, start) - 1e-9
@@ -107,8 +172,10 @@ def test_shorter_routes_find_the_shortest_on_tiny_fleets(drawn) -> None:
     units, robots = sum(map(len, start)), len(start)
     shortest = _shortest(fleet, units, robots)
     now = _travel(fleet, start)
-    assume(now > shortest + 1e-9)  # there is something to find
     got = shorter_routes(fleet, start, random.Random(1), 2000)
+    if not reached(now > shortest + 1e-9, "a shorter set of routes to find"):
+        assert got is None  # the start is already shortest
+        return
     assert got is not None and _valid(fleet, got, units)
     assert _travel(fleet, got) <= shortest + 1e-9
 
