@@ -9,13 +9,14 @@ from __future__ import annotations
 import dataclasses
 
 import pytest
+from branches import reached
 from conftest import PROBLEMS
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 from lone_robot import lone
 from strategies import small_problems, trade_off_problems
+from test_windows import in_time
 
-from kanoa.allocate import count_allocations
 from kanoa.bounds import Bound, Gap, IdealPoint, failure_bound, ideal_point, shortcuts, travel_bound
 from kanoa.candidacy import reachable_rules
 from kanoa.constraint_model import OBJECTIVES
@@ -50,6 +51,7 @@ def _bounds_hold(problem: Problem, max_candidates: int) -> None:
         exact = exact_front(problem, mission, table, KANOA, max_candidates=max_candidates)
     except TooManyCandidates:
         event("too many candidates")
+        reached(False, "a non-empty front")
         return
     front = [pt.vector for pt in exact.points]
     rules = reachable_rules(problem, mission, table, KANOA)
@@ -61,8 +63,10 @@ def _bounds_hold(problem: Problem, max_candidates: int) -> None:
         # the constraint model proves it too: no bound to give
         with pytest.raises(ValueError, match="the problem has no plan"):
             ideal_point(problem, mission, table, KANOA, time_limit=3, workers=1)
+        reached(False, "a non-empty front")  # no least value to bound
         return
     event("non-empty front")
+    reached(True, "a non-empty front")
     least = _least(front)
     assert 0.0 <= failure <= least["failure"] + TOLERANCE, (failure, front)
     event(f"failure_bound {'tight' if failure >= least['failure'] - TOLERANCE else 'below'}")
@@ -98,19 +102,15 @@ def _bounds_hold(problem: Problem, max_candidates: int) -> None:
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
-    small_problems(max_robots=3, max_mission=2, areas=False).filter(
-        lambda p: count_allocations(p) > 0  # else no plan whatever the time
+    in_time(
+        small_problems(max_robots=3, max_mission=2, areas=False),
+        st.integers(8, 60),
+        st.one_of(st.none(), st.integers(0, 4)),
     ),
-    st.integers(8, 60),
-    st.one_of(st.none(), st.integers(0, 4)),
     st.one_of(st.none(), st.sampled_from([0.5, 0.6, 0.75])),
 )
-def test_the_bounds_are_below_the_exact_minima(
-    problem: Problem, time: int, max_idle: int | None, min_success: float | None
-) -> None:
-    c = dataclasses.replace(
-        problem.constraints, time_available=time, max_idle=max_idle, min_success=min_success
-    )
+def test_the_bounds_are_below_the_exact_minima(problem: Problem, min_success: float | None) -> None:
+    c = dataclasses.replace(problem.constraints, min_success=min_success)
     _bounds_hold(dataclasses.replace(problem, constraints=c), 5_000)
 
 

@@ -11,6 +11,7 @@ import dataclasses
 import math
 
 import pytest
+from branches import reached
 from conftest import PROBLEMS
 from hypothesis import HealthCheck, assume, event, given, settings
 from hypothesis import strategies as st
@@ -18,7 +19,7 @@ from lone_robot import lone
 from plan_rules import plan_violations
 from strategies import small_problems, trade_off_problems
 from test_exhaustive import _same, brute_force
-from test_windows import windowed_problems
+from test_windows import in_time, windowed_problems
 
 from kanoa.allocate import all_allocations, count_allocations
 from kanoa.certified import CertifiedFront, certified_front
@@ -81,6 +82,7 @@ def _certified_is_exact(problem: Problem, max_candidates: int, max_order_sets: i
         exact = exact_front(problem, mission, table, KANOA, max_candidates=max_candidates)
     except TooManyCandidates:
         event("too many candidates")
+        reached(False, "a non-empty front")
         return
     front = certified_front(problem, mission, table, KANOA, workers=1)
     assert front.complete and front.stopped is None, front
@@ -96,23 +98,22 @@ def _certified_is_exact(problem: Problem, max_candidates: int, max_order_sets: i
     event(
         "empty front" if n == 0 else "1 point" if n == 1 else f"{min(n, 3)}{'+' * (n >= 3)} points"
     )
+    reached(n > 0, "a non-empty front")  # an empty front on every side checks little
 
 
 @settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
-    small_problems(max_robots=3, max_mission=2, areas=False).filter(
-        lambda p: count_allocations(p) > 0  # else no plan whatever the time
+    in_time(
+        small_problems(max_robots=3, max_mission=2, areas=False),
+        st.integers(8, 40),
+        st.one_of(st.none(), st.integers(0, 4)),
     ),
-    st.integers(8, 40),
-    st.one_of(st.none(), st.integers(0, 4)),
     st.one_of(st.none(), st.sampled_from([0.5, 0.6, 0.75])),
 )
 def test_the_certified_front_is_the_enumerations_and_the_brute_forces(
-    problem: Problem, time: int, max_idle: int | None, min_success: float | None
+    problem: Problem, min_success: float | None
 ) -> None:
-    c = dataclasses.replace(
-        problem.constraints, time_available=time, max_idle=max_idle, min_success=min_success
-    )
+    c = dataclasses.replace(problem.constraints, min_success=min_success)
     _certified_is_exact(dataclasses.replace(problem, constraints=c), 5_000, 5_000)
 
 

@@ -4,14 +4,14 @@ for Storm, and its objectives, idle minimised, are Storm's."""
 
 from __future__ import annotations
 
-import dataclasses
 import itertools
 import math
 
+from branches import reached
 from hypothesis import HealthCheck, assume, event, given, settings
 from hypothesis import strategies as st
 from strategies import small_problems
-from test_windows import windowed_problems
+from test_windows import in_time, windowed_problems
 
 from kanoa.allocate import Allocation, all_allocations
 from kanoa.constraint_model import ConstraintModel, failure_of_cost, success_cost
@@ -95,19 +95,19 @@ def _every_plan_is_a_solution(problem: Problem, max_plans: int) -> None:
         }
         assert out.solution.orders.of == orders.of
     event("no feasible plan" if not feasible else "feasible plans")
+    reached(feasible > 0, "a feasible plan")  # only there are the objectives compared
 
 
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
-    small_problems(max_robots=3, max_mission=2),
-    st.integers(8, 40),
-    st.one_of(st.none(), st.integers(0, 4)),
+    in_time(
+        small_problems(max_robots=3, max_mission=2),
+        st.integers(8, 40),
+        st.one_of(st.none(), st.integers(0, 4)),
+    )
 )
-def test_every_plan_is_a_solution_and_every_solution_a_plan(
-    problem: Problem, time: int, max_idle: int | None
-) -> None:
-    c = dataclasses.replace(problem.constraints, time_available=time, max_idle=max_idle)
-    _every_plan_is_a_solution(dataclasses.replace(problem, constraints=c), 200)
+def test_every_plan_is_a_solution_and_every_solution_a_plan(problem: Problem) -> None:
+    _every_plan_is_a_solution(problem, 200)
 
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])

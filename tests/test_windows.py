@@ -11,6 +11,7 @@ import dataclasses
 import math
 
 import pytest
+from branches import reached
 from conftest import PROBLEMS, ROOT
 from hypothesis import HealthCheck, assume, event, given, settings
 from hypothesis import strategies as st
@@ -18,7 +19,7 @@ from jobs import jobs_of
 from oracle import earliest_schedule as oracle_schedule
 from plan_rules import plan_violations
 from strategies import small_problems
-from test_exhaustive import _same, brute_force
+from test_exhaustive import _same, allocatable, brute_force, random_plan_schedule, times_of
 
 from kanoa.allocate import all_allocations, count_allocations
 from kanoa.check import check_cluster, check_explicit
@@ -150,20 +151,47 @@ def test_a_missed_window_is_diagnosed_by_name() -> None:
 # ---- random jobs with random windows: every model and the schedule against the oracle
 
 
+def fractional_times(draw: st.DrawFn, problem: Problem) -> Problem:
+    """Half the task times made fractional (2 -> 2.5): a duration is the time rounded up."""
+    robots = tuple(
+        dataclasses.replace(
+            r,
+            capabilities=tuple(
+                dataclasses.replace(c, time=c.time + 0.5) if draw(st.booleans()) else c
+                for c in r.capabilities
+            ),
+        )
+        for r in problem.robots
+    )
+    return dataclasses.replace(problem, robots=robots)
+
+
 @st.composite
 def windowed_jobs(draw: st.DrawFn) -> Job:
+    """A cluster job of a random plan with windows on some of its instances (always the
+    first), placed by the job's earliest schedule without windows so that most make a robot
+    wait or are missed (windows anywhere, in a time available anywhere, changed nothing in
+    two jobs in five): most open from 3 before to 6 after the instance starts there (mostly
+    after: a wait), and the time available is from 3 below to 20 above that schedule's end."""
     problem = draw(small_problems(max_robots=3, max_mission=3, global_rules=False, areas=False))
-    jobs = jobs_of(problem, draw(st.integers(0, 100)))
+    jobs = jobs_of(fractional_times(draw, problem), draw(st.integers(0, 100)))
     job = jobs[draw(st.integers(0, len(jobs) - 1))]
+    unwindowed = times_of([oracle_schedule(job)])
     windows = {}
     for k, inst in enumerate(job.instances):
         if k == 0 or draw(st.booleans()):
-            opens = draw(st.integers(0, 15))
+            # the rare case at 7: hypothesis draws an integer's least value far more often
+            if inst in unwindowed and draw(st.integers(0, 7)) < 7:
+                shift = draw(st.sampled_from([1, 2, 4, 6, -1, -3]))  # 1 the most often
+                opens = max(0, unwindowed[inst][0] + shift)
+            else:
+                opens = draw(st.integers(0, 15))
             windows[inst] = (opens, opens + draw(st.integers(1, 20)))
+    ends = max((end for _, end in unwindowed.values()), default=0)
     return dataclasses.replace(
         job,
         windows=windows,
-        time_available=draw(st.integers(5, 45)),
+        time_available=max(1, ends + draw(st.integers(-3, 20))),
         max_idle=draw(st.one_of(st.none(), st.integers(0, 12))),
     )
 
@@ -209,22 +237,70 @@ def test_every_model_of_a_windowed_job_says_what_the_oracle_says(job: Job) -> No
         assert b.status == "ok", b.message
         assert _values(b) == _values(p), blocked.text
     event(f"windows: {len(job.windows)}; {'feasible' if oracle.feasible else oracle.reason}")
+    # a window that changes nothing (open at 0, closing late) checks nothing about windows
+    unwindowed = oracle_schedule(dataclasses.replace(job, windows={}))
+    binds = (unwindowed.feasible, unwindowed.reason, unwindowed.steps) != (
+        oracle.feasible,
+        oracle.reason,
+        oracle.steps,
+    )
+    reached(binds, "a window that changes the schedule")
+
+
+@st.composite
+def in_time(
+    draw: st.DrawFn,
+    problems: st.SearchStrategy[Problem],
+    times: st.SearchStrategy[int],
+    idles: st.SearchStrategy[int | None],
+) -> Problem:
+    """A problem of `problems` with fractional task times, its global rules dropped where they
+    leave no allocation, and a time available and max idle of `times` and `idles`, raised in
+    most problems to a random plan's end and most idle of a robot so that some plan is in time
+    (drawn alone, one problem in four to two in five had no plan)."""
+    problem = allocatable(fractional_times(draw, draw(problems)))
+    time, max_idle = draw(times), draw(idles)
+    plan = random_plan_schedule(problem, draw(st.integers(0, 100)))
+    # the rare case at 7: hypothesis draws an integer's least value far more often
+    if plan is not None and draw(st.integers(0, 7)) < 7:
+        ends, most_idle = max(end for _, end in plan[0].values()), plan[1]
+        time = max(time, ends)
+        max_idle = None if max_idle is None else max(max_idle, most_idle)
+    c = dataclasses.replace(problem.constraints, time_available=time, max_idle=max_idle)
+    return dataclasses.replace(problem, constraints=c)
 
 
 @st.composite
 def windowed_problems(draw: st.DrawFn) -> Problem:
-    problem = draw(small_problems(max_robots=3, max_mission=2, areas=False))
+    """small_problems with fractional task times and windows on some mission tasks (always the
+    first). In most problems they are placed around a random plan's earliest
+    schedule, opening up to 6 before its first instance starts and closing up to 10 after its
+    last one ends, and the time available and max idle are at least that plan's: the front is
+    not empty (windows anywhere left one in three empty) and the windows still cut other plans
+    away. Global rules that leave no allocation at all are dropped."""
+    problem = fractional_times(draw, draw(small_problems(max_robots=3, max_mission=2, areas=False)))
+    problem = allocatable(problem)
+    plan = random_plan_schedule(problem, draw(st.integers(0, 100)))
+    around = plan is not None and draw(st.integers(0, 7)) < 7  # (hypothesis favours 0)
+    times, most_idle = plan if plan is not None else ({}, 0)
     mission = []
     for k, m in enumerate(problem.mission):
         if k == 0 or draw(st.booleans()):
-            opens = draw(st.integers(0, 10))
-            m = dataclasses.replace(m, window=(opens, opens + draw(st.integers(4, 30))))
+            if around:
+                mine = [t for i, t in times.items() if i == m.name or i.startswith(f"{m.name}/")]
+                opens = max(0, min(start for start, _ in mine) - draw(st.integers(0, 6)))
+                closes = max(opens + 1, max(end for _, end in mine)) + draw(st.integers(0, 10))
+                m = dataclasses.replace(m, window=(opens, closes))
+            else:
+                opens = draw(st.integers(0, 10))
+                m = dataclasses.replace(m, window=(opens, opens + draw(st.integers(4, 30))))
         mission.append(m)
-    c = dataclasses.replace(
-        problem.constraints,
-        time_available=draw(st.integers(15, 60)),
-        max_idle=draw(st.one_of(st.none(), st.integers(0, 10))),
-    )
+    time_available = draw(st.integers(15, 60))
+    max_idle = draw(st.one_of(st.none(), st.integers(0, 10)))
+    if around:  # that plan in time
+        time_available = max(time_available, max(end for _, end in times.values()))
+        max_idle = None if max_idle is None else max(max_idle, most_idle)
+    c = dataclasses.replace(problem.constraints, time_available=time_available, max_idle=max_idle)
     return dataclasses.replace(problem, mission=tuple(mission), constraints=c)
 
 
@@ -240,6 +316,7 @@ def test_the_search_finds_the_exact_front_of_tiny_windowed_problems(
         exact = exact_front(problem, mission, table, KANOA, max_candidates=3_000)
     except TooManyCandidates:
         event("too many candidates")
+        reached(False, "a non-empty front")
         return
     found = search(problem, mission, table, KANOA, Settings(seed=seed, population=16))
     assert _same([c.vector for c in found.front], [x.vector for x in exact.points])
@@ -249,6 +326,7 @@ def test_the_search_finds_the_exact_front_of_tiny_windowed_problems(
         )
         assert plan_violations(problem, ev.plan.to_json(), mission=mission) == []
     event(f"{len(exact.points)} exact points")
+    reached(bool(exact.points), "a non-empty front")
 
 
 @settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -260,6 +338,7 @@ def test_the_exact_front_of_windowed_problems_is_the_brute_forces(problem: Probl
         exact = exact_front(problem, mission, table, KANOA, max_candidates=2_000)
     except TooManyCandidates:
         event("too many candidates")
+        reached(False, "a non-empty front")
         return
     orders = sum(
         math.prod(math.factorial(len(t)) for t in a.tasks.values())
@@ -268,6 +347,7 @@ def test_the_exact_front_of_windowed_problems_is_the_brute_forces(problem: Probl
     assume(orders <= 20_000)  # the brute force tries every permutation of every robot's list
     assert _same([x.vector for x in exact.points], brute_force(problem, KANOA))
     event(f"{len(exact.points)} exact points")
+    reached(bool(exact.points), "a non-empty front")
 
 
 def test_a_windowed_problem_is_recorded_and_read_back() -> None:
