@@ -35,9 +35,9 @@ from typing import Any
 from kanoa.allocate import Allocation, Rules
 from kanoa.cluster import cluster_robots
 from kanoa.improve import EPS
+from kanoa.meetings import MeetingImprover
 from kanoa.orders import Orders, check_robot_orders
 from kanoa.problem import Robot
-from kanoa.reassign import PlanImprover
 from kanoa.routing import Fleet, shorter_routes
 
 Vector = tuple[float, float, float]
@@ -53,7 +53,7 @@ class LocalFront:
     complete: bool  # every plan of the archive was explored: a Pareto local optimum
 
 
-class FrontImprover(PlanImprover):
+class FrontImprover(MeetingImprover):
     """`PlanImprover` with the moves of a Pareto local search: plans one move away, each with
     its objectives, and ruin and recreate."""
 
@@ -113,36 +113,6 @@ class FrontImprover(PlanImprover):
             return None
         base = self._plan_score(allocation, orders, frozenset(orders.of))
         return None if base is None or base[0] > EPS else base
-
-    def _scored(
-        self,
-        allocation: Allocation,
-        orders: Orders,
-        rules: Rules,
-        base: tuple[float, ...],
-        plans: list[tuple[Allocation, Orders, frozenset[str], frozenset[str]]],
-    ) -> list[tuple[Allocation, Orders, tuple[float, float, float]]]:
-        """The plans that keep the rules and fit their limits, each with the whole plan's
-        objectives: the plan now (`base`, from `_plan_score`) with the robots it changes
-        scored again (the other robots' successes, idle and travel stay)."""
-        out = []
-        before: dict[frozenset[str], tuple[float, ...] | None] = {}
-        for new_alloc, new_orders, robots, unchecked in plans:
-            if not self._valid(new_alloc, new_orders, rules, unchecked):
-                continue
-            if robots not in before:
-                before[robots] = self._plan_score(allocation, orders, robots)
-            old, new = before[robots], self._plan_score(new_alloc, new_orders, robots)
-            if old is None or new is None or new[0] > EPS:
-                continue
-            kept = (1.0 - base[1]) / (1.0 - old[1]) if old[1] < 1.0 else 0.0
-            vector = (
-                1.0 - kept * (1.0 - new[1]),
-                base[2] - old[2] + new[2],
-                base[3] - old[3] + new[3],
-            )
-            out.append((new_alloc, new_orders, vector))
-        return out
 
     def route_swaps(
         self, allocation: Allocation, orders: Orders, rules: Rules
@@ -419,24 +389,6 @@ class FrontImprover(PlanImprover):
         s = self._plan_score(allocation, orders, frozenset(orders.of))
         return None if s is None or s[0] > EPS else (s[1], s[2], s[3])
 
-    def _units(self, orders: Orders) -> list[tuple[str, tuple[str, ...]]]:
-        """(robot, unit) for every unit of work a robot may hand on: its share of a mission
-        task, its part of a consecutive group, each other instance (none joint)."""
-        group_of = {x: k for k, g in enumerate(self.mission.consecutive_groups) for x in g}
-        out: list[tuple[str, tuple[str, ...]]] = []
-        for r, seq in orders.sequences:
-            shares: dict[str, list[str]] = {}
-            parts: dict[tuple[str, int], list[str]] = {}
-            for x in seq:
-                inst = self.mission.instance[x]
-                if inst.joint:
-                    continue
-                shares.setdefault(inst.mission_task, []).append(x)
-                parts.setdefault((x, -1) if x not in group_of else ("", group_of[x]), []).append(x)
-            units = dict.fromkeys(tuple(u) for u in (*shares.values(), *parts.values()))
-            out += [(r, u) for u in units]
-        return out
-
     def _moved(
         self, allocation: Allocation, orders: Orders, r: str, unit: tuple[str, ...], q: str
     ) -> tuple[Allocation, Orders] | None:
@@ -563,6 +515,17 @@ def pareto_local_search(
                 ):
                     scored += 1
                     offer(new_alloc, new_orders, rounded(vector))
+                for new_alloc, new_orders, vector in improver.aligned_meetings(
+                    allocation, orders, rules
+                ):
+                    scored += 1
+                    vector = rounded(vector)
+                    if any(_weakly_dominates(v, vector) for v in archive.values()):
+                        continue
+                    better = improver.improve(new_alloc, new_orders)
+                    if better != new_orders:
+                        vector = rounded(improver.objectives(new_alloc, better) or vector)
+                    offer(new_alloc, better, vector)
         elif rng is not None and archive and idle < patience:
             # a local optimum: ruin and recreate a plan of the archive, and explore from there
             # (a plan as good as the one it came from replaces it: ties are many in routing)

@@ -280,6 +280,54 @@ class PlanImprover(OrderImprover):
             allocation, orders = better
         return allocation, orders
 
+    def _scored(
+        self,
+        allocation: Allocation,
+        orders: Orders,
+        rules: Rules,
+        base: tuple[float, ...],
+        plans: list[tuple[Allocation, Orders, frozenset[str], frozenset[str]]],
+    ) -> list[tuple[Allocation, Orders, tuple[float, float, float]]]:
+        """The plans that keep the rules and fit their limits, each with the whole plan's
+        objectives: the plan now (`base`, from `_plan_score`) with the robots it changes
+        scored again (the other robots' successes, idle and travel stay)."""
+        out = []
+        before: dict[frozenset[str], tuple[float, ...] | None] = {}
+        for new_alloc, new_orders, robots, unchecked in plans:
+            if not self._valid(new_alloc, new_orders, rules, unchecked):
+                continue
+            if robots not in before:
+                before[robots] = self._plan_score(allocation, orders, robots)
+            old, new = before[robots], self._plan_score(new_alloc, new_orders, robots)
+            if old is None or new is None or new[0] > EPS:
+                continue
+            kept = (1.0 - base[1]) / (1.0 - old[1]) if old[1] < 1.0 else 0.0
+            vector = (
+                1.0 - kept * (1.0 - new[1]),
+                base[2] - old[2] + new[2],
+                base[3] - old[3] + new[3],
+            )
+            out.append((new_alloc, new_orders, vector))
+        return out
+
+    def _units(self, orders: Orders) -> list[tuple[str, tuple[str, ...]]]:
+        """(robot, unit) for every unit of work a robot may hand on: its share of a mission
+        task, its part of a consecutive group, each other instance (none joint)."""
+        group_of = {x: k for k, g in enumerate(self.mission.consecutive_groups) for x in g}
+        out: list[tuple[str, tuple[str, ...]]] = []
+        for r, seq in orders.sequences:
+            shares: dict[str, list[str]] = {}
+            parts: dict[tuple[str, int], list[str]] = {}
+            for x in seq:
+                inst = self.mission.instance[x]
+                if inst.joint:
+                    continue
+                shares.setdefault(inst.mission_task, []).append(x)
+                parts.setdefault((x, -1) if x not in group_of else ("", group_of[x]), []).append(x)
+            units = dict.fromkeys(tuple(u) for u in (*shares.values(), *parts.values()))
+            out += [(r, u) for u in units]
+        return out
+
     def _cluster_of(self, allocation: Allocation) -> dict[str, frozenset[str]]:
         """Each deployed robot's cluster, as the set of its robots."""
         return {
