@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 from kanoa.allocate import Allocation, Rules
 from kanoa.cluster import Cluster, cluster_robots
+from kanoa.improve import EPS
 from kanoa.orders import Orders
 from kanoa.reassign import PlanImprover
 from kanoa.semantics import Timing, earliest_schedule, make_job
@@ -65,11 +66,12 @@ class MeetingImprover(PlanImprover):
         """Plans where the robots of a joint instance that some robot waits at each do up to
         CHAIN units of other robots' work on their way to it, arriving no later than a common
         time; each with the whole plan's objectives by the earliest schedule. None under a
-        semantics whose schedule the earliest one does not give."""
+        semantics whose schedule the earliest one does not give, or from a plan over its
+        limits."""
         if self.semantics.predecessor_clock:
             return []
         base = self._plan_score(allocation, orders, frozenset(orders.of))
-        if base is None or base[0] > 1e-9:
+        if base is None or base[0] > EPS:
             return []
         options = dict(zip(rules.instances, rules.options, strict=True))
         units = [

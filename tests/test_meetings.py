@@ -97,7 +97,9 @@ def meeting_problems(draw: st.DrawFn) -> Problem:
         )
     )
     places = [f"p{k}" for k in range(n_places)]
-    world = "\n".join(f"    {p} : (x {x}.0 y {y}.0)" for p, (x, y) in zip(places, points, strict=True))
+    world = "\n".join(
+        f"    {p} : (x {x}.0 y {y}.0)" for p, (x, y) in zip(places, points, strict=True)
+    )
     robots = []
     starts = draw(st.permutations(places))  # each robot at a place of its own
     for k in range(n_robots):
@@ -114,8 +116,12 @@ def meeting_problems(draw: st.DrawFn) -> Problem:
         )
     lifts = draw(st.integers(1, 2))
     notes = draw(st.integers(3, 4))
-    mission = [f"    l{k}: atomic task lift at {draw(st.sampled_from(places))}" for k in range(lifts)]
-    mission += [f"    n{k}: atomic task note at {draw(st.sampled_from(places))}" for k in range(notes)]
+    mission = [
+        f"    l{k}: atomic task lift at {draw(st.sampled_from(places))}" for k in range(lifts)
+    ]
+    mission += [
+        f"    n{k}: atomic task note at {draw(st.sampled_from(places))}" for k in range(notes)
+    ]
     text = (
         "ProblemSpecification {\nWorldModel:\n"
         + world
