@@ -7,7 +7,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-stamp
 SWEEP ?= scaling.yaml
 
-.PHONY: install test test-slow test-all sweep report replay nightly bench reference lint clean
+.PHONY: install test test-slow test-all mutants sweep report replay nightly bench reference lint clean
 
 $(STAMP): pyproject.toml constraints.txt
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -27,6 +27,13 @@ test-slow: $(STAMP)
 	$(BIN)/python -m pytest -q -n auto -m slow
 
 test-all: test test-slow
+
+# Mutation testing (mutmut, configured in pyproject.toml) on both cores, then the score per
+# area (tests/mutation_score.py). Results stay in mutants/: a rerun tests only the mutants
+# whose code or tests changed. `make mutants MUTANTS='kanoa.quality.*'` runs some of them.
+mutants: $(STAMP)
+	$(BIN)/mutmut run --max-children 2 $(MUTANTS)
+	$(BIN)/python tests/mutation_score.py
 
 lint: $(STAMP)
 	$(BIN)/ruff check kanoa runner tests
@@ -60,5 +67,5 @@ reference: $(STAMP)
 	$(BIN)/python -m runner.reference
 
 clean:
-	rm -rf $(VENV) results .pytest_cache .ruff_cache .hypothesis *.egg-info
+	rm -rf $(VENV) results mutants .pytest_cache .ruff_cache .hypothesis *.egg-info
 	find . -name __pycache__ -type d -prune -exec rm -rf {} +

@@ -12,7 +12,7 @@ from branches import reached
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from kanoa.quality import Point, non_dominated, quality, scaling
+from kanoa.quality import Point, Quality, dominates, non_dominated, quality, same_point, scaling
 
 # The exact front of four hospital copies (issue 13): failure 0.885614891 throughout.
 F4 = 0.885614891
@@ -26,7 +26,11 @@ FOUR_COPIES = [
 
 
 def scaled(points: list[Point], reference: list[Point]) -> list[tuple[float, ...]]:
-    ideal, divisor = scaling(reference)
+    """Spec §9's scaling, written out: by the reference's ideal and nadir, divisor 1 where
+    they are equal."""
+    ideal = [min(r[i] for r in reference) for i in range(3)]
+    nadir = [max(r[i] for r in reference) for i in range(3)]
+    divisor = [(n - i) or 1.0 for n, i in zip(nadir, ideal, strict=True)]
     return [tuple((p[i] - ideal[i]) / divisor[i] for i in range(3)) for p in points]
 
 
@@ -81,8 +85,51 @@ def test_an_empty_front_and_a_dominated_reference() -> None:
     noisy = [*FOUR_COPIES, (F4, 9.0, 228.0), FOUR_COPIES[0]]
     assert quality(FOUR_COPIES, noisy).reference_points == 5
     assert non_dominated(noisy) == FOUR_COPIES
-    with pytest.raises(ValueError, match="no points"):
+    with pytest.raises(ValueError) as raised:
         quality(FOUR_COPIES, [])
+    assert str(raised.value) == "the reference front has no points"
+
+
+def test_scaling_divides_by_the_span_and_by_one_where_there_is_none() -> None:
+    ideal, divisor = scaling([(0.2, 0.0, 10.0), (0.6, 4.0, 10.0), (0.4, 1.0, 10.0)])
+    assert list(ideal) == [0.2, 0.0, 10.0]
+    assert list(divisor) == pytest.approx([0.4, 4.0, 1.0])
+
+
+def test_dominance_and_sameness_at_the_tolerances() -> None:
+    """Worse by exactly the tolerance is still no worse; better by exactly it is not better;
+    a point never dominates itself; points of the wrong length are an error."""
+    e = 1e-6
+    assert dominates((0.0, 0.0, 2 * e), (0.5, 0.0, e))  # travel worse by e: no worse
+    assert not dominates((0.0, 0.0, 0.0), (0.0, 0.0, e))  # travel better by e: not better
+    assert not dominates((0.0, 0.0, 0.0), (1e-9, 0.0, 0.0))
+    assert dominates((0.0, 0.0, 0.0), (0.0, 0.0, 3 * e))
+    assert not dominates((0.3, 1.0, 2.0), (0.3, 1.0, 2.0))
+    assert same_point((0.0, 0.0, 0.0), (1e-12, 1e-7, 1e-7))
+    assert not same_point((0.0, 0.0, 0.0), (0.0, 0.0, 1e-5))
+    assert not same_point((0.0, 0.0, 0.0), (0.0, 1e-5, 0.0))
+    assert not same_point((0.0, 0.0, 0.0), (1e-8, 0.0, 0.0))
+    with pytest.raises(ValueError):
+        dominates((0.0, 0.0), (0.0, 0.0, 0.0))  # type: ignore[arg-type]
+
+
+def test_a_quality_reads_as_its_figures() -> None:
+    q = Quality(0.5, 0.25, 0.125, 2, 5, 1)
+    assert q.to_json() == {
+        "hypervolume_ratio": 0.5,
+        "igd_plus": 0.25,
+        "epsilon": 0.125,
+        "exact_points": 2,
+        "reference_points": 5,
+        "beyond_reference": 1,
+    }
+    assert str(q) == (
+        "hypervolume ratio 0.500000, IGD+ 0.250000, epsilon 0.125000, exact points 2/5; "
+        "1 beyond the reference (it is not the exact front)"
+    )
+    assert str(Quality(0.0, None, None, 0, 3)) == (
+        "hypervolume ratio 0.000000, IGD+ -, epsilon -, exact points 0/3"
+    )
 
 
 POINTS = st.tuples(
