@@ -140,8 +140,13 @@ def _ruin(
     where = {u: r for r, route in enumerate(routes) for u in route}
     filled = [route for route in routes if route]
     mean_len = sum(map(len, filled)) / max(1, len(filled))
-    longest = min(MAX_STRING, mean_len)
-    strings = int(rng.uniform(1, 4 * removed_mean / (1 + longest)))
+    # SISR caps strings at the mean route's length, and draws their number from it; here a
+    # string may be as long as the longest route, since on small fleets the way out of a local
+    # optimum can be a whole route moved at once (on 525 random fleets of 2-7 units and 1-3
+    # robots that could be shortened, the mean missed the optimum on 10 and this on 1, both
+    # in 2000 ruins)
+    strings = int(rng.uniform(1, 4 * removed_mean / (1 + min(MAX_STRING, mean_len))))
+    longest = min(MAX_STRING, max(map(len, filled), default=1))
     seed = rng.choice(list(where))
     out: list[int] = []
     ruined: set[int] = set()

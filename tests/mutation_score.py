@@ -72,13 +72,16 @@ def main(argv: list[str]) -> int:
         killed = sum(1 for _, s in run if s in KILLED)
         why = sum(1 for n, s in run if s not in KILLED and n in justified)
         score = (killed + why) / len(run) if run else 0.0
+        left = [n for n, s in run if s not in KILLED and n not in justified]
         print(
             f"{area}: score {score:.1%} of {len(run)} run (aim {AIMS[area]:.0%}): "
-            f"{killed} killed, {why} equivalent, "
-            + ", ".join(f"{counts[s]} {s}" for s in ("survived", "no tests", "suspicious"))
-            + f"; {counts['not run']} not run yet"
+            f"{killed} killed, {why} equivalent, {len(left)} left ("
+            + ", ".join(
+                f"{sum(1 for n, s in run if s == k and n not in justified)} {k}"
+                for k in ("survived", "no tests", "suspicious")
+            )
+            + f"); {counts['not run']} not run yet"
         )
-        left = [n for n, s in run if s in ("survived", "no tests") and n not in justified]
         per_function = Counter(n.rsplit("__mutmut_", 1)[0] for n in left)
         for function, n in per_function.most_common(args.survivors):
             print(f"  {n:4d} left in {function}")

@@ -109,8 +109,8 @@ def test_dominance_and_sameness_at_the_tolerances() -> None:
     assert not same_point((0.0, 0.0, 0.0), (0.0, 0.0, 1e-5))
     assert not same_point((0.0, 0.0, 0.0), (0.0, 1e-5, 0.0))
     assert not same_point((0.0, 0.0, 0.0), (1e-8, 0.0, 0.0))
-    with pytest.raises(ValueError):
-        dominates((0.0, 0.0), (0.0, 0.0, 0.0))  # type: ignore[arg-type]
+    with pytest.raises(ValueError):  # even where the shorter one would dominate
+        dominates((0.0, 0.0), (0.0, 1.0, 0.0))  # type: ignore[arg-type]
 
 
 def test_a_quality_reads_as_its_figures() -> None:
