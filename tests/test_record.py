@@ -29,6 +29,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from jsonschema import Draft202012Validator
 from mcap.reader import make_reader
+from mcap.writer import CompressionType, Writer
 
 from runner import record
 from runner.record import (
@@ -983,3 +984,59 @@ def test_validate_run_reports_each_planted_defect_and_nothing_else(
     assert "/evaluation #0: at index: 'first' is not of type 'integer'" in joined, joined
     assert "/evaluation #1: sequence 6, expected 1" in joined, joined
     assert re.search(r"/generation #0: log time (\d+) not after \1", joined), joined
+
+
+def _planted(path: Path, plant: str) -> None:
+    """A sound MCAP file of two channels, with one problem planted."""
+    schema = {"type": "object", "properties": {"t": {"type": "number"}}, "required": ["t"]}
+    with open(path, "wb") as f:
+        w = Writer(f, compression=CompressionType.ZSTD)
+        w.start(profile="", library="planted")
+        sid = w.register_schema(
+            name="Step",
+            encoding="text" if plant == "schema encoding" else "jsonschema",
+            data=b'{"type": 7}' if plant == "invalid schema" else json.dumps(schema).encode(),
+        )
+        good = w.register_channel(
+            topic="/steps",
+            message_encoding="cbor" if plant == "message encoding" else "json",
+            schema_id=0 if plant == "no schema" else sid,
+        )
+        other = w.register_channel(topic="/other", message_encoding="json", schema_id=sid)
+        times = [1_000, 2_000, 3_000]
+        if plant == "log time":
+            times = [1_000, 3_000, 3_000]
+        sequences = [0, 2, 3] if plant == "sequence" else [0, 1, 2]
+        bodies = [{"t": 0.0}, {"t": 1.0}, {"t": "late"} if plant == "message" else {"t": 2.0}]
+        for t, seq, body in zip(times, sequences, bodies, strict=True):
+            w.add_message(
+                good, log_time=t, publish_time=t, data=json.dumps(body).encode(), sequence=seq
+            )
+        w.add_message(other, log_time=4_000, publish_time=4_000, data=b'{"t": 3.0}', sequence=0)
+        w.finish()
+
+
+@pytest.mark.parametrize(
+    ("plant", "problems"),
+    [
+        ("none", []),
+        ("message", ["/steps #2: at t: 'late' is not of type 'number'"]),
+        ("message encoding", ["/steps: message encoding 'cbor'"]),
+        ("no schema", ["/steps: no schema"]),
+        ("schema encoding", ["/steps: schema encoding 'text'", "/other: schema encoding 'text'"]),
+        ("sequence", ["/steps #1: sequence 2, expected 1", "/steps #2: sequence 3, expected 2"]),
+        ("log time", ["/steps #2: log time 3000 not after 3000"]),
+    ],
+)
+def test_validate_run_reports_each_planted_problem(tmp_path: Path, plant: str, problems) -> None:
+    path = tmp_path / "planted.mcap"
+    _planted(path, plant)
+    assert validate_run(path) == problems
+
+
+def test_validate_run_reports_an_invalid_schema(tmp_path: Path) -> None:
+    path = tmp_path / "planted.mcap"
+    _planted(path, "invalid schema")
+    found = validate_run(path)
+    assert [p.split(":")[0] for p in found] == ["/steps", "/other"]
+    assert all("invalid schema: 7 is not valid under any of the given schemas" in p for p in found)
