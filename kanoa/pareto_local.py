@@ -441,6 +441,16 @@ def pareto_local_search(
         archive[allocation, orders] = vector
         todo.append((allocation, orders))
 
+    def offer_improved(allocation: Allocation, orders: Orders, vector: Vector) -> None:
+        """A neighbour that nothing found weakly dominates, offered with its orders improved."""
+        vector = rounded(vector)
+        if any(_weakly_dominates(v, vector) for v in archive.values()):
+            return
+        better = improver.improve(allocation, orders)
+        if better != orders:
+            vector = rounded(improver.objectives(allocation, better) or vector)
+        offer(allocation, better, vector)
+
     for allocation, orders in plans:
         vector = improver.objectives(allocation, orders)
         if vector is not None:
@@ -485,13 +495,7 @@ def pareto_local_search(
                 allocation, orders, rules, None, touching=swapped
             ):
                 scored += 1
-                vector = rounded(vector)
-                if any(_weakly_dominates(v, vector) for v in archive.values()):
-                    continue
-                better = improver.improve(new_alloc, new_orders)
-                if better != new_orders:
-                    vector = rounded(improver.objectives(new_alloc, better) or vector)
-                offer(new_alloc, better, vector)
+                offer_improved(new_alloc, new_orders, vector)
             if swapped is None:
                 # exchanges of whole routes; one that changes no objective is explored too
                 # (not pushing out the plan it came from), but not exchanged again
@@ -519,13 +523,7 @@ def pareto_local_search(
                     allocation, orders, rules
                 ):
                     scored += 1
-                    vector = rounded(vector)
-                    if any(_weakly_dominates(v, vector) for v in archive.values()):
-                        continue
-                    better = improver.improve(new_alloc, new_orders)
-                    if better != new_orders:
-                        vector = rounded(improver.objectives(new_alloc, better) or vector)
-                    offer(new_alloc, better, vector)
+                    offer_improved(new_alloc, new_orders, vector)
         elif rng is not None and archive and idle < patience:
             # a local optimum: ruin and recreate a plan of the archive, and explore from there
             # (a plan as good as the one it came from replaces it: ties are many in routing)

@@ -1,4 +1,5 @@
-"""A random plan of a random problem, for the local-search tests (test_improve, test_reassign)."""
+"""A random plan of a random problem, for the local-search tests (test_improve, test_reassign),
+and Storm's word on a plan they propose."""
 
 from __future__ import annotations
 
@@ -6,10 +7,12 @@ import dataclasses
 
 from hypothesis import HealthCheck, assume, settings
 
-from kanoa.allocate import Allocation, allocations
+from kanoa.allocate import Allocation, Rules, allocations, is_valid_allocation
+from kanoa.evaluate import evaluate
 from kanoa.instances import Mission, expand_mission
-from kanoa.orders import Orders, random_orders
+from kanoa.orders import Orders, check_orders, random_orders
 from kanoa.problem import Problem, ProblemError
+from kanoa.semantics import KANOA
 from kanoa.world import Distances, distances, needed_pairs
 
 SLOW = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -32,3 +35,23 @@ def random_plan(
         assume(False)
     orders = random_orders(mission, allocation, 1, seed=seed)[0]
     return problem, mission, table, allocation, orders
+
+
+def storm_agrees(
+    problem: Problem,
+    mission: Mission,
+    table: Distances,
+    rules: Rules,
+    allocation: Allocation,
+    orders: Orders,
+    vector: tuple[float, float, float],
+) -> None:
+    """The plan keeps the allocation and order rules, and Storm finds it feasible with these
+    objectives (failure probability, idle, travel)."""
+    assert is_valid_allocation(problem, allocation, rules)
+    assert check_orders(mission, allocation, orders)
+    got = evaluate(problem, mission, table, allocation, orders, KANOA)
+    assert got.feasible
+    o = got.objectives
+    assert abs(o.failure_probability - vector[0]) < 1e-9
+    assert abs(o.idle - vector[1]) < 1e-9 and abs(o.travel - vector[2]) < 1e-9

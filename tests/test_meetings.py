@@ -8,14 +8,13 @@ from __future__ import annotations
 from branches import reached
 from hypothesis import event, given, settings
 from hypothesis import strategies as st
-from random_plans import random_plan
+from random_plans import random_plan, storm_agrees
 
-from kanoa.allocate import Allocation, allocation_rules, is_valid_allocation
-from kanoa.evaluate import evaluate
+from kanoa.allocate import Allocation, allocation_rules
 from kanoa.exhaustive import exact_front
 from kanoa.instances import expand_mission
 from kanoa.language import parse
-from kanoa.orders import Orders, check_orders
+from kanoa.orders import Orders
 from kanoa.pareto_local import FrontImprover, pareto_local_search
 from kanoa.problem import Problem
 from kanoa.semantics import KANOA
@@ -48,16 +47,6 @@ Mission:
 """
 
 
-def _storm_agrees(problem, mission, table, rules, allocation, orders, vector) -> None:
-    assert is_valid_allocation(problem, allocation, rules)
-    assert check_orders(mission, allocation, orders)
-    got = evaluate(problem, mission, table, allocation, orders, KANOA)
-    assert got.feasible
-    o = got.objectives
-    assert abs(o.failure_probability - vector[0]) < 1e-9
-    assert abs(o.idle - vector[1]) < 1e-9 and abs(o.travel - vector[2]) < 1e-9
-
-
 def test_the_early_partner_notes_on_its_way_and_waits_no_more() -> None:
     problem = parse(MEETING)
     mission = expand_mission(problem)
@@ -70,7 +59,7 @@ def test_the_early_partner_notes_on_its_way_and_waits_no_more() -> None:
     aligned = improver.aligned_meetings(allocation, orders, rules)
     assert aligned, "no plan aligns the meeting"
     for moved, new_orders, vector in aligned:
-        _storm_agrees(problem, mission, table, rules, moved, new_orders, vector)
+        storm_agrees(problem, mission, table, rules, moved, new_orders, vector)
     best = min(aligned, key=lambda p: p[2][1])
     assert best[2][1] == 0
     assert best[1].of["r0"] == ("t2", "t1")
@@ -151,5 +140,5 @@ def test_aligned_plans_keep_the_rules_and_their_objectives_are_storms(problem, s
     assert start is not None
     for moved, new_orders, vector in aligned:
         assert (moved, new_orders) != (allocation, orders)
-        _storm_agrees(problem, mission, table, rules, moved, new_orders, vector)
+        storm_agrees(problem, mission, table, rules, moved, new_orders, vector)
     event("less idle" if min(v[1] for _, _, v in aligned) < start[1] else "no less idle")

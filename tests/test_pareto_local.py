@@ -9,16 +9,16 @@ import random
 from branches import reached
 from hypothesis import assume, event, given
 from hypothesis import strategies as st
-from random_plans import SLOW, random_plan
+from random_plans import SLOW, random_plan, storm_agrees
 from test_orders import larger_problems
 from test_routing import lone_problems
 
-from kanoa.allocate import Allocation, allocation_rules, is_valid_allocation
+from kanoa.allocate import Allocation, allocation_rules
 from kanoa.evaluate import evaluate
 from kanoa.exhaustive import TooManyCandidates, exact_front
 from kanoa.instances import expand_mission
 from kanoa.language import parse
-from kanoa.orders import Orders, check_orders
+from kanoa.orders import Orders
 from kanoa.pareto_local import FrontImprover, pareto_local_search, rounded
 from kanoa.problem import Problem
 from kanoa.semantics import KANOA
@@ -76,7 +76,7 @@ def test_the_local_front_keeps_the_rules_and_never_beats_the_exact_front(
     for v in vectors:  # none dominates another
         assert not any(w != v and all(a <= b for a, b in zip(w, v, strict=True)) for w in vectors)
     for moved, new_orders, v in found.plans:
-        _storm_agrees(problem, mission, table, rules, moved, new_orders, v)
+        storm_agrees(problem, mission, table, rules, moved, new_orders, v)
     try:
         exact = exact_front(problem, mission, table, KANOA, max_candidates=3_000)
     except TooManyCandidates:
@@ -122,7 +122,7 @@ def test_neighbours_keep_the_rules_and_their_objectives_are_storms(
         assert evaluate(problem, mission, table, allocation, orders, KANOA).feasible
     for moved, new_orders, vector in found:
         assert (moved, new_orders) != (allocation, orders)
-        _storm_agrees(problem, mission, table, rules, moved, new_orders, vector)
+        storm_agrees(problem, mission, table, rules, moved, new_orders, vector)
 
 
 @SLOW
@@ -155,7 +155,7 @@ def test_rerouted_plans_travel_less_and_keep_everything_else(problem, seed, time
         return
     vector = improver.objectives(*got)
     assert vector is not None
-    _storm_agrees(problem, mission, table, rules, *got, vector)
+    storm_agrees(problem, mission, table, rules, *got, vector)
     assert abs(vector[0] - start[0]) < 1e-9 and abs(vector[1] - start[1]) < 1e-9
     assert vector[2] < start[2] - 1e-9
 
@@ -256,18 +256,6 @@ Mission:
     assert [rounded(p.vector) for p in exact.points] == [rounded(best)]
 
 
-def _storm_agrees(problem, mission, table, rules, allocation, orders, vector) -> None:
-    """The plan keeps the allocation and order rules, and Storm finds it feasible with these
-    objectives."""
-    assert is_valid_allocation(problem, allocation, rules)
-    assert check_orders(mission, allocation, orders)
-    got = evaluate(problem, mission, table, allocation, orders, KANOA)
-    assert got.feasible
-    o = got.objectives
-    assert abs(o.failure_probability - vector[0]) < 1e-9
-    assert abs(o.idle - vector[1]) < 1e-9 and abs(o.travel - vector[2]) < 1e-9
-
-
 def test_an_idle_robot_stands_in_for_a_partner_from_nearer_by() -> None:
     """Two joint jobs need two robots each, one at dock a, one at dock b; r0 and r2 start at
     a, r1 at b. From r1 and r2 doing both jobs (b first), r0 standing in for r1 (a partner
@@ -309,7 +297,7 @@ Mission:
     assert rounded(vector)[1:] == (0.0, 4.0)
     assert rounded(improver.objectives(allocation, orders))[1:] == (1.0, 3.0)
     for moved, new_orders, v in swaps:
-        _storm_agrees(problem, mission, table, rules, moved, new_orders, v)
+        storm_agrees(problem, mission, table, rules, moved, new_orders, v)
     found = pareto_local_search(improver, [(allocation, orders)], rules, budget=1_000)
     exact = [rounded(p.vector) for p in exact_front(problem, mission, table, KANOA).points]
     # r0 and r2 do a's job first and then b's, together: idle 0, travel 2, a point of the
