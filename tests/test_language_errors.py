@@ -19,6 +19,7 @@ from conftest import PROBLEMS, REFERENCE, ROOT
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from kanoa.instances import expand_mission
 from kanoa.language import parse, read_tree
 from kanoa.problem import Problem, ProblemError
 
@@ -414,6 +415,21 @@ def test_base_is_valid() -> None:
         "compound_at_but",
         "compound_as_specified_but",
     ]
+
+
+def test_a_kept_entry_of_a_but_list_takes_the_at_location() -> None:
+    """`at room2 but [-, room1]`: the kept subtask (wipe, which has no location of its own) is
+    done at room2, the other where the list says: valid, though neither the task nor wipe
+    names a location."""
+    problem = parse(
+        BASE.replace(
+            "m5: compound task tidy as specified but [room2, -]",
+            "m5: compound task tidy at room2 but [-, room1]",
+        ),
+        FILE,
+    )
+    sites = {i.id: i.location for i in expand_mission(problem).instances}
+    assert (sites["m5/0"], sites["m5/1"]) == ("room2", "room1")
 
 
 def test_case_ids_are_unique() -> None:

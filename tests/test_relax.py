@@ -264,3 +264,61 @@ def test_a_sweep_variant_with_relax_records_the_relaxation_and_replays(tmp_path:
     plain = read_recording(tmp_path / "out" / "plain-s1.mcap")
     assert "/relaxation" not in plain.messages and plain["/front"][0]["points"] == []
     assert "relax" not in plain["/run"][0]["params"]["search"]
+
+
+def test_the_drop_order_ranks_every_criticality() -> None:
+    """Least critical first (low, then none or an unknown word, then medium: any case), later
+    tasks first among equals; critical ones (high or critical, or of a critical task type)
+    never, or last when asked, later first."""
+    text = """ProblemSpecification {
+WorldModel:
+    a : (x 0.0 y 0.0)
+TasksModel:
+    note : 1 robots needed
+    lift : 1 robots needed with criticality: true
+RobotsModel:
+  robots:
+    r1: at initial location a has velocity 1.0
+        can do (note - time required: 1.0, success probability: 0.9,
+                lift - time required: 1.0, success probability: 0.9)
+Mission:
+    t1: atomic task note at a - criticality "Medium"
+    t2: atomic task note at a
+    t3: atomic task note at a - criticality "LOW"
+    t4: atomic task lift at a
+    t5: atomic task note at a - criticality "high"
+    t6: atomic task note at a - criticality "Critical"
+    t7: atomic task note at a
+    t8: atomic task note at a - criticality "urgent"
+}"""
+    p = parse(text, "ranks.mydsl")
+    assert drop_order(p) == ["t3", "t8", "t7", "t2", "t1"]
+    assert drop_order(p, drop_critical=True) == ["t3", "t8", "t7", "t2", "t1", "t6", "t5", "t4"]
+
+
+@pytest.mark.parametrize(
+    ("success", "lowered"), [(0.1234567896, 0.123456789), (0.25, 0.25), (0.2500000004, 0.25)]
+)
+def test_the_lowered_minimum_success_is_never_above_the_best_plans(success, lowered) -> None:
+    """Rounded to 9 decimals, down where rounding would go up (the best plan stays feasible),
+    and left as it is where it has no more decimals."""
+    text = f"""ProblemSpecification {{
+WorldModel:
+    a : (x 0.0 y 0.0)
+TasksModel:
+    note : 1 robots needed
+RobotsModel:
+  robots:
+    r1: at initial location a has velocity 1.0
+        can do (note - time required: 1.0, success probability: {success})
+Mission:
+    t1: atomic task note at a
+    minimum success probability: 0.5
+}}"""
+    p = parse(text, "success.mydsl")
+    front_of, _ = finder(p)
+    (change,) = relax(p, front_of).changes
+    assert change.what == "minimum success probability" and change.before == 0.5
+    assert change.after == pytest.approx(lowered, abs=1e-12) and change.after <= success
+    relaxed = dataclasses.replace(p.constraints, min_success=change.after)
+    assert front_of(dataclasses.replace(p, constraints=relaxed))
