@@ -278,6 +278,26 @@ CASES = [
         "negative distance -6.5",
     ),
     Case(
+        "obstacle-flat-in-x",
+        "room2 to room3, distance 6.5",
+        "room2 to room3, distance 6.5\n"
+        "    obstacle «wall» : rectangle (x 1.0 y 9.0) to (x 1.0 y 12.0)",
+        "obstacle 'wall' has no area",
+    ),
+    Case(
+        "obstacle-flat-in-y",
+        "room2 to room3, distance 6.5",
+        "room2 to room3, distance 6.5\n"
+        "    obstacle «wall» : rectangle (x 1.0 y 9.0) to (x 3.0 y 9.0)",
+        "obstacle 'wall' has no area",
+    ),
+    Case(
+        "location-inside-obstacle",
+        "room3 : (x 8.0 y 6.0)",
+        "«room3» : (x 8.0 y 6.0)\n    obstacle wall : rectangle (x 7.0 y 5.0) to (x 9.0 y 7.0)",
+        "location 'room3' lies inside obstacle 'wall'",
+    ),
+    Case(
         "robots-needed-more-than-capable",
         "carry : 2 robots needed",
         "carry : «3» robots needed",
@@ -430,6 +450,12 @@ def test_a_kept_entry_of_a_but_list_takes_the_at_location() -> None:
     )
     sites = {i.id: i.location for i in expand_mission(problem).instances}
     assert (sites["m5/0"], sites["m5/1"]) == ("room2", "room1")
+
+
+def test_zero_and_fractional_distances_are_valid() -> None:
+    for distance in ("0.0", "0.5"):
+        text = BASE.replace("room2 to room3, distance 6.5", f"room2 to room3, distance {distance}")
+        assert parse(text, FILE).paths[-1].distance == float(distance)
 
 
 def test_case_ids_are_unique() -> None:
