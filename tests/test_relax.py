@@ -322,3 +322,47 @@ Mission:
     assert change.after == pytest.approx(lowered, abs=1e-12) and change.after <= success
     relaxed = dataclasses.replace(p.constraints, min_success=change.after)
     assert front_of(dataclasses.replace(p, constraints=relaxed))
+
+
+def test_tasks_out_of_every_work_area_are_dropped_and_critical_ones_only_when_asked() -> None:
+    """r1 works only beyond x 5: t2 and t3 are out of its reach whatever else is relaxed.
+    Without drop_critical, t3 (critical) stays and nothing helps; with it, both go, and t1,
+    dropped on the way, is put back."""
+    text = """ProblemSpecification {
+WorldModel:
+    a : (x 10.0 y 0.0)
+    b : (x 0.0 y 0.0)
+    c : (x 0.0 y 1.0)
+TasksModel:
+    note : 1 robots needed
+RobotsModel:
+  robots:
+    r1: at initial location a has velocity 1.0
+        can do (note - time required: 1.0, success probability: 0.9)
+Mission:
+    t1: atomic task note at a
+    t2: atomic task note at b - criticality "low"
+    t3: atomic task note at c - criticality "critical"
+    robot r1 work in x greater than 5.0
+}"""
+    p = parse(text, "drop.mydsl")
+    front_of, _ = finder(p)
+    with pytest.raises(CannotRelax) as e:
+        relax(p, front_of)
+    assert str(e.value) == (
+        "no plan exists even with every constraint relaxed and every non-critical mission task "
+        "dropped"
+    )
+    r = relax(p, front_of, drop_critical=True)
+    assert r.changes == (Change("mission task", "t2", None), Change("mission task", "t3", None))
+    assert [m.name for m in r.problem.mission] == ["t1"]
+    assert [str(c) for c in r.changes] == ["mission task t2 dropped", "mission task t3 dropped"]
+
+
+def test_a_change_reads_as_from_and_to() -> None:
+    assert str(Change("time available", 100, 120)) == "time available 100 -> 120"
+    assert str(Change("max idle", 0, None)) == "max idle 0 -> none"
+    assert str(Change("minimum success probability", 0.9, 0.12345678912)) == (
+        "minimum success probability 0.9 -> 0.123456789"
+    )
+    assert Change("max idle", 0, 1).to_json() == {"constraint": "max idle", "from": 0, "to": 1}
