@@ -298,6 +298,18 @@ CASES = [
         "location 'room3' lies inside obstacle 'wall'",
     ),
     Case(
+        "negative-retry-count",
+        "wipe - time required: 2.0, success probability: 0.95)",
+        "wipe - time required: 2.0, success probability: 0.95, on failure: retry «-1»)",
+        "negative retry count -1 of r1 doing wipe",
+    ),
+    Case(
+        "negative-help-delay",
+        "wipe - time required: 2.0, success probability: 0.95)",
+        "wipe - time required: 2.0, success probability: 0.95, on failure: help «-2»)",
+        "negative help delay -2 of r1 doing wipe",
+    ),
+    Case(
         "robots-needed-more-than-capable",
         "carry : 2 robots needed",
         "carry : «3» robots needed",
