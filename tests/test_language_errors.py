@@ -310,6 +310,36 @@ CASES = [
         "negative help delay -2 of r1 doing wipe",
     ),
     Case(
+        "mission-atomic-task-without-location",
+        "m2: atomic task wipe at room2",
+        "m2: «wipe»",
+        "mission task 'm2' has no location for 'wipe': give one with 'at'",
+    ),
+    Case(
+        "kept-subtask-without-location",
+        "m5: compound task tidy as specified but [room2, -]",
+        "m5: compound task «tidy» as specified but [-, room2]",
+        "mission task 'm5' has no location for 'wipe': give one with 'at'",
+    ),
+    Case(
+        "system-allocations-zero",
+        "minimum success probability: 0.5",
+        "minimum success probability: 0.5\n    system: get «0» number of allocations",
+        "system allocations must be at least 1, not 0",
+    ),
+    Case(
+        "system-population-zero",
+        "minimum success probability: 0.5",
+        "minimum success probability: 0.5\n    system: evochecker population «0»",
+        "system population must be at least 1, not 0",
+    ),
+    Case(
+        "system-evaluations-negative",
+        "minimum success probability: 0.5",
+        "minimum success probability: 0.5\n    system: evochecker evaluations «-3»",
+        "system evaluations must be at least 1, not -3",
+    ),
+    Case(
         "robots-needed-more-than-capable",
         "carry : 2 robots needed",
         "carry : «3» robots needed",
@@ -468,6 +498,19 @@ def test_zero_and_fractional_distances_are_valid() -> None:
     for distance in ("0.0", "0.5"):
         text = BASE.replace("room2 to room3, distance 6.5", f"room2 to room3, distance {distance}")
         assert parse(text, FILE).paths[-1].distance == float(distance)
+
+
+def test_limits_at_their_bounds_are_valid() -> None:
+    """Minimum success 0 and 1, and system settings of 1, are within their bounds."""
+    for line in (
+        "minimum success probability: 0",
+        "minimum success probability: 1",
+        "minimum success probability: 0.5\n    system: get 1 number of allocations\n"
+        "    system: evochecker population 1\n    system: evochecker evaluations 1",
+    ):
+        c = parse(BASE.replace("minimum success probability: 0.5", line), FILE).constraints
+        assert c.min_success == float(line.split(": ")[1].split("\n")[0])
+        assert {c.allocations, c.population, c.evaluations} <= {None, 1}
 
 
 def test_case_ids_are_unique() -> None:
