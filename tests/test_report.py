@@ -366,6 +366,10 @@ def test_a_variants_quality_against_its_reference_is_recorded_and_reported(tmp_p
         assert validate_run(path) == [], path
     table = efficiency([folder]).table.set_index("variant")
     exact, planted_row, none = table.loc["exact-s1"], table.loc["planted-s1"], table.loc["none-s1"]
+    # the wall time is the pipeline's: the exact reference's enumeration is out of it
+    stages = {t["stage"]: t["seconds"] for t in messages_of(folder / "exact-s1.mcap")["/timing"]}
+    assert stages["reference"] > 0
+    assert exact["wall_s"] == pytest.approx(stages["total"] - stages["reference"])
     assert exact["hv_ratio"] == pytest.approx(1.0) and exact["igd_plus"] == pytest.approx(0.0)
     assert (exact["exact_points"], exact["reference_points"]) == (2, 2)
     assert (planted_row["exact_points"], planted_row["reference_points"]) == (2, 3)
@@ -473,6 +477,10 @@ def test_a_stale_reference_and_the_proven_gaps_are_recorded_and_reported(tmp_pat
     eff = efficiency([folder])
     table = eff.table.set_index("variant")
     bounded, unbounded = table.loc["bounded-s1"], table.loc["plain-s1"]
+    # and so is the proof of the gaps
+    stages = {t["stage"]: t["seconds"] for t in messages_of(folder / "bounded-s1.mcap")["/timing"]}
+    assert stages["bound"] > 0
+    assert bounded["wall_s"] == pytest.approx(stages["total"] - stages["bound"])
     assert bounded["beyond_reference"] == 2
     assert bounded["travel_gap"] == pytest.approx(gaps["travel"]["relative"])
     assert bounded["idle_gap"] == pytest.approx(gaps["idle"]["absolute"])
