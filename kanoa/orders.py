@@ -25,6 +25,8 @@ from itertools import pairwise
 from kanoa.allocate import OK, Allocation, Verdict
 from kanoa.instances import Mission
 
+PLACEMENTS = 20_000  # placements the depth-first search for orders tries, at most
+
 
 @dataclass(frozen=True)
 class Orders:
@@ -172,12 +174,47 @@ def _place(
     return lists
 
 
+def _first_placement(c: _Compiled, budget: int = PLACEMENTS) -> list[list[int]] | None:
+    """A placement without dead ends, by depth-first search over `_place`'s choices (each
+    tried placement replays the choices made so far, then takes the first candidate, and a
+    dead end moves on to the next candidate of the deepest choice with one left); None when
+    none exists or `budget` placements were tried. Random placements can miss the few orders
+    some allocations allow (consecutive groups whose robots also work jointly elsewhere:
+    one in 20,000 tries found the only order of one)."""
+    path: list[int] = []
+    for _ in range(budget):
+        widths: list[int] = []
+
+        def pick(candidates: list[int], widths: list[int] = widths, path: list[int] = path) -> int:
+            k = len(widths)
+            widths.append(len(candidates))
+            return candidates[path[k] if k < len(path) else 0]
+
+        lists = _place(c, pick)
+        if lists is not None:
+            return lists
+        path = [path[k] if k < len(path) else 0 for k in range(len(widths))]
+        while path and path[-1] + 1 >= widths[len(path) - 1]:
+            path.pop()
+        if not path:
+            return None  # every choice tried
+        path[-1] += 1
+    return None
+
+
+class NoOrders(ValueError):
+    """No orders keep the rules of an allocation (or none was found within the budget)."""
+
+
 def canonical_orders(mission: Mission, allocation: Allocation) -> Orders:
-    """Each robot does its instances in mission order as far as the rules allow."""
+    """Each robot does its instances in mission order as far as the rules allow. NoOrders
+    when no orders keep them."""
     c = _compile(mission, allocation)
     lists = _place(c, None, range(len(c.ids)))
-    if lists is None:  # a dead end of the greedy rule; fall back to a fixed random search
-        return random_orders(mission, allocation, 1, seed=0)[0]
+    if lists is None:  # a dead end of the greedy rule: the first placement there is
+        lists = _first_placement(c)
+    if lists is None:
+        raise NoOrders(f"no orders keep the rules of the allocation {allocation}")
     return c.orders(lists)
 
 
@@ -214,6 +251,8 @@ def random_orders(
                 seen[key] = c.orders(lists)
                 if len(seen) == n:
                     break
+    if not seen and (lists := _first_placement(c)) is not None:
+        seen[()] = c.orders(lists)  # random placements all ran into dead ends
     return list(seen.values())
 
 

@@ -18,8 +18,15 @@ from strategies import small_problems
 
 from kanoa.allocate import Allocation, allocations
 from kanoa.instances import Mission, expand_mission
-from kanoa.language import parse_file
-from kanoa.orders import Orders, canonical_orders, check_orders, random_orders, robot_sequences
+from kanoa.language import parse, parse_file
+from kanoa.orders import (
+    Orders,
+    canonical_orders,
+    check_orders,
+    orders_by_priority,
+    random_orders,
+    robot_sequences,
+)
 from kanoa.problem import (
     AtomicTask,
     Capability,
@@ -377,3 +384,60 @@ def test_route_costs_list_a_robots_orders_cheapest_first(problem, seed, consecut
         if want:
             assert best == pytest.approx(min(cost(s) for s in want))
     reached(ranked, "a robot's orders at different costs")
+
+
+# Found by hypothesis (test_improve, seed 298): robots in two consecutive groups that also
+# work jointly on each other's tasks leave one order in 20,000 random placements; the
+# canonical order's greedy rule runs into a dead end too, and its fallback to random
+# placements once raised IndexError (the search decodes every gene through it).
+FEW_ORDERS = """ProblemSpecification {
+WorldModel:
+    l0 : (x 0.0 y 0.0)
+    l1 : (x 0.0 y 0.0)
+TasksModel:
+    a0 : 2 robots needed
+    a1 : 1 robots needed
+    a2 : 1 robots needed
+    c0 : subtasks [a2, a2, a2]
+    c1 : subtasks [c0, a0, a0] ordered: true consecutive: true
+RobotsModel:
+  robots:
+    r0: at initial location l0 has velocity 1.0
+        can do (a0 - time required: 0.0, success probability: 0.8,
+                a1 - time required: 0.0, success probability: 0.8)
+    r1: at initial location l0 has velocity 1.0
+        can do (a0 - time required: 0.0, success probability: 0.8,
+                a1 - time required: 0.0, success probability: 0.8,
+                a2 - time required: 0.0, success probability: 0.8)
+    r2: at initial location l0 has velocity 1.0
+        can do (a0 - time required: 0.0, success probability: 0.8,
+                a2 - time required: 0.0, success probability: 0.8)
+Mission:
+    m0: atomic task a0 at l0
+    m1: compound task c1 at l0
+    m2: compound task c1 at l0
+    m3: compound task c0 at l1
+}"""
+
+
+def test_an_allocation_with_few_orders_still_gets_them() -> None:
+    problem = parse(FEW_ORDERS, "few.mydsl")
+    mission = expand_mission(problem)
+    held = {
+        "r0": "m0 m1/1",
+        "r1": "m0 m1/0/0 m1/0/1 m1/0/2 m1/1 m1/2 m2/1 m2/2 m3/0",
+        "r2": "m1/2 m2/0/0 m2/0/1 m2/0/2 m2/1 m2/2 m3/1 m3/2",
+    }
+    robots_of = collections.defaultdict(list)
+    for r, xs in held.items():
+        for x in xs.split():
+            robots_of[x].append(r)
+    allocation = Allocation(tuple((i.id, tuple(robots_of[i.id])) for i in mission.instances))
+    found = random_orders(mission, allocation, 3, seed=298)
+    assert found and all(check_orders(mission, allocation, o) for o in found)
+    assert check_orders(mission, allocation, canonical_orders(mission, allocation))
+    for seed in range(5):
+        rng = random.Random(seed)
+        priority = {i.id: rng.random() for i in mission.instances}
+        got = orders_by_priority(mission, allocation, priority)
+        assert check_orders(mission, allocation, got)
