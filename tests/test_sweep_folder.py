@@ -71,7 +71,10 @@ def recorded(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A sweep output folder holding a finished `movers-s1.mcap` (copy before changing it)."""
     base = tmp_path_factory.mktemp("recorded")
     out = base / "run"
-    done = kanoa("sweep", str(tiny_sweep(base)), "--out", str(out))
+    # run from outside the checkout, as the tests that resume it are: `python -m` imports
+    # from the working folder first, and a copy of the code there (mutmut's mutants/) has
+    # another code version, which a resume redoes
+    done = kanoa("sweep", str(tiny_sweep(base)), "--out", str(out), cwd=base)
     assert done.returncode == 0, done.stderr
     return out
 
