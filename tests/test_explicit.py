@@ -24,7 +24,10 @@ from kanoa.semantics import KANOA, KANOA_2022, Job, earliest_schedule
 
 def by_prism(job: Job, plan: bool = True) -> CheckResult:
     model = build_mdp(job)
-    return check_cluster(model.text, state_bound=model.state_bound, scheduler=plan)
+    # no time limit that matters: the machine may be busy
+    return check_cluster(
+        model.text, state_bound=model.state_bound, scheduler=plan, time_limit=3600.0
+    )
 
 
 def by_explicit(job: Job, plan: bool = True) -> CheckResult:

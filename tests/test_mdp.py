@@ -42,6 +42,8 @@ from kanoa.world import distances, needed_pairs
 R3 = ("m3/0", "m3/1/0", "m3/1/1", "m4/0", "m4/1/0", "m4/1/1")
 R4 = ("m6/0", "m6/1/0", "m6/1/1", "m5/0", "m5/1/0", "m5/1/1")
 
+NO_LIMIT = 3600.0  # seconds: a check's time limit that only a hang reaches
+
 
 def hospital_jobs(hospital_file, orders: dict[str, tuple[str, ...]]) -> list[Job]:
     p = parse_file(hospital_file)
@@ -61,7 +63,11 @@ def hospital_jobs(hospital_file, orders: dict[str, tuple[str, ...]]) -> list[Job
 
 def values(job: Job, variant: str) -> tuple[float, float, float | None, float | None]:
     model = build_mdp(job, variant=variant)
-    r = check_cluster(model.text, state_bound=model.state_bound, max_states=5_000_000)
+    # no time limit that matters: on a busy machine (load 6) the unreduced model of a drawn job
+    # took over the default 60 s
+    r = check_cluster(
+        model.text, state_bound=model.state_bound, max_states=5_000_000, time_limit=NO_LIMIT
+    )
     assert r.status == "ok", r.message
     return (round(r.feasible, 9), round(r.success, 9), _round(r.idle), _round(r.travel))
 
@@ -96,7 +102,7 @@ def test_compact_models_grow_with_steps_not_their_product(hospital_file) -> None
     sizes = []
     for job in hospital_jobs(hospital_file, everything):
         model = build_mdp(job)
-        r = check_cluster(model.text, state_bound=model.state_bound)
+        r = check_cluster(model.text, state_bound=model.state_bound, time_limit=NO_LIMIT)
         steps = sum(len(x.steps) for x in job.robots)
         assert r.states <= model.state_bound <= 2 * (steps + 2)
         sizes.append(r.states)
