@@ -49,3 +49,66 @@ def test_no_results_yet_is_one_line(
     monkeypatch.setattr(mutation_score, "MUTANTS", tmp_path / "none")
     assert mutation_score.main([]) == 2
     assert capsys.readouterr().err.count("\n") == 1
+
+
+def meta_files(mutants: Path, codes: dict[str, int | None]) -> None:
+    """mutmut's result file of one kanoa module and one runner module."""
+    for area, path in (("kanoa", "kanoa/a.py.meta"), ("runner", "runner/record/b.py.meta")):
+        (mutants / path).parent.mkdir(parents=True, exist_ok=True)
+        mine = {n: c for n, c in codes.items() if n.startswith(area)}
+        (mutants / path).write_text(json.dumps({"exit_code_by_key": mine}))
+
+
+def test_a_sample_is_drawn_per_area_the_same_whatever_the_results(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    mutants = tmp_path / "mutants"
+    names = [f"kanoa.a.x_f__mutmut_{i}" for i in range(50)]
+    names += [f"runner.record.b.x_g__mutmut_{i}" for i in range(3)]
+    monkeypatch.setattr(mutation_score, "MUTANTS", mutants)
+    drawn = []
+    for code in (None, 1):  # before any run, and after all were killed
+        meta_files(mutants, dict.fromkeys(names, code))
+        assert mutation_score.main(["--draw", "10"]) == 0
+        drawn.append(capsys.readouterr().out.split())
+    assert drawn[0] == drawn[1]
+    assert len([n for n in drawn[0] if n.startswith("kanoa")]) == 10
+    assert len({n for n in drawn[0] if n.startswith("runner")}) == 3  # all there are
+    # another size draws another sample, not a prefix of an ordering by name
+    assert mutation_score.main(["--draw", "20"]) == 0
+    assert capsys.readouterr().out.split() != sorted(names)[:20]
+
+
+def test_a_sample_is_scored_alone_with_its_interval(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    mutants = tmp_path / "mutants"
+    names = [f"kanoa.a.x_f__mutmut_{i}" for i in range(40)]
+    monkeypatch.setattr(mutation_score, "MUTANTS", mutants)
+    meta_files(mutants, dict.fromkeys(names))
+    assert mutation_score.main(["--draw", "10"]) == 0
+    drawn = capsys.readouterr().out.split()
+    # the drawn ones ran: 9 killed, 1 survived; the others survived too but are not counted
+    codes = {n: (1 if n in drawn else 0) for n in names}
+    codes[drawn[0]] = 0
+    meta_files(mutants, codes)
+    monkeypatch.setattr(mutation_score, "EQUIVALENT", tmp_path / "none.txt")
+    assert mutation_score.main(["--sample", "10"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    low, high = mutation_score.interval(9, 10)
+    assert out[0] == (
+        "kanoa: score 90.0% of 10 run (aim 90%): 9 killed, 0 equivalent, 1 left "
+        f"(1 survived, 0 no tests, 0 suspicious); 0 not run yet (95% interval "
+        f"{low:.1%}-{high:.1%})"
+    )
+    assert out[1] == f"  left: {drawn[0]} (survived)"
+    assert 0.59 < low < 0.6 and 0.98 < high < 0.99  # Wilson's, not the normal approximation's
+
+
+def test_a_sample_of_no_mutants_is_refused(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    meta_files(tmp_path / "mutants", {"kanoa.a.x_f__mutmut_1": None})
+    monkeypatch.setattr(mutation_score, "MUTANTS", tmp_path / "mutants")
+    assert mutation_score.main(["--sample", "0"]) == 2
+    assert "at least one mutant" in capsys.readouterr().err
