@@ -66,9 +66,20 @@ PROPERTIES_TEXT = "".join(f"// {k}\n{v};\n" for k, v in PROPERTIES.items()) + (
 DEFAULT_MAX_STATES = 2_000_000
 DEFAULT_TIME_LIMIT = 60.0
 # Memory allowed per state when a model is built in a child process (Storm used ~450 bytes per
-# state plus its transitions on these models), on top of a fixed allowance.
+# state plus its transitions on these models), on top of a fixed allowance, both on top of the
+# checker's own address space: that is the forking process's (about 0.5 GiB for a search, over
+# 1 GiB inside a test runner with many threads), and the limit counts it.
 _BYTES_PER_STATE = 2_000
-_BASE_BYTES = 1 << 30
+_BASE_BYTES = 1 << 29
+
+
+def address_space() -> int:
+    """This process's virtual memory in bytes, as RLIMIT_AS counts it (0 where unknown)."""
+    try:
+        with open("/proc/self/statm") as f:
+            return int(f.read().split()[0]) * os.sysconf("SC_PAGE_SIZE")
+    except (OSError, ValueError, IndexError):
+        return 0
 
 
 @dataclass(frozen=True)
@@ -279,12 +290,13 @@ def _serve(conn: Any, noise: int) -> None:
     os.dup2(noise, 2)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's: it stops this one
     _, hard = resource.getrlimit(resource.RLIMIT_AS)
+    own = address_space()  # as forked: what Storm's models may use comes on top
     while True:
         try:
             model, max_states, time_limit, scheduler = conn.recv()
         except EOFError:  # the parent is gone or done
             return
-        limit = _BASE_BYTES + _BYTES_PER_STATE * max_states
+        limit = own + _BASE_BYTES + _BYTES_PER_STATE * max_states
         if hard != resource.RLIM_INFINITY:
             limit = min(limit, hard)
         try:

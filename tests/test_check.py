@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import mmap
 import multiprocessing
 import signal
 import subprocess
@@ -130,6 +131,24 @@ def test_one_checker_process_serves_many_models_and_a_limit_costs_only_a_new_one
     assert _checker_pid() not in (None, first)
     check.stop_model_checker()
     assert _checker_pid() is None
+
+
+def test_a_parent_holding_much_address_space_still_gets_its_models_checked() -> None:
+    """The checker's memory limit comes on top of what it inherits: a parent holding more
+    address space than the allowance (a test runner with many threads, under mutmut: over 1 GiB)
+    once had every model fail at once with "memory limit reached"."""
+    check.stop_model_checker()
+    before = check.address_space()
+    reserved = mmap.mmap(-1, 4 << 30)  # 4 GiB of address space, never touched
+    try:
+        assert check.address_space() >= before + (4 << 30)
+        # 226,981 states: Storm needs new memory (a small model fits in the heap's free space)
+        child = check_cluster(_grid(60), max_states=300_000)
+        here = check_cluster(_grid(60), state_bound=300_000, max_states=300_000)
+        assert (child.status, child.states, child.feasible) == ("ok", here.states, 1.0)
+    finally:
+        check.stop_model_checker()
+        reserved.close()
 
 
 def test_a_forked_process_starts_its_own_checker() -> None:
