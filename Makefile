@@ -36,10 +36,10 @@ test-all: test test-slow
 mutants: $(STAMP)
 ifdef SAMPLE
 	test -d mutants/kanoa || $(BIN)/mutmut run --max-children 2 'kanoa.quality.x_dominates__*'
-	$(BIN)/mutmut run --max-children 2 $$($(BIN)/python tests/mutation_score.py --draw $(SAMPLE))
+	HYPOTHESIS_PROFILE=ci $(BIN)/mutmut run --max-children 2 $$($(BIN)/python tests/mutation_score.py --draw $(SAMPLE))
 	$(BIN)/python tests/mutation_score.py --sample $(SAMPLE)
 else
-	$(BIN)/mutmut run --max-children 2 $(MUTANTS)
+	HYPOTHESIS_PROFILE=ci $(BIN)/mutmut run --max-children 2 $(MUTANTS)
 	$(BIN)/python tests/mutation_score.py
 endif
 

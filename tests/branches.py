@@ -10,6 +10,13 @@ which is also a hypothesis event (`--hypothesis-show-statistics` lists it), and 
 the autouse fixture `branch_share` in conftest.py fails it when fewer than `SHARE` of its
 examples reached the branch (over at least `LEAST_EXAMPLES` examples: a run of one example,
 say a replayed failure, proves nothing either way).
+
+That share is exact for the derandomized draws of the ci profile (`.ci/run`). Random draws
+(the default profile, and any run under mutmut, whose copy of the code feeds other constants
+to hypothesis's generators) reach the branch a random number of times: a property reaching it
+in 57% of all cases falls below half of 40 examples about one run in seven. There a property
+fails only when its share is below `SHARE` beyond doubt: fewer hits than a share of `SHARE`
+gives once in `DOUBT` runs.
 """
 
 from __future__ import annotations
@@ -17,11 +24,13 @@ from __future__ import annotations
 import os
 from collections import Counter
 
-from hypothesis import event
+from hypothesis import event, settings
 from hypothesis.control import currently_in_test_context
+from scipy.stats import binom
 
 SHARE = 0.5
 LEAST_EXAMPLES = 10
+DOUBT = 1000
 
 # test id -> [examples that reached the branch, examples]
 counts: dict[str, list[int]] = {}
@@ -50,11 +59,19 @@ def shortfall(test: str) -> str | None:
     hits, total = counts.get(test, (0, 0))
     if total < LEAST_EXAMPLES or hits >= SHARE * total:
         return None
+    if not exact_draws() and binom.cdf(hits, total, SHARE) >= 1 / DOUBT:
+        return None  # a random draw's bad luck, as far as can be told
     return (
         f"{test} reached its branch ({names[test]}) in {hits} of {total} examples "
         f"({100 * hits / total:.0f}%), below {100 * SHARE:.0f}%: the generator mostly draws "
         "cases where the property checks little"
     )
+
+
+def exact_draws() -> bool:
+    """Whether the examples are the same every run: derandomized, and of the code itself (not
+    of mutmut's copy, which sets MUTANT_UNDER_TEST)."""
+    return bool(settings.default.derandomize) and "MUTANT_UNDER_TEST" not in os.environ
 
 
 def shares() -> Counter[str]:

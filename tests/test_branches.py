@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import branches
 import pytest
+from hypothesis import settings
 
 
 @pytest.fixture
@@ -24,13 +25,41 @@ def _run(test: str, hits: int, misses: int, monkeypatch: pytest.MonkeyPatch) -> 
     return branches.shortfall(test)
 
 
-def test_rarely_reached_is_a_shortfall(tally, monkeypatch) -> None:
-    why = _run("tests/x.py::test_rare", 3, 17, monkeypatch)
+@pytest.fixture(params=[True, False], ids=["exact draws", "random draws"])
+def exact(request, monkeypatch) -> bool:
+    monkeypatch.setattr(branches, "exact_draws", lambda: request.param)
+    return request.param
+
+
+def test_rarely_reached_is_a_shortfall(tally, monkeypatch, exact) -> None:
+    why = _run("tests/x.py::test_rare", 3, 27, monkeypatch)
     assert why is not None
-    assert "a non-empty front" in why and "3 of 20 examples (15%)" in why
+    assert "a non-empty front" in why and "3 of 30 examples (10%)" in why
 
 
-def test_half_is_enough(tally, monkeypatch) -> None:
+def test_a_little_below_half_is_a_shortfall_only_for_exact_draws(tally, monkeypatch, exact) -> None:
+    # 18 of 40 (45%): one run in three of a property reaching its branch half the time
+    why = _run("tests/x.py::test_near", 18, 22, monkeypatch)
+    assert (why is not None) == exact
+    # 9 of 40: about one run in 3,000 of such a property; a shortfall whatever the draws
+    assert _run("tests/x.py::test_far", 9, 31, monkeypatch) is not None
+
+
+def test_draws_are_exact_under_the_ci_profile_and_not_under_mutmut(monkeypatch) -> None:
+    monkeypatch.delenv("MUTANT_UNDER_TEST", raising=False)
+    before = settings.get_current_profile_name()
+    try:
+        for profile, exact in (("ci", True), ("explore", False)):
+            settings.load_profile(profile)
+            assert branches.exact_draws() == exact
+            monkeypatch.setenv("MUTANT_UNDER_TEST", "")
+            assert not branches.exact_draws()
+            monkeypatch.delenv("MUTANT_UNDER_TEST")
+    finally:
+        settings.load_profile(before)
+
+
+def test_half_is_enough(tally, monkeypatch, exact) -> None:
     assert _run("tests/x.py::test_half", 10, 10, monkeypatch) is None
     assert branches.shares()["tests/x.py::test_half"] == 50
 
