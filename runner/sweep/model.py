@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any
 
+from kanoa.check import address_space
 from kanoa.instances import expand_mission
 from kanoa.problem import (
     Pos,
@@ -180,14 +181,6 @@ class Sweep:
 
 
 def process_address_space_mb() -> int:
-    """This process's address space in MiB (VmSize of /proc/self/status), 0 when unknown (not
-    Linux). A variant's process is forked from a process like this one, so its RLIMIT_AS memory
-    limit must be above this."""
-    try:
-        with open("/proc/self/status", encoding="ascii", errors="replace") as status:
-            for line in status:
-                if line.startswith("VmSize:"):
-                    return int(line.split()[1]) // 1024  # kB
-    except (OSError, ValueError, IndexError):
-        pass
-    return 0
+    """This process's address space in MiB, 0 when unknown (not Linux). A variant's process is
+    forked from a process like this one, so its RLIMIT_AS memory limit must be above this."""
+    return address_space() >> 20
