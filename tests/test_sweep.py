@@ -26,6 +26,7 @@ from runner.sweep import (
     expand,
     load_sweep,
     process_address_space_mb,
+    select_variants,
 )
 
 SWEEPS = ROOT / "sweeps"
@@ -120,6 +121,23 @@ def test_dry_run_table_renders() -> None:
     assert "hospital-s2" in text and "generations" in text and "kanoa" in text
     row = next(line for line in text.splitlines() if "v3-s1" in line)
     assert row.split("│")[2].strip() == "12" and row.split("│")[3].strip() == "1"
+
+
+def test_only_selects_by_glob_with_the_seed_or_without_in_the_sweeps_order() -> None:
+    variants = expand(load_sweep(SWEEPS / "paper.yaml"))
+    names = [v.name for v in variants]
+    assert [v.name for v in select_variants(variants, [])] == names
+    assert [v.name for v in select_variants(variants, ["v1"])] == ["v1-s1", "v1-s2", "v1-s3"]
+    picked = select_variants(variants, ["hospital-s2", "v[23]-s1", "v3"])  # overlapping
+    assert [v.name for v in picked] == ["v2-s1", "v3-s1", "v3-s2", "v3-s3", "hospital-s2"]
+    # a pattern matches the whole name: "v" alone is no prefix, "s1" no suffix
+    for pattern in ("v", "s1", "V1", "hospital-s"):
+        with pytest.raises(ProblemError) as e:
+            select_variants(variants, ["v1", pattern])
+        assert (e.value.file, e.value.pos) == (f"--only {pattern}", None)
+        assert str(e.value).endswith(
+            "matches no variant (the variants: hospital, v1, v2, v3, v4, v5)"
+        ), str(e.value)
 
 
 # ---- what the axes make
