@@ -17,7 +17,7 @@ from hypothesis import settings
 # CI replays the same examples on every run so that a red build is reproducible; a developer's
 # `make test` keeps exploring new ones (and saves what it finds in .hypothesis).
 settings.register_profile("ci", derandomize=True, print_blob=True)
-settings.register_profile("explore", print_blob=True)
+settings.register_profile("explore", derandomize=False, print_blob=True)  # whatever loaded before
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "explore"))
 
 ROOT = Path(__file__).resolve().parent.parent
