@@ -228,3 +228,36 @@ def test_the_bundled_replan_sweep_reads_and_its_events_are_in_the_keys() -> None
         "delayed",
         "failed",
     ]
+
+
+def test_the_variants_pipeline_replans_in_this_process_as_in_a_worker(
+    recorded: Path, tmp_path: Path
+) -> None:
+    """The pipeline called here rather than in a sweep's worker (where mutmut sees no test
+    reach the replanning): the same /replan as the recorded run's, and an events point the
+    front does not have is a reason, not a crash."""
+    from runner.execute import pipeline
+
+    (tmp_path / "s.yaml").write_text(
+        sweep_text(str(EVENTS)).replace("  - name: v\n", "  - name: cleaner\n")
+        + "  - name: beyond\n    events: {point: 99, events: [{at: 15, robot: r3, event: broken}]}\n"
+    )
+    cleaner, beyond = expand(load_sweep(tmp_path / "s.yaml"))
+    here: dict[str, list[dict[str, Any]]] = {}
+    pipeline(cleaner, lambda topic, message: here.setdefault(topic, []).append(message))
+    (message,) = here["/replan"]
+    (logged,) = read_recording(recorded / "cleaner-s1.mcap")["/replan"]
+    assert message["seconds"] > 0
+    assert {k: v for k, v in message.items() if k != "seconds"} == {
+        k: v for k, v in logged.items() if k != "seconds"
+    }
+    far: dict[str, list[dict[str, Any]]] = {}
+    pipeline(beyond, lambda topic, message: far.setdefault(topic, []).append(message))
+    points = len(far["/front"][0]["points"])
+    assert far["/replan"] == [
+        {
+            "point": 99,
+            "events": [{"at": 15, "robot": "r3", "event": "broken"}],
+            "reason": f"no plan to replan: front point 99 (the front has points 0 to {points - 1})",
+        }
+    ]
