@@ -240,7 +240,8 @@ def test_the_variants_pipeline_replans_in_this_process_as_in_a_worker(
 
     (tmp_path / "s.yaml").write_text(
         sweep_text(str(EVENTS)).replace("  - name: v\n", "  - name: cleaner\n")
-        + "  - name: beyond\n    events: {point: 99, events: [{at: 15, robot: r3, event: broken}]}\n"
+        + "  - name: beyond\n"
+        + "    events: {point: 99, events: [{at: 15, robot: r3, event: broken}]}\n"
     )
     cleaner, beyond = expand(load_sweep(tmp_path / "s.yaml"))
     here: dict[str, list[dict[str, Any]]] = {}
