@@ -213,3 +213,34 @@ def test_improved_plans_decode_from_their_genes(problem: Problem, seed: int) -> 
     rank = order_priorities(problem, mission, table, moved, better, KANOA)
     assert rank is not None
     assert orders_by_priority(mission, moved, rank) == better
+
+
+def test_a_long_way_round_too_large_for_the_exact_programme_is_shortened_by_blocks(
+    hospital_file, monkeypatch
+) -> None:
+    """As above with the exact programme capped at 10 states (a lone robot with hundreds of
+    instances overflows it): 2-opt and or-opt over the blocks of one mission task's instances
+    find the same cheapest way round, and the order of each block's instances stays."""
+    import kanoa.improve
+
+    monkeypatch.setattr(kanoa.improve, "EXACT_STATES", 10)
+    problem = parse_file(hospital_file)
+    mission = expand_mission(problem)
+    table = distances(problem, needed_pairs(problem, mission.sites))
+    seq = {
+        "r3": tuple(f"m{k}{s}" for k in (3, 6, 4, 5) for s in ("/0", "/1/0", "/1/1")),
+        "r1": ("m1", "m2"),
+        "r2": ("m1", "m2"),
+    }
+    allocation = Allocation(
+        tuple((i.id, tuple(r for r, s in seq.items() if i.id in s)) for i in mission.instances)
+    )
+    orders = Orders.of_mapping(seq)
+    # no schedule for the moves after the blocks: the blocks alone shorten the way
+    better = OrderImprover(problem, mission, table, KANOA, budget=0).improve(allocation, orders)
+    after = evaluate(problem, mission, table, allocation, better, KANOA)
+    assert after.feasible and after.objectives.travel == 59.0
+    blocks = [better.of["r3"][k : k + 3] for k in range(0, 12, 3)]
+    assert all([x.split("/", 1)[1] for x in b] == ["0", "1/0", "1/1"] for b in blocks)
+    rooms = [mission.instance[b[0]].location for b in blocks]
+    assert rooms in (["room5", "room4", "room2", "room3"], ["room4", "room5", "room2", "room3"])
