@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 from kanoa.instances import expand_mission
 from kanoa.language import parse_file
 from kanoa.parts import sub_problem
-from kanoa.problem import AtomicTask, Problem
+from kanoa.problem import CONTINUE, AtomicTask, Problem, Recovery
 from kanoa.transform import (
     Edit,
     Layout,
@@ -22,6 +22,7 @@ from kanoa.transform import (
     clone,
     replicate,
     set_constraints,
+    set_retries,
     set_robots_needed,
 )
 from kanoa.validate import validate
@@ -43,6 +44,29 @@ def test_constraint_edits_replace_only_what_they_name() -> None:
     assert set_constraints(HOSPITAL, {}) == HOSPITAL
     assert set_robots_needed(HOSPITAL, {"floor": 1}) == HOSPITAL  # already 1
     assert HOSPITAL.task["move"].robots_needed == 2  # type: ignore[union-attr]  # not changed
+
+
+def test_retries_are_set_for_the_named_atomic_tasks_of_every_robot_able() -> None:
+    def recovery(p: Problem) -> dict[tuple[str, str], Recovery]:
+        return {(r.name, c.task): c.recovery for r in p.robots for c in r.capabilities}
+
+    before = recovery(HOSPITAL)
+    assert set(before.values()) == {CONTINUE}
+    twice = recovery(set_retries(HOSPITAL, ["floor", "sanitise"], 2))
+    assert {k for k, v in twice.items() if v != CONTINUE} == {
+        k for k in before if k[1] in ("floor", "sanitise")
+    }
+    assert {v for k, v in twice.items() if k[1] == "floor"} == {Recovery("retry", 2)}
+    every = recovery(set_retries(HOSPITAL, None, 1))  # every atomic task type
+    assert set(every.values()) == {Recovery("retry", 1)} and every.keys() == before.keys()
+    assert set_retries(set_retries(HOSPITAL, None, 3), ["move"], 0).robots == (
+        set_retries(HOSPITAL, ["floor", "sanitise", "notify"], 3).robots
+    )  # 0: continue, as without recovery
+    with pytest.raises(TransformError, match="retry count -1: it cannot be negative"):
+        set_retries(HOSPITAL, None, -1)
+    for name in ("clean", "nothing"):  # compound, or no task type at all
+        with pytest.raises(TransformError, match=f"'{name}' is not an atomic task type"):
+            set_retries(HOSPITAL, ["floor", name], 1)
 
 
 def test_a_chain_repeats_the_task_in_order() -> None:
