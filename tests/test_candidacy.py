@@ -239,3 +239,46 @@ def test_no_feasible_plan_needs_a_robot_taken_out(problem) -> None:
     reached(narrow != full and bool(plans), "pruned, with feasible plans")
     for a, _, _ in plans:
         assert is_valid_allocation(problem, a, narrow), (a, narrow.eligible)
+
+
+def test_a_time_limit_no_plan_can_meet_is_an_error_at_its_line(hospital_file) -> None:
+    """In this process what `kanoa check` says in test_cli: the first late instance, who
+    finishes it first and when, how many more are late; at the limit's own line."""
+    import re
+    from pathlib import Path
+
+    from kanoa.candidacy import unmeetable
+    from kanoa.language import parse
+
+    text = Path(hospital_file).read_text()
+
+    def said(edited: str, windows_only: bool = False) -> str | None:
+        problem = parse(edited, "h.mydsl")
+        validate(problem)
+        mission = expand_mission(problem)
+        table = distances(problem, needed_pairs(problem, mission.sites))
+        error = unmeetable(problem, mission, table, windows_only=windows_only)
+        return None if error is None else str(error)
+
+    m3 = "m3: compound task patient at room2"
+    assert said(text) is None
+    assert said(re.sub(r"time available: \d+", "time available: 22", text)) is None
+    assert said(re.sub(r"time available: \d+", "time available: 21", text)) == (
+        "h.mydsl:90:21: time available 21: no plan can meet it: m1 needs 2 robots finishing by "
+        "then; 1 can (the first to finish is r1, at 21) (and 1 more instance)"
+    )
+    assert said(text.replace(m3, f"{m3} window [0, 3]")) == (
+        "h.mydsl:85:40: window [0, 3] of m3: no plan can meet it: m3/0 needs a robot finishing "
+        "by then; the first to finish is r5, at 9 (and 2 more instances)"
+    )
+    m2 = "m2: atomic task move at room6"
+    assert said(text.replace(m2, f"{m2} window [0, 20]")) == (
+        "h.mydsl:84:35: window [0, 20] of m2: no plan can meet it: m2 needs 2 robots finishing "
+        "by then; 1 can (the first to finish is r1, at 20)"
+    )
+    # a window is checked before the time available, and only windows when asked
+    both = re.sub(
+        r"time available: \d+", "time available: 21", text.replace(m3, f"{m3} window [0, 3]")
+    )
+    assert said(both).startswith("h.mydsl:85:40: window [0, 3] of m3")
+    assert said(re.sub(r"time available: \d+", "time available: 21", text), True) is None
