@@ -245,6 +245,29 @@ def test_the_hospitals_ideal_point_and_its_fronts_gaps(hospital) -> None:
     assert ideal.gaps([]) == {}
 
 
+def test_a_searched_fronts_gaps_are_proven_with_its_best_plans_as_hints(hospital) -> None:
+    """front_gaps, as `kanoa solve --bound` and a sweep's bound stage call it: the default
+    search's hospital front reaches the least failure and travel (proven optimal), and no
+    objective's best lies below its bound."""
+    from kanoa.bounds import front_gaps
+    from kanoa.search import Settings, search
+
+    p, mission, table = hospital
+    result = search(p, mission, table, KANOA, Settings(seed=1))
+    gaps = front_gaps(p, mission, table, KANOA, result.front, 9)
+    assert gaps is not None and set(gaps) == set(OBJECTIVES)
+    vectors = [c.vector for c in result.front if c.vector is not None]
+    for k, name in enumerate(OBJECTIVES):
+        assert gaps[name].best == min(v[k] for v in vectors) and not gaps[name].below
+    for name in ("failure", "travel"):
+        assert gaps[name].optimal and gaps[name].absolute <= TOLERANCE, (name, gaps[name])
+    assert (gaps["failure"].best, gaps["travel"].best) == (HOSPITAL_FAILURE, 56.0)
+    # a problem the constraint model does not take (the original semantics' travel) has none
+    from kanoa.semantics import KANOA_2022
+
+    assert front_gaps(p, mission, table, KANOA_2022, result.front, 9) is None
+
+
 # ---- how a gap reads
 
 
