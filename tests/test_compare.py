@@ -179,3 +179,36 @@ def test_the_page_sorts_and_filters_in_a_real_browser(two_strategies: Path, tmp_
     assert pixels.shape[1] == 1280
     assert (pixels < 0.9).any()  # text and figures drawn
     assert (pixels[:, -16:] > 0.97).all()  # nothing at the right edge
+
+
+def test_the_comparison_table_shows_each_configuration_with_ratios_to_the_first(
+    two_strategies: Path,
+) -> None:
+    """What `kanoa report` prints: per variant its configurations one under another, the
+    first's medians bare, the others' with their ratios; a configuration never run is '-'."""
+    from rich.console import Console
+
+    from runner.report.command import comparison_table
+    from runner.report.compare import comparison, summary
+
+    summarised = summary(efficiency([two_strategies]).table)
+    compared = comparison(summarised)
+    assert compared is not None
+    configs = list(dict.fromkeys(summarised["config"]))
+    pool = "allocations=4 orders=2 strategy=pool"
+    assert configs == ["strategy=direct", pool]
+    console = Console(file=io.StringIO(), width=250, record=True)
+    console.print(comparison_table(compared, configs))
+    text = console.export_text()
+    assert "ratios to strategy=direct" in text
+    lines = [x.rstrip() for x in text.splitlines()[1:] if x.strip()]
+    assert lines[0].split() == ["variant", "config", "front", "hv/ref", "wall", "s", "s/feasible"]
+    rows = lines[1:]
+    assert [r.split()[0] for r in rows[::2]] == ["cleaner-direct", "movers"]
+    assert all(r.startswith(" ") and pool in r for r in rows[1::2])  # the variant named once
+    assert all("strategy=direct" in r and "x)" not in r for r in rows[::2])  # bare medians
+    row = compared.set_index("variant").loc["cleaner-direct"]
+    size = f"{pool}: pareto_size"
+    ratios = re.findall(r"\((\d+\.\d\d)x\)", rows[1])
+    assert len(ratios) == len(COMPARED) and ratios[0] == f"{row[size + ' ratio']:.2f}"
+    assert rows[3].split()[-len(COMPARED) :] == ["-"] * len(COMPARED)  # movers never pooled
