@@ -21,7 +21,7 @@ from kanoa.allocate import (
 from kanoa.cluster import cluster_robots
 from kanoa.evaluate import evaluate
 from kanoa.improve import OrderImprover, order_priorities, score
-from kanoa.instances import expand_mission
+from kanoa.instances import Mission, expand_mission
 from kanoa.language import parse_file
 from kanoa.orders import (
     Orders,
@@ -33,7 +33,7 @@ from kanoa.orders import (
 from kanoa.problem import Problem
 from kanoa.reassign import PlanImprover
 from kanoa.semantics import KANOA, KANOA_2022, make_job
-from kanoa.world import distances, needed_pairs
+from kanoa.world import Distances, distances, needed_pairs
 
 PROBLEMS = Path(__file__).parent.parent / "sweeps" / "problems"
 
@@ -139,9 +139,8 @@ def test_the_original_semantics_is_left_alone(hospital_file) -> None:
     assert same == orders
 
 
-def test_a_long_way_round_is_shortened(hospital_file) -> None:
-    """r3 crossing the floor twice (rooms 2, 5, 3, 4: travel 56): from its dock the cheapest
-    way is rooms 5, 4, 2, 3 (26)."""
+def long_way_round(hospital_file: Path) -> tuple[Problem, Mission, Distances, Allocation, Orders]:
+    """The hospital where r3 crosses the floor twice: rooms 2, 5, 3, 4."""
     problem = parse_file(hospital_file)
     mission = expand_mission(problem)
     table = distances(problem, needed_pairs(problem, mission.sites))
@@ -154,6 +153,13 @@ def test_a_long_way_round_is_shortened(hospital_file) -> None:
         tuple((i.id, tuple(r for r, s in seq.items() if i.id in s)) for i in mission.instances)
     )
     orders = Orders.of_mapping(seq)
+    return problem, mission, table, allocation, orders
+
+
+def test_a_long_way_round_is_shortened(hospital_file) -> None:
+    """r3 crossing the floor twice (rooms 2, 5, 3, 4: travel 56): from its dock the cheapest
+    way is rooms 5, 4, 2, 3 (26)."""
+    problem, mission, table, allocation, orders = long_way_round(hospital_file)
     before = evaluate(problem, mission, table, allocation, orders, KANOA)
     better = OrderImprover(problem, mission, table, KANOA).improve(allocation, orders)
     after = evaluate(problem, mission, table, allocation, better, KANOA)
@@ -224,18 +230,7 @@ def test_a_long_way_round_too_large_for_the_exact_programme_is_shortened_by_bloc
     import kanoa.improve
 
     monkeypatch.setattr(kanoa.improve, "EXACT_STATES", 10)
-    problem = parse_file(hospital_file)
-    mission = expand_mission(problem)
-    table = distances(problem, needed_pairs(problem, mission.sites))
-    seq = {
-        "r3": tuple(f"m{k}{s}" for k in (3, 6, 4, 5) for s in ("/0", "/1/0", "/1/1")),
-        "r1": ("m1", "m2"),
-        "r2": ("m1", "m2"),
-    }
-    allocation = Allocation(
-        tuple((i.id, tuple(r for r, s in seq.items() if i.id in s)) for i in mission.instances)
-    )
-    orders = Orders.of_mapping(seq)
+    problem, mission, table, allocation, orders = long_way_round(hospital_file)
     # no schedule for the moves after the blocks: the blocks alone shorten the way
     better = OrderImprover(problem, mission, table, KANOA, budget=0).improve(allocation, orders)
     after = evaluate(problem, mission, table, allocation, better, KANOA)
