@@ -102,8 +102,10 @@ def test_one_sweep_with_two_strategies_compares_them(two_strategies: Path) -> No
         assert row[f"strategy=direct: {column}"] == pytest.approx(direct)
         assert row[f"{pool}: {column}"] == pytest.approx(pooled)
         assert row[f"{pool}: {column} ratio"] == pytest.approx(pooled / direct)
-    # the exact front is the reference: both strategies find it on this small problem
+    # the exact front is the reference: direct finds it; the pool of 4 allocations of 2
+    # orders each does not (only points the exact front dominates)
     assert row["strategy=direct: hv_ratio"] == pytest.approx(1.0)
+    assert row[f"{pool}: hv_ratio"] < 1.0
     moved = compared.set_index("variant").loc["movers"]
     assert math.isnan(moved[f"{pool}: pareto_size"])  # never run under pool
 
