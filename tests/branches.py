@@ -17,12 +17,19 @@ to hypothesis's generators) reach the branch a random number of times: a propert
 in 57% of all cases falls below half of 40 examples about one run in seven. There a property
 fails only when its share is below `SHARE` beyond doubt: fewer hits than a share of `SHARE`
 gives once in `DOUBT` runs.
+
+With `BRANCH_SHARES=FILE` in the environment each property's tally is appended to FILE (one
+JSON line per test, from every xdist worker), and `python tests/branches.py FILE` prints the
+shares: the figures the README gives.
 """
 
 from __future__ import annotations
 
+import json
 import os
+import sys
 from collections import Counter
+from pathlib import Path
 
 from hypothesis import event, settings
 from hypothesis.control import currently_in_test_context
@@ -77,3 +84,34 @@ def exact_draws() -> bool:
 def shares() -> Counter[str]:
     """Per test, the percentage of its examples that reached its branch."""
     return Counter({t: round(100 * h / n) for t, (h, n) in counts.items() if n})
+
+
+def record(test: str, into: Path) -> None:
+    """Append `test`'s tally, if it said any, to the JSON lines of `into`."""
+    if test in counts:
+        hits, total = counts[test]
+        line = {"test": test, "branch": names[test], "hits": hits, "examples": total}
+        with into.open("a") as out:  # one short write per line: workers do not interleave
+            out.write(json.dumps(line) + "\n")
+
+
+def table(lines: list[str]) -> str:
+    """The shares recorded in `lines` (JSON), lowest first, and their range."""
+    rows = sorted(
+        (json.loads(x) for x in lines if x.strip()), key=lambda r: r["hits"] / r["examples"]
+    )
+    if not rows:
+        return "no property said which branch it reached"
+    out = [
+        f"{100 * r['hits'] / r['examples']:4.0f}%  {r['hits']:4d}/{r['examples']:<4d} "
+        f"{r['test']}: {r['branch']}"
+        for r in rows
+    ]
+    low, high = (round(100 * r["hits"] / r["examples"]) for r in (rows[0], rows[-1]))
+    return "\n".join(
+        [*out, f"{len(rows)} properties, {low}-{high}% of their examples reach their branch"]
+    )
+
+
+if __name__ == "__main__":
+    print(table(Path(sys.argv[1]).read_text().splitlines()))

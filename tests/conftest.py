@@ -28,6 +28,8 @@ def branch_share(request: pytest.FixtureRequest):
     """A property that says which branch makes it discriminate (tests/branches.py) fails
     when too few of its examples reached it."""
     yield
+    if os.environ.get("BRANCH_SHARES"):
+        branches.record(request.node.nodeid, Path(os.environ["BRANCH_SHARES"]))
     why = branches.shortfall(request.node.nodeid)
     if why is not None:
         pytest.fail(why, pytrace=False)

@@ -70,3 +70,19 @@ def test_too_few_examples_say_nothing(tally, monkeypatch) -> None:
 
 def test_a_test_that_never_says_has_no_shortfall() -> None:
     assert branches.shortfall("tests/x.py::test_silent") is None
+
+
+def test_shares_are_recorded_and_tabled(tally, monkeypatch, tmp_path) -> None:
+    into = tmp_path / "shares.jsonl"
+    _run("tests/x.py::test_most", 3, 1, monkeypatch)
+    _run("tests/x.py::test_some", 1, 3, monkeypatch)
+    branches.record("tests/x.py::test_most", into)
+    branches.record("tests/x.py::test_some", into)
+    branches.record("tests/x.py::test_silent", into)  # said nothing: no line
+    lines = into.read_text().splitlines()
+    assert len(lines) == 2
+    text = branches.table(lines)
+    assert text.index("test_some") < text.index("test_most")  # lowest first
+    assert "  25%" in text and "  75%" in text
+    assert text.endswith("2 properties, 25-75% of their examples reach their branch")
+    assert branches.table([]) == "no property said which branch it reached"
