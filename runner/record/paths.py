@@ -15,7 +15,7 @@ class RecordError(Exception):
 
     def __init__(self, path: Path | str, message: str) -> None:
         self.path = Path(path)
-        self.message = _one_line(message)
+        self.message = one_line(message)
         super().__init__(f"{self.path}: {self.message}")
 
 
@@ -23,7 +23,8 @@ class MessageError(ValueError):
     """A message that its topic's schema refuses (or an unknown topic): a programming mistake."""
 
 
-def _one_line(text: object) -> str:
+def one_line(text: object) -> str:
+    """`text` on one line: every run of whitespace (newlines too) becomes one space."""
     return " ".join(str(text).split())
 
 
@@ -61,9 +62,6 @@ def unique_path(path: Path) -> Path:
         k += 1
 
 
-_unique = unique_path
-
-
 def rename_new(src: Path, dst: Path) -> None:
     """Rename `src` to `dst`, which must not exist: FileExistsError rather than replace it
     (a hard link fails on an existing name atomically; where links are refused, a check)."""
@@ -79,7 +77,8 @@ def rename_new(src: Path, dst: Path) -> None:
     os.unlink(src)
 
 
-def _fsync_dir(folder: Path) -> None:
+def fsync_dir(folder: Path) -> None:
+    """Make a rename in `folder` durable (fsync the directory), where the system allows it."""
     try:
         fd = os.open(folder, os.O_RDONLY)
     except OSError:

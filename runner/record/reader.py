@@ -37,7 +37,7 @@ from mcap.records import (
     SummaryOffset,
 )
 
-from runner.record.paths import RecordError, _one_line
+from runner.record.paths import RecordError, one_line
 from runner.record.topics import _FOOTER_RECORD, MAGIC, RECORDING, TOPICS
 
 # ---- low-level reading
@@ -339,7 +339,7 @@ def validate_run(path: Path | str) -> list[str]:
         try:
             validators[cid] = _file_validator(bytes(schema.data))
         except (ValueError, SchemaError) as e:
-            problems.append(f"{channel.topic}: invalid schema: {_one_line(e)[:200]}")
+            problems.append(f"{channel.topic}: invalid schema: {one_line(e)[:200]}")
     last_time: int | None = None
     sequences: dict[int, int] = {}
     for _, channel, message in raw:
@@ -357,7 +357,7 @@ def validate_run(path: Path | str) -> list[str]:
         error = best_match(validator.iter_errors(json.loads(message.data)))
         if error is not None:
             at = "/".join(str(p) for p in error.absolute_path) or "(message)"
-            problems.append(_one_line(f"{where}: at {at}: {error.message}")[:300])
+            problems.append(one_line(f"{where}: at {at}: {error.message}")[:300])
     return problems
 
 

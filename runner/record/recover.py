@@ -23,12 +23,12 @@ from mcap.writer import CompressionType, Writer
 
 from runner.record.paths import (
     RecordError,
-    _fsync_dir,
-    _one_line,
-    _unique,
+    fsync_dir,
+    one_line,
     partial_path,
     recovered_path,
     rename_new,
+    unique_path,
 )
 from runner.record.reader import _Damage, _records, _sniff
 from runner.record.topics import FORMAT, LIBRARY, MAGIC, RECORDING
@@ -57,7 +57,7 @@ class RecoveryReport:
         where = (
             "read to the end" if self.stopped_at is None else f"stopped at byte {self.stopped_at}"
         )
-        return _one_line(
+        return one_line(
             f"{self.src} -> {self.dst}: kept {self.total} messages ({kept}) in {self.chunks} "
             f"chunks, {self.attachments} attachments, {self.metadata} metadata; {where}: "
             f"{self.reason}"
@@ -130,7 +130,7 @@ def recover(src: Path | str, dst: Path | str, *, overwrite: bool = False) -> Rec
                 raise RecordError(
                     dst, "exists (it appeared meanwhile); refusing to overwrite it"
                 ) from None
-            _fsync_dir(dst.parent)
+            fsync_dir(dst.parent)
         except BaseException:
             tmp.unlink(missing_ok=True)
             raise
@@ -248,9 +248,9 @@ def salvage(path: Path | str) -> RecoveryReport | None:
     partial = partial_path(path)
     if not partial.exists():
         return None
-    kept = _unique(partial.with_name(partial.name + ".interrupted"))
+    kept = unique_path(partial.with_name(partial.name + ".interrupted"))
     try:
-        report = recover(partial, _unique(recovered_path(path)))
+        report = recover(partial, unique_path(recovered_path(path)))
     except RecordError as e:
         if partial.stat().st_size >= len(MAGIC) and not e.message.startswith("truncated"):
             raise  # foreign bytes under our name: leave them for a human
@@ -265,7 +265,7 @@ def recover_command(src: str, dst: str | None = None, *, print_line: Any = print
     DST. Without DST: NAME.recovered.mcap next to SRC (NAME-2.recovered.mcap, ... if taken)."""
     source = Path(src)
     try:
-        report = recover(source, Path(dst) if dst else _unique(recovered_path(source)))
+        report = recover(source, Path(dst) if dst else unique_path(recovered_path(source)))
     except RecordError as e:
         print_line(f"error: {e}")
         return 2

@@ -20,12 +20,12 @@ from mcap.writer import CompressionType, Writer
 from runner.record.paths import (
     MessageError,
     RecordError,
-    _fsync_dir,
-    _one_line,
-    _unique,
     failed_path,
+    fsync_dir,
+    one_line,
     partial_path,
     rename_new,
+    unique_path,
 )
 from runner.record.topics import (
     _VALIDATORS,
@@ -191,7 +191,7 @@ class Recorder:
         error = None if _valid(topic, decoded) else best_match(validator.iter_errors(decoded))
         if error is not None:
             where = "/".join(str(p) for p in error.absolute_path) or "(message)"
-            text = _one_line(f"{topic} message refused at {where}: {error.message}")
+            text = one_line(f"{topic} message refused at {where}: {error.message}")
             raise MessageError(text if len(text) <= 300 else text[:297] + "...")
         if log_time_ns is not None and (type(log_time_ns) is not int or log_time_ns < 0):
             raise MessageError(f"log_time_ns must be a non-negative int, got {log_time_ns!r}")
@@ -261,10 +261,10 @@ class Recorder:
         with self._lock:
             if self.final_path is not None:
                 return self.final_path
-            message = _one_line(reason) or "aborted"
+            message = one_line(reason) or "aborted"
             with contextlib.suppress(Exception):  # the error record is best effort, the file not
                 self.write("/error", {"stage": stage, "message": message, "kind": kind})
-            return self._close(_unique(failed_path(self.path)), "aborted", {"reason": message})
+            return self._close(unique_path(failed_path(self.path)), "aborted", {"reason": message})
 
     def _close(self, target: Path, status: str, extra: dict[str, str]) -> Path:
         try:
@@ -292,7 +292,7 @@ class Recorder:
             raise RecordError(
                 self.partial, f"could not finish ({reason}); the partial is kept"
             ) from e
-        _fsync_dir(target.parent)
+        fsync_dir(target.parent)
         self.final_path = target
         return target
 
