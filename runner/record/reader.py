@@ -62,7 +62,7 @@ _RECORD_TYPES: dict[int, Any] = {
 }
 
 
-class _Damage(Exception):
+class RecordDamage(Exception):
     """Where and why sequential reading had to stop."""
 
     def __init__(self, offset: int, reason: str) -> None:
@@ -84,35 +84,36 @@ def _parse(opcode: int, body: bytes) -> Any:
     return record
 
 
-def _records(f: IO[bytes], size: int) -> Iterator[tuple[int, int, Any]]:
-    """(offset, opcode, record) of the records after the magic, in file order; raises _Damage
-    at the first record that is cut off, has an impossible length or does not parse."""
+def raw_records(f: IO[bytes], size: int) -> Iterator[tuple[int, int, Any]]:
+    """(offset, opcode, record) of the records after the magic, in file order; raises
+    RecordDamage at the first record that is cut off, has an impossible length or does not
+    parse."""
     offset = len(MAGIC)
     f.seek(offset)
     while offset < size:
         head = f.read(9)
         if len(head) < 9:
-            raise _Damage(offset, "truncated in a record header")
+            raise RecordDamage(offset, "truncated in a record header")
         opcode, length = struct.unpack("<BQ", head)
         name = _RECORD_TYPES.get(opcode)
         if name is None:
             # Our writer never writes other records; an unknown opcode is damage, not extension.
-            raise _Damage(offset, f"unknown record opcode 0x{opcode:02x}")
+            raise RecordDamage(offset, f"unknown record opcode 0x{opcode:02x}")
         kind = name.__name__
         if length > size - offset - 9:
-            raise _Damage(offset, f"truncated in a {kind} record")
+            raise RecordDamage(offset, f"truncated in a {kind} record")
         body = f.read(length)
         try:
             record = _parse(opcode, body)
         except Exception as e:  # any parse failure means a damaged record
-            raise _Damage(offset, f"damaged {kind} record ({type(e).__name__}: {e})") from None
+            raise RecordDamage(offset, f"damaged {kind} record ({type(e).__name__}: {e})") from None
         yield offset, opcode, record
         offset += 9 + length
         if opcode == Opcode.FOOTER:
             return
 
 
-def _sniff(path: Path) -> int:
+def mcap_size(path: Path) -> int:
     """The file's size; RecordError unless it exists and starts with the MCAP magic."""
     try:
         size = path.stat().st_size
@@ -135,7 +136,7 @@ def _sniff(path: Path) -> int:
 
 def _check_complete(path: Path) -> tuple[int, Footer]:
     """RecordError unless the file ends with a footer and magic and its summary's CRC holds."""
-    size = _sniff(path)
+    size = mcap_size(path)
     with open(path, "rb") as f:
         if size >= len(MAGIC) * 2 + _FOOTER_RECORD:
             f.seek(size - len(MAGIC) - _FOOTER_RECORD)

@@ -30,9 +30,9 @@ from runner.record.paths import (
     rename_new,
     unique_path,
 )
-from runner.record.reader import _Damage, _records, _sniff
+from runner.record.reader import RecordDamage, mcap_size, raw_records
 from runner.record.topics import FORMAT, LIBRARY, MAGIC, RECORDING
-from runner.record.writer import _COMPRESSION
+from runner.record.writer import COMPRESSION_TYPES
 
 # ---- recovery
 
@@ -107,7 +107,7 @@ def recover(src: Path | str, dst: Path | str, *, overwrite: bool = False) -> Rec
     damaged record. `src` is only read. RecordError for a foreign file or a bad destination
     (a folder, one under a file, one that cannot be written); nothing is left behind then."""
     src, dst = Path(src), Path(dst)
-    size = _sniff(src)
+    size = mcap_size(src)
     if dst.is_dir():
         raise RecordError(dst, "is a folder; give the name of the file to write (NAME.mcap)")
     if (dst.exists() or dst.is_symlink()) and (dst.resolve() == src.resolve() or not overwrite):
@@ -152,7 +152,7 @@ class _Copier:
     def start(self, compression: str) -> Writer:
         if self.writer is None:
             self.writer = Writer(
-                self.out, compression=_COMPRESSION.get(compression, CompressionType.ZSTD)
+                self.out, compression=COMPRESSION_TYPES.get(compression, CompressionType.ZSTD)
             )
             self.writer.start(profile=self.header.profile, library=self.header.library)
         return self.writer
@@ -186,14 +186,14 @@ def _copy_records(src: Path, dst: Path, f: IO[bytes], size: int, out: IO[bytes])
     reason = "the file ends without a footer"
     source_status = "partial"
     try:
-        for offset, opcode, record in _records(f, size):
+        for offset, opcode, record in raw_records(f, size):
             if opcode == Opcode.HEADER:
                 copier.header = record
             elif opcode == Opcode.CHUNK:
                 try:
                     inner = breakup_chunk(record, validate_crc=True)
                 except Exception as e:  # zstd, lz4, CRC: the chunk is damaged
-                    raise _Damage(offset, f"damaged chunk ({type(e).__name__}: {e})") from None
+                    raise RecordDamage(offset, f"damaged chunk ({type(e).__name__}: {e})") from None
                 compression = record.compression
                 copier.apply(inner, compression)  # all or nothing: inner was read whole
                 chunks += 1
@@ -216,7 +216,7 @@ def _copy_records(src: Path, dst: Path, f: IO[bytes], size: int, out: IO[bytes])
                 break
         else:
             stopped_at = size  # ended cleanly between records, but before the data section did
-    except _Damage as d:
+    except RecordDamage as d:
         stopped_at, reason = d.offset, d.reason
     w = copier.start(compression)
     w.add_metadata(

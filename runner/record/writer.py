@@ -72,7 +72,12 @@ class _DirectFile:
         self._raw.close()
 
 
-_COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "": CompressionType.NONE}
+# the `compression` names a Recorder takes, and the MCAP writer's types
+COMPRESSION_TYPES = {
+    "zstd": CompressionType.ZSTD,
+    "lz4": CompressionType.LZ4,
+    "": CompressionType.NONE,
+}
 
 
 class Recorder:
@@ -116,8 +121,8 @@ class Recorder:
         `path` exists unless `allow_existing`: then the caller moves that file away before
         `finish`, which never replaces a file (a finished run is never overwritten)."""
         path = Path(path)
-        if compression not in _COMPRESSION:
-            raise ValueError(f"compression must be one of {sorted(_COMPRESSION)}")
+        if compression not in COMPRESSION_TYPES:
+            raise ValueError(f"compression must be one of {sorted(COMPRESSION_TYPES)}")
         partial = partial_path(path)
         if path.exists() and not allow_existing:
             raise RecordError(path, "already recorded; refusing to overwrite it")
@@ -139,7 +144,7 @@ class Recorder:
             writer = Writer(
                 stream,
                 chunk_size=chunk_size,
-                compression=_COMPRESSION[compression],
+                compression=COMPRESSION_TYPES[compression],
                 enable_crcs=True,
             )
             writer.start(profile=PROFILE, library=LIBRARY)
