@@ -48,7 +48,7 @@ from runner.record import (
     topics,
     validate_run,
 )
-from runner.record.topics import _valid
+from runner.record.topics import fast_valid
 
 ROOT = Path(__file__).resolve().parent.parent
 HOSPITAL = ROOT / "sweeps" / "problems" / "hospital.mydsl"
@@ -907,7 +907,7 @@ def test_fast_validator_agrees_with_jsonschema(data: st.DataObject) -> None:
     valid = Draft202012Validator(TOPICS[topic]).is_valid(msg)
     # a fast validator that accepts everything passes on valid messages
     reached(not valid, "a message the schema refuses")
-    assert _valid(topic, msg) == valid, (topic, msg)
+    assert fast_valid(topic, msg) == valid, (topic, msg)
 
 
 def test_many_messages_are_written_compressed(tmp_path: Path) -> None:

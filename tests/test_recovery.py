@@ -443,11 +443,11 @@ def test_solve_writes_the_end_time_distribution(tmp_path: Path) -> None:
 
 def test_recovery_is_recorded_and_read_back() -> None:
     from runner.record.messages import problem_from_json, problem_message
-    from runner.record.topics import _valid
+    from runner.record.topics import fast_valid
 
     p = parse((PROBLEMS / "hospital-retry.mydsl").read_text(), "hospital-retry.mydsl")
     message = problem_message(p)
-    assert _valid("/problem", message)
+    assert fast_valid("/problem", message)
     r1 = message["problem"]["robots"][0]["capabilities"][0]
     assert r1["recovery"] == {"kind": "help", "amount": 5}
     assert "recovery" not in message["problem"]["robots"][2]["capabilities"][2]  # notify

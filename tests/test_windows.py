@@ -352,16 +352,16 @@ def test_the_exact_front_of_windowed_problems_is_the_brute_forces(problem: Probl
 
 def test_a_windowed_problem_is_recorded_and_read_back() -> None:
     from runner.record.messages import problem_from_json, problem_message
-    from runner.record.topics import _valid
+    from runner.record.topics import fast_valid
 
     p = windowed("window [20, 30]")
     message = problem_message(p)
-    assert _valid("/problem", message)
+    assert fast_valid("/problem", message)
     assert message["problem"]["mission"][0]["window"] == [20, 30]
     assert "window" not in message["problem"]["mission"][1]  # none: the message as before
     assert problem_from_json(message["problem"]) == p
     message["problem"]["mission"][0]["window"] = [20]
-    assert not _valid("/problem", message)
+    assert not fast_valid("/problem", message)
 
 
 def test_evaluate_draws_the_windows_of_the_lunch_plan(tmp_path) -> None:

@@ -38,7 +38,7 @@ from mcap.records import (
 )
 
 from runner.record.paths import RecordError, one_line
-from runner.record.topics import _FOOTER_RECORD, MAGIC, RECORDING, TOPICS
+from runner.record.topics import FOOTER_RECORD_SIZE, MAGIC, RECORDING, TOPICS
 
 # ---- low-level reading
 
@@ -138,8 +138,8 @@ def _check_complete(path: Path) -> tuple[int, Footer]:
     """RecordError unless the file ends with a footer and magic and its summary's CRC holds."""
     size = mcap_size(path)
     with open(path, "rb") as f:
-        if size >= len(MAGIC) * 2 + _FOOTER_RECORD:
-            f.seek(size - len(MAGIC) - _FOOTER_RECORD)
+        if size >= len(MAGIC) * 2 + FOOTER_RECORD_SIZE:
+            f.seek(size - len(MAGIC) - FOOTER_RECORD_SIZE)
             tail = f.read()
         else:
             tail = b""
@@ -150,7 +150,7 @@ def _check_complete(path: Path) -> tuple[int, Footer]:
                 "kanoa recover keeps its complete chunks",
             )
         footer = Footer.read(ReadDataStream(io.BytesIO(tail[9:29])))
-        footer_at = size - len(MAGIC) - _FOOTER_RECORD
+        footer_at = size - len(MAGIC) - FOOTER_RECORD_SIZE
         start = footer.summary_start
         if start and not len(MAGIC) <= start <= footer_at:
             raise RecordError(path, "corrupt MCAP file (summary offset outside the file)")

@@ -15,7 +15,7 @@ PROFILE = "kanoa"
 LIBRARY = f"{FORMAT} (mcap-python {mcap.__version__})"
 RECORDING = "kanoa.recording"  # metadata record with the file's status (written at finish)
 MAGIC = b"\x89MCAP0\r\n"
-_FOOTER_RECORD = 1 + 8 + 8 + 8 + 4  # opcode, length, summary start, summary offset start, crc
+FOOTER_RECORD_SIZE = 1 + 8 + 8 + 8 + 4  # opcode, length, summary start, summary offset start, crc
 DIALECT = "https://json-schema.org/draft/2020-12/schema"
 
 # ---- schemas
@@ -554,14 +554,14 @@ FLUSH_TOPICS = frozenset(
 # validators do not assert it either.
 
 _ANNOTATED_FORMATS = {"date-time": lambda value: True}
-_VALIDATORS = {topic: Draft202012Validator(schema) for topic, schema in TOPICS.items()}
+SCHEMA_VALIDATORS = {topic: Draft202012Validator(schema) for topic, schema in TOPICS.items()}
 _FAST = {
     topic: fastjsonschema.compile(schema, formats=_ANNOTATED_FORMATS)
     for topic, schema in TOPICS.items()
 }
 
 
-def _valid(topic: str, message: Any) -> bool:
+def fast_valid(topic: str, message: Any) -> bool:
     """Whether the compiled validator of `topic` accepts `message`."""
     try:
         _FAST[topic](message)

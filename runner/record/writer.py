@@ -28,15 +28,15 @@ from runner.record.paths import (
     unique_path,
 )
 from runner.record.topics import (
-    _VALIDATORS,
     FLUSH_TOPICS,
     FORMAT,
     LIBRARY,
     PROFILE,
     RECORDING,
     SCHEMA_NAMES,
+    SCHEMA_VALIDATORS,
     TOPICS,
-    _valid,
+    fast_valid,
 )
 
 # ---- writing
@@ -184,7 +184,7 @@ class Recorder:
     def write(self, topic: str, message: Mapping[str, Any], log_time_ns: int | None = None) -> int:
         """Validate and record one message; returns its log time. A `log_time_ns` not after
         the last one is moved to just after it (and kept as the publish time)."""
-        validator = _VALIDATORS.get(topic)
+        validator = SCHEMA_VALIDATORS.get(topic)
         if validator is None:
             raise MessageError(f"unknown topic {topic!r}; the topics are {', '.join(TOPICS)}")
         try:
@@ -193,7 +193,7 @@ class Recorder:
             raise MessageError(f"{topic} message is not plain JSON: {e}") from None
         # What is validated is what a reader decodes (tuples become lists, and so on).
         decoded = json.loads(data)
-        error = None if _valid(topic, decoded) else best_match(validator.iter_errors(decoded))
+        error = None if fast_valid(topic, decoded) else best_match(validator.iter_errors(decoded))
         if error is not None:
             where = "/".join(str(p) for p in error.absolute_path) or "(message)"
             text = one_line(f"{topic} message refused at {where}: {error.message}")
