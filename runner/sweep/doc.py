@@ -13,7 +13,7 @@ from kanoa.problem import (
     Pos,
     ProblemError,
 )
-from runner.sweep.model import _SAFE_NAME, YamlPath
+from runner.sweep.model import SAFE_NAME, YamlPath
 
 # ---- positions and typed reading
 
@@ -23,7 +23,7 @@ def _node_pos(node: yaml.Node) -> Pos:
     return Pos(node.start_mark.line + 1, node.start_mark.column + 1, token)
 
 
-def _positions(root: yaml.Node, file: str) -> dict[YamlPath, tuple[Pos | None, Pos]]:
+def yaml_positions(root: yaml.Node, file: str) -> dict[YamlPath, tuple[Pos | None, Pos]]:
     """(key position, value position) of every mapping value and list item, by path."""
     positions: dict[YamlPath, tuple[Pos | None, Pos]] = {(): (None, _node_pos(root))}
     constructor = yaml.constructor.SafeConstructor()
@@ -39,7 +39,7 @@ def _positions(root: yaml.Node, file: str) -> dict[YamlPath, tuple[Pos | None, P
                 key = constructor.construct_object(key_node, deep=True)
                 if isinstance(key, str | int | float | bool):
                     if key in seen:
-                        where = f" in {_label(path)}" if path else ""
+                        where = f" in {path_label(path)}" if path else ""
                         raise ProblemError(
                             f"duplicate key {key!r}{where}", file, _node_pos(key_node)
                         )
@@ -60,18 +60,19 @@ def _positions(root: yaml.Node, file: str) -> dict[YamlPath, tuple[Pos | None, P
     return positions
 
 
-def _label(path: YamlPath) -> str:
+def path_label(path: YamlPath) -> str:
+    """A path as the sweep file reads: variants[2].search (the empty path: top level)."""
     out = ""
     for p in path:
         out += f"[{p}]" if isinstance(p, int) else (f".{p}" if out else str(p))
     return out or "top level"
 
 
-def _name(path: YamlPath) -> str:
+def value_name(path: YamlPath) -> str:
     """How a message names the value at `path`: 'population' in variants[2].search."""
     if path and isinstance(path[-1], str):
-        return f"{path[-1]!r}" + (f" in {_label(path[:-1])}" if len(path) > 1 else "")
-    return _label(path)
+        return f"{path[-1]!r}" + (f" in {path_label(path[:-1])}" if len(path) > 1 else "")
+    return path_label(path)
 
 
 def _kind(value: Any) -> str:
@@ -92,7 +93,7 @@ def _kind(value: Any) -> str:
     return type(value).__name__
 
 
-class _Doc:
+class SweepDoc:
     """The sweep file's positions and typed accessors that fail with file:line:column."""
 
     def __init__(self, file: str, positions: Mapping[YamlPath, tuple[Pos | None, Pos]]) -> None:
@@ -113,7 +114,7 @@ class _Doc:
 
     def wrong(self, path: YamlPath, value: Any, expected: str) -> ProblemError:
         return self.error(
-            f"wrong type for {_name(path)}: expected {expected}, got {_kind(value)}", path
+            f"wrong type for {value_name(path)}: expected {expected}, got {_kind(value)}", path
         )
 
     def mapping(
@@ -127,7 +128,7 @@ class _Doc:
             raise self.wrong(path, value, "a mapping")
         for key in value:
             if key not in allowed:
-                where = f" in {_label(path)}" if path else ""
+                where = f" in {path_label(path)}" if path else ""
                 raise self.error(
                     f"unknown key {key!r}{where} (expected one of: {', '.join(allowed)})",
                     (*path, key),
@@ -135,7 +136,7 @@ class _Doc:
                 )
         for key in required:
             if key not in value:
-                where = f" in {_label(path)}" if path else ""
+                where = f" in {path_label(path)}" if path else ""
                 raise self.error(f"missing key {key!r}{where}", path)
         return value
 
@@ -151,10 +152,12 @@ class _Doc:
             raise self.wrong(path, value, "an integer")
         if maximum is not None and not (minimum or 0) <= value <= maximum:
             raise self.error(
-                f"{_name(path)} must be in {minimum or 0}..{maximum}{why}, not {value}", path
+                f"{value_name(path)} must be in {minimum or 0}..{maximum}{why}, not {value}", path
             )
         if minimum is not None and value < minimum:
-            raise self.error(f"{_name(path)} must be at least {minimum}, not {value}{why}", path)
+            raise self.error(
+                f"{value_name(path)} must be at least {minimum}, not {value}{why}", path
+            )
         return value
 
     def number(
@@ -163,9 +166,9 @@ class _Doc:
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise self.wrong(path, value, "a number")
         if not math.isfinite(value) or (positive and value <= 0):
-            raise self.error(f"{_name(path)} must be a positive number, not {value:g}", path)
+            raise self.error(f"{value_name(path)} must be a positive number, not {value:g}", path)
         if at_most is not None and not 0 <= value <= at_most:
-            raise self.error(f"{_name(path)} must be in [0, {at_most:g}], not {value:g}", path)
+            raise self.error(f"{value_name(path)} must be in [0, {at_most:g}], not {value:g}", path)
         return float(value)
 
     def string(self, value: Any, path: YamlPath, choices: Sequence[str] | None = None) -> str:
@@ -173,7 +176,7 @@ class _Doc:
             raise self.wrong(path, value, "a string")
         if choices is not None and value not in choices:
             raise self.error(
-                f"unknown value {value!r} for {_name(path)} "
+                f"unknown value {value!r} for {value_name(path)} "
                 f"(expected one of: {', '.join(choices)})",
                 path,
             )
@@ -186,9 +189,9 @@ class _Doc:
 
     def safe_name(self, value: Any, path: YamlPath) -> str:
         name = self.string(value, path)
-        if not _SAFE_NAME.match(name):
+        if not SAFE_NAME.match(name):
             raise self.error(
-                f"{name!r} is not a filesystem-safe name for {_name(path)} "
+                f"{name!r} is not a filesystem-safe name for {value_name(path)} "
                 "(letters, digits, '.', '_' and '-', starting with a letter or digit)",
                 path,
             )
@@ -199,10 +202,10 @@ class _Doc:
         if not isinstance(value, list):
             raise self.wrong(path, value, f"a list of {what}")
         if not value:
-            raise self.error(f"{_name(path)} is an empty list", path)
+            raise self.error(f"{value_name(path)} is an empty list", path)
         for i, item in enumerate(value):
             if isinstance(item, str | int | float) and item in value[:i]:
-                raise self.error(f"{item!r} is listed twice in {_label(path)}", (*path, i))
+                raise self.error(f"{item!r} is listed twice in {path_label(path)}", (*path, i))
         return value
 
     def names(self, value: Any, path: YamlPath, what: str) -> tuple[str, ...]:

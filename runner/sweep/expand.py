@@ -32,7 +32,7 @@ from kanoa.transform import (
     set_window_widths,
 )
 from kanoa.validate import validate
-from runner.sweep.doc import _Doc, _label
+from runner.sweep.doc import SweepDoc, path_label
 from runner.sweep.model import (
     REFERENCE_KINDS,
     Axes,
@@ -71,7 +71,7 @@ _DEFAULT_ALLOCATIONS = 30  # pool: allocations drawn when neither sweep nor prob
 
 def expand(sweep: Sweep) -> list[Variant]:
     """Every run of the sweep, in order: variants, axis combinations, seeds."""
-    doc = _Doc(sweep.file, sweep.positions)
+    doc = SweepDoc(sweep.file, sweep.positions)
     variants: list[Variant] = []
     seen: dict[str, YamlPath] = {}
     for spec in sweep.specs:
@@ -79,7 +79,7 @@ def expand(sweep: Sweep) -> list[Variant]:
             if v.name in seen:
                 raise doc.error(
                     f"variant name {v.name!r} is not unique "
-                    f"(also made by {_label(seen[v.name]) if seen[v.name] else 'the sweep'})",
+                    f"(also made by {path_label(seen[v.name]) if seen[v.name] else 'the sweep'})",
                     (*spec.path, "name"),
                 )
             seen[v.name] = spec.path
@@ -110,7 +110,7 @@ def settings_of(search: Mapping[str, Any], seed: int) -> Settings:
 # ---- expansion
 
 
-def _expand_spec(doc: _Doc, sweep: Sweep, spec: VariantSpec) -> list[Variant]:
+def _expand_spec(doc: SweepDoc, sweep: Sweep, spec: VariantSpec) -> list[Variant]:
     base = sweep.problems[spec.problem_path]
     start = _subset(doc, base, spec)
     start = set_constraints(start, spec.constraints)
@@ -176,7 +176,7 @@ def _expand_spec(doc: _Doc, sweep: Sweep, spec: VariantSpec) -> list[Variant]:
     return out
 
 
-def _check_events(doc: _Doc, spec: VariantSpec, problem: Problem, semantics: str) -> None:
+def _check_events(doc: SweepDoc, spec: VariantSpec, problem: Problem, semantics: str) -> None:
     """The events name robots and instances of the variant's problem (their times and steps
     are checked against the plan they happen to, once it is found)."""
     assert spec.events is not None
@@ -247,14 +247,14 @@ def _resolved_search(base: Problem, search: Mapping[str, Any], problem: Problem)
     }
 
 
-def _subset(doc: _Doc, base: Problem, spec: VariantSpec) -> Problem:
+def _subset(doc: SweepDoc, base: Problem, spec: VariantSpec) -> Problem:
     if spec.mission is None and spec.robots is None:
         return base
     return sub_problem(base, spec.mission, spec.robots)
 
 
 def _known(
-    doc: _Doc,
+    doc: SweepDoc,
     names: Sequence[str],
     known: Sequence[str],
     path: YamlPath,
@@ -264,13 +264,15 @@ def _known(
     for i, n in enumerate(names):
         if n not in known:
             raise doc.error(
-                f"unknown {kind} {n!r} in {_label(path)} for variant {spec.name!r} "
+                f"unknown {kind} {n!r} in {path_label(path)} for variant {spec.name!r} "
                 f"(its {kind}s: {', '.join(known)})",
                 (*path, i),
             )
 
 
-def _apply_axis(doc: _Doc, spec: VariantSpec, edit: Edit, axis: Axis, k: int) -> tuple[Edit, Any]:
+def _apply_axis(
+    doc: SweepDoc, spec: VariantSpec, edit: Edit, axis: Axis, k: int
+) -> tuple[Edit, Any]:
     """Apply value k of the axis to the problem being edited; return the edit and the value
     as it goes into the params."""
     value = axis.values[k]
@@ -332,7 +334,9 @@ def _apply_axis(doc: _Doc, spec: VariantSpec, edit: Edit, axis: Axis, k: int) ->
         raise doc.error(f"{axis.kind}: {e}", where) from None
 
 
-def _joint_types(doc: _Doc, spec: VariantSpec, p: Problem, axis: Axis, k: int) -> tuple[str, ...]:
+def _joint_types(
+    doc: SweepDoc, spec: VariantSpec, p: Problem, axis: Axis, k: int
+) -> tuple[str, ...]:
     """The task types a robots_needed axis sets: those named, else the mission's joint ones;
     each must have as many capable robots as the value."""
     value = axis.values[k]
@@ -361,7 +365,7 @@ def _joint_types(doc: _Doc, spec: VariantSpec, p: Problem, axis: Axis, k: int) -
 
 
 def _finish(
-    doc: _Doc, spec: VariantSpec, problem: Problem, combo: Iterable[tuple[Axis, int]]
+    doc: SweepDoc, spec: VariantSpec, problem: Problem, combo: Iterable[tuple[Axis, int]]
 ) -> Problem:
     """The edited problem, checked: every mission leaf has enough capable robots, and the
     problem validates; a defect is reported at the sweep key likeliest to have made it."""

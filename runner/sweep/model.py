@@ -77,7 +77,8 @@ AXES = (
     "retries",
 )
 AXIS_KEYS = ("combine", *AXES)
-_SAFE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]*\Z")
+# the names of sweeps, problems and variants, which name files and folders
+SAFE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]*\Z")
 # numpy's generators (pymoo's search) take seeds in 0..2**32-1 only, as `kanoa solve --seed`.
 MAX_SEED = 2**32 - 1
 # `repeats: n` makes n runs of every combination; more than this is a typo, not a sweep, and

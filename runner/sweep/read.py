@@ -21,16 +21,16 @@ from kanoa.search import STRATEGIES
 from kanoa.semantics import SEMANTICS
 from runner.events_file import EVENT_KEYS, event_of, read_events
 from runner.front_file import read_front
-from runner.sweep.doc import _Doc, _label, _name, _positions
+from runner.sweep.doc import SweepDoc, path_label, value_name, yaml_positions
 from runner.sweep.expand import expand
 from runner.sweep.model import (
-    _SAFE_NAME,
     AXIS_KEYS,
     CONSTRAINT_KEYS,
     LIMIT_KEYS,
     MAX_REPEATS,
     MAX_SEED,
     REFERENCE_KINDS,
+    SAFE_NAME,
     SEARCH_KEYS,
     TOP_KEYS,
     VARIANT_KEYS,
@@ -52,7 +52,9 @@ def load_sweep(path: str | Path, *, memory_floor_mb: int | None = None) -> Sweep
     """
     file = str(path)
     data, root = read_yaml(path, "sweep file")
-    doc = _Doc(file, _positions(root, file) if root is not None else {(): (None, Pos(1, 1, ""))})
+    doc = SweepDoc(
+        file, yaml_positions(root, file) if root is not None else {(): (None, Pos(1, 1, ""))}
+    )
     doc.memory_floor_mb = memory_floor_mb or None
     sweep = _read_sweep(doc, data, Path(path))
     expand(sweep)
@@ -62,12 +64,12 @@ def load_sweep(path: str | Path, *, memory_floor_mb: int | None = None) -> Sweep
 # ---- reading the file
 
 
-def _read_sweep(doc: _Doc, data: Any, path: Path) -> Sweep:
+def _read_sweep(doc: SweepDoc, data: Any, path: Path) -> Sweep:
     if data is None:
         raise doc.error("empty sweep file: expected a mapping with at least 'problem'", ())
     top = doc.mapping(data, (), TOP_KEYS)
     name = doc.safe_name(top["name"], ("name",)) if "name" in top else path.stem
-    if not _SAFE_NAME.match(name):
+    if not SAFE_NAME.match(name):
         raise doc.error(f"sweep name {name!r} (from the file name) is not filesystem-safe", ())
     description = doc.string(top["description"], ("description",)) if "description" in top else None
     search = _search(doc, top.get("search", {}), ("search",)) if "search" in top else {}
@@ -109,7 +111,7 @@ def _read_sweep(doc: _Doc, data: Any, path: Path) -> Sweep:
                 written, opened = default_problem
             else:
                 raise doc.error(
-                    f"missing key 'problem' in {_label(where)} (and no sweep-level 'problem')",
+                    f"missing key 'problem' in {path_label(where)} (and no sweep-level 'problem')",
                     where,
                 )
             made = _variant_spec(
@@ -131,7 +133,7 @@ def _read_sweep(doc: _Doc, data: Any, path: Path) -> Sweep:
             raise doc.error("missing key 'problem' (the base problem file)", ())
         written, opened = default_problem
         problem = problems[opened]
-        if not _SAFE_NAME.match(problem.name):
+        if not SAFE_NAME.match(problem.name):
             raise doc.error(f"problem name {problem.name!r} is not filesystem-safe", ("problem",))
         specs.append(
             VariantSpec(
@@ -165,7 +167,7 @@ def _read_sweep(doc: _Doc, data: Any, path: Path) -> Sweep:
 
 
 def _variant_spec(
-    doc: _Doc,
+    doc: SweepDoc,
     spec: dict[str, Any],
     where: YamlPath,
     written: str,
@@ -227,7 +229,7 @@ def _variant_spec(
 
 
 def _subset_names(
-    doc: _Doc,
+    doc: SweepDoc,
     value: Any,
     path: YamlPath,
     known: Sequence[str],
@@ -236,19 +238,19 @@ def _subset_names(
     empty: str,
 ) -> tuple[str, ...]:
     if isinstance(value, list) and not value:
-        raise doc.error(f"{_name(path)}: an empty list {empty}", path)
+        raise doc.error(f"{value_name(path)}: an empty list {empty}", path)
     names = doc.names(value, path, f"{kind} names")
     for i, n in enumerate(names):
         if n not in known:
             raise doc.error(
-                f"unknown {kind} {n!r} in {_label(path)} "
+                f"unknown {kind} {n!r} in {path_label(path)} "
                 f"({kind}s of {Path(problem.file).name}: {', '.join(known)})",
                 (*path, i),
             )
     return names
 
 
-def _reference(doc: _Doc, spec: Mapping[str, Any], where: YamlPath, folder: Path) -> str | None:
+def _reference(doc: SweepDoc, spec: Mapping[str, Any], where: YamlPath, folder: Path) -> str | None:
     """`reference: exact` (the front enumerated before the search, kanoa/exhaustive.py),
     `best-known` (every front recorded for the same problem, runner/best_known.py),
     `exact-or-best-known` (exact where the enumeration is within its limit, else best-known:
@@ -270,7 +272,7 @@ def _reference(doc: _Doc, spec: Mapping[str, Any], where: YamlPath, folder: Path
 
 
 def _events(
-    doc: _Doc, value: Any, path: YamlPath, folder: Path
+    doc: SweepDoc, value: Any, path: YamlPath, folder: Path
 ) -> tuple[dict[str, Any], tuple[YamlPath, ...]]:
     """`events:` (spec §10), what happens to the plan of front point `point` (0, the first,
     unless given) once the front is found: a list of events, an events file (relative to the
@@ -303,7 +305,7 @@ def _events(
     return {"point": point, "events": [e.to_json() for e in events]}, paths
 
 
-def _one_problem(doc: _Doc, spec: VariantSpec, where: YamlPath) -> VariantSpec:
+def _one_problem(doc: SweepDoc, spec: VariantSpec, where: YamlPath) -> VariantSpec:
     """A reference front file fits one problem: not a variant that axes expand."""
     if spec.reference not in (None, *REFERENCE_KINDS) and spec.axes.axes:
         raise doc.error(
@@ -314,7 +316,7 @@ def _one_problem(doc: _Doc, spec: VariantSpec, where: YamlPath) -> VariantSpec:
     return spec
 
 
-def _search(doc: _Doc, value: Any, path: YamlPath) -> dict[str, Any]:
+def _search(doc: SweepDoc, value: Any, path: YamlPath) -> dict[str, Any]:
     spec = doc.mapping(value, path, SEARCH_KEYS)
     out: dict[str, Any] = {}
     for key, v in spec.items():
@@ -340,7 +342,7 @@ def _search(doc: _Doc, value: Any, path: YamlPath) -> dict[str, Any]:
     return out
 
 
-def _limits(doc: _Doc, value: Any, path: YamlPath) -> dict[str, Any]:
+def _limits(doc: SweepDoc, value: Any, path: YamlPath) -> dict[str, Any]:
     spec = doc.mapping(value, path, LIMIT_KEYS)
     out: dict[str, Any] = {}
     if "time" in spec:
@@ -352,17 +354,17 @@ def _limits(doc: _Doc, value: Any, path: YamlPath) -> dict[str, Any]:
         if floor is not None and memory <= floor:
             # RLIMIT_AS caps the address space, and the variant's process starts with this much
             raise doc.error(
-                f"{_label(here)} {memory} MiB is not above the {floor} MiB of address space a "
+                f"{path_label(here)} {memory} MiB is not above the {floor} MiB of address space a "
                 "variant's process starts with; give more (or leave the limit out)",
                 here,
             )
     return out
 
 
-def _seeds(doc: _Doc, spec: Mapping[str, Any], where: YamlPath) -> tuple[int, ...]:
+def _seeds(doc: SweepDoc, spec: Mapping[str, Any], where: YamlPath) -> tuple[int, ...]:
     if "seeds" in spec and "repeats" in spec:
         raise doc.error(
-            f"give either 'seeds' or 'repeats' {'in ' if where else 'at '}{_label(where)}, "
+            f"give either 'seeds' or 'repeats' {'in ' if where else 'at '}{path_label(where)}, "
             "not both",
             (*where, "repeats"),
             key=True,
@@ -375,14 +377,14 @@ def _seeds(doc: _Doc, spec: Mapping[str, Any], where: YamlPath) -> tuple[int, ..
         repeats = doc.integer(spec["repeats"], (*where, "repeats"), 1)
         if repeats > MAX_REPEATS:
             raise doc.error(
-                f"{_name((*where, 'repeats'))} must be at most {MAX_REPEATS}, not {repeats}",
+                f"{value_name((*where, 'repeats'))} must be at most {MAX_REPEATS}, not {repeats}",
                 (*where, "repeats"),
             )
         return tuple(range(1, repeats + 1))
     return ()
 
 
-def _constraints(doc: _Doc, value: Any, path: YamlPath, problem: Problem) -> dict[str, Any]:
+def _constraints(doc: SweepDoc, value: Any, path: YamlPath, problem: Problem) -> dict[str, Any]:
     spec = doc.mapping(value, path, CONSTRAINT_KEYS)
     out: dict[str, Any] = {}
     for key, v in spec.items():
@@ -409,7 +411,7 @@ def _constraints(doc: _Doc, value: Any, path: YamlPath, problem: Problem) -> dic
     return out
 
 
-def _axes(doc: _Doc, value: Any, path: YamlPath) -> Axes:
+def _axes(doc: SweepDoc, value: Any, path: YamlPath) -> Axes:
     spec = doc.mapping(value, path, AXIS_KEYS)
     axes: list[Axis] = []
     for kind in spec:
@@ -453,7 +455,7 @@ def _axes(doc: _Doc, value: Any, path: YamlPath) -> Axes:
     return Axes(tuple(axes), tuple(groups))
 
 
-def _axis(doc: _Doc, kind: str, value: Any, path: YamlPath) -> Axis:
+def _axis(doc: SweepDoc, kind: str, value: Any, path: YamlPath) -> Axis:
     options: dict[str, Any] = {}
     if kind == "tasks":
         spec = doc.mapping(value, path, ("replicate", "at", "mission"), required=("replicate",))
