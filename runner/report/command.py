@@ -24,7 +24,7 @@ from runner.report.compare import (
     spread,
     summary,
 )
-from runner.report.figures import _labels
+from runner.report.figures import row_labels
 from runner.report.table import DEFAULT_OUT, REPORT_OUTPUT, Efficiency, efficiency
 from runner.report.write import OPTIONAL_COLUMNS, SHOWN_COLUMNS, write_report
 from runner.sweep_folder import REPORT
@@ -82,7 +82,7 @@ def efficiency_table(eff: Efficiency) -> Table:
         else:
             left = column == "status"
             t.add_column(heading, justify="left" if left else "right", no_wrap=True)
-    labels = _labels(eff.table)
+    labels = row_labels(eff.table)
     for label, (_, row) in zip(labels, eff.table.iterrows(), strict=True):
         cells = [Text(label)]
         cells.append(Text(row["status"], style=_STATUS_STYLES.get(row["status"], "")))

@@ -24,12 +24,12 @@ from runner.report.compare import (
     axis_values,
     variant_family,
 )
-from runner.report.table import FRONT_CAP, _variant_from_name
+from runner.report.table import FRONT_CAP, variant_from_name
 
 # ---- figures
 
 
-def _labels(table: pd.DataFrame) -> list[str]:
+def row_labels(table: pd.DataFrame) -> list[str]:
     """A distinct label per row: the variant, with its sweep when several sweeps are mixed,
     and its configuration when several run the same variant."""
     names = table["variant"].astype(str)
@@ -76,7 +76,7 @@ def time_per_feasible_figure(table: pd.DataFrame) -> bytes:
         ax.set_yscale("log")  # variants that differ by orders of magnitude
     for k in np.flatnonzero(values.isna().to_numpy()):
         ax.text(k, 0, " no feasible", rotation=90, ha="center", va="bottom", fontsize=8)
-    ax.set_xticks(x, _labels(table), rotation=45, ha="right", fontsize=8)
+    ax.set_xticks(x, row_labels(table), rotation=45, ha="right", fontsize=8)
     present = [s for s in _STATUS_COLOURS if s in set(table["status"])]
     if present != ["ok"] and n:
         handles = [Patch(color=_STATUS_COLOURS[s], label=s) for s in present]
@@ -186,7 +186,7 @@ def quality_figure(runs: Sequence[Run], cap: int = FRONT_CAP) -> bytes:
         ]
         if points:
             head = run["/run"][-1] if run["/run"] else {}
-            name = str(head.get("variant") or _variant_from_name(run.path))
+            name = str(head.get("variant") or variant_from_name(run.path))
             curves.setdefault(variant_family(name), []).append(points)
     fig, ax = plt.subplots(figsize=(11, 5), constrained_layout=True)
     for k, (variant, seeds) in enumerate(sorted(curves.items())[:cap]):

@@ -118,7 +118,8 @@ def _no_plan(status: str, feasible: int) -> str:
     return "no plan" if status == "ok" and feasible == 0 else status
 
 
-def _variant_from_name(path: Path) -> str:
+def variant_from_name(path: Path) -> str:
+    """The variant a recording is of, read from its file name (its suffixes dropped)."""
     name = path.name
     for suffix in _SUFFIXES:
         name = name.removesuffix(suffix)
@@ -158,7 +159,7 @@ def efficiency_row(run: Run) -> dict[str, Any]:
     lookups = last_generation["cache_lookups"] if last_generation else 0
     return {
         "sweep": head.get("sweep"),
-        "variant": head.get("variant") or _variant_from_name(run.path),
+        "variant": head.get("variant") or variant_from_name(run.path),
         "seed": head.get("seed"),
         "status": _no_plan(
             status_label(run.status, [m["message"] for m in run["/error"]]), n_feasible

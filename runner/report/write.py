@@ -14,9 +14,9 @@ from runner.report.compare import (
     summary,
 )
 from runner.report.figures import (
-    _labels,
     pareto_figure,
     quality_figure,
+    row_labels,
     scaling_figure,
     time_per_feasible_figure,
 )
@@ -145,7 +145,7 @@ def write_report(eff: Efficiency, out: Path) -> list[Path]:
     ProblemError otherwise); returns their paths. The report is written into a temporary folder
     beside `out` and swapped in whole, so a failure leaves no half-written report."""
     with OutputFolder(Path(out), REPORT_OUTPUT) as tmp:
-        labels = _labels(eff.table)
+        labels = row_labels(eff.table)
         figures = [
             ("Time per feasible solution", time_per_feasible_figure(eff.table)),
             ("Scaling with instances and robots", scaling_figure(eff.table)),
