@@ -393,7 +393,7 @@ def replay(run: Run, *, models_only: bool = False) -> ReplayReport:
     return ReplayReport(tuple(differences), models, logged_count, True, prefix, notes)
 
 
-def _add_row(table: Table, *cells: str) -> None:
+def add_text_row(table: Table, *cells: str) -> None:
     """Cells as plain text: a hash or a message in brackets is not rich markup."""
     table.add_row(*(Text(c) for c in cells))
 
@@ -403,5 +403,5 @@ def differences_table(differences: Sequence[Difference]) -> Table:
     for column in ("what", "where", "logged", "now"):
         table.add_column(column, overflow="fold")
     for d in differences:
-        _add_row(table, d.what, d.where, d.logged, d.now)
+        add_text_row(table, d.what, d.where, d.logged, d.now)
     return table

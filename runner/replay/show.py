@@ -16,7 +16,7 @@ from kanoa.plan import Plan
 from kanoa.replan import failed_attempts, replanned_steps
 from runner.files import replacing
 from runner.record import Run, making_folders
-from runner.replay.compare import ReplayError, _add_row
+from runner.replay.compare import ReplayError, add_text_row
 
 # ---- --list
 
@@ -52,7 +52,7 @@ def event_tables(run: Run) -> Iterator[Table]:
         ("cpu seconds", _seconds(usage.get("cpu_seconds"))),
         ("peak memory MB", _seconds(usage.get("peak_memory_mb"))),
     ):
-        _add_row(summary, field, str(value))
+        add_text_row(summary, field, str(value))
     yield summary
 
     generations = Table(title="Generations", title_justify="left")
@@ -61,7 +61,7 @@ def event_tables(run: Run) -> Iterator[Table]:
     generations.add_column("best: failure, idle, travel", no_wrap=True)
     generations.add_column("seconds", justify="right")
     for g in run["/generation"]:
-        _add_row(
+        add_text_row(
             generations,
             str(g["generation"]),
             str(g["evaluations"]),
@@ -80,7 +80,7 @@ def event_tables(run: Run) -> Iterator[Table]:
     timing.add_column("stage")
     timing.add_column("seconds", justify="right")
     for t in run["/timing"]:
-        _add_row(timing, str(t["stage"]), _seconds(t["seconds"]))
+        add_text_row(timing, str(t["stage"]), _seconds(t["seconds"]))
     yield timing
 
     if run["/error"]:
@@ -88,14 +88,14 @@ def event_tables(run: Run) -> Iterator[Table]:
         for column in ("stage", "kind", "message"):
             errors.add_column(column, overflow="fold")
         for e in run["/error"]:
-            _add_row(errors, str(e["stage"]), str(e["kind"]), str(e["message"]))
+            add_text_row(errors, str(e["stage"]), str(e["kind"]), str(e["message"]))
         yield errors
 
     topics = Table(title="Topics", title_justify="left")
     topics.add_column("topic")
     topics.add_column("messages", justify="right")
     for topic, count in run.counts().items():
-        _add_row(topics, topic, str(count))
+        add_text_row(topics, topic, str(count))
     yield topics
 
 
@@ -109,24 +109,24 @@ def replan_events_table(message: Mapping[str, Any], front: Mapping[str, Any] | N
     table = Table(title="Replanning after events", title_justify="left", show_header=False)
     table.add_column("field")
     table.add_column("value", overflow="fold")
-    _add_row(table, "plan", f"front point {point}: {_objectives_text(plan)}")
+    add_text_row(table, "plan", f"front point {point}: {_objectives_text(plan)}")
     for e in message["events"]:
-        _add_row(table, "event", event_text(e))
+        add_text_row(table, "event", event_text(e))
     if "reason" in message:
-        _add_row(table, "not replanned", str(message["reason"]))
+        add_text_row(table, "not replanned", str(message["reason"]))
         return table
-    _add_row(table, "replanned at", str(message["time"]))
-    _add_row(table, "broken", ", ".join(message["broken"]) or "-")
-    _add_row(table, "done", f"{len(message['done'])} instances")
-    _add_row(table, "planned again", f"{len(message['left'])} instances")
+    add_text_row(table, "replanned at", str(message["time"]))
+    add_text_row(table, "broken", ", ".join(message["broken"]) or "-")
+    add_text_row(table, "done", f"{len(message['done'])} instances")
+    add_text_row(table, "planned again", f"{len(message['left'])} instances")
     for c in message.get("relaxation", ()):
-        _add_row(table, "relaxed", relaxed_text(c))
+        add_text_row(table, "relaxed", relaxed_text(c))
     plans = message["plans"]
     if not plans:
-        _add_row(table, "replanned", "no plan for the rest of the mission")
+        add_text_row(table, "replanned", "no plan for the rest of the mission")
     for k, p in enumerate(plans):
-        _add_row(table, f"replanned {k}", _objectives_text(p["objectives"]))
-    _add_row(table, "seconds", _seconds(message.get("seconds")))
+        add_text_row(table, f"replanned {k}", _objectives_text(p["objectives"]))
+    add_text_row(table, "seconds", _seconds(message.get("seconds")))
     return table
 
 
@@ -327,7 +327,7 @@ def plan_table(plan: Plan) -> Table:
         table.add_column(column, justify="right")
     for robot, steps in plan.robots:
         for s in steps:
-            _add_row(
+            add_text_row(
                 table,
                 robot,
                 s.instance,
