@@ -61,12 +61,16 @@ def _max(terms: list[str]) -> str:
     return terms[0] if len(terms) == 1 else f"max({', '.join(terms)})"
 
 
-def _and(terms: Iterable[str]) -> str:
+def conjunction(terms: Iterable[str]) -> str:
+    """The terms joined by PRISM's `&`, each once and in order, empty ones and `true` left
+    out (none left: true)."""
     terms = list(dict.fromkeys(t for t in terms if t and t != "true"))
     return " & ".join(terms) if terms else "true"
 
 
-class _Builder:
+class ModelBuilder:
+    """The PRISM model of one job in one of VARIANTS (kanoa/mdp_recovery.py extends it)."""
+
     def __init__(self, job: Job, variant: str) -> None:
         self.job = job
         self.variant = variant
@@ -148,7 +152,7 @@ class _Builder:
 
     def enabled(self, inst: str) -> str:
         """Compact encoding: the step of `inst` can fire now."""
-        return _and(
+        return conjunction(
             [*self.at_step(inst), *self.preds_done(inst), *self.fits(inst, self.start(inst))]
         )
 
@@ -306,7 +310,7 @@ class _Builder:
             upd = f"({self.clock(r)}'={self.clock(r)}+1)"
             if job.max_idle is not None:
                 upd += f" & ({self.idle_var(r)}'={self.idle_var(r)}+1)"
-            out.append(f"  [{rid}_wait] {_and(idle_guard)} -> {upd};")
+            out.append(f"  [{rid}_wait] {conjunction(idle_guard)} -> {upd};")
         out += ["endmodule", ""]
         return out
 
@@ -351,10 +355,10 @@ class _Builder:
         update = " & ".join(upd)
         label = self.action(r, s)
         if self.compact:
-            return f"  [{label}] {_and(guard)} -> {update};"
+            return f"  [{label}] {conjunction(guard)} -> {update};"
         p = self.const(r, s, "p")
         return (
-            f"  [{label}] {_and(guard)} -> {p}: {update} + (1-{p}): {update} & "
+            f"  [{label}] {conjunction(guard)} -> {p}: {update} + (1-{p}): {update} & "
             f"({self.rid[r]}_fail'=true);"
         )
 
@@ -386,7 +390,7 @@ class _Builder:
 
     def labels_and_rewards(self) -> list[str]:
         job = self.job
-        done = _and(f"{self.order(r.robot)}={len(r.steps)}" for r in job.robots)
+        done = conjunction(f"{self.order(r.robot)}={len(r.steps)}" for r in job.robots)
         failed = (
             "failed"
             if self.compact
@@ -424,4 +428,4 @@ def build_kanoa_mdp(job: Job, variant: str) -> PrismModel:
     """The cluster MDP in one of the encodings above."""
     if variant not in VARIANTS:
         raise ValueError(f"unknown model variant {variant!r}; choose one of {VARIANTS}")
-    return _Builder(job, variant).build()
+    return ModelBuilder(job, variant).build()

@@ -35,7 +35,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from kanoa.mdp_kanoa import _and, _Builder
+from kanoa.mdp_kanoa import ModelBuilder, conjunction
 from kanoa.prism_names import PrismModel
 from kanoa.semantics import Job, Step
 
@@ -136,7 +136,7 @@ def build_recovery_mdp(job: Job) -> PrismModel:
     return _RecoveryBuilder(job).build()
 
 
-class _RecoveryBuilder(_Builder):
+class _RecoveryBuilder(ModelBuilder):
     def __init__(self, job: Job) -> None:
         super().__init__(job, "compact")
         self.variant = "recovery"
@@ -163,11 +163,11 @@ class _RecoveryBuilder(_Builder):
 
     def first_fits(self, inst: str) -> str:
         """The failure-free guard: every robot ends its first attempt in time, within max idle."""
-        return _and(self.fits(inst, self.start_name(inst)))
+        return conjunction(self.fits(inst, self.start_name(inst)))
 
     def enabled(self, inst: str) -> str:
-        ready = _and([*self.preds_done(inst), f"(status>0 | {self.first_fits(inst)})"])
-        return _and([*self.at_step(inst), f"(({self.dead(inst)}) | ({ready}))"])
+        ready = conjunction([*self.preds_done(inst), f"(status>0 | {self.first_fits(inst)})"])
+        return conjunction([*self.at_step(inst), f"(({self.dead(inst)}) | ({ready}))"])
 
     def build(self) -> PrismModel:
         job = self.job
@@ -240,7 +240,7 @@ class _RecoveryBuilder(_Builder):
             skip.append(f"({self.end(inst)}'=0)")
         lines = [
             f"  // {inst} ({s.type} at {s.location})",
-            f"  [{self.iid[inst]}_skip] {_and([*at, f'({self.dead(inst)})', *self.turn(r)])}"
+            f"  [{self.iid[inst]}_skip] {conjunction([*at, f'({self.dead(inst)})', *self.turn(r)])}"
             f" -> {' & '.join(skip)};",
         ]
         label = self.action(r, s)
@@ -283,7 +283,7 @@ class _RecoveryBuilder(_Builder):
                             f"({self.idle_var(q)}'=status=0 ? {self.idle_var(q)} + {wait} : 0)"
                         )
                 updates.append(f"{b.probability!r}: {' & '.join(upd)}")
-            lines.append(f"  [{label}] {_and(guard)} -> {' + '.join(updates)};")
+            lines.append(f"  [{label}] {conjunction(guard)} -> {' + '.join(updates)};")
         return lines
 
     def forget_ends(self, inst: str) -> list[str]:
@@ -292,7 +292,7 @@ class _RecoveryBuilder(_Builder):
         out = []
         for p in sorted(self.job.predecessors[inst]):
             others = [s for s in self.successors[p] if s != inst]
-            started = _and(
+            started = conjunction(
                 f"{self.order(self.lead(s))}>{self.job.step_of[self.lead(s), s][0]}" for s in others
             )
             end = self.end(p)
@@ -316,7 +316,7 @@ class _RecoveryBuilder(_Builder):
 
     def labels_and_rewards(self) -> list[str]:
         job = self.job
-        done = _and(f"{self.order(r.robot)}={len(r.steps)}" for r in job.robots)
+        done = conjunction(f"{self.order(r.robot)}={len(r.steps)}" for r in job.robots)
         out = [
             f"formula done = {done};",
             'label "done" = done;',
@@ -337,7 +337,7 @@ class _RecoveryBuilder(_Builder):
                 if not case.started:
                     continue
                 extra = sum(b.probability * sum(b.idle) for b in case.branches)
-                guard = _and([*self.at_step(inst), *self.case_guard(inst, case)])
+                guard = conjunction([*self.at_step(inst), *self.case_guard(inst, case)])
                 out.append(f"  [{label}] {guard} : {waits} + {extra!r};")
         out += ["endrewards", "", 'rewards "busy" // time spent in attempts, expected']
         for label, s in self.actions():
@@ -346,7 +346,7 @@ class _RecoveryBuilder(_Builder):
             for case in self.step_cases(inst):
                 busy = sum(b.probability * b.attempts for b in case.branches) * durations
                 if case.started:
-                    guard = _and([*self.at_step(inst), *self.case_guard(inst, case)])
+                    guard = conjunction([*self.at_step(inst), *self.case_guard(inst, case)])
                     out.append(f"  [{label}] {guard} : {busy!r};")
         out += ["endrewards", "", 'rewards "travel"']
         for label, s in self.actions():
