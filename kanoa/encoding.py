@@ -30,7 +30,7 @@ from kanoa.problem import Problem
 from kanoa.semantics import Job, Semantics
 from kanoa.world import Distances
 
-_TOP = 1.0 - 1e-9  # genes live in [0, 1)
+GENE_MAX = 1.0 - 1e-9  # the largest gene: genes live in [0, 1)
 
 
 # ---- encodings
@@ -131,7 +131,7 @@ class PlanSearch(PymooProblem):
             n_obj=3,
             n_ieq_constr=1,
             xl=0.0,
-            xu=(len(encoding.pairs) - 1) if pool else _TOP,  # type: ignore[union-attr]
+            xu=(len(encoding.pairs) - 1) if pool else GENE_MAX,  # type: ignore[union-attr]
             vtype=int if pool else float,
         )
 

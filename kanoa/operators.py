@@ -16,7 +16,7 @@ from pymoo.core.repair import Repair
 from pymoo.core.sampling import Sampling
 
 from kanoa.allocate import Allocation, Rules
-from kanoa.encoding import _TOP, DirectEncoding
+from kanoa.encoding import GENE_MAX, DirectEncoding
 from kanoa.instances import Mission
 from kanoa.problem import Problem
 from kanoa.world import Distances
@@ -24,7 +24,7 @@ from kanoa.world import Distances
 # ---- operators of the direct encoding
 
 
-class _Seeded(Sampling):
+class SeededSampling(Sampling):
     """Random genes, with the greedy constructions in the first rows."""
 
     def __init__(self, seeds: list[np.ndarray]) -> None:
@@ -34,7 +34,7 @@ class _Seeded(Sampling):
     def _do(
         self, problem: Any, n_samples: int, *args: Any, random_state: Any = None, **kwargs: Any
     ) -> np.ndarray:
-        X = random_state.random((n_samples, problem.n_var)) * _TOP
+        X = random_state.random((n_samples, problem.n_var)) * GENE_MAX
         for k, s in enumerate(self.seeds[:n_samples]):
             X[k] = s
         return X
@@ -82,7 +82,7 @@ class InstanceMutation(Mutation):
 
     def _pair(self, row: np.ndarray, random_state: Any) -> tuple[int, int]:
         """Two instances of one robot (swapping their priorities changes its order)."""
-        allocation, _ = self.encoding.decode(np.clip(row, 0.0, _TOP))
+        allocation, _ = self.encoding.decode(np.clip(row, 0.0, GENE_MAX))
         lists = [t for t in allocation.tasks.values() if len(t) > 1]
         if not lists:
             a, b = random_state.integers(0, self.n, 2)
@@ -110,7 +110,7 @@ class InstanceMutation(Mutation):
             kind = random_state.integers(0, 4 if self.groups else 3)
             if kind == 0:  # new robots for one instance
                 k = random_state.integers(0, n)
-                row[k] = random_state.random() * _TOP
+                row[k] = random_state.random() * GENE_MAX
             elif kind == 1:  # two instances of one robot change places in its order
                 a, b = self._pair(row, random_state)
                 row[n + a], row[n + b] = row[n + b], row[n + a]
@@ -132,7 +132,7 @@ class AllocationRepair(Repair):
         self.encoding = encoding
 
     def _do(self, problem: Any, X: np.ndarray, **kwargs: Any) -> np.ndarray:
-        X = np.clip(X, 0.0, _TOP)
+        X = np.clip(X, 0.0, GENE_MAX)
         enc = self.encoding
         if not enc.rules.global_rules:
             return X
@@ -261,7 +261,7 @@ def _chain(
     return None
 
 
-class _SamePlan(DuplicateElimination):
+class SamePlanElimination(DuplicateElimination):
     """Two gene vectors are duplicates when they decode to the same plan. The same choice as
     pymoo's element-wise elimination (of equal ones in a population the last stays; one
     equal to any of `other` goes), by the plans' hashes rather than by comparing every pair:

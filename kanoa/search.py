@@ -62,8 +62,8 @@ from kanoa.operators import (
     AllocationRepair,
     InstanceCrossover,
     InstanceMutation,
-    _SamePlan,
-    _Seeded,
+    SamePlanElimination,
+    SeededSampling,
     greedy_seeds,
 )
 from kanoa.orders import Orders, random_orders
@@ -200,7 +200,7 @@ def search(
         encoding = direct
         algorithm = NSGA2(
             pop_size=settings.population,
-            sampling=_Seeded(
+            sampling=SeededSampling(
                 [
                     *greedy_seeds(problem, mission, distances, direct),
                     *(
@@ -215,7 +215,7 @@ def search(
             crossover=InstanceCrossover(direct.n),
             mutation=InstanceMutation(direct),
             repair=AllocationRepair(direct),
-            eliminate_duplicates=_SamePlan(direct),
+            eliminate_duplicates=SamePlanElimination(direct),
         )
     target = PlanSearch(
         problem,
