@@ -99,7 +99,10 @@ class ExactFront:
 
 
 @dataclass
-class _Budget:
+class CandidateBudget:
+    """The candidates an exact front may examine (valid allocations, order sets, robot orders
+    made whole) and the counts so far: TooManyCandidates past the limit."""
+
     limit: int
     allocations: int
     order_sets: int = 0
@@ -161,14 +164,14 @@ def exact_front(
             f"{total:,} valid allocations{split}, more than the limit of "
             f"{max_candidates:,} candidates"
         )
-    budget = _Budget(max_candidates, total)
+    budget = CandidateBudget(max_candidates, total)
     cache = Cache()
     fronts: list[list[Point]] = []
     for sub, sub_rules in zip(subs, part_rules, strict=True):
         if 0 in counts or (fronts and not fronts[-1]):
             break  # a part without a plan: the problem has none
         fronts.append(
-            _Enumeration(
+            PartEnumeration(
                 sub, distances, semantics, cache, limits, builder, budget, sub_rules
             ).front()
         )
@@ -208,7 +211,7 @@ def exact_front(
     )
 
 
-class _Enumeration:
+class PartEnumeration:
     """The front of one part (a problem of its own), by the bounds above."""
 
     def __init__(
@@ -219,7 +222,7 @@ class _Enumeration:
         cache: Cache,
         limits: Limits,
         builder: str,
-        budget: _Budget,
+        budget: CandidateBudget,
         rules: Rules | None = None,
     ) -> None:
         self.problem = problem
@@ -314,7 +317,7 @@ class _Enumeration:
 
     def front(self) -> list[Point]:
         """The part's front: each point carries ((its allocation pairs, its orders pairs),)."""
-        codes, f, t = self._bounds()
+        codes, f, t = self.allocation_bounds()
         if not len(codes):
             return []
         # good plans first, so that the bound bites early: scaled failure plus scaled travel
@@ -348,7 +351,7 @@ class _Enumeration:
             choice[k] = options[k][j]
         return Allocation(tuple(zip(self.rules.instances, choice, strict=True)))
 
-    def _bounds(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def allocation_bounds(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Every valid allocation's code, failure and travel bound (the sum of its robots'
         shortest own orders), computed over the whole product of the choices at once: the
         global rules are per-robot counts, checked on the robots' instance sets."""
@@ -360,7 +363,7 @@ class _Enumeration:
         if product == 0:  # some instance no robot set may take
             return np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0)
         if product > 4 * self.budget.limit:  # the global rules leave a small part of it
-            return self._bounds_one_by_one()
+            return self.allocation_bounds_one_by_one()
         fixed_success = math.prod(
             robot[r].skills[instances[rules.instances[k]].type].success
             for k, o in enumerate(options)
@@ -427,8 +430,9 @@ class _Enumeration:
         chosen = {self.rules.instances[k] for b, k in enumerate(self._choices) if mask >> b & 1}
         return tuple(i for i in self.rules.instances if i in chosen or i in fixed)
 
-    def _bounds_one_by_one(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """As `_bounds`, enumerating only the valid allocations (the global rules prune)."""
+    def allocation_bounds_one_by_one(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """As `allocation_bounds`, enumerating only the valid allocations (the global rules
+        prune)."""
         options = self.rules.options
         index = [{o: j for j, o in enumerate(opts)} for opts in options]
         robot = self.problem.robot

@@ -376,17 +376,18 @@ def ruled_problems(draw: st.DrawFn) -> Problem:
 def test_both_ways_of_bounding_the_allocations_agree(problem) -> None:
     """The product of the choices filtered by the global rules, and the valid allocations one
     by one: the same allocations with the same bounds."""
-    from kanoa.exhaustive import _Budget, _Enumeration
+    from kanoa.exhaustive import CandidateBudget, PartEnumeration
 
     mission = expand_mission(problem)
     table = distances(problem, needed_pairs(problem, mission.sites))
-    e = _Enumeration(problem, table, KANOA, Cache(), Limits(), "explicit", _Budget(10**6, 0))
+    budget = CandidateBudget(10**6, 0)
+    e = PartEnumeration(problem, table, KANOA, Cache(), Limits(), "explicit", budget)
     # one by one is Python per allocation: a drawn problem with millions of them ran for
     # more than ten minutes
     allocations = count_allocations(problem, e.rules)
     event(f"{'over' if allocations > 20_000 else 'at most'} 20,000 allocations")
     assume(allocations <= 20_000)
-    fast, slow = e._bounds(), e._bounds_one_by_one()
+    fast, slow = e.allocation_bounds(), e.allocation_bounds_one_by_one()
 
     def rows(b):
         return sorted((int(c), round(float(f), 12), float(t)) for c, f, t in zip(*b, strict=True))

@@ -13,7 +13,7 @@ from rich.table import Table
 
 from kanoa.copies import disjoint_copies
 from kanoa.evaluate import BUILDERS, Cache, Limits
-from kanoa.exhaustive import _Budget, _Enumeration, exact_front
+from kanoa.exhaustive import CandidateBudget, PartEnumeration, exact_front
 from kanoa.instances import expand_mission
 from kanoa.language import parse_file
 from kanoa.parts import sub_problem
@@ -200,15 +200,16 @@ def exact_fronts(hospital: Problem, targets: Targets) -> Table:
     m = expand_mission(v5)
     d = distances(v5, needed_pairs(v5, m.sites))
     times = {}
-    for way in ("_bounds", "_bounds_one_by_one"):
-        e = _Enumeration(v5, d, KANOA, Cache(), Limits(), "explicit", _Budget(10**7, 0))
-        e._bounds()  # the robots' route programmes, shared by both ways
+    for way in ("allocation_bounds", "allocation_bounds_one_by_one"):
+        budget = CandidateBudget(10**7, 0)
+        e = PartEnumeration(v5, d, KANOA, Cache(), Limits(), "explicit", budget)
+        e.allocation_bounds()  # the robots' route programmes, shared by both ways
         start = time.perf_counter()
         getattr(e, way)()
         times[way] = time.perf_counter() - start
+    product, one_by_one = times["allocation_bounds"], times["allocation_bounds_one_by_one"]
     t.caption = (
-        f"v5's allocation bounds: {times['_bounds']:.2f} s over the product with numpy, "
-        f"{times['_bounds_one_by_one']:.2f} s one by one "
-        f"({times['_bounds_one_by_one'] / times['_bounds']:.1f}x)"
+        f"v5's allocation bounds: {product:.2f} s over the product with numpy, "
+        f"{one_by_one:.2f} s one by one ({one_by_one / product:.1f}x)"
     )
     return t
