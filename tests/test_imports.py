@@ -1,5 +1,6 @@
 """The layering of the packages, read from the source: every `import` of every module of
-kanoa/ and runner/, at the top or inside a function (a lazy import is still a dependency)."""
+kanoa/ and runner/, at the top or inside a function (a lazy import is still a dependency),
+and the names each takes from another: never an underscore one."""
 
 from __future__ import annotations
 
@@ -19,22 +20,36 @@ def module_name(path: Path) -> str:
     return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
 
 
+def project_paths() -> dict[str, Path]:
+    return {module_name(p): p for pkg in PACKAGES for p in sorted((ROOT / pkg).rglob("*.py"))}
+
+
+def package_of(name: str, path: Path) -> str:
+    return name if path.name == "__init__.py" else name.rpartition(".")[0]
+
+
+def imported_from(node: ast.ImportFrom, package: str) -> str:
+    """The module a `from ... import` reads, relative ones made absolute."""
+    base = node.module or ""
+    if node.level:  # relative: from the module's own package upwards
+        up = package.split(".")[: len(package.split(".")) - node.level + 1]
+        base = ".".join([*up, base] if base else up)
+    return base
+
+
 def project_imports() -> dict[str, set[str]]:
     """Module -> the project's modules it imports (a `from a import b` of a module a.b counts
     as a.b, else as a)."""
-    paths = {module_name(p): p for pkg in PACKAGES for p in sorted((ROOT / pkg).rglob("*.py"))}
+    paths = project_paths()
     graph: dict[str, set[str]] = {}
     for name, path in paths.items():
-        package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+        package = package_of(name, path)
         found: set[str] = set()
         for node in ast.walk(ast.parse(path.read_text(), str(path))):
             if isinstance(node, ast.Import):
                 found.update(a.name for a in node.names)
             elif isinstance(node, ast.ImportFrom):
-                base = node.module or ""
-                if node.level:  # relative: from the module's own package upwards
-                    up = package.split(".")[: len(package.split(".")) - node.level + 1]
-                    base = ".".join([*up, base] if base else up)
+                base = imported_from(node, package)
                 found.add(base)
                 found.update(f"{base}.{a.name}" for a in node.names)
         graph[name] = {m for m in found if m in paths and m != name}
@@ -103,6 +118,77 @@ def test_kanoa_never_imports_runner() -> None:
     assert {m: d for m, d in wrong.items() if m.startswith("kanoa") and d} == {}
 
 
+def is_private(name: str) -> bool:
+    """An underscore name; dunder names (__version__, __all__) are public by convention."""
+    return name.startswith("_") and not (name.startswith("__") and name.endswith("__"))
+
+
+def module_of(node: ast.expr, modules: dict[str, str]) -> str | None:
+    """The module an expression such as `kanoa.exhaustive` or `ex` names, if any."""
+    if isinstance(node, ast.Name):
+        return modules.get(node.id)
+    if isinstance(node, ast.Attribute) and (outer := module_of(node.value, modules)):
+        return f"{outer}.{node.attr}"
+    return None
+
+
+def private_uses(sources: dict[str, tuple[str, bool]]) -> list[str]:
+    """'module: name (from defining module)' for every underscore name a module takes from
+    another module of `sources` (module -> its text, and whether it is a package's
+    __init__): by `from m import _x` (relative too) or as `m._x` of an imported module. A
+    name that m itself imports is followed to the module that defines it."""
+    trees = {name: ast.parse(text, name) for name, (text, _) in sources.items()}
+    packages = {n: n if init else n.rpartition(".")[0] for n, (_, init) in sources.items()}
+    taken: dict[str, dict[str, str]] = {}  # module -> a name it imports -> from which module
+    for name, tree in trees.items():
+        taken[name] = {
+            a.asname or a.name: imported_from(node, packages[name])
+            for node in ast.walk(tree)
+            if isinstance(node, ast.ImportFrom)
+            for a in node.names
+        }
+
+    def definer(module: str, attr: str) -> str:
+        seen = {module}
+        while (source := taken.get(module, {}).get(attr)) in sources and source not in seen:
+            module = source
+            seen.add(module)
+        return module
+
+    found: set[str] = set()
+    for name, tree in trees.items():
+        modules: dict[str, str] = {}  # a local name -> the project module it stands for
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Import):
+                for a in node.names:
+                    top = a.name.partition(".")[0]  # `import a.b` binds a; `as x` binds a.b
+                    modules[a.asname or top] = a.name if a.asname else top
+            elif isinstance(node, ast.ImportFrom):
+                base = imported_from(node, packages[name])
+                for a in node.names:
+                    if f"{base}.{a.name}" in sources:
+                        modules[a.asname or a.name] = f"{base}.{a.name}"
+                    elif is_private(a.name) and base in sources and base != name:
+                        found.add(f"{name}: {a.name} (from {definer(base, a.name)})")
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Attribute) and is_private(node.attr):
+                owner = module_of(node.value, modules)
+                if owner in sources and owner != name:
+                    found.add(f"{name}: {node.attr} (from {definer(owner, node.attr)})")
+    return sorted(found)
+
+
+def project_sources() -> dict[str, tuple[str, bool]]:
+    return {n: (p.read_text(), p.name == "__init__.py") for n, p in project_paths().items()}
+
+
+def test_no_private_name_is_used_outside_its_module() -> None:
+    """An underscore name is its module's own: another module that needs it needs a public
+    name (tests may still reach in)."""
+    uses = private_uses(project_sources())
+    assert not uses, "underscore names used outside their module:\n" + "\n".join(uses)
+
+
 def is_command(name: str) -> bool:
     return name == COMMANDS or name.startswith(COMMANDS + ".")
 
@@ -121,3 +207,24 @@ def test_the_checks_catch_what_they_look_for() -> None:
     assert cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
     assert cycles({"a": {"b"}, "b": set()}) == []
     assert reachable({"a": {"b"}, "b": {"c"}, "c": set()}, "a") == {"b", "c"}
+
+
+def test_the_private_name_check_catches_what_it_looks_for() -> None:
+    """Each way of taking a private name, on made-up modules; dunders and a module's own
+    names pass."""
+    sources = {
+        "p": ("from p.a import _shared\n", True),
+        "p.a": ("_shared = 1\n_own = 2\n__version__ = '1'\nprint(_own)\n", False),
+        "p.b": ("from .a import _shared, __version__\n", False),
+        "p.c": ("import p.a\nfrom p import a as m\nx = p.a._own, m._own, m.__version__\n", False),
+        "p.d": ("from p import _shared\n", False),
+        "q": ("import p.a as pa\n\ndef f():\n    from p.a import _own\n    return pa._x\n", False),
+    }
+    assert private_uses(sources) == [
+        "p.b: _shared (from p.a)",
+        "p.c: _own (from p.a)",
+        "p.d: _shared (from p.a)",  # through the package's re-export, to where it is defined
+        "p: _shared (from p.a)",
+        "q: _own (from p.a)",
+        "q: _x (from p.a)",
+    ]
