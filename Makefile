@@ -35,7 +35,7 @@ test-all: test test-slow
 # (the first time, mutmut generates the mutants with a run over one function).
 mutants: $(STAMP)
 ifdef SAMPLE
-	test -d mutants/kanoa || $(BIN)/mutmut run --max-children 2 'kanoa.quality.x_dominates__*'
+	test -d mutants/kanoa || HYPOTHESIS_PROFILE=ci $(BIN)/mutmut run --max-children 2 'kanoa.quality.x_dominates__*'
 	HYPOTHESIS_PROFILE=ci $(BIN)/mutmut run --max-children 2 $$($(BIN)/python tests/mutation_score.py --draw $(SAMPLE))
 	$(BIN)/python tests/mutation_score.py --sample $(SAMPLE)
 else
