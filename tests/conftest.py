@@ -36,7 +36,9 @@ def branch_share(request: pytest.FixtureRequest):
 
 
 PROBLEMS = ROOT / "sweeps" / "problems"
-REFERENCE = ROOT.parent / "shared" / "reference" / "kanoa"
+# mutmut tests its copy of the project in mutants/: ../shared is next to the project itself
+CLONE = ROOT.parent if ROOT.name == "mutants" else ROOT
+REFERENCE = CLONE.parent / "shared" / "reference" / "kanoa"
 
 
 def reference(*parts: str) -> Path:
