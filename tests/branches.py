@@ -114,4 +114,11 @@ def table(lines: list[str]) -> str:
 
 
 if __name__ == "__main__":
-    print(table(Path(sys.argv[1]).read_text().splitlines()))
+    if len(sys.argv) != 2:
+        sys.exit("usage: python tests/branches.py FILE (the BRANCH_SHARES file of a test run)")
+    try:
+        print(table(Path(sys.argv[1]).read_text().splitlines()))
+    except OSError as e:
+        sys.exit(f"{sys.argv[1]}: {e.strerror}")
+    except (ValueError, KeyError, TypeError) as e:  # not the JSON lines record() writes
+        sys.exit(f"{sys.argv[1]}: not a BRANCH_SHARES file ({type(e).__name__}: {e})")

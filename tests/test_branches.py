@@ -86,3 +86,17 @@ def test_shares_are_recorded_and_tabled(tally, monkeypatch, tmp_path) -> None:
     assert "  25%" in text and "  75%" in text
     assert text.endswith("2 properties, 25-75% of their examples reach their branch")
     assert branches.table([]) == "no property said which branch it reached"
+
+
+def test_the_table_of_a_missing_or_foreign_file_is_a_one_line_error(tmp_path) -> None:
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = Path(branches.__file__)
+    foreign = tmp_path / "other.jsonl"
+    foreign.write_text('{"x": 1}\n')
+    for path, says in ((tmp_path / "none.jsonl", "No such file"), (foreign, "not a BRANCH_SHARES")):
+        done = subprocess.run([sys.executable, script, path], capture_output=True, text=True)
+        assert done.returncode == 1 and done.stdout == ""
+        assert done.stderr.count("\n") == 1 and says in done.stderr and str(path) in done.stderr
