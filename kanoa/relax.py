@@ -34,8 +34,9 @@ from kanoa.exhaustive import TooManyCandidates, exact_front
 from kanoa.instances import expand_mission
 from kanoa.parts import sub_problem
 from kanoa.problem import MissionTask, Problem, ProblemError
-from kanoa.search import Settings, search
+from kanoa.search import search
 from kanoa.semantics import Semantics
+from kanoa.settings import Settings
 from kanoa.world import Distances
 
 # A plan finder: the objective vectors (failure, idle, travel) of a front of the problem,

@@ -321,7 +321,7 @@ def replan(
     relax: str | None = None,
 ) -> Replanned:
     """Plan the rest of the mission after `events` with the search of `settings` (a
-    kanoa.search.Settings, or a function of the rest's problem and mission giving one, to
+    kanoa.settings.Settings, or a function of the rest's problem and mission giving one, to
     size the search to the rest); no plans when the rest has none (and `relax` did not
     apply). ReplanError for events that do not fit the plan, kanoa.relax.CannotRelax when
     nothing helps."""

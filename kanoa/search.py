@@ -27,7 +27,7 @@ from __future__ import annotations
 import random
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -46,9 +46,6 @@ from kanoa.combine import Point, combine
 from kanoa.combine import non_dominated as non_dominated_points
 from kanoa.constraint_model import ConstraintModel, NotModelled
 from kanoa.encoding import DirectEncoding, PlanSearch, PoolEncoding
-from kanoa.evaluate import (
-    Limits,
-)
 from kanoa.front import (
     Candidate,
     evaluated_reference,
@@ -72,41 +69,10 @@ from kanoa.parts import independent_parts
 from kanoa.problem import Problem
 from kanoa.reassign import PlanImprover
 from kanoa.semantics import Semantics
+from kanoa.settings import STRATEGIES, Settings
 from kanoa.world import Distances
 
-STRATEGIES = ("direct", "pool", "exact")
-
-
 POLISH_BUDGET = 400  # neighbours a polish (Pareto local search) scores, per instance
-
-
-@dataclass(frozen=True)
-class Settings:
-    strategy: str = "direct"
-    population: int = 32
-    generations: int = 100
-    seed: int = 1
-    time_limit: float | None = None  # seconds of search, then stop with the best found
-    allocations: int = 30  # pool: allocations drawn
-    orders: int = 10  # pool: orders per allocation
-    limits: Limits = field(default_factory=Limits)
-    # Processes checking cluster models in parallel (1: in this process). With explicit models
-    # (under a millisecond each) most of a search is Python outside the checks: eight hospital
-    # copies took 11.4 s with 2 processes against 7.5-8.1 s with 1, so 1 is the default.
-    jobs: int = 1
-    stall: int = 8  # stop after this many generations without progress (see _Progress)
-    # direct: local search after each generation (kanoa/improve.py, kanoa/reassign.py)
-    local_search: bool = True
-    # direct: most polishes of the front (polish_front) when the search would stop; after
-    # one that moved the front the generations go on (besides the early polish, see _run)
-    polishes: int = 1
-    builder: str = "explicit"  # how cluster models reach Storm (kanoa.evaluate.BUILDERS)
-    # direct: the greedy constructions and the routes seed (kanoa/anchors.py) in the first
-    # population (off: all of it random, to see what the search does on its own)
-    greedy_seeds: bool = True
-    # direct: CP-SAT's deterministic time for the anchor and again for the boxes
-    # (kanoa/anchors.py): None sizes it from the mission (`anchor_seconds`), 0 turns them off
-    anchors: float | None = None
 
 
 @dataclass(frozen=True)
@@ -143,18 +109,6 @@ class SearchResult:
     @property
     def cache_hit_rate(self) -> float:
         return self.cache_hits / self.cache_lookups if self.cache_lookups else 0.0
-
-
-def sized_settings(problem: Problem, mission: Mission) -> tuple[int, int]:
-    """The default population and most generations for a problem: from the size of its
-    largest independent part (kanoa/parts.py; parts are searched side by side, and combined),
-    32 and 100 up to 32 instances, then growing with the part: 48 at 64 instances, 80 at 128,
-    at most 96; generations one per instance from 100 on. The stall rule (_Progress) usually
-    ends a search well before."""
-    rules = allocation_rules(problem, mission)
-    n = max((len(p.instances) for p in independent_parts(problem, mission, rules)), default=0)
-    population = 32 if n <= 32 else min(96, 32 + 4 * ((n - 32) // 8))
-    return population, max(100, n)
 
 
 def search(

@@ -250,7 +250,8 @@ def test_a_searched_fronts_gaps_are_proven_with_its_best_plans_as_hints(hospital
     search's hospital front reaches the least failure and travel (proven optimal), and no
     objective's best lies below its bound."""
     from kanoa.bounds import front_gaps
-    from kanoa.search import Settings, search
+    from kanoa.search import search
+    from kanoa.settings import Settings
 
     p, mission, table = hospital
     result = search(p, mission, table, KANOA, Settings(seed=1))

@@ -11,8 +11,9 @@ import pytest
 from kanoa.copies import disjoint_copies
 from kanoa.instances import expand_mission
 from kanoa.language import parse, parse_file
-from kanoa.search import Settings, search
+from kanoa.search import search
 from kanoa.semantics import KANOA
+from kanoa.settings import Settings
 from kanoa.validate import validate
 from kanoa.world import distances, needed_pairs
 

@@ -78,8 +78,9 @@ def real_messages() -> Messages:
     from kanoa.evaluate import evaluate
     from kanoa.instances import expand_mission
     from kanoa.language import parse_file
-    from kanoa.search import Settings, search
+    from kanoa.search import search
     from kanoa.semantics import semantics_named
+    from kanoa.settings import Settings
     from kanoa.world import distances, needed_pairs
 
     problem = parse_file(HOSPITAL)

@@ -33,8 +33,9 @@ from kanoa.mdp import build_mdp, robot_ids
 from kanoa.mdp_kanoa import build_kanoa_mdp
 from kanoa.problem import Problem, ProblemError, Recovery
 from kanoa.quality import dominates, quality
-from kanoa.search import Settings, search
+from kanoa.search import search
 from kanoa.semantics import KANOA, KANOA_2022, Job, check_supported
+from kanoa.settings import Settings
 from kanoa.world import distances, needed_pairs
 
 ONE = """ProblemSpecification {

@@ -27,8 +27,8 @@ from kanoa.instances import expand_mission
 from kanoa.language import parse
 from kanoa.problem import Problem
 from kanoa.relax import CannotRelax, Change, drop_order, front_finder, relax
-from kanoa.search import Settings
 from kanoa.semantics import KANOA
+from kanoa.settings import Settings
 from kanoa.world import distances, needed_pairs
 
 

@@ -275,7 +275,8 @@ BRANCH = "a replanned plan checked"
 @given(plans_and_events())
 def test_replanned_plans_keep_the_past_and_the_rules(case) -> None:
     from kanoa.replan import merged
-    from kanoa.search import Settings, search
+    from kanoa.search import search
+    from kanoa.settings import Settings
 
     problem, plan, events = case
     if sum(e.kind == "broken" for e in events) > len(

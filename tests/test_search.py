@@ -33,8 +33,9 @@ from kanoa.operators import AllocationRepair, InstanceCrossover, InstanceMutatio
 from kanoa.orders import Orders, canonical_orders, check_orders
 from kanoa.plan import Objectives
 from kanoa.problem import Location
-from kanoa.search import Settings, search
+from kanoa.search import search
 from kanoa.semantics import KANOA, KANOA_2022
+from kanoa.settings import Settings
 from kanoa.world import distances, needed_pairs
 
 FRONT = [(0.418442886, 1.0, 57.0), (0.418442886, 2.0, 56.0)]
@@ -514,7 +515,7 @@ def test_the_stall_rule_waits_while_the_feasible_share_rises() -> None:
 def test_default_settings_grow_with_the_largest_part(hospital_file) -> None:
     from conftest import ROOT
 
-    from kanoa.search import sized_settings
+    from kanoa.settings import sized_settings
 
     hospital = parse_file(hospital_file)
     for p, expected in (

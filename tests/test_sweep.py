@@ -15,7 +15,7 @@ from rich.console import Console
 
 from kanoa.instances import expand_mission
 from kanoa.problem import ProblemError
-from kanoa.search import Settings
+from kanoa.settings import Settings
 from kanoa.validate import validate
 from kanoa.world import distances, needed_pairs
 from runner.sweep import (

@@ -31,8 +31,9 @@ from kanoa.language import parse
 from kanoa.mdp import build_mdp, robot_ids
 from kanoa.plan import steps_from_path
 from kanoa.problem import Problem, ProblemError
-from kanoa.search import Settings, search
+from kanoa.search import search
 from kanoa.semantics import KANOA, KANOA_2022, Job, check_supported, earliest_schedule
+from kanoa.settings import Settings
 from kanoa.world import distances, needed_pairs
 
 PROBLEM = """ProblemSpecification {

@@ -18,8 +18,9 @@ from kanoa.instances import expand_mission
 from kanoa.language import parse_file
 from kanoa.quality import quality, same_point
 from kanoa.route_bound import routes_plan, solve_relaxation
-from kanoa.search import Settings, search
+from kanoa.search import search
 from kanoa.semantics import KANOA
+from kanoa.settings import Settings
 from kanoa.world import distances, needed_pairs
 from runner.bench.targets import PROBLEMS, Targets
 from runner.front_file import read_front

@@ -1,5 +1,5 @@
 """`make bench`, search as missions grow: the direct search at its default settings (sized from
-the mission, kanoa.search.sized_settings) against fronts that are known.
+the mission, kanoa.settings.sized_settings) against fronts that are known.
 
 - hospital copies (kanoa/copies.py): exact front K + 1 points by formula;
 - copies of the lab mission (sweeps/problems/lab.mydsl, a 10-point front): exact front from the
@@ -27,8 +27,9 @@ from kanoa.language import parse_file
 from kanoa.parts import independent_parts, part_problem
 from kanoa.problem import Problem
 from kanoa.quality import Point, quality
-from kanoa.search import Settings, search, sized_settings
+from kanoa.search import search
 from kanoa.semantics import KANOA
+from kanoa.settings import Settings, sized_settings
 from kanoa.world import distances, needed_pairs
 from runner.bench.targets import PROBLEMS, ROOT
 

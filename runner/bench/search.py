@@ -21,8 +21,9 @@ from kanoa.problem import (
     Problem,
 )
 from kanoa.quality import quality
-from kanoa.search import Settings, search
+from kanoa.search import search
 from kanoa.semantics import KANOA
+from kanoa.settings import Settings
 from kanoa.world import distances, needed_pairs
 from runner.bench.targets import PROBLEMS, Targets
 

@@ -15,8 +15,8 @@ from kanoa.plan import Plan
 from kanoa.problem import Problem, ProblemError
 from kanoa.relax import CannotRelax
 from kanoa.replan import ReplanError, check_plan, failed_attempts, replan, replanned_steps
-from kanoa.search import Settings, sized_settings
 from kanoa.semantics import KANOA, check_supported
+from kanoa.settings import Settings, sized_settings
 from kanoa.world import distances, needed_pairs
 from runner.commands.problem_file import read_problem
 from runner.events_file import event_node, read_events

@@ -36,15 +36,9 @@ from kanoa.problem import Problem, ProblemError
 from kanoa.quality import quality
 from kanoa.relax import CannotRelax, Relaxation, front_finder
 from kanoa.relax import relax as relax_problem
-from kanoa.search import (
-    GenerationStats,
-    SearchResult,
-    Settings,
-    exact_search,
-    search,
-    sized_settings,
-)
+from kanoa.search import GenerationStats, SearchResult, exact_search, search
 from kanoa.semantics import Semantics, check_supported, semantics_named
+from kanoa.settings import Settings, sized_settings
 from kanoa.world import Distances, distances, needed_pairs
 from runner.commands.problem_file import read_problem
 from runner.files import OutputFolder, OutputKind

@@ -19,8 +19,8 @@ from kanoa.problem import (
     ProblemError,
 )
 from kanoa.replan import Event
-from kanoa.search import Settings, sized_settings
 from kanoa.semantics import check_supported, semantics_named
+from kanoa.settings import Settings, sized_settings
 from kanoa.transform import (
     Edit,
     PlaceError,

@@ -17,7 +17,7 @@ from kanoa.problem import (
     Pos,
     Problem,
 )
-from kanoa.search import Settings
+from kanoa.settings import Settings
 
 YamlPath = tuple[str | int, ...]
 

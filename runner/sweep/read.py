@@ -17,8 +17,8 @@ from kanoa.problem import (
     Problem,
     ProblemError,
 )
-from kanoa.search import STRATEGIES
 from kanoa.semantics import SEMANTICS
+from kanoa.settings import STRATEGIES
 from runner.events_file import EVENT_KEYS, event_of, read_events
 from runner.front_file import read_front
 from runner.sweep.doc import SweepDoc, path_label, value_name, yaml_positions
