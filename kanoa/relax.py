@@ -20,8 +20,8 @@ constraints that are relaxed most willingly. Each value is the least for which `
 finds a plan: a search over the integer values (doubling, then halving) for time, idle and
 limits; the best success of any plan for the minimum success probability.
 
-`has_plan` is the caller's: exact (the exhaustive strategy) where the enumeration applies, or
-a search, which may miss a plan and then relax more than needed.
+`has_plan` is the caller's (kanoa.search.front_finder): exact (the exhaustive strategy) where
+the enumeration applies, or a search, which may miss a plan and then relax more than needed.
 """
 
 from __future__ import annotations
@@ -29,15 +29,8 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 
-from kanoa.allocate import allocation_rules, allocations
-from kanoa.exhaustive import TooManyCandidates, exact_front
-from kanoa.instances import expand_mission
 from kanoa.parts import sub_problem
-from kanoa.problem import MissionTask, Problem, ProblemError
-from kanoa.search import search
-from kanoa.semantics import Semantics
-from kanoa.settings import Settings
-from kanoa.world import Distances
+from kanoa.problem import MissionTask, Problem
 
 # A plan finder: the objective vectors (failure, idle, travel) of a front of the problem,
 # empty when it finds no feasible plan.
@@ -251,38 +244,3 @@ def _round_down(x: float) -> float:
     """x to 9 decimals, never above it (so that the plan with success x stays feasible)."""
     r = round(x, 9)
     return r if r <= x else r - 1e-9
-
-
-def front_finder(
-    distances: Distances, semantics: Semantics, settings: Settings, max_candidates: int
-) -> FrontOf:
-    """`FrontOf` by the exact front where the enumeration applies (within `max_candidates`,
-    no recovery), else by the search; one answer per problem. `distances` must cover the
-    problem's sites (the original problem's table covers every relaxed one)."""
-    known: dict[Problem, list[tuple[float, float, float]]] = {}
-
-    def front_of(problem: Problem) -> Sequence[tuple[float, float, float]]:
-        if problem not in known:
-            mission = expand_mission(problem)
-            try:  # raises, naming the rule, when the rules leave no allocation
-                allocations(problem, 1, 0, allocation_rules(problem, mission))
-            except ProblemError:
-                known[problem] = []
-                return known[problem]
-            try:
-                exact = exact_front(
-                    problem,
-                    mission,
-                    distances,
-                    semantics,
-                    max_candidates=max_candidates,
-                    builder=settings.builder,
-                )
-                vectors = [p.vector for p in exact.points]
-            except TooManyCandidates:
-                result = search(problem, mission, distances, semantics, settings)
-                vectors = [c.vector for c in result.front if c.vector is not None]
-            known[problem] = vectors
-        return known[problem]
-
-    return front_of

@@ -327,9 +327,8 @@ def replan(
     nothing helps."""
     from kanoa.evaluate import Limits, evaluate
     from kanoa.exhaustive import DEFAULT_MAX_CANDIDATES
-    from kanoa.relax import front_finder
     from kanoa.relax import relax as relax_problem
-    from kanoa.search import search
+    from kanoa.search import front_finder, search
     from kanoa.semantics import KANOA
 
     state = underway(problem, mission, plan, events)

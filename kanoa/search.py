@@ -46,6 +46,7 @@ from kanoa.combine import Point, combine
 from kanoa.combine import non_dominated as non_dominated_points
 from kanoa.constraint_model import ConstraintModel, NotModelled
 from kanoa.encoding import DirectEncoding, PlanSearch, PoolEncoding
+from kanoa.exhaustive import TooManyCandidates, exact_front
 from kanoa.front import (
     Candidate,
     evaluated_reference,
@@ -54,7 +55,7 @@ from kanoa.front import (
     pareto_front,
 )
 from kanoa.improve import order_priorities
-from kanoa.instances import Mission
+from kanoa.instances import Mission, expand_mission
 from kanoa.operators import (
     AllocationRepair,
     InstanceCrossover,
@@ -66,8 +67,9 @@ from kanoa.operators import (
 from kanoa.orders import Orders, random_orders
 from kanoa.pareto_local import FrontImprover, pareto_local_search, rounded
 from kanoa.parts import independent_parts
-from kanoa.problem import Problem
+from kanoa.problem import Problem, ProblemError
 from kanoa.reassign import PlanImprover
+from kanoa.relax import FrontOf
 from kanoa.semantics import Semantics
 from kanoa.settings import STRATEGIES, Settings
 from kanoa.world import Distances
@@ -684,3 +686,38 @@ def _run(
         time.perf_counter() - start,
         interrupted,
     )
+
+
+def front_finder(
+    distances: Distances, semantics: Semantics, settings: Settings, max_candidates: int
+) -> FrontOf:
+    """`FrontOf` by the exact front where the enumeration applies (within `max_candidates`,
+    no recovery), else by the search; one answer per problem. `distances` must cover the
+    problem's sites (the original problem's table covers every relaxed one)."""
+    known: dict[Problem, list[tuple[float, float, float]]] = {}
+
+    def front_of(problem: Problem) -> Sequence[tuple[float, float, float]]:
+        if problem not in known:
+            mission = expand_mission(problem)
+            try:  # raises, naming the rule, when the rules leave no allocation
+                allocations(problem, 1, 0, allocation_rules(problem, mission))
+            except ProblemError:
+                known[problem] = []
+                return known[problem]
+            try:
+                exact = exact_front(
+                    problem,
+                    mission,
+                    distances,
+                    semantics,
+                    max_candidates=max_candidates,
+                    builder=settings.builder,
+                )
+                vectors = [p.vector for p in exact.points]
+            except TooManyCandidates:
+                result = search(problem, mission, distances, semantics, settings)
+                vectors = [c.vector for c in result.front if c.vector is not None]
+            known[problem] = vectors
+        return known[problem]
+
+    return front_of

@@ -26,7 +26,8 @@ from kanoa.exhaustive import exact_front
 from kanoa.instances import expand_mission
 from kanoa.language import parse
 from kanoa.problem import Problem
-from kanoa.relax import CannotRelax, Change, drop_order, front_finder, relax
+from kanoa.relax import CannotRelax, Change, drop_order, relax
+from kanoa.search import front_finder
 from kanoa.semantics import KANOA
 from kanoa.settings import Settings
 from kanoa.world import distances, needed_pairs

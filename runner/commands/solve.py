@@ -34,9 +34,9 @@ from kanoa.plan import Plan
 from kanoa.plots import pareto_figure, plan_figures
 from kanoa.problem import Problem, ProblemError
 from kanoa.quality import quality
-from kanoa.relax import CannotRelax, Relaxation, front_finder
+from kanoa.relax import CannotRelax, Relaxation
 from kanoa.relax import relax as relax_problem
-from kanoa.search import GenerationStats, SearchResult, exact_search, search
+from kanoa.search import GenerationStats, SearchResult, exact_search, front_finder, search
 from kanoa.semantics import Semantics, check_supported, semantics_named
 from kanoa.settings import Settings, sized_settings
 from kanoa.world import Distances, distances, needed_pairs

@@ -129,8 +129,8 @@ def pipeline(variant: Variant, emit: Emit) -> None:
         # No plan met the constraints: the least relaxation (kanoa/relax.py), recorded, then
         # the relaxed problem searched; its candidates and generations follow the first ones'.
         from kanoa.exhaustive import DEFAULT_MAX_CANDIDATES
-        from kanoa.relax import front_finder
         from kanoa.relax import relax as relax_problem
+        from kanoa.search import front_finder
 
         t = time.perf_counter()
         finder = front_finder(table, semantics, settings, DEFAULT_MAX_CANDIDATES)

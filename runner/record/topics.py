@@ -3,7 +3,8 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import functools
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import fastjsonschema
@@ -555,16 +556,19 @@ FLUSH_TOPICS = frozenset(
 
 _ANNOTATED_FORMATS = {"date-time": lambda value: True}
 SCHEMA_VALIDATORS = {topic: Draft202012Validator(schema) for topic, schema in TOPICS.items()}
-_FAST = {
-    topic: fastjsonschema.compile(schema, formats=_ANNOTATED_FORMATS)
-    for topic, schema in TOPICS.items()
-}
+
+
+# Compiled on first use: compiling the 13 schemas takes about 0.3 s, which every command that
+# merely imports the recording code (`kanoa sweep --dry-run`, a bad sweep file) would pay.
+@functools.cache
+def _compiled(topic: str) -> Callable[[Any], Any]:
+    return fastjsonschema.compile(TOPICS[topic], formats=_ANNOTATED_FORMATS)
 
 
 def fast_valid(topic: str, message: Any) -> bool:
     """Whether the compiled validator of `topic` accepts `message`."""
     try:
-        _FAST[topic](message)
+        _compiled(topic)(message)
     except fastjsonschema.JsonSchemaException:
         return False
     return True
