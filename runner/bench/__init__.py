@@ -8,12 +8,12 @@ The tables: `models` (cluster models), `search` (the hospital and its copies), `
 
 from __future__ import annotations
 
+# `main` (runner.bench.run) is not imported here: it loads every stage, and a test process that
+# only wants a synthetic model would pay for all of them.
 from runner.bench.models import synthetic_cluster
-from runner.bench.run import main
 from runner.bench.targets import Targets
 
 __all__ = [
     "Targets",
-    "main",
     "synthetic_cluster",
 ]
