@@ -237,8 +237,8 @@ def run_sweep(
         config: dict[str, Any] = {"backend": backend}
         if backend == "dask":
             client = dask_client
-        else:
-            config["n_jobs"] = jobs
+        else:  # no more workers than variants: each worker process loads the whole pipeline
+            config["n_jobs"] = min(jobs, max(len(todo), 1))
         with parallel_config(**config):
             run = Parallel(return_as="generator_unordered")(
                 delayed(_run_one)(v, sink) for v in todo
