@@ -18,13 +18,14 @@ install: $(STAMP)
 
 # The suite on every core (pytest-xdist), without the slow end-to-end cases (marked
 # `slow`: whole sweeps, CLI runs, dask); `make test-slow` runs only those, `make test-all`
-# both. .ci/run runs both.
+# both. .ci/run runs both. Tests last from milliseconds to 15 s: with --dist worksteal an idle
+# worker takes queued tests from a busy one rather than waiting at the end.
 test: $(STAMP)
 	$(BIN)/ruff check kanoa runner tests
-	$(BIN)/python -m pytest -q -n auto -m "not slow"
+	$(BIN)/python -m pytest -q -n auto --dist worksteal -m "not slow"
 
 test-slow: $(STAMP)
-	$(BIN)/python -m pytest -q -n auto -m slow
+	$(BIN)/python -m pytest -q -n auto --dist worksteal -m slow
 
 test-all: test test-slow
 
@@ -35,7 +36,7 @@ test-all: test test-slow
 # (the first time, mutmut generates the mutants with a run over one function).
 mutants: $(STAMP)
 ifdef SAMPLE
-	test -d mutants/kanoa || HYPOTHESIS_PROFILE=ci $(BIN)/mutmut run --max-children 2 'kanoa.quality.x_dominates__*'
+	test -f mutants/mutmut-stats.json || HYPOTHESIS_PROFILE=ci $(BIN)/mutmut run --max-children 2 'kanoa.quality.x_dominates__*'
 	HYPOTHESIS_PROFILE=ci $(BIN)/mutmut run --max-children 2 $$($(BIN)/python tests/mutation_score.py --draw $(SAMPLE))
 	$(BIN)/python tests/mutation_score.py --sample $(SAMPLE)
 else
