@@ -8,18 +8,14 @@ import re
 import subprocess
 import sys
 
+from cli_run import kanoa as run
+from cli_run import kanoa_process
 from conftest import PROBLEMS
-
-
-def run(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "runner.cli", *args], capture_output=True, text=True, timeout=60
-    )
 
 
 def test_check_hospital_summary() -> None:
     # its speed (the target: under 2 s with start-up) is measured by `make bench`
-    out = run("check", str(PROBLEMS / "hospital.mydsl"))
+    out = kanoa_process("check", str(PROBLEMS / "hospital.mydsl"))
     assert out.returncode == 0, out.stderr
     for heading in (
         "Locations",

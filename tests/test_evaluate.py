@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 import pytest
+from cli_run import kanoa as run
+from cli_run import kanoa_process
 from conftest import PROBLEMS
 from plan_rules import plan_violations
 
@@ -17,14 +17,8 @@ ORDERS = PROBLEMS.parent / "orders"
 BEST = ORDERS / "hospital-best.yaml"
 
 
-def run(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "runner.cli", *args], capture_output=True, text=True, timeout=120
-    )
-
-
 def test_evaluate_writes_a_valid_plan_and_models(tmp_path, hospital_file) -> None:
-    out = run("evaluate", str(hospital_file), str(BEST), "--out", str(tmp_path / "ev"))
+    out = kanoa_process("evaluate", str(hospital_file), str(BEST), "--out", str(tmp_path / "ev"))
     assert out.returncode == 0, out.stderr
     assert "failure probability 0.418442886, idle 1, travel 57" in out.stdout
     folder = tmp_path / "ev"

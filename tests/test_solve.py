@@ -17,6 +17,8 @@ import time
 
 import matplotlib.image as mpimg
 import pytest
+from cli_run import kanoa as run
+from cli_run import kanoa_process
 from conftest import ROOT
 from plan_rules import plan_violations
 
@@ -30,15 +32,9 @@ from runner.commands.solve import tightest
 from runner.front_file import read_front
 
 
-def run(*args: str, timeout: float = 300) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "runner.cli", *args], capture_output=True, text=True, timeout=timeout
-    )
-
-
 def test_solve_hospital_writes_front_plans_and_figures(tmp_path, hospital_file) -> None:
     out = tmp_path / "solve"
-    done = run("solve", str(hospital_file), "--out", str(out), "--seed", "2")
+    done = kanoa_process("solve", str(hospital_file), "--out", str(out), "--seed", "2")
     assert done.returncode == 0, done.stderr
     assert "0.418442886" in done.stdout and "hypervolume" in done.stdout
     rows = list(csv.DictReader((out / "pareto.csv").open()))
