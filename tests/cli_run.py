@@ -7,17 +7,29 @@ from __future__ import annotations
 
 import contextlib
 import io
+import os
 import subprocess
 import sys
+from pathlib import Path
+from unittest import mock
 
 from runner.cli import main
 
 
-def kanoa(*args: str) -> subprocess.CompletedProcess[str]:
-    """`kanoa ARGS` as subprocess.run(..., capture_output=True, text=True) gives it. An
-    exception the command lets out (a traceback for the user) fails the calling test."""
+def kanoa(
+    *args: str, cwd: Path | None = None, columns: int | None = None
+) -> subprocess.CompletedProcess[str]:
+    """`kanoa ARGS` as subprocess.run(..., capture_output=True, text=True) gives it, run in
+    `cwd` with COLUMNS=`columns` if given. An exception the command lets out (a traceback for
+    the user) fails the calling test."""
     out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+    env = {} if columns is None else {"COLUMNS": str(columns)}
+    with (
+        contextlib.chdir(cwd or os.getcwd()),
+        mock.patch.dict(os.environ, env),
+        contextlib.redirect_stdout(out),
+        contextlib.redirect_stderr(err),
+    ):
         try:
             code = main(list(args))
         except SystemExit as e:  # argparse's errors and --help

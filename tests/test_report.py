@@ -17,6 +17,7 @@ from typing import Any
 
 import pandas as pd
 import pytest
+from cli_run import kanoa
 from mcap.reader import make_reader
 from rich.console import Console
 
@@ -113,15 +114,8 @@ def expected_figures(path: Path) -> dict[str, float]:
 
 
 def cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
-    env = {**os.environ, "COLUMNS": "200"}  # long variant names stay on one line
-    return subprocess.run(
-        [sys.executable, "-m", "runner.cli", "report", *args],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        cwd=cwd or ROOT,
-        env=env,
-    )
+    # long variant names stay on one line
+    return kanoa("report", *args, cwd=cwd or ROOT, columns=200)
 
 
 def bad_files(folder: Path, real: Path) -> tuple[Path, Path]:
