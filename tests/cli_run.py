@@ -39,8 +39,16 @@ def kanoa(
     return subprocess.CompletedProcess(["kanoa", *args], code, out.getvalue(), err.getvalue())
 
 
-def kanoa_process(*args: str, timeout: float = 300) -> subprocess.CompletedProcess[str]:
+def kanoa_process(
+    *args: str, cwd: Path | None = None, columns: int | None = None, timeout: float = 300
+) -> subprocess.CompletedProcess[str]:
     """`kanoa ARGS` run as a user runs it, in a process of its own."""
+    env = {**os.environ, **({} if columns is None else {"COLUMNS": str(columns)})}
     return subprocess.run(
-        [sys.executable, "-m", "runner.cli", *args], capture_output=True, text=True, timeout=timeout
+        [sys.executable, "-m", "runner.cli", *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        cwd=cwd,
+        env=env,
     )

@@ -11,10 +11,11 @@ import json
 import os
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+from cli_run import kanoa as run_kanoa
+from cli_run import kanoa_process
 
 from runner.record import read_run
 from runner.sweep_folder import SWEEP_OUTPUT, earlier_recordings, supersede
@@ -35,15 +36,8 @@ def tiny_sweep(folder: Path, *, generations: int = 2, limits: str = "{time: 60}"
     return path
 
 
-def kanoa(*args: str, cwd: Path = ROOT, timeout: float = 300) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "runner.cli", *args],
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-        cwd=cwd,
-        env={**os.environ, "COLUMNS": "400"},  # long paths stay on one line
-    )
+def kanoa(*args: str, cwd: Path = ROOT) -> subprocess.CompletedProcess[str]:
+    return run_kanoa(*args, cwd=cwd, columns=400)  # long paths stay on one line
 
 
 def checksums(folder: Path) -> dict[str, str]:
@@ -74,7 +68,8 @@ def recorded(tmp_path_factory: pytest.TempPathFactory) -> Path:
     # run from outside the checkout, as the tests that resume it are: `python -m` imports
     # from the working folder first, and a copy of the code there (mutmut's mutants/) has
     # another code version, which a resume redoes
-    done = kanoa("sweep", str(tiny_sweep(base)), "--out", str(out), cwd=base)
+    # as a user runs it, in a process of its own
+    done = kanoa_process("sweep", str(tiny_sweep(base)), "--out", str(out), cwd=base, columns=400)
     assert done.returncode == 0, done.stderr
     return out
 
