@@ -87,6 +87,11 @@ def test_the_thesis_dialects_constraints_mean_what_they_say() -> None:
     assert [(p.source, p.target, p.distance) for p in problem.paths] == [("l1", "l2", 3.5)]
     ignored = [n for n in notes if "ignored" in n]
     assert len(ignored) == 3  # two task times, the closest-robot heuristic
+    why = "is ignored: task times (windows, spec §7) are not yet part of the language"
+    assert ignored[:2] == [
+        f"line 34: the start time of at1 {why}",
+        f"line 35: the end time of m1 {why}",
+    ]
     assert any(n.startswith("line 40: 'allocate all tasks to closest robot'") for n in ignored)
 
 
