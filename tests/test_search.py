@@ -572,3 +572,16 @@ def test_the_default_search_finds_the_exact_front_of_a_connected_floor() -> None
     model = ConstraintModel(problem, mission, table, KANOA)
     runs = [lexicographic_minimum(model, ANCHOR_ORDER, work_limit=0.6)[0] for _ in range(2)]
     assert runs[0] is not None and runs[0] == runs[1]
+
+
+def test_the_anchor_keeps_to_the_time_it_is_given() -> None:
+    """floor6's anchor (kanoa/anchors.py) takes about 3 s to solve unbounded; given 0.01 s of
+    deterministic time it finds nothing, and the search gets no plans from it, at once."""
+    from types import SimpleNamespace
+
+    from kanoa.constraint_model import ConstraintModel
+    from kanoa.search import _model_plans
+
+    model = ConstraintModel(*setup(FLOOR6), KANOA)
+    no_front = SimpleNamespace(archive=[])  # what _model_plans reads of the search
+    assert _model_plans(no_front, model, 0.01).result() == []  # type: ignore[arg-type]
