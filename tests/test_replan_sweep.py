@@ -262,3 +262,20 @@ def test_the_variants_pipeline_replans_in_this_process_as_in_a_worker(
             "reason": f"no plan to replan: front point 99 (the front has points 0 to {points - 1})",
         }
     ]
+
+
+def test_events_against_an_empty_front_are_a_reason_saying_so() -> None:
+    """A front with no plan (every plan broke the constraints): nothing to replan, said so."""
+    from kanoa.instances import expand_mission
+    from kanoa.settings import Settings
+    from runner.execute.replanning import replan_message
+
+    problem = parse_file(HOSPITAL)
+    mission = expand_mission(problem)
+    event = {"at": 15, "robot": "r3", "event": "broken"}
+    spec = {"point": 0, "events": [event]}
+    assert replan_message(spec, problem, mission, None, [], Settings()) == {
+        "point": 0,
+        "events": [event],
+        "reason": "no plan to replan: front point 0 (the front has no points)",
+    }
