@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import json
 import os
 import signal
@@ -10,6 +11,8 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from types import SimpleNamespace
+from typing import Any
 
 import psutil
 import pytest
@@ -408,3 +411,70 @@ def test_a_message_the_recording_refuses_fails_its_variant_and_the_sweep_goes_on
     assert (folder / "cleaners-s1.mcap").exists() and not (folder / "movers-s1.mcap").exists()
     (recording,) = folder.glob("movers-s1*.mcap")
     assert read_run(recording).status != "finished"
+
+
+def _child_sends(
+    monkeypatch: pytest.MonkeyPatch, pipeline: Any, clock: list[float]
+) -> list[tuple[str, Any]]:
+    """What a variant's process sends the sweep, `_child` called here (mutmut sees no test
+    reach it in a forked process) with `pipeline` for the variant's work: its sends in order.
+    The clock of the batching is `clock[0]`, which the pipeline moves."""
+    import gc
+    import multiprocessing
+
+    from runner.execute import variant as variant_module
+    from runner.sweep import expand, load_sweep
+
+    monkeypatch.setattr(variant_module, "pipeline", pipeline)
+    monkeypatch.setattr(variant_module, "time", SimpleNamespace(monotonic=lambda: clock[0]))
+    variant = dataclasses.replace(expand(load_sweep(SMOKE))[0], memory_limit_mb=None)
+    reader, writer = multiprocessing.Pipe(duplex=False)
+    spare, _ = multiprocessing.Pipe(duplex=False)  # stands for the reading end a fork inherits
+    try:
+        variant_module._child(variant, writer, spare)
+    finally:
+        gc.unfreeze()
+    sent = []
+    with contextlib.suppress(EOFError):
+        while True:
+            sent.append(reader.recv())
+    return sent
+
+
+def test_a_variants_messages_are_batched_and_the_front_and_the_end_sent_at_once(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Messages wait for more than half a second, then go together; /front goes at once (a
+    variant killed after it has its front recorded); then the rest, /usage and "done" with the
+    process's CPU seconds."""
+    clock = [10.0]
+
+    def pipeline(variant: Any, emit: Any) -> None:
+        clock[0] = 10.5  # half a second since the start: still waits
+        emit("/distances", {"n": 1})
+        clock[0] = 10.75  # over half a second: sent, with the one before
+        emit("/evaluation", {"n": 2})
+        emit("/generation", {"n": 3})
+        emit("/front", {"n": 4})
+        emit("/timing", {"n": 5})
+
+    sent = _child_sends(monkeypatch, pipeline, clock)
+    assert [kind for kind, _ in sent] == ["messages", "messages", "messages", "done"]
+    assert sent[0][1] == [("/distances", {"n": 1}), ("/evaluation", {"n": 2})]
+    assert sent[1][1] == [("/generation", {"n": 3}), ("/front", {"n": 4})]
+    (timing, (topic, usage)) = sent[2][1]
+    assert timing == ("/timing", {"n": 5}) and topic == "/usage"
+    assert sent[3][1] == usage["cpu_seconds"] > 0
+
+
+def test_a_variant_that_fails_sends_its_messages_and_a_one_line_reason(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    def pipeline(variant: Any, emit: Any) -> None:
+        emit("/distances", {"n": 1})
+        raise ValueError("no plan for 'm9'\n(the rest of the story)")
+
+    assert _child_sends(monkeypatch, pipeline, [10.0]) == [
+        ("messages", [("/distances", {"n": 1})]),
+        ("failed", "ValueError: no plan for 'm9'"),
+    ]
