@@ -478,3 +478,18 @@ def test_a_variant_that_fails_sends_its_messages_and_a_one_line_reason(
         ("messages", [("/distances", {"n": 1})]),
         ("failed", "ValueError: no plan for 'm9'"),
     ]
+
+
+def test_a_local_dask_cluster_runs_as_many_variants_at_once_as_jobs() -> None:
+    """`--backend dask --jobs 1`: one worker of one thread, so one variant at a time (dask's
+    default would give the worker a thread per core)."""
+    dask = pytest.importorskip("dask")
+    pytest.importorskip("dask.distributed")
+    from runner.execute import connect_dask
+
+    # the worker forked from here rather than spawned: a fresh interpreter costs seconds
+    with (
+        dask.config.set({"distributed.worker.multiprocessing-method": "fork"}),
+        connect_dask(None, 1) as client,
+    ):
+        assert list(client.nthreads().values()) == [1]
