@@ -416,7 +416,7 @@ def test_a_message_the_recording_refuses_fails_its_variant_and_the_sweep_goes_on
 def _child_sends(
     monkeypatch: pytest.MonkeyPatch, pipeline: Any, clock: list[float]
 ) -> list[tuple[str, Any]]:
-    """What a variant's process sends the sweep, `_child` called here (mutmut sees no test
+    """What a variant's process sends the sweep, `variant_process` called here (mutmut sees no test
     reach it in a forked process) with `pipeline` for the variant's work: its sends in order.
     The clock of the batching is `clock[0]`, which the pipeline moves."""
     import gc
@@ -431,7 +431,7 @@ def _child_sends(
     reader, writer = multiprocessing.Pipe(duplex=False)
     spare, _ = multiprocessing.Pipe(duplex=False)  # stands for the reading end a fork inherits
     try:
-        variant_module._child(variant, writer, spare)
+        variant_module.variant_process(variant, writer, spare)
     finally:
         gc.unfreeze()
     sent = []

@@ -7,7 +7,6 @@ import gc
 import multiprocessing
 import resource
 import time
-import traceback
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -221,7 +220,7 @@ def pipeline(variant: Variant, emit: Emit) -> None:
     emit("/timing", {"stage": "total", "seconds": time.perf_counter() - start})
 
 
-def _child(variant: Variant, conn: Any, reader: Any) -> None:
+def variant_process(variant: Variant, conn: Any, reader: Any) -> None:
     # The pipe's reading end came along with the fork: closed, so that a worker that dies
     # leaves this process a broken pipe (it stops at its next message) rather than a pipe it
     # can fill and then wait on forever, holding the sweep's stdout open.
@@ -273,8 +272,7 @@ def _child(variant: Variant, conn: Any, reader: Any) -> None:
         conn.send(("failed", "out of memory (memory limit reached)"))
     except BaseException as e:  # report any crash of the pipeline as this variant's failure
         conn.send(("messages", batch))
-        detail = traceback.format_exc(limit=3).strip().splitlines()[-1]
-        conn.send(("failed", f"{type(e).__name__}: {e}".splitlines()[0] or detail))
+        conn.send(("failed", f"{type(e).__name__}: {e}".splitlines()[0]))
     finally:
         conn.close()
 
@@ -307,7 +305,7 @@ def run_isolated(variant: Variant, sink: Any = None) -> Outcome:
     start = time.perf_counter()
     ctx = multiprocessing.get_context("fork")
     parent, child = ctx.Pipe(duplex=False)
-    proc = ctx.Process(target=_child, args=(variant, child, parent), daemon=True)
+    proc = ctx.Process(target=variant_process, args=(variant, child, parent), daemon=True)
     # dask's worker processes are daemonic, and multiprocessing refuses children of daemons;
     # the variant's process is killed and reaped below, so lift that guard for the start.
     current = multiprocessing.current_process()
