@@ -5,6 +5,7 @@ No search runs here: a sweep is only loaded, expanded and checked.
 
 from __future__ import annotations
 
+import io
 import json
 import shutil
 from pathlib import Path
@@ -121,6 +122,40 @@ def test_dry_run_table_renders() -> None:
     assert "hospital-s2" in text and "generations" in text and "kanoa" in text
     row = next(line for line in text.splitlines() if "v3-s1" in line)
     assert row.split("│")[2].strip() == "12" and row.split("│")[3].strip() == "1"
+
+
+def test_dry_run_table_shows_each_variants_settings_in_its_cells(tmp_path: Path) -> None:
+    """One row per variant: its constraints ("-" for none), strategy and sizes, numbers
+    right-aligned under their headings."""
+    variants = sweep_of(
+        tmp_path,
+        f"""
+problem: {HOSPITAL}
+variants:
+  - name: a
+    constraints: {{max_idle: 20}}
+    search: {{strategy: pool, population: 12, generations: 3}}
+  - name: b
+    search: {{strategy: direct, population: 7, generations: 4}}
+""",
+    )
+    console = Console(file=io.StringIO(), width=300)
+    console.print(dry_run_table(variants))
+    lines = console.file.getvalue().splitlines()
+    header = next(line for line in lines if "time available" in line).split("┃")[1:-1]
+    headings = [h.strip() for h in header]
+    rows = {}
+    for line in lines:
+        parts = line.split("│")[1:-1]
+        if len(parts) == len(headings):
+            rows[parts[0].strip()] = dict(zip(headings, parts, strict=True))
+    a, b = rows["a-s1"], rows["b-s1"]
+    shown = ("time available", "max idle", "strategy", "population", "generations")
+    assert [a[h].strip() for h in shown] == ["100", "20", "pool", "12", "3"]
+    assert [b[h].strip() for h in shown] == ["100", "-", "direct", "7", "4"]
+    width = len(header[headings.index("time available")])
+    assert a["time available"] == "100".rjust(width - 1) + " "  # right-aligned
+    assert a["strategy"] == " " + "pool".ljust(len(a["strategy"]) - 1)
 
 
 def test_only_selects_by_glob_with_the_seed_or_without_in_the_sweeps_order() -> None:
