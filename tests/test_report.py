@@ -249,6 +249,30 @@ def test_limit_and_interrupted_statuses(smoke_results: Path, tmp_path: Path) -> 
     assert eff.table.iloc[1]["candidates"] == len(messages_of(recovered)["/evaluation"])
 
 
+def test_a_run_stopped_before_its_first_allocation_shows_dashes(
+    smoke_results: Path, tmp_path: Path
+) -> None:
+    """A variant that hit its limit before any allocation: its counts are 0 and the figures it
+    never reached (instances, states, the times) "-" in the terminal's efficiency table."""
+    from conftest import rewrite
+
+    from runner.record import read_run
+    from runner.report.command import efficiency_table
+
+    src = smoke_results / "movers-s1.mcap"
+    first = min(read_run(src).log_times["/allocation"])
+    cut = rewrite(src, tmp_path / "movers-s1.mcap", until=first - 1, abort="time limit of 60 s")
+    eff = efficiency([cut])
+    out = Console(file=io.StringIO(), width=200)
+    out.print(efficiency_table(eff))
+    lines = out.file.getvalue().splitlines()
+    assert lines[1].split() == [
+        *("variant", "status", "inst", "rob", "cand", "feas", "front", "hv", "s/feas"),
+        *("wall", "s", "states", "hv/ref"),
+    ]
+    assert lines[2].split() == ["movers-s1", "limit", "-", "2", "0", "0", "0", *["-"] * 5]
+
+
 def test_status_label() -> None:
     assert status_label("finished", []) == "ok"
     assert status_label("recovered", []) == "interrupted"
