@@ -104,8 +104,11 @@ def test_the_report_shows_the_plan_the_events_and_the_replanned_front(
     assert main(["report", str(recorded), "--out", str(tmp_path / "report")]) == 0
     md = (tmp_path / "report" / "efficiency.md").read_text()
     section = md[md.index("## Replanning after events") :]
-    rows = [line for line in section.splitlines() if line.startswith("| ")][1:]
+    lines = [line for line in section.splitlines() if line.startswith("| ")]
+    headings, rows = [h.strip() for h in lines[0].split("|")], lines[1:]
     assert [r.split("|")[1].strip() for r in rows] == ["cleaner-s1", "late-s1"]
+    cleaner = dict(zip(headings, (c.strip() for c in rows[0].split("|")), strict=True))
+    assert (cleaner["replanned_at"], cleaner["done"], cleaner["left"]) == ("15", "5", "9")
     assert "r3 broken at 15" in rows[0] and "(0.2526, 1, 72)" in rows[0]
     assert "(0.4184, 1, 57)" in rows[0]  # the plan the events happened to
     assert "not replanned: event 0: time 500 is outside the plan" in rows[1]
