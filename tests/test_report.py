@@ -12,12 +12,15 @@ import shutil
 import subprocess
 import sys
 from collections import defaultdict
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import matplotlib.image as mpimg
 import pandas as pd
 import pytest
 from cli_run import kanoa
+from matplotlib.figure import Figure
 from mcap.reader import make_reader
 from rich.console import Console
 
@@ -249,20 +252,26 @@ def test_limit_and_interrupted_statuses(smoke_results: Path, tmp_path: Path) -> 
     assert eff.table.iloc[1]["candidates"] == len(messages_of(recovered)["/evaluation"])
 
 
+def stopped_early(smoke_results: Path, folder: Path) -> Path:
+    """The smoke's movers as a variant that hit its time limit before its first allocation:
+    its /run and /problem, no allocation, evaluation, model nor front."""
+    from conftest import rewrite
+
+    from runner.record import read_run
+
+    src = smoke_results / "movers-s1.mcap"
+    first = min(read_run(src).log_times["/allocation"])
+    return rewrite(src, folder / "movers-s1.mcap", until=first - 1, abort="time limit of 60 s")
+
+
 def test_a_run_stopped_before_its_first_allocation_shows_dashes(
     smoke_results: Path, tmp_path: Path
 ) -> None:
     """A variant that hit its limit before any allocation: its counts are 0 and the figures it
     never reached (instances, states, the times) "-" in the terminal's efficiency table."""
-    from conftest import rewrite
-
-    from runner.record import read_run
     from runner.report.command import efficiency_table
 
-    src = smoke_results / "movers-s1.mcap"
-    first = min(read_run(src).log_times["/allocation"])
-    cut = rewrite(src, tmp_path / "movers-s1.mcap", until=first - 1, abort="time limit of 60 s")
-    eff = efficiency([cut])
+    eff = efficiency([stopped_early(smoke_results, tmp_path)])
     out = Console(file=io.StringIO(), width=200)
     out.print(efficiency_table(eff))
     lines = out.file.getvalue().splitlines()
@@ -351,7 +360,9 @@ def _movers_sweep(tmp_path: Path, name: str, variants: str) -> Path:
     return sweep
 
 
-def test_a_variants_quality_against_its_reference_is_recorded_and_reported(tmp_path: Path) -> None:
+def test_a_variants_quality_against_its_reference_is_recorded_and_reported(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     """`reference: exact` enumerates the movers' front (2 points) before the search, which finds
     both; against a file that plants a third, non-dominated point the same front holds 2/3."""
     from runner.execute import run_sweep
@@ -420,6 +431,23 @@ def test_a_variants_quality_against_its_reference_is_recorded_and_reported(tmp_p
     written = write_report(efficiency([folder]), tmp_path / "report")
     html = next(p for p in written if p.name == "report.html").read_text()
     assert "Front quality against search time" in html
+    # the anytime curves: each scored run thin, the median of its variant's seeds bold
+    from runner.report.figures import quality_figure
+
+    runs = efficiency([folder]).runs
+    fig, pixels = drawn(monkeypatch, lambda: quality_figure(runs))
+    assert pixels.shape[:2] == (500, 1100)
+    (ax,) = fig.axes
+    scored = ["either", "exact", "planted"]  # not `none` nor the best-known fallback
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == scored
+    lines = ax.get_lines()
+    seeds, medians = lines[0::2], lines[1::2]
+    assert [line.get_label() for line in medians] == scored
+    assert {(line.get_linewidth(), line.get_alpha()) for line in seeds} == {(0.8, 0.3)}
+    assert {line.get_linewidth() for line in medians} == {2}
+    curve = [(g["seconds"], g["quality"]["hypervolume_ratio"]) for g in run["/generation"]]
+    assert list(zip(seeds[2].get_xdata(), seeds[2].get_ydata(), strict=True)) == curve
+    assert texts(ax) == []
 
 
 @pytest.mark.slow
@@ -506,3 +534,85 @@ def test_a_stale_reference_and_the_proven_gaps_are_recorded_and_reported(tmp_pat
     out = Console(file=io.StringIO(), width=200)
     out.print(efficiency_table(eff))
     assert "trav gap" in out.file.getvalue() and "beyond ref" in out.file.getvalue()
+
+
+# ---- the figures as drawn: the figure each function saves, and the saved PNG's size
+
+
+def drawn(monkeypatch: pytest.MonkeyPatch, make: Callable[[], bytes]) -> tuple[Figure, Any]:
+    """The figure `make` saved and the saved PNG's pixels (rows, columns, channels)."""
+    from runner.report import figures
+
+    saved: list[Figure] = []
+    save = figures._png
+
+    def keep(fig: Figure) -> bytes:
+        saved.append(fig)
+        return save(fig)
+
+    monkeypatch.setattr(figures, "_png", keep)
+    png = make()
+    (fig,) = saved
+    return fig, mpimg.imread(io.BytesIO(png), format="png")
+
+
+def texts(ax: Any) -> list[str]:
+    return [t.get_text() for t in ax.texts]
+
+
+def test_time_per_feasible_marks_a_variant_without_a_feasible_candidate(
+    smoke_results: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from runner.report.figures import time_per_feasible_figure
+
+    eff = efficiency([smoke_results / "cleaner-s1.mcap", stopped_early(smoke_results, tmp_path)])
+    fig, pixels = drawn(monkeypatch, lambda: time_per_feasible_figure(eff.table))
+    assert pixels.shape[:2] == (450, 600)  # 4.5 x 6 inches at 100 dpi (at least 6 wide)
+    (ax,) = fig.axes
+    (mark,) = ax.texts
+    assert mark.get_text() == " no feasible" and mark.get_position() == (1, 0)
+    assert (mark.get_ha(), mark.get_va(), mark.get_rotation()) == ("center", "bottom", 90)
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == ["ok", "limit"]
+
+
+def test_no_front_nor_scored_run_is_said_on_the_figures(
+    smoke_results: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from runner.record import read_run
+    from runner.report.figures import pareto_figure, quality_figure
+
+    runs = [read_run(stopped_early(smoke_results, tmp_path))]
+    fig, _ = drawn(monkeypatch, lambda: pareto_figure(["movers-s1"], runs))
+    assert [texts(ax) for ax in fig.axes] == [["no Pareto front recorded"]] * 2
+    runs.append(read_run(smoke_results / "movers-s1.mcap"))  # a front, but no reference
+    fig, pixels = drawn(monkeypatch, lambda: quality_figure(runs))
+    assert pixels.shape[:2] == (500, 1100)
+    (ax,) = fig.axes
+    assert texts(ax) == ["no run scored against a reference front"]
+
+
+def test_scaling_draws_a_line_per_sweep_and_family_below_one_second_too(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from runner.report.figures import scaling_figure
+
+    table = pd.DataFrame(
+        {
+            "sweep": ["a", "a", "b"],
+            "variant": ["wings-tasks2-robots2-s1", "wings-tasks2-robots2-s2", "movers-s1"],
+            "config": ["all runs"] * 3,
+            "instances": [6, 6, 2],
+            "robots": [2, 2, 2],
+            "wall_s": [0.5, 0.25, 0.0],  # a zero has no place on the log axis
+            "states_mean": [40.0, 60.0, 10.0],
+        }
+    )
+    fig, _ = drawn(monkeypatch, lambda: scaling_figure(table))
+    walls, states = fig.axes[0], fig.axes[2]  # against instances
+    assert [line.get_label() for line in walls.get_lines()] == ["a/wings"]
+    (line,) = walls.get_lines()
+    assert list(line.get_xdata()) == [6] and list(line.get_ydata()) == [0.375]  # seeds' mean
+    assert [t.get_text() for t in walls.texts] == ["tasks2 robots2"]
+    assert [t.get_text() for t in walls.get_legend().get_texts()] == ["a/wings"]
+    assert [line.get_label() for line in states.get_lines()] == ["a/wings", "b/movers"]
+    assert walls.get_yscale() == "log"
