@@ -544,13 +544,13 @@ def drawn(monkeypatch: pytest.MonkeyPatch, make: Callable[[], bytes]) -> tuple[F
     from runner.report import figures
 
     saved: list[Figure] = []
-    save = figures._png
+    save = figures.png_bytes
 
     def keep(fig: Figure) -> bytes:
         saved.append(fig)
         return save(fig)
 
-    monkeypatch.setattr(figures, "_png", keep)
+    monkeypatch.setattr(figures, "png_bytes", keep)
     png = make()
     (fig,) = saved
     return fig, mpimg.imread(io.BytesIO(png), format="png")

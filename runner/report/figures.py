@@ -42,7 +42,7 @@ def row_labels(table: pd.DataFrame) -> list[str]:
     return list(names.where(~repeated, names + " #" + numbers))
 
 
-def _png(fig: Figure) -> bytes:
+def png_bytes(fig: Figure) -> bytes:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=100)
     plt.close(fig)
@@ -86,7 +86,7 @@ def time_per_feasible_figure(table: pd.DataFrame) -> bytes:
     ax.grid(axis="y", alpha=0.3)
     if n == 0:
         _no_data(ax, "runs")
-    return _png(fig)
+    return png_bytes(fig)
 
 
 def scaling_figure(table: pd.DataFrame) -> bytes:
@@ -136,7 +136,7 @@ def scaling_figure(table: pd.DataFrame) -> bytes:
             ax.set_ylabel(y_label)
             ax.grid(alpha=0.3)
     fig.suptitle("Scaling (one line per variant family)")
-    return _png(fig)
+    return png_bytes(fig)
 
 
 _MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*", "<", ">", "h", "p")
@@ -170,7 +170,7 @@ def pareto_figure(labels: Sequence[str], runs: Sequence[Run], cap: int = FRONT_C
         axes[1].legend(fontsize=8, loc="center left", bbox_to_anchor=(1.02, 0.5))
     shown = f" (the first {cap} of {len(fronts)} variants)" if len(fronts) > cap else ""
     fig.suptitle(f"Pareto fronts{shown}")
-    return _png(fig)
+    return png_bytes(fig)
 
 
 def quality_figure(runs: Sequence[Run], cap: int = FRONT_CAP) -> bytes:
@@ -210,4 +210,4 @@ def quality_figure(runs: Sequence[Run], cap: int = FRONT_CAP) -> bytes:
     ax.set_ylabel("hypervolume ratio to the reference front")
     ax.grid(alpha=0.3)
     fig.suptitle("Front quality against search time (median over seeds)")
-    return _png(fig)
+    return png_bytes(fig)
