@@ -493,3 +493,40 @@ def test_a_local_dask_cluster_runs_as_many_variants_at_once_as_jobs() -> None:
         connect_dask(None, 1) as client,
     ):
         assert list(client.nthreads().values()) == [1]
+
+
+def test_a_variants_messages_come_back_in_its_outcome_or_go_to_the_sink_as_they_come(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """run_isolated in this process (the child forked from it runs a planted pipeline): with
+    no sink the outcome keeps every message in order, /usage last; with a sink (the sweep's
+    queue) every batch goes there under the variant's name and the outcome keeps none."""
+    import queue
+
+    from runner.execute import run_isolated
+    from runner.execute import variant as variant_module
+    from runner.sweep import expand, load_sweep
+
+    def pipeline(variant: Any, emit: Any) -> None:
+        emit("/distances", {"n": 1})
+        emit("/front", {"n": 2})  # sent at once: a batch of its own
+        emit("/timing", {"n": 3})
+
+    monkeypatch.setattr(variant_module, "pipeline", pipeline)
+    variant = dataclasses.replace(expand(load_sweep(SMOKE))[0], memory_limit_mb=None)
+    kept = run_isolated(variant)
+    assert (kept.variant, kept.status, kept.reason) == (variant.name, "ok", None)
+    assert list(kept.messages[:3]) == [
+        ("/distances", {"n": 1}),
+        ("/front", {"n": 2}),
+        ("/timing", {"n": 3}),
+    ]
+    assert [topic for topic, _ in kept.messages[3:]] == ["/usage"]
+    sink: queue.Queue[tuple[str, list[tuple[str, dict[str, Any]]]]] = queue.Queue()
+    streamed = run_isolated(variant, sink)
+    assert (streamed.status, streamed.messages) == ("ok", ())
+    batches = [sink.get_nowait() for _ in range(sink.qsize())]
+    assert {name for name, _ in batches} == {variant.name}
+    streamed_messages = [m for _, batch in batches for m in batch]
+    assert streamed_messages[:3] == list(kept.messages[:3])
+    assert [topic for topic, _ in streamed_messages[3:]] == ["/usage"]

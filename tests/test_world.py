@@ -179,6 +179,20 @@ def test_roadmap_goes_around_the_block() -> None:
     assert raw[("nw", "east")] == pytest.approx(math.dist((0, 8), (10, 3)), abs=1e-9)
 
 
+def test_a_bend_off_the_corners_is_pulled_onto_them() -> None:
+    """A path the roadmap might sample, west -> (5, 9) -> east over the block: tightened, it
+    bends at the block's two top corners (a hair out), the shortest way round. The roadmap's
+    own paths bend at the corners it is seeded with, so only a path given here has a bend to
+    replace by several."""
+    w = world._World.of(make(BLOCK_POINTS, obstacles=BLOCK))
+    west, east = BLOCK_POINTS["west"], BLOCK_POINTS["east"]
+    taut = world._tighten([west, (5.0, 9.0), east], w)
+    assert len(taut) == 4 and (taut[0], taut[-1]) == (west, east)
+    assert taut[1] == pytest.approx((4.0, 5.0), abs=1e-6)
+    assert taut[2] == pytest.approx((6.0, 5.0), abs=1e-6)
+    assert world._length(taut) == pytest.approx(AROUND_BLOCK, abs=1e-6)
+
+
 def test_roadmap_lengths_are_close_to_the_true_shortest_paths() -> None:
     p = three_problem()
     pairs = sorted({(a, b) for a, b in all_pairs(p) if a < b})
