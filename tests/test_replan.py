@@ -371,6 +371,32 @@ def test_a_broken_mover_leaves_no_plan_until_the_moves_are_dropped(
     assert (tmp_path / "relaxed" / "gantt.png").stat().st_size > 0
 
 
+def test_a_critical_move_is_dropped_only_with_drop_critical(front: Path, tmp_path: Path) -> None:
+    """The same broken mover, the bed's move critical (`- criticality "high"`): --relax
+    drops the trolley's move but may not drop the bed's, and says so in one line; --relax
+    drop-critical drops both."""
+    text = HOSPITAL.read_text().replace('("move the bed in storage")', '- criticality "high"')
+    (tmp_path / "critical").mkdir()
+    problem = tmp_path / "critical" / "hospital.mydsl"
+    problem.write_text(text)
+    events = tmp_path / "events.yaml"
+    events.write_text("- {at: 5, robot: r1, event: broken}\n")
+    args = [str(problem), str(front / "plan-1.json"), str(events)]
+    code, _, err = replan(*args, "--relax", "--out", str(tmp_path / "kept"))
+    assert code == 2 and (
+        "no plan exists even with every constraint relaxed and every non-critical mission task "
+        "dropped"
+    ) in " ".join(err.split())
+    code, out, err = replan(*args, "--relax", "drop-critical", "--out", str(tmp_path / "out"))
+    assert code == 0, err
+    assert "relaxed: mission task m2 dropped" in out and "relaxed: mission task m1 dropped" in out
+    summary = json.loads((tmp_path / "out" / "replan.json").read_text())
+    assert summary["relaxation"] == [
+        {"constraint": "mission task", "from": "m2", "to": None},
+        {"constraint": "mission task", "from": "m1", "to": None},
+    ]
+
+
 def test_a_replanned_plan_with_recovery_has_its_expected_objectives(tmp_path: Path) -> None:
     """The hospital whose cleaners retry: the failure of what is still to come is the expected
     one under recovery (far below the plan's own 0.2526 without retries), the plan says so."""
