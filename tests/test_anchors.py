@@ -67,6 +67,25 @@ def test_boxes_find_shorter_plans_inside_their_bounds_and_storm_agrees(
         assert floor6.values_of(o.failure_probability, o.idle, o.travel)[1:] == s.values[1:]
 
 
+def test_the_time_allows_one_box_per_two_least_box_solves() -> None:
+    """The lab's plans at idle 13, 8 and 1 leave two gaps: 1.6 s allows two boxes of two
+    0.4 s (BOX_LEAST_SECONDS) solves, and the second gap's box (idle <= 12) finds the plan of
+    idle 12 as short as the idle-13 one (travel 31); below 1.6 s only the lowest gap's box
+    runs, which has nothing better."""
+    problem = parse_file(PROBLEMS / "lab.mydsl")
+    mission = expand_mission(problem)
+    table = distances(problem, needed_pairs(problem, mission.sites))
+    lab = ConstraintModel(problem, mission, table, KANOA)
+    known = [lab.solve("travel", work_limit=0.3, workers=1).solution] + [
+        lab.solve("travel", at_most={"idle": cap}, work_limit=0.3, workers=1, then="idle").solution
+        for cap in (11, 7)
+    ]
+    plans = [k for k in known if k is not None]
+    assert [k.values[1:] for k in plans] == [(13, 31), (8, 33), (1, 35)]
+    assert box_solutions(lab, plans, 1.59) == []
+    assert [s.values[1:] for s in box_solutions(lab, plans, 1.6)] == [(12, 31)]
+
+
 def test_the_model_plans_repeat_exactly(floor6: ConstraintModel) -> None:
     """One worker within deterministic time: a replay gets the same plans."""
     runs = [model_plans(floor6, [], 0.5, 0.5) for _ in range(2)]
