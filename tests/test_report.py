@@ -5,9 +5,12 @@ from __future__ import annotations
 
 import base64
 import csv
+import dataclasses
 import io
 import json
+import locale
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -26,6 +29,7 @@ from rich.console import Console
 
 from runner.record import recover
 from runner.report import efficiency, status_label, write_report
+from runner.report.html import runs_html
 
 ROOT = Path(__file__).resolve().parent.parent
 HOSPITAL = ROOT / "sweeps" / "problems" / "hospital.mydsl"
@@ -194,6 +198,101 @@ def test_report_files_embed_the_plots(smoke_report) -> None:
     markdown = (out / "efficiency.md").read_text()
     assert "| sweep " in markdown and "movers-s1" in markdown
     assert sorted(p.name for p in out.parent.iterdir()) == ["out"]  # no temporary folder left
+
+
+def html_table(page: str, table_id: str) -> tuple[list[str], list[str]]:
+    """A table of the page: its column headings, and its body's lines as written."""
+    table = page[page.index(f'id="{table_id}"') :]
+    table = table[: table.index("</table>")]
+    heads = re.findall(r"<th data-column=\"\d+\">(.*?)</th>", table)
+    body = table[table.index("<tbody>\n") + len("<tbody>\n") : table.index("\n</tbody>")]
+    return heads, body.split("\n")
+
+
+def test_the_pages_runs_table_shows_the_columns_some_run_has(smoke_report) -> None:
+    """The runs' table in report.html: a column per figure some run has (the smoke sweep has
+    no reference nor replanning, so no quality nor gap columns), "variant" always, even with
+    no run; one row a line per run, a cell per column, in the table's order."""
+    eff, out, _ = smoke_report
+    heads, lines = html_table((out / "report.html").read_text(), "runs")
+    assert heads == [
+        *("variant", "configuration", "seed", "status", "inst", "rob", "cand", "feas"),
+        *("front", "hv", "1st feas s", "s/feas", "wall s", "cpu s", "MiB", "states", "cache"),
+    ]
+    assert len(lines) == len(eff.table) == 4
+    for line, variant in zip(lines, eff.table["variant"], strict=True):
+        assert re.fullmatch(r"<tr>(<td[^>]*>[^<]*</td>)+</tr>", line), line
+        assert line.count("<td") == len(heads)
+        assert line.startswith(f'<tr><td class="text" data-value="{variant}">{variant}</td>')
+    shown = [("variant", "variant", ""), ("wall_s", "wall s", "")]
+    heads, lines = html_table(runs_html(eff.table.iloc[:0], shown), "runs")
+    assert (heads, lines) == (["variant"], [""])
+
+
+def markdown_table(markdown: str, heading: str) -> list[list[str]]:
+    """The cells of the Markdown table below `## heading...` (headings first, no rule)."""
+    section = markdown.split("\n## " + heading, 1)[1].split("\n## ", 1)[0]
+    lines = [line for line in section.splitlines() if line.startswith("|")]
+    return [[c.strip() for c in line.strip("|").split("|")] for line in [lines[0], *lines[2:]]]
+
+
+def test_the_markdown_tables_have_no_index_and_numbers_in_g_style(
+    smoke_results: Path, tmp_path: Path
+) -> None:
+    """efficiency.md's summary and comparison: the columns of the tables (no index column),
+    numbers with 6 significant digits and a small one as 5e-05 (not 5E-05)."""
+    from runner.report.compare import comparison, summary
+
+    folders = [tmp_path / "first" / "run", tmp_path / "again" / "run"]
+    for folder in folders:
+        folder.mkdir(parents=True)
+        for name in ("movers-s1.mcap", "cleaner-s1.mcap"):
+            shutil.copy(smoke_results / name, folder / name)
+    eff = efficiency(folders)
+    table = eff.table.copy()
+    first = table["config"] != "again/run"
+    table.loc[~first, "per_feasible_s"] = 5e-05  # 50 microseconds per feasible solution
+    eff = dataclasses.replace(eff, table=table)
+    write_report(eff, tmp_path / "report")
+    markdown = (tmp_path / "report" / "efficiency.md").read_text()
+    summarised = summary(table)
+    cells = markdown_table(markdown, "Summary per variant")
+    assert cells[0] == list(summarised.columns)
+    assert [row[:2] for row in cells[1:]] == summarised[["variant", "config"]].values.tolist()
+    column = cells[0].index("per_feasible_s")
+    assert [row[column] for row in cells[1:] if row[1] == "again/run"] == ["5e-05"] * 2
+    compared = comparison(summarised)
+    assert compared is not None
+    cells = markdown_table(markdown, "Configurations compared")
+    assert cells[0] == list(compared.columns)
+    assert [row[0] for row in cells[1:]] == list(compared["variant"])
+    value = cells[0].index("again/run: per_feasible_s")
+    ratio = cells[0].index("again/run: per_feasible_s ratio")
+    was = table[first].set_index("variant")["per_feasible_s"]
+    for row in cells[1:]:
+        assert row[value] == "5e-05"
+        assert row[ratio] == f"{5e-05 / was[row[0] + '-s1']:.6g}"
+        assert "E" not in row[ratio]
+
+
+def test_the_page_is_written_in_utf8_whatever_the_locale(
+    smoke_results: Path, tmp_path: Path
+) -> None:
+    """report.html says it is UTF-8, and is, under an ASCII locale too: a skipped file's
+    name with an accent is shown as written."""
+    shutil.copy(smoke_results / "movers-s1.mcap", tmp_path / "movers-s1.mcap")
+    (tmp_path / "relevé.mcap").write_text("variant,seconds\n")
+    eff = efficiency([tmp_path])
+    assert [Path(p).name for p, _ in eff.skipped] == ["relevé.mcap"]
+    was = locale.setlocale(locale.LC_CTYPE)
+    locale.setlocale(locale.LC_CTYPE, "C")  # the locale's encoding is ASCII
+    try:
+        write_report(eff, tmp_path / "report")
+    finally:
+        locale.setlocale(locale.LC_CTYPE, was)
+    page = (tmp_path / "report" / "report.html").read_text(encoding="utf-8")
+    assert '<meta charset="utf-8">' in page
+    assert f"<li><code>{tmp_path / 'relevé.mcap'}</code>: not an MCAP file" in page
 
 
 def test_bad_files_are_skipped_beside_a_real_one(smoke_results: Path, tmp_path: Path) -> None:
