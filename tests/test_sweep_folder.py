@@ -15,7 +15,6 @@ from pathlib import Path
 
 import pytest
 from cli_run import kanoa as run_kanoa
-from cli_run import kanoa_process
 
 from runner.record import read_run
 from runner.sweep_folder import SWEEP_OUTPUT, earlier_recordings, supersede
@@ -65,11 +64,10 @@ def recorded(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A sweep output folder holding a finished `movers-s1.mcap` (copy before changing it)."""
     base = tmp_path_factory.mktemp("recorded")
     out = base / "run"
-    # run from outside the checkout, as the tests that resume it are: `python -m` imports
-    # from the working folder first, and a copy of the code there (mutmut's mutants/) has
-    # another code version, which a resume redoes
-    # as a user runs it, in a process of its own
-    done = kanoa_process("sweep", str(tiny_sweep(base)), "--out", str(out), cwd=base, columns=400)
+    # in this process, as the tests that resume it run: a process of its own could import
+    # another copy of the code (mutmut's mutants/ against the installed one), whose other
+    # code version a resume redoes
+    done = kanoa("sweep", str(tiny_sweep(base)), "--out", str(out), cwd=base)
     assert done.returncode == 0, done.stderr
     return out
 
