@@ -21,8 +21,8 @@ whole score that a rerun on the same code reproduces.
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
-import random
 import sys
 from collections import Counter
 from pathlib import Path
@@ -69,13 +69,18 @@ def results() -> dict[str, list[tuple[str, str]]]:
 
 
 def draw(found: dict[str, list[tuple[str, str]]], size: int) -> dict[str, set[str]]:
-    """Per area, a uniform sample of `size` mutant names (all of them if fewer), the same for
-    the same generated mutants whatever their results."""
-    out = {}
-    for area, mutants in found.items():
-        names = sorted(n for n, _ in mutants)
-        out[area] = set(random.Random(f"{SEED}:{area}").sample(names, min(size, len(names))))
-    return out
+    """Per area, a uniform sample of `size` mutant names (all of them if fewer): the `size`
+    names of least seeded hash. The same whatever the results, and nearly the same after a
+    code change: a function's new or vanished mutants move only the sample's edge (a draw
+    over the list of names would reshuffle the whole sample)."""
+
+    def rank(name: str) -> bytes:
+        return hashlib.sha256(f"{SEED}:{name}".encode()).digest()
+
+    return {
+        area: set(sorted((n for n, _ in mutants), key=rank)[:size])
+        for area, mutants in found.items()
+    }
 
 
 def interval(hits: int, total: int) -> tuple[float, float]:

@@ -77,6 +77,12 @@ def test_a_sample_is_drawn_per_area_the_same_whatever_the_results(
     # another size draws another sample, not a prefix of an ordering by name
     assert mutation_score.main(["--draw", "20"]) == 0
     assert capsys.readouterr().out.split() != sorted(names)[:20]
+    # a code change that adds mutants to a function moves only the sample's edge
+    meta_files(mutants, dict.fromkeys([*names, *(f"kanoa.a.x_h__mutmut_{i}" for i in range(5))]))
+    assert mutation_score.main(["--draw", "10"]) == 0
+    again = capsys.readouterr().out.split()
+    kept = {n for n in drawn[0] if n.startswith("kanoa")} & set(again)
+    assert len(kept) >= 10 - 5
 
 
 def test_a_sample_is_scored_alone_with_its_interval(
