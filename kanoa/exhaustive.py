@@ -53,9 +53,9 @@ from kanoa.orders import Orders, RouteCosts
 from kanoa.parts import Part, independent_parts, part_problem
 from kanoa.problem import Problem
 from kanoa.semantics import Job, Semantics, earliest_schedule, lateness, make_job
+from kanoa.settings import DEFAULT_MAX_CANDIDATES
 from kanoa.world import Distances
 
-DEFAULT_MAX_CANDIDATES = 5_000_000
 DEFAULT_LIMITS = Limits()
 _CHUNK = 512  # allocations between two vectorised filters of the rest by the plans found
 _BLOCK = 1 << 18  # allocations whose bounds are computed at once

@@ -326,10 +326,10 @@ def replan(
     apply). ReplanError for events that do not fit the plan, kanoa.relax.CannotRelax when
     nothing helps."""
     from kanoa.evaluate import Limits, evaluate
-    from kanoa.exhaustive import DEFAULT_MAX_CANDIDATES
     from kanoa.relax import relax as relax_problem
     from kanoa.search import front_finder, search
     from kanoa.semantics import KANOA
+    from kanoa.settings import DEFAULT_MAX_CANDIDATES
 
     state = underway(problem, mission, plan, events)
     rest = state.problem

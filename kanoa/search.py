@@ -71,9 +71,10 @@ from kanoa.problem import Problem, ProblemError
 from kanoa.reassign import PlanImprover
 from kanoa.relax import FrontOf
 from kanoa.semantics import Semantics
-from kanoa.settings import STRATEGIES, Settings
+from kanoa.settings import Settings
 from kanoa.world import Distances
 
+SEARCHED = ("direct", "pool", "exact")  # the strategies `search` runs
 POLISH_BUDGET = 400  # neighbours a polish (Pareto local search) scores, per instance
 
 
@@ -126,8 +127,8 @@ def search(
 ) -> SearchResult:
     """Run NSGA-II; Ctrl-C (KeyboardInterrupt) or `should_stop` ends it with the best front
     found so far."""
-    if settings.strategy not in STRATEGIES:
-        raise ValueError(f"unknown strategy {settings.strategy!r}; choose one of {STRATEGIES}")
+    if settings.strategy not in SEARCHED:  # exhaustive: kanoa.pipeline
+        raise ValueError(f"unknown strategy {settings.strategy!r}; choose one of {SEARCHED}")
     if settings.strategy == "exact":
         return exact_search(
             problem, mission, distances, semantics, settings, on_candidate=on_candidate

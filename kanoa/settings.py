@@ -14,12 +14,19 @@ from kanoa.instances import Mission
 from kanoa.parts import independent_parts
 from kanoa.problem import Problem
 
-STRATEGIES = ("direct", "pool", "exact")
+# direct and pool: NSGA-II; exhaustive: the exact front by enumeration; exact: by CP-SAT
+STRATEGIES = ("direct", "pool", "exhaustive", "exact")
+RELAXATIONS = ("constraints", "drop-critical")  # when nothing is feasible (kanoa/relax.py)
+# what a front may be scored against besides a front file: the enumerated front, the best
+# known of earlier runs (points the caller gives), the first while the enumeration applies,
+# the exact strategy's
+REFERENCE_KINDS = ("exact", "best-known", "exact-or-best-known", "certified")
+DEFAULT_MAX_CANDIDATES = 5_000_000  # exhaustive: most allocations plus order sets
 
 
 @dataclass(frozen=True)
 class Settings:
-    strategy: str = "direct"
+    strategy: str = "direct"  # one of STRATEGIES (kanoa.pipeline.solve runs every one)
     population: int = 32
     generations: int = 100
     seed: int = 1
@@ -56,3 +63,19 @@ def sized_settings(problem: Problem, mission: Mission) -> tuple[int, int]:
     n = max((len(p.instances) for p in independent_parts(problem, mission, rules)), default=0)
     population = 32 if n <= 32 else min(96, 32 + 4 * ((n - 32) // 8))
     return population, max(100, n)
+
+
+@dataclass(frozen=True)
+class SolveSettings:
+    """Everything a solve is asked to do; validated where it is read (the command line, a
+    sweep file), so one run of either is the same solve."""
+
+    search: Settings = Settings()  # strategy, sizes, search seed, time limit, builder
+    semantics: str = "kanoa"
+    roadmap_seed: int = 1  # OMPL's, for worlds with obstacles (kanoa check --seed)
+    max_candidates: int = DEFAULT_MAX_CANDIDATES  # exhaustive: most candidates enumerated
+    relax: str | None = None  # one of RELAXATIONS: when nothing is feasible
+    bound_seconds: float | None = None  # after the search, prove each objective's bound
+    # what the front is scored against: one of REFERENCE_KINDS, or the label of the points
+    # given to `solve` (a front file's name)
+    reference: str | None = None

@@ -32,12 +32,7 @@ def build_parser() -> argparse.ArgumentParser:
         "instances, constraints and distances.",
     )
     check.add_argument("problem", help="problem file (.mydsl)")
-    check.add_argument(
-        "--seed",
-        type=_roadmap_seed,
-        default=1,
-        help="roadmap seed, 1..2**32-1 (worlds with obstacles)",
-    )
+    _roadmap_seed_option(check)
     ev = sub.add_parser(
         "evaluate",
         help="evaluate robot orders you wrote: feasibility, objectives, plan and models",
@@ -53,6 +48,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--unreduced", action="store_true", help="use the unreduced, paper-style models"
     )
     _builder_option(ev)
+    _roadmap_seed_option(ev)
     rp = sub.add_parser(
         "replan",
         help="plan the rest of a mission after events (a robot broken, a step delayed, an "
@@ -74,6 +70,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="when the rest of the mission has no plan, relax it as kanoa solve --relax does",
     )
     rp.add_argument("--out", metavar="DIR", help="output folder (default results/replan/NAME)")
+    _roadmap_seed_option(rp)
     sv = sub.add_parser(
         "solve",
         help="search the Pareto front of a problem (NSGA-II over allocations and orders)",
@@ -163,6 +160,7 @@ def build_parser() -> argparse.ArgumentParser:
         "SECONDS) and print the front's proven gap to it; summary.json gets it too",
     )
     sv.add_argument("--out", metavar="DIR", help="output folder (default results/solve/NAME)")
+    _roadmap_seed_option(sv)
     bd = sub.add_parser(
         "bound",
         help="proven lower bounds of the objectives, and a front's proven gap to them",
@@ -188,6 +186,7 @@ def build_parser() -> argparse.ArgumentParser:
     bd.add_argument(
         "--out", metavar="FILE.json", help="where to write (default results/bound/NAME.json)"
     )
+    _roadmap_seed_option(bd)
     sw = sub.add_parser(
         "sweep",
         help="run a sweep of scenario variants, recording each into an MCAP file",
@@ -274,6 +273,17 @@ def _builder_option(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def _roadmap_seed_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--roadmap-seed",
+        type=_roadmap_seed,
+        default=1,
+        metavar="SEED",
+        help="OMPL's roadmap seed, 1..2**32-1, for worlds with obstacles (default 1; a sweep's "
+        "search: roadmap_seed)",
+    )
+
+
 def _line_to(line: str, out: Console, errors: Console) -> None:
     """recover reports errors and results through one callback: errors go to stderr."""
     (errors if line.startswith("error") else out).print(line, markup=False, highlight=False)
@@ -350,7 +360,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command == "check":
             from runner.commands.check import check_summary
 
-            check_summary(args.problem, console, seed=args.seed, errors=errors)
+            check_summary(args.problem, console, roadmap_seed=args.roadmap_seed, errors=errors)
         elif args.command == "replan":
             from runner.commands.replan import replan_command
 
@@ -361,6 +371,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 out=args.out,
                 seed=args.seed,
                 relax=args.relax,
+                roadmap_seed=args.roadmap_seed,
                 console=console,
                 errors=errors,
             )
@@ -374,6 +385,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 out=args.out,
                 reduced=not args.unreduced,
                 builder=args.builder,
+                roadmap_seed=args.roadmap_seed,
                 console=console,
                 errors=errors,
             )
@@ -400,6 +412,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 copies=args.copies,
                 relax=args.relax,
                 bound=args.bound,
+                roadmap_seed=args.roadmap_seed,
                 console=console,
                 errors=errors,
             )
@@ -412,6 +425,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 time_limit=args.time_limit,
                 semantics=args.semantics,
                 out=args.out,
+                roadmap_seed=args.roadmap_seed,
                 console=console,
                 errors=errors,
             )

@@ -70,10 +70,10 @@ def test_check_warehouse_marks_roadmap_distances() -> None:
     assert out.returncode == 0, out.stderr
     assert "28*" in out.stdout  # dock -> packing, around both racks
     # another roadmap seed: another roadmap, the same rounded-up distances here
-    seeded = run("check", str(PROBLEMS / "warehouse.mydsl"), "--seed", "7")
+    seeded = run("check", str(PROBLEMS / "warehouse.mydsl"), "--roadmap-seed", "7")
     assert seeded.returncode == 0 and seeded.stdout == out.stdout
-    bad = run("check", str(PROBLEMS / "warehouse.mydsl"), "--seed", "0")
-    assert bad.returncode == 2 and "--seed" in bad.stderr and bad.stdout == ""
+    bad = run("check", str(PROBLEMS / "warehouse.mydsl"), "--roadmap-seed", "0")
+    assert bad.returncode == 2 and "--roadmap-seed" in bad.stderr and bad.stdout == ""
 
 
 def dominates(a: tuple[float, ...], b: tuple[float, ...]) -> bool:

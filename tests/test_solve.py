@@ -185,7 +185,7 @@ def test_bad_out_is_one_line_before_the_search(tmp_path, hospital_file, monkeypa
     def no_search(*args, **kwargs):
         raise AssertionError("searched before --out was checked")
 
-    monkeypatch.setattr(runner.commands.solve, "search", no_search)
+    monkeypatch.setattr(runner.commands.solve, "solve", no_search)
     monkeypatch.chdir(tmp_path)
     (tmp_path / "afile").write_text("mine\n")
     (tmp_path / "user").mkdir()

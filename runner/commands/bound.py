@@ -32,6 +32,7 @@ def bound_command(
     time_limit: float,
     semantics: str,
     out: str | None,
+    roadmap_seed: int = 1,
     console: Console,
     errors: Console,
 ) -> int:
@@ -40,7 +41,7 @@ def bound_command(
     sem = semantics_named(semantics)
     check_supported(problem, sem)
     mission = expand_mission(problem)
-    table = distances(problem, needed_pairs(problem, mission.sites))
+    table = distances(problem, needed_pairs(problem, mission.sites), seed=roadmap_seed)
     try:
         model = ConstraintModel(problem, mission, table, sem)
     except NotModelled as e:

@@ -20,11 +20,11 @@ _SOURCE_MARK = {"given": "", "reverse": "r", "roadmap": "*", "euclidean": "e", "
 
 
 def check_summary(
-    path: str, console: Console, *, seed: int = 1, errors: Console | None = None
+    path: str, console: Console, *, roadmap_seed: int = 1, errors: Console | None = None
 ) -> None:
     problem = read_problem(path, errors or console)
     mission = expand_mission(problem)
-    table = distances(problem, needed_pairs(problem, mission.sites), seed=seed)
+    table = distances(problem, needed_pairs(problem, mission.sites), seed=roadmap_seed)
     error = unmeetable(problem, mission, table)
     if error is not None:
         raise error

@@ -35,6 +35,7 @@ def evaluate_command(
     out: str | None,
     reduced: bool,
     builder: str = "explicit",
+    roadmap_seed: int = 1,
     console: Console,
     errors: Console,
 ) -> int:
@@ -43,7 +44,7 @@ def evaluate_command(
     sem = semantics_named(semantics)
     check_supported(problem, sem)
     allocation, orders = read_orders(orders_path, problem, mission, sem)
-    table = distances(problem, needed_pairs(problem, mission.sites))
+    table = distances(problem, needed_pairs(problem, mission.sites), seed=roadmap_seed)
     folder = (
         Path(out)
         if out

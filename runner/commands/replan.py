@@ -50,6 +50,7 @@ def replan_command(
     out: str | None,
     seed: int,
     relax: str | None = None,
+    roadmap_seed: int = 1,
     console: Console,
     errors: Console,
 ) -> int:
@@ -59,7 +60,7 @@ def replan_command(
     events, nodes = read_events(events_path)
     mission = expand_mission(problem)
     folder = Path(out) if out else Path("results") / "replan" / problem.name
-    table = distances(problem, needed_pairs(problem, mission.sites))
+    table = distances(problem, needed_pairs(problem, mission.sites), seed=roadmap_seed)
     try:
         check_plan(problem, mission, table, plan)
     except ReplanError as e:

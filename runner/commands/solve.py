@@ -7,39 +7,24 @@ import io
 import json
 import math
 import re
-from dataclasses import replace
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from kanoa.allocate import allocation_rules
-from kanoa.allocate import allocations as draw_allocations
-from kanoa.bounds import front_gaps
-from kanoa.candidacy import unmeetable
 from kanoa.certified import CertifiedPoint
-from kanoa.constraint_model import NotModelled
 from kanoa.copies import disjoint_copies
-from kanoa.evaluate import Evaluation, Limits, evaluate
-from kanoa.exhaustive import DEFAULT_MAX_CANDIDATES, TooManyCandidates, Unbounded, exact_front
-from kanoa.front import (
-    Candidate,
-    evaluated_reference,
-    hypervolume,
-    reference_point,
-)
-from kanoa.instances import Mission, expand_mission
+from kanoa.front import Candidate
+from kanoa.instances import expand_mission
 from kanoa.plan import Plan
 from kanoa.plots import pareto_figure, plan_figures
 from kanoa.problem import Problem, ProblemError
-from kanoa.quality import quality
-from kanoa.relax import CannotRelax, Relaxation
-from kanoa.relax import relax as relax_problem
-from kanoa.search import GenerationStats, SearchResult, exact_search, front_finder, search
-from kanoa.semantics import Semantics, check_supported, semantics_named
-from kanoa.settings import Settings, sized_settings
-from kanoa.world import Distances, distances, needed_pairs
+from kanoa.search import GenerationStats, SearchResult
+from kanoa.settings import DEFAULT_MAX_CANDIDATES, Settings, sized_settings
+from kanoa.pipeline import Hooks, SettingError, Solution, SolveSettings, solve
 from runner.commands.problem_file import read_problem
 from runner.files import OutputFolder, OutputKind
 from runner.front_file import read_front
@@ -86,6 +71,7 @@ def solve_command(
     copies: int = 1,
     relax: str | None = None,
     bound: float | None = None,
+    roadmap_seed: int = 1,
     console: Console,
     errors: Console,
 ) -> int:
@@ -97,66 +83,47 @@ def solve_command(
             raise ProblemError(f"{e}", "--copies") from None
     front_file = read_front(reference) if reference else None  # a bad file before the search
     mission = expand_mission(problem)
-    sem = semantics_named(semantics)
-    check_supported(problem, sem)
-    table = distances(problem, needed_pairs(problem, mission.sites))
-    missed = unmeetable(problem, mission, table, windows_only=True)
-    if missed is not None:  # a window no plan can meet is a defect of the file (spec §7)
-        raise missed
     c = problem.constraints
     sized_population, sized_generations = sized_settings(problem, mission)
-    settings = Settings(
-        strategy=strategy,
-        population=population or c.population or sized_population,
-        generations=generations or sized_generations,
-        stall=stall,
-        local_search=local_search,
-        seed=seed,
-        time_limit=time_limit,
-        allocations=allocations or c.allocations or 30,
-        orders=orders,
-        jobs=jobs,
-        builder=builder,
+    settings = SolveSettings(
+        search=Settings(
+            strategy=strategy,
+            population=population or c.population or sized_population,
+            generations=generations or sized_generations,
+            stall=stall,
+            local_search=local_search,
+            seed=seed,
+            time_limit=time_limit,
+            allocations=allocations or c.allocations or 30,
+            orders=orders,
+            jobs=jobs,
+            builder=builder,
+        ),
+        semantics=semantics,
+        roadmap_seed=roadmap_seed,
+        max_candidates=max_candidates or DEFAULT_MAX_CANDIDATES,
+        relax=relax,
+        bound_seconds=bound,
+        reference=None if reference is None else str(reference),
     )
     folder = Path(out) if out else Path("results") / "solve" / problem.name
-    # A bad --out fails here, before the search it would otherwise cost.
-    limit = max_candidates or DEFAULT_MAX_CANDIDATES
-
-    def solved(problem: Problem, mission: Mission) -> tuple[SearchResult, ProblemError | None]:
-        no_allocation = _no_allocation(problem, mission, settings.seed)
-        if no_allocation is not None:
-            return _empty_result(problem, mission, table), no_allocation
-        if strategy == "exhaustive":
-            return _exhaustive(problem, mission, table, sem, limit, builder), None
+    with OutputFolder(folder, SOLVE_OUTPUT) as tmp:  # a bad --out fails before the search
+        with _progress(console, settings.search) as hooks:
+            try:
+                solution = solve(problem, settings, hooks, front_file)
+            except SettingError as e:
+                raise ProblemError(*e.worded(_option)) from None
+        result = solution.result
+        proof = dict(result.certificate or {})  # the exact strategy's certificate
         if strategy == "exact":
-            return _certified(problem, mission, table, sem, settings, console, proof), None
-        return _search_with_progress(problem, mission, table, sem, settings, console), None
-
-    relaxation = None
-    proof: dict[str, object] = {}  # the exact strategy's certificate, for summary.json
-    with OutputFolder(folder, SOLVE_OUTPUT) as tmp:
-        result, no_allocation = solved(problem, mission)
-        if relax and not result.front and not result.interrupted:
-            relaxation = _relaxed(problem, table, sem, settings, limit, relax)
-            problem, mission = relaxation.problem, expand_mission(relaxation.problem)
-            result, no_allocation = solved(problem, mission)
-        evaluations = [_plan_of(problem, mission, table, sem, c, builder) for c in result.front]
-        plans = [ev.plan for ev in evaluations]
-        found = [c.vector for c in result.front if c.vector is not None]
-        judged = None if front_file is None else quality(found, front_file)
-        written = None if judged is None else {**judged.to_json(), "reference": str(reference)}
-        gaps = (
-            front_gaps(problem, mission, table, sem, result.front, bound)
-            if bound and found
-            else None
-        )
-        if gaps is not None:
-            proof["gaps"] = {k: g.to_json() for k, g in gaps.items()}
-        _write(tmp, problem, mission, result, evaluations, written, relaxation, proof)
-    if relaxation is not None:
-        for change in relaxation.changes:
+            _print_certificate(console, result)
+        if solution.gaps is not None:
+            proof["gaps"] = {k: g.to_json() for k, g in solution.gaps.items()}
+        _write(tmp, solution, proof)
+    if solution.relaxation is not None:
+        for change in solution.relaxation.changes:
             console.print(f"relaxed: {change}", markup=False)
-    console.print(_front_table(result, plans))
+    console.print(_front_table(result, [ev.plan for ev in solution.evaluations]))
     ref = result.reference_point
     console.print(
         f"hypervolume {result.hypervolume:.6f} (reference point failure {ref[0]:g}, "
@@ -174,17 +141,19 @@ def solve_command(
         )
     if result.interrupted:
         console.print("interrupted: wrote the best front found so far", markup=False)
-    if judged is not None:
-        console.print(f"quality against {reference}: {judged}", markup=False, soft_wrap=True)
-    if gaps is not None:
+    if solution.quality is not None:
         console.print(
-            "proven gaps: " + "; ".join(f"{k} {g}" for k, g in gaps.items()),
+            f"quality against {reference}: {solution.quality}", markup=False, soft_wrap=True
+        )
+    if solution.gaps is not None:
+        console.print(
+            "proven gaps: " + "; ".join(f"{k} {g}" for k, g in solution.gaps.items()),
             markup=False,
             soft_wrap=True,
         )
     console.print(f"written to {folder}", markup=False)
-    if no_allocation is not None:
-        errors.print(f"no feasible plan: {no_allocation}", markup=False)
+    if solution.no_allocation is not None:
+        errors.print(f"no feasible plan: {solution.no_allocation}", markup=False)
         return EXIT_NO_PLAN
     if not result.front and result.interrupted:
         # Stopped before anything feasible turned up: that says nothing about the problem.
@@ -208,114 +177,12 @@ def solve_command(
     return 0
 
 
-def _relaxed(
-    problem: Problem,
-    table: Distances,
-    sem: Semantics,
-    settings: Settings,
-    limit: int,
-    relax: str,
-) -> Relaxation:
-    """The least relaxation (kanoa/relax.py) that gives the problem a plan."""
-    try:
-        return relax_problem(
-            problem,
-            # a relaxed problem too large to enumerate is searched (by NSGA-II)
-            front_finder(table, sem, replace(settings, strategy="direct"), limit),
-            drop_critical=relax == "drop-critical",
-        )
-    except CannotRelax as e:
-        raise ProblemError(str(e), "--relax") from None
+def _option(setting: str) -> str:
+    """A setting as the command line spells it: `max_candidates` is --max-candidates."""
+    return "--" + setting.replace("_", "-")
 
 
-def _no_allocation(problem: Problem, mission: Mission, seed: int) -> ProblemError | None:
-    """The error naming the allocation rule (file:line) that leaves no allocation, if one
-    does: a problem without a feasible plan, not a defect of the file."""
-    try:
-        draw_allocations(problem, 1, seed, allocation_rules(problem, mission))
-    except ProblemError as e:
-        return e
-    return None
-
-
-def _exhaustive(
-    problem: Problem,
-    mission: Mission,
-    table: Distances,
-    sem: Semantics,
-    max_candidates: int,
-    builder: str,
-) -> SearchResult:
-    """The exact front (kanoa/exhaustive.py) as a search result: its points, each checked by
-    Storm, are the front and the candidates."""
-    try:
-        exact = exact_front(
-            problem, mission, table, sem, max_candidates=max_candidates, builder=builder
-        )
-    except Unbounded as e:
-        raise ProblemError(str(e), "--strategy exhaustive") from None
-    except TooManyCandidates as e:
-        raise ProblemError(
-            f"{e}; raise --max-candidates or use another strategy", "--strategy exhaustive"
-        ) from None
-    front = tuple(
-        Candidate(
-            k,
-            0,
-            (),
-            p.allocation,
-            p.orders,
-            True,
-            p.evaluation.objectives,
-            None,
-            0,
-            len(p.evaluation.clusters),
-            0.0,
-            p.evaluation,
-        )
-        for k, p in enumerate(exact.points)
-    )
-    ref = evaluated_reference(front)
-    parts = tuple((len(p.robots), len(p.instances)) for p in exact.parts if p.instances)
-    return SearchResult(
-        front,
-        front,
-        (),
-        hypervolume(front, ref),
-        ref,
-        0,
-        0,
-        exact.seconds,
-        False,
-        parts=parts if len(parts) > 1 else (),
-    )
-
-
-def _certified(
-    problem: Problem,
-    mission: Mission,
-    table: Distances,
-    sem: Semantics,
-    settings: Settings,
-    console: Console,
-    proof: dict[str, object],
-) -> SearchResult:
-    """The exact strategy (kanoa.search.exact_search); each point is printed as it is
-    found, and `proof` gets what was proven."""
-
-    def found(point: CertifiedPoint) -> None:
-        f, i, t = point.vector
-        state = "proven Pareto-optimal" if point.proven else "not proven (out of time)"
-        console.print(
-            f"point {f:.9f} idle {i:g} travel {t:g}: {state} ({point.seconds:.1f} s)",
-            markup=False,
-        )
-
-    try:
-        result = exact_search(problem, mission, table, sem, settings, on_point=found)
-    except NotModelled as e:
-        raise ProblemError(str(e), "--strategy exact") from None
-    proof.update(result.certificate or {})
+def _print_certificate(console: Console, result: SearchResult) -> None:
     c = result.certificate or {}
     if c.get("complete"):
         console.print(
@@ -328,21 +195,12 @@ def _certified(
             f"{len(result.front)} points proven Pareto-optimal, {c.get('solves')} solves",
             markup=False,
         )
-    return result
 
 
-def _empty_result(problem: Problem, mission: Mission, table: Distances) -> SearchResult:
-    return SearchResult((), (), (), 0.0, reference_point([]), 0, 0, 0.0, False)
-
-
-def _search_with_progress(
-    problem: Problem,
-    mission: Mission,
-    table: Distances,
-    sem: Semantics,
-    settings: Settings,
-    console: Console,
-) -> SearchResult:
+@contextmanager
+def _progress(console: Console, settings: Settings) -> Iterator[Hooks]:
+    """The hooks that show a solve: a progress bar over the generations (on a terminal),
+    and each point of the exact strategy as it is found."""
     columns = (
         TextColumn("[bold]search"),
         BarColumn(),
@@ -350,12 +208,13 @@ def _search_with_progress(
         TextColumn("{task.fields[status]}"),
         TimeElapsedColumn(),
     )
+    searched = settings.strategy in ("direct", "pool")  # generations to show
     with Progress(
-        *columns, console=console, transient=True, disable=not console.is_terminal
+        *columns, console=console, transient=True, disable=not (searched and console.is_terminal)
     ) as progress:
         task = progress.add_task("search", total=settings.generations, status="")
 
-        def on_generation(s: GenerationStats) -> None:
+        def on_generation(s: GenerationStats, judged: object) -> None:
             best = (
                 ""
                 if s.best is None
@@ -369,29 +228,15 @@ def _search_with_progress(
                 ),
             )
 
-        return search(problem, mission, table, sem, settings, on_generation=on_generation)
+        def on_point(point: CertifiedPoint) -> None:
+            f, i, t = point.vector
+            state = "proven Pareto-optimal" if point.proven else "not proven (out of time)"
+            console.print(
+                f"point {f:.9f} idle {i:g} travel {t:g}: {state} ({point.seconds:.1f} s)",
+                markup=False,
+            )
 
-
-def _plan_of(
-    problem: Problem,
-    mission: Mission,
-    table: Distances,
-    sem: Semantics,
-    cand: Candidate,
-    builder: str = "explicit",
-) -> Evaluation:
-    ev = evaluate(
-        problem,
-        mission,
-        table,
-        cand.allocation,
-        cand.orders,
-        sem,
-        plan=True,
-        limits=Limits(),
-        builder=builder,
-    )
-    return ev
+        yield Hooks(generation=on_generation, point=on_point)
 
 
 def tightest(result: SearchResult) -> str:
@@ -469,17 +314,10 @@ def _value(x: float) -> float | int:
     return int(x) if x == int(x) else x
 
 
-def _write(
-    folder: Path,
-    problem: Problem,
-    mission: Mission,
-    result: SearchResult,
-    evaluations: list[Evaluation],
-    judged: dict[str, object] | None = None,
-    relaxation: Relaxation | None = None,
-    proof: dict[str, object] | None = None,
-) -> None:
+def _write(folder: Path, solution: Solution, proof: dict[str, object]) -> None:
     """Write every output file into `folder` (a fresh temporary folder swapped in later)."""
+    problem, result, relaxation = solution.problem, solution.result, solution.relaxation
+    evaluations = solution.evaluations
     plans = [ev.plan for ev in evaluations]
     (folder / "plans").mkdir()
     buf = io.StringIO()
@@ -508,14 +346,15 @@ def _write(
     (folder / "pareto.csv").write_text(buf.getvalue())
     (folder / "candidates.csv").write_text(candidates_csv(result))
     feasible = [c.vector for c in result.archive if c.feasible and c.vector is not None]
-    front = [c.vector for c in result.front if c.vector is not None]
-    pareto_figure(front, feasible, folder / "pareto.png", title=f"{problem.name}: Pareto front")
+    pareto_figure(
+        solution.found, feasible, folder / "pareto.png", title=f"{problem.name}: Pareto front"
+    )
     best = next((ev for ev in evaluations if ev.plan is not None), None)
     if best is not None and best.plan is not None:
-        plan_figures(best, mission, folder, f"{problem.name}, plan 1")
+        plan_figures(best, solution.mission, folder, f"{problem.name}, plan 1")
     content = summary(problem, result)
-    if judged is not None:
-        content["quality"] = judged
+    if solution.quality is not None:
+        content["quality"] = {**solution.quality.to_json(), "reference": solution.reference}
     if relaxation is not None:
         content["relaxation"] = [c.to_json() for c in relaxation.changes]
     if proof:

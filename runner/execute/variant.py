@@ -8,7 +8,7 @@ import multiprocessing
 import resource
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -23,32 +23,14 @@ from runner.record import (
 )
 from runner.sweep import Variant, process_address_space_mb
 
-CERTIFIED_SECONDS = 300.0  # `reference: certified` without a search time limit
 Emit = Callable[[str, dict[str, Any]], None]  # a message of the variant: topic, body
-Emitter = Callable[[Any], None]  # what the search reports (a candidate, a generation) goes to
 
 
 def pipeline(variant: Variant, emit: Emit) -> None:
-    """Distances, search, plans of the front; every step reported through `emit`."""
-    from kanoa.candidacy import unmeetable
-    from kanoa.evaluate import evaluate
-    from kanoa.instances import expand_mission
-    from kanoa.quality import Point, quality
-    from kanoa.search import search
-    from kanoa.semantics import check_supported, semantics_named
-    from kanoa.world import distances, needed_pairs
+    """The variant's solve (kanoa.solve, as `kanoa solve` runs it), every step reported
+    through `emit`."""
+    from kanoa.pipeline import Hooks, solve
 
-    problem = variant.problem
-    semantics = semantics_named(variant.semantics)
-    check_supported(problem, semantics)
-    start = time.perf_counter()
-    mission = expand_mission(problem)
-    table = distances(problem, needed_pairs(problem, mission.sites))
-    missed = unmeetable(problem, mission, table, windows_only=True)
-    if missed is not None:
-        raise missed
-    emit("/distances", distances_message(table))
-    emit("/timing", {"stage": "distances", "seconds": time.perf_counter() - start})
     models: set[str] = set()
     allocations: dict[Any, int] = {}
 
@@ -66,125 +48,28 @@ def pipeline(variant: Variant, emit: Emit) -> None:
                     emit("/model", model_message(cl))
         emit("/evaluation", evaluation_message(c))
 
-    def on_generation(stats: Any) -> None:
-        judged = quality(list(stats.front), reference).to_json() if reference else None
-        emit("/generation", generation_message(stats, judged))
+    def on_generation(stats: Any, judged: Any) -> None:
+        emit("/generation", generation_message(stats, None if judged is None else judged.to_json()))
 
-    reference: list[Point] | None = None
-    used = variant.reference  # the kind of reference the result is scored against
-    if variant.reference in ("exact", "exact-or-best-known"):  # enumerated before the search
-        from kanoa.exhaustive import TooManyCandidates, exact_front
-
-        t = time.perf_counter()
-        try:
-            exact = exact_front(
-                problem, mission, table, semantics, builder=variant.settings.builder
-            )
-            reference, used = [p.vector for p in exact.points], "exact"
-        except TooManyCandidates:
-            if variant.reference == "exact":
-                raise
-            used = "best-known"
-        emit("/timing", {"stage": "reference", "seconds": time.perf_counter() - t})
-    if variant.reference == "certified":  # the exact strategy's front first
-        from kanoa.search import exact_search
-
-        t = time.perf_counter()
-        limit = variant.settings.time_limit or CERTIFIED_SECONDS
-        exact = exact_search(
-            problem, mission, table, semantics, replace(variant.settings, time_limit=limit)
-        )
-        reference = [c.vector for c in exact.front if c.vector is not None]
-        complete = bool(exact.certificate and exact.certificate["complete"])
-        used = "certified" if complete else "certified (incomplete)"
-        emit("/timing", {"stage": "reference", "seconds": time.perf_counter() - t})
-    if used == "best-known":  # what earlier runs found, if any
-        from runner.best_known import read_best_known
-
-        known = read_best_known(Path(variant.best_known or ""))
-        reference = known[0] if known else None
-    elif variant.reference not in (None, "exact", "exact-or-best-known", "certified"):
-        from runner.front_file import read_front
-
-        reference = read_front(variant.reference)
-    t = time.perf_counter()
-    settings = replace(variant.settings, jobs=1)  # the sweep's workers are the parallelism
-
-    def searched(problem: Any, mission: Any, candidate: Emitter, generation: Emitter) -> Any:
-        return search(
-            problem,
-            mission,
-            table,
-            semantics,
-            settings,
-            on_candidate=candidate,
-            on_generation=generation,
-        )
-
-    result = searched(problem, mission, on_candidate, on_generation)
-    emit("/timing", {"stage": "search", "seconds": time.perf_counter() - t})
-    relax = variant.params["search"].get("relax")
-    if relax and not result.front and not result.interrupted:
-        # No plan met the constraints: the least relaxation (kanoa/relax.py), recorded, then
-        # the relaxed problem searched; its candidates and generations follow the first ones'.
-        from kanoa.exhaustive import DEFAULT_MAX_CANDIDATES
-        from kanoa.relax import relax as relax_problem
-        from kanoa.search import front_finder
-
-        t = time.perf_counter()
-        finder = front_finder(table, semantics, settings, DEFAULT_MAX_CANDIDATES)
-        relaxation = relax_problem(problem, finder, drop_critical=relax == "drop-critical")
-        problem, mission = relaxation.problem, expand_mission(relaxation.problem)
-        emit("/relaxation", relaxation_message(relaxation))
-        emit("/timing", {"stage": "relaxation", "seconds": time.perf_counter() - t})
-        reference, used = None, None  # the original problem's reference fits it no longer
-        shift = (len(result.archive), len(result.generations))
-
-        def shifted(c: Any) -> None:
-            on_candidate(replace(c, index=c.index + shift[0], generation=c.generation + shift[1]))
-
-        def shifted_generation(stats: Any) -> None:
-            on_generation(
-                replace(
-                    stats,
-                    generation=stats.generation + shift[1],
-                    evaluations=stats.evaluations + shift[0],
-                )
-            )
-
-        t = time.perf_counter()
-        result = searched(problem, mission, shifted, shifted_generation)
-        emit("/timing", {"stage": "relaxed search", "seconds": time.perf_counter() - t})
-    t = time.perf_counter()
-    plans = [
-        evaluate(
-            problem,
-            mission,
-            table,
-            c.allocation,
-            c.orders,
-            semantics,
-            plan=True,
-            builder=settings.builder,
-        ).plan
-        for c in result.front
-    ]
-    judged = None
-    found = [c.vector for c in result.front if c.vector is not None]
-    if used == "best-known":  # this run's front counts as known too
-        reference = [*(reference or []), *found]
-    if reference:
-        judged = {**quality(found, reference).to_json(), "reference": used}
-    gaps = None
-    if variant.params["search"].get("bound") and found:  # kanoa solve --bound: proven gaps
-        from kanoa.bounds import front_gaps
-
-        proof_start = time.perf_counter()
-        proven = front_gaps(
-            problem, mission, table, semantics, result.front, variant.params["search"]["bound"]
-        )
-        gaps = None if proven is None else {k: g.to_json() for k, g in proven.items()}
-        emit("/timing", {"stage": "bound", "seconds": time.perf_counter() - proof_start})
+    start = time.perf_counter()
+    hooks = Hooks(
+        distances=lambda table: emit("/distances", distances_message(table)),
+        candidate=on_candidate,
+        generation=on_generation,
+        relaxation=lambda relaxation: emit("/relaxation", relaxation_message(relaxation)),
+        stage=lambda stage, seconds: emit("/timing", {"stage": stage, "seconds": seconds}),
+    )
+    solution = solve(variant.problem, variant.solve_settings, hooks, _given_reference(variant))
+    if solution.no_allocation is not None:
+        raise solution.no_allocation
+    result = solution.result
+    plans = [ev.plan for ev in solution.evaluations]
+    judged = (
+        None
+        if solution.quality is None
+        else {**solution.quality.to_json(), "reference": solution.reference}
+    )
+    gaps = solution.gaps
     emit(
         "/front",
         front_message(
@@ -197,7 +82,7 @@ def pipeline(variant: Variant, emit: Emit) -> None:
             quality=judged,
             parts=[{"robots": r, "instances": i} for r, i in result.parts],
             recombined=result.recombined,
-            **({"gaps": gaps} if gaps is not None else {}),
+            **({"gaps": {k: g.to_json() for k, g in gaps.items()}} if gaps is not None else {}),
             **(
                 {"certificate": {k: v for k, v in result.certificate.items() if v is not None}}
                 if result.certificate
@@ -205,7 +90,6 @@ def pipeline(variant: Variant, emit: Emit) -> None:
             ),
         ),
     )
-    emit("/timing", {"stage": "plans", "seconds": time.perf_counter() - t})
     if "events" in variant.params:  # the plan of one front point meets events: replanned
         from runner.execute.replanning import replan_message
 
@@ -213,11 +97,33 @@ def pipeline(variant: Variant, emit: Emit) -> None:
         emit(
             "/replan",
             replan_message(
-                variant.params["events"], problem, mission, table, plans, settings, relax
+                variant.params["events"],
+                solution.problem,
+                solution.mission,
+                solution.distances,
+                plans,
+                variant.solve_settings.search,
+                variant.solve_settings.relax,
             ),
         )
         emit("/timing", {"stage": "replan", "seconds": time.perf_counter() - t})
     emit("/timing", {"stage": "total", "seconds": time.perf_counter() - start})
+
+
+def _given_reference(variant: Variant) -> Any:
+    """The reference points the runner reads: the best known of earlier runs (for
+    `best-known`, and `exact-or-best-known` where the enumeration does not apply), or a
+    front file's."""
+    if variant.reference in ("best-known", "exact-or-best-known"):
+        from runner.best_known import read_best_known
+
+        known = read_best_known(Path(variant.best_known or ""))
+        return known[0] if known else None
+    if variant.reference not in (None, "exact", "certified"):
+        from runner.front_file import read_front
+
+        return read_front(variant.reference)
+    return None
 
 
 def variant_process(variant: Variant, conn: Any, reader: Any) -> None:

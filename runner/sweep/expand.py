@@ -20,7 +20,7 @@ from kanoa.problem import (
 )
 from kanoa.replan import Event
 from kanoa.semantics import check_supported, semantics_named
-from kanoa.settings import Settings, sized_settings
+from kanoa.settings import REFERENCE_KINDS, Settings, sized_settings
 from kanoa.transform import (
     Edit,
     PlaceError,
@@ -34,7 +34,6 @@ from kanoa.transform import (
 from kanoa.validate import validate
 from runner.sweep.doc import SweepDoc, path_label
 from runner.sweep.model import (
-    REFERENCE_KINDS,
     Axes,
     Axis,
     Sweep,
@@ -244,6 +243,7 @@ def _resolved_search(base: Problem, search: Mapping[str, Any], problem: Problem)
         # only when asked: the parameters (and resume keys) of every other variant stay
         **({"relax": search["relax"]} if search.get("relax") else {}),
         **({"bound": search["bound"]} if search.get("bound") else {}),
+        **{k: search[k] for k in ("max_candidates", "roadmap_seed") if k in search},
     }
 
 

@@ -7,7 +7,7 @@ import hashlib
 import json
 import re
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 from typing import Any
 
@@ -17,7 +17,7 @@ from kanoa.problem import (
     Pos,
     Problem,
 )
-from kanoa.settings import Settings
+from kanoa.settings import DEFAULT_MAX_CANDIDATES, Settings, SolveSettings
 
 YamlPath = tuple[str | int, ...]
 
@@ -63,6 +63,8 @@ SEARCH_KEYS = (
     "builder",
     "relax",
     "bound",
+    "max_candidates",
+    "roadmap_seed",
 )
 LIMIT_KEYS = ("time", "memory")
 CONSTRAINT_KEYS = ("time_available", "max_idle", "robots_needed", "all_deployed", "min_success")
@@ -87,10 +89,6 @@ MAX_REPEATS = 1000
 
 
 # ---- the public model
-
-
-# what a sweep's `reference:` may name besides a front file
-REFERENCE_KINDS = ("exact", "best-known", "exact-or-best-known", "certified")
 
 
 @dataclass(frozen=True)
@@ -126,6 +124,22 @@ class Variant:
     @property
     def robot_count(self) -> int:
         return len(self.problem.robots)
+
+    @property
+    def solve_settings(self) -> SolveSettings:
+        """What kanoa.solve is asked, as `kanoa solve` would be with the same settings."""
+        search = self.params["search"]
+        relax = search.get("relax")  # true (or constraints) or drop-critical when given
+        how = "drop-critical" if relax == "drop-critical" else "constraints"
+        return SolveSettings(
+            search=replace(self.settings, jobs=1),  # the sweep's workers are the parallelism
+            semantics=self.semantics,
+            roadmap_seed=search.get("roadmap_seed", 1),
+            max_candidates=search.get("max_candidates", DEFAULT_MAX_CANDIDATES),
+            relax=how if relax else None,
+            bound_seconds=search.get("bound"),
+            reference=self.reference,
+        )
 
 
 @dataclass(frozen=True)

@@ -18,7 +18,7 @@ from kanoa.problem import (
     ProblemError,
 )
 from kanoa.semantics import SEMANTICS
-from kanoa.settings import STRATEGIES
+from kanoa.settings import REFERENCE_KINDS, RELAXATIONS, STRATEGIES
 from runner.events_file import EVENT_KEYS, event_of, read_events
 from runner.front_file import read_front
 from runner.sweep.doc import SweepDoc, path_label, value_name, yaml_positions
@@ -29,7 +29,6 @@ from runner.sweep.model import (
     LIMIT_KEYS,
     MAX_REPEATS,
     MAX_SEED,
-    REFERENCE_KINDS,
     SAFE_NAME,
     SEARCH_KEYS,
     TOP_KEYS,
@@ -335,8 +334,11 @@ def _search(doc: SweepDoc, value: Any, path: YamlPath) -> dict[str, Any]:
             out[key] = doc.integer(v, here, 0)
         elif key == "local_search":
             out[key] = doc.boolean(v, here)
-        elif key == "relax":  # true, false or drop-critical (kanoa solve --relax)
-            out[key] = v if v == "drop-critical" else doc.boolean(v, here)
+        elif key == "relax":  # true, false, constraints or drop-critical (kanoa solve --relax)
+            out[key] = v if v in RELAXATIONS else doc.boolean(v, here)
+        elif key == "roadmap_seed":  # OMPL's: it ignores seed 0 and keeps 32 bits
+            why = " (OMPL's seeds, as kanoa check --roadmap-seed)"
+            out[key] = doc.integer(v, here, 1, why, MAX_SEED)
         else:
             out[key] = doc.integer(v, here, 1)
     return out
