@@ -559,7 +559,8 @@ BAD = [
     ),
     (
         f"problem: {H}\nsearch: {{strategy: «random»}}\n",
-        "unknown value 'random' for 'strategy' in search (expected one of: direct, pool, exhaustive, exact)",
+        "unknown value 'random' for 'strategy' in search "
+        "(expected one of: direct, pool, exhaustive, exact)",
     ),
     (f"problem: {H}\nseeds: [1]\n«repeats»: 2\n", "give either 'seeds' or 'repeats'"),
     (

@@ -19,12 +19,12 @@ from kanoa.certified import CertifiedPoint
 from kanoa.copies import disjoint_copies
 from kanoa.front import Candidate
 from kanoa.instances import expand_mission
+from kanoa.pipeline import Hooks, SettingError, Solution, SolveSettings, solve
 from kanoa.plan import Plan
 from kanoa.plots import pareto_figure, plan_figures
 from kanoa.problem import Problem, ProblemError
 from kanoa.search import GenerationStats, SearchResult
 from kanoa.settings import DEFAULT_MAX_CANDIDATES, Settings, sized_settings
-from kanoa.pipeline import Hooks, SettingError, Solution, SolveSettings, solve
 from runner.commands.problem_file import read_problem
 from runner.files import OutputFolder, OutputKind
 from runner.front_file import read_front
