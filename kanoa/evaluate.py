@@ -64,7 +64,7 @@ EXPLICIT_RECOVERY_STATES = 10_000  # recovery models beyond: Storm builds them f
 @dataclass(frozen=True)
 class Limits:
     max_states: int = DEFAULT_MAX_STATES
-    time_limit: float = DEFAULT_TIME_LIMIT
+    check_seconds: float = DEFAULT_TIME_LIMIT  # one model check's
 
 
 class ClusterModel:
@@ -243,7 +243,7 @@ def run_check(
         cap = min(limits.max_states, EXPLICIT_RECOVERY_STATES) if job.recovers else None
         try:
             explicit = explicit_model(
-                job, max_states=cap or limits.max_states, time_limit=limits.time_limit
+                job, max_states=cap or limits.max_states, time_limit=limits.check_seconds
             )
         except ModelLimit as e:
             if cap is None or cap == limits.max_states or "states" not in str(e):
@@ -256,7 +256,7 @@ def run_check(
         prism.text,
         state_bound=prism.state_bound,
         max_states=limits.max_states,
-        time_limit=limits.time_limit,
+        time_limit=limits.check_seconds,
         scheduler=plan,
     )
 

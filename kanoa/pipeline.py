@@ -207,9 +207,9 @@ def _reference(
             return (list(given) if given else None), "best-known"
         return [p.vector for p in exact.points], "exact"
     if kind == "certified":
-        limit = settings.search.time_limit or CERTIFIED_SECONDS
+        limit = settings.search.search_seconds or CERTIFIED_SECONDS
         certified = exact_search(
-            problem, mission, table, semantics, replace(settings.search, time_limit=limit)
+            problem, mission, table, semantics, replace(settings.search, search_seconds=limit)
         )
         complete = bool(certified.certificate and certified.certificate["complete"])
         points = [c.vector for c in certified.front if c.vector is not None]

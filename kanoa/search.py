@@ -242,7 +242,7 @@ def exact_search(
     on_point: Callable[[CertifiedPoint], None] | None = None,
 ) -> SearchResult:
     """The exact strategy: the certified front (kanoa/certified.py) within
-    `settings.time_limit`, CP-SAT on `settings.jobs` workers (at least 2), each point a
+    `settings.search_seconds`, CP-SAT on `settings.jobs` workers (at least 2), each point a
     candidate as it is found (and to `on_point`, which says whether it is proven); the
     result's `certificate` says what was proven. Raises NotModelled (one line) for what the
     constraint model does not express."""
@@ -265,7 +265,7 @@ def exact_search(
         mission,
         distances,
         semantics,
-        time_limit=settings.time_limit,
+        time_limit=settings.search_seconds,
         workers=max(2, settings.jobs),
         limits=settings.limits,
         on_point=found,
@@ -621,8 +621,8 @@ def _run(
             )
             # stopped from outside, or out of time: no polish
             late = (should_stop is not None and should_stop()) or (
-                settings.time_limit is not None
-                and time.perf_counter() - start > settings.time_limit
+                settings.search_seconds is not None
+                and time.perf_counter() - start > settings.search_seconds
             )
             if last and not late and not offered and anchorer is not None:
                 offered = True

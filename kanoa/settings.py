@@ -30,7 +30,7 @@ class Settings:
     population: int = 32
     generations: int = 100
     seed: int = 1
-    time_limit: float | None = None  # seconds of search, then stop with the best found
+    search_seconds: float | None = None  # of search, then stop with the best found (--time-limit)
     allocations: int = 30  # pool: allocations drawn
     orders: int = 10  # pool: orders per allocation
     limits: Limits = field(default_factory=Limits)

@@ -171,7 +171,7 @@ def evaluate_pair(
         result = cache.get(key) if cache is not None else None
         if result is None:
             t = time.perf_counter()
-            limits = Limits(max_states=max_states, time_limit=time_limit)
+            limits = Limits(max_states=max_states, check_seconds=time_limit)
             result = run_check(job, limits, reduced=reduced, builder=builder)
             t = time.perf_counter() - t
             built, storm, slowest = built + 1, storm + t, max(slowest, t)

@@ -707,10 +707,10 @@ def test_the_logged_variant_is_the_swept_one(smoke_results: Path) -> None:
         original = swept[name]
         assert v.problem == original.problem and v.params == original.params
         assert v.settings == original.settings == settings_of(original.params["search"], v.seed)
-        assert (v.semantics, v.seed, v.time_limit, v.memory_limit_mb) == (
+        assert (v.semantics, v.seed, v.process_seconds, v.memory_limit_mb) == (
             original.semantics,
             original.seed,
-            original.time_limit,
+            original.process_seconds,
             original.memory_limit_mb,
         )
 

@@ -189,7 +189,7 @@ def test_defaults_one_variant_named_after_the_problem(tmp_path: Path) -> None:
         1,
         "kanoa",
     )
-    assert v.time_limit is None and v.memory_limit_mb is None
+    assert v.process_seconds is None and v.memory_limit_mb is None
     assert v.params["problem"] == str(HOSPITAL) and len(v.params["problem_sha256"]) == 64
 
 
@@ -378,7 +378,7 @@ variants:
     b = variants[2]
     assert (b.settings.strategy, b.settings.population, b.settings.generations) == ("pool", 10, 9)
     assert (b.semantics, b.seed, b.settings.seed) == ("kanoa-2022", 7, 7)
-    assert (b.time_limit, b.memory_limit_mb) == (5.0, 512)
+    assert (b.process_seconds, b.memory_limit_mb) == (5.0, 512)
     assert variants[0].key != variants[1].key
 
 

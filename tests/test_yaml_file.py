@@ -244,7 +244,7 @@ def test_merges_of_defaults_in_many_variants_load(tmp_path: Path) -> None:
     v7 = [v for v in got if v.name.startswith("v7-")]
     assert [v.name for v in v7] == ["v7-t40-s1", "v7-t100-s1"]
     assert [r.name for r in v7[0].problem.robots] == ["r4"]
-    assert (v7[0].settings.population, v7[0].time_limit) == (6, 30.0)
+    assert (v7[0].settings.population, v7[0].process_seconds) == (6, 30.0)
     [other] = [v for v in got if v.name.startswith("other")]
     assert (other.settings.population, other.settings.generations) == (6, 3)
 

@@ -93,7 +93,7 @@ def solve_command(
             stall=stall,
             local_search=local_search,
             seed=seed,
-            time_limit=time_limit,
+            search_seconds=time_limit,
             allocations=allocations or c.allocations or 30,
             orders=orders,
             jobs=jobs,

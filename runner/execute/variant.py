@@ -224,12 +224,12 @@ def run_isolated(variant: Variant, sink: Any = None) -> Outcome:
     child.close()
     kept: list[tuple[str, dict[str, Any]]] = []
     status, reason, cpu = "failed", None, None
-    deadline = None if variant.time_limit is None else start + variant.time_limit
+    deadline = None if variant.process_seconds is None else start + variant.process_seconds
     try:
         while True:
             wait = None if deadline is None else max(deadline - time.perf_counter(), 0)
             if not parent.poll(wait):
-                reason = f"time limit of {variant.time_limit:g} s reached"
+                reason = f"time limit of {variant.process_seconds:g} s reached"
                 break
             try:
                 kind, payload = parent.recv()

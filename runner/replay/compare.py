@@ -132,7 +132,7 @@ def recheck_model(message: Mapping[str, Any], limits: Limits = SEARCH_LIMITS) ->
         text,
         state_bound=message.get("state_bound"),
         max_states=limits.max_states,
-        time_limit=limits.time_limit,
+        time_limit=limits.check_seconds,
     )
     now = {
         "status": r.status,
@@ -181,7 +181,7 @@ def variant_of(run: Run) -> Variant:
             seed=seed,
             settings=settings_of(search, seed),
             semantics=str(search["semantics"]),
-            time_limit=limits.get("time"),
+            process_seconds=limits.get("time"),
             memory_limit_mb=limits.get("memory"),
             problem_file=file,
         )
@@ -195,13 +195,13 @@ def replayable(variant: Variant, generations_logged: int, prefix: bool) -> tuple
     """The variant to re-run, and a note when it had to change: a search time limit stops at
     a moment, not at a generation, so the re-run runs the logged generations instead."""
     s = variant.settings
-    if s.time_limit is None:
+    if s.search_seconds is None:
         return variant, ""
     generations = s.generations if prefix else max(generations_logged, 1)
-    note = f"search time limit of {s.time_limit:g} s: re-run " + (
+    note = f"search time limit of {s.search_seconds:g} s: re-run " + (
         "until the logged evaluations" if prefix else f"for the {generations} logged generations"
     )
-    return replace(variant, settings=replace(s, time_limit=None, generations=generations)), note
+    return replace(variant, settings=replace(s, search_seconds=None, generations=generations)), note
 
 
 class _PrefixReached(BaseException):

@@ -101,7 +101,7 @@ class Variant:
     seed: int
     settings: Settings = field(hash=False)
     semantics: str
-    time_limit: float | None
+    process_seconds: float | None  # the variant's process (limits: time)
     memory_limit_mb: int | None
     problem_file: str  # the base problem file as opened
     description: str | None = field(default=None, compare=False)

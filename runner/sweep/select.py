@@ -76,7 +76,7 @@ def dry_run_table(variants: Sequence[Variant]) -> Table:
             str(s.generations),
             v.semantics,
             str(v.seed),
-            "-" if v.time_limit is None else f"{v.time_limit:g} s",
+            "-" if v.process_seconds is None else f"{v.process_seconds:g} s",
             "-" if v.memory_limit_mb is None else f"{v.memory_limit_mb} MiB",
         )
     return table
