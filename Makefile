@@ -31,12 +31,12 @@ test-all: test test-slow
 
 # Mutation testing (mutmut, configured in pyproject.toml) on both cores, then the score per
 # area (tests/mutation_score.py). Results stay in mutants/: a rerun tests only the mutants
-# whose code or tests changed. `make mutants MUTANTS='kanoa.quality.*'` runs some of them;
+# whose code or tests changed. `make mutants MUTANTS='kanoa.pareto.indicators.*'` runs some of them;
 # `make mutants SAMPLE=300` a seeded uniform sample of 300 per area, scored with its interval
 # (the first time, mutmut generates the mutants with a run over one function).
 mutants: $(STAMP)
 ifdef SAMPLE
-	test -f mutants/mutmut-stats.json || HYPOTHESIS_PROFILE=ci $(BIN)/mutmut run --max-children 2 'kanoa.quality.x_dominates__*'
+	test -f mutants/mutmut-stats.json || HYPOTHESIS_PROFILE=ci $(BIN)/mutmut run --max-children 2 'kanoa.pareto.indicators.x_dominates__*'
 	HYPOTHESIS_PROFILE=ci $(BIN)/mutmut run --max-children 2 $$($(BIN)/python tests/mutation_score.py --draw $(SAMPLE))
 	$(BIN)/python tests/mutation_score.py --sample $(SAMPLE)
 else

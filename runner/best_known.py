@@ -16,8 +16,8 @@ import re
 from collections.abc import Sequence
 from pathlib import Path
 
-from kanoa.problem import Problem, ProblemError
-from kanoa.quality import Point, non_dominated
+from kanoa.model import Problem, ProblemError
+from kanoa.pareto import Point, non_dominated
 from runner.files import write_text
 from runner.front_file import read_front
 from runner.record import problem_to_json

@@ -13,7 +13,7 @@ from collections.abc import Sequence
 
 from rich.console import Console
 
-from kanoa.problem import ProblemError
+from kanoa.model import ProblemError
 from runner.arguments import EXIT_BAD_INPUT, OneLineArgumentParser
 
 POOL_ORDERS = 10  # --orders when not given
@@ -83,8 +83,8 @@ def build_parser() -> argparse.ArgumentParser:
         type=_positive,
         default=1,
         metavar="N",
-        help="solve N disjoint copies of the problem, 300 apart in x (kanoa/copies.py): their "
-        "exact front follows from the problem's",
+        help="solve N disjoint copies of the problem, 300 apart in x (kanoa/model/copies.py): "
+        "their exact front follows from the problem's",
     )
     sv.add_argument(
         "--strategy",

@@ -1,7 +1,7 @@
 """Events (spec §10) as written: an events file of `kanoa replan`, or a sweep's `events:`.
 
 Each event is a mapping {at, robot, event, instance, by}; the checks against a plan (times,
-instances) are kanoa/replan.py's, once the plan is known."""
+instances) are kanoa/pipeline/replanning.py's, once the plan is known."""
 
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ from typing import Any
 
 import yaml
 
-from kanoa.problem import Pos, ProblemError
-from kanoa.replan import EVENTS, Event
+from kanoa.model import Pos, ProblemError
+from kanoa.pipeline import EVENTS, Event
 from runner.yaml_file import read_yaml
 
 EVENT_KEYS = ("at", "robot", "instance", "event", "by")

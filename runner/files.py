@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
 
-from kanoa.problem import ProblemError
+from kanoa.model import ProblemError
 
 
 def _umask() -> int:

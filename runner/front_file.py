@@ -8,8 +8,8 @@ import csv
 import math
 from pathlib import Path
 
-from kanoa.problem import Pos, ProblemError
-from kanoa.quality import Point
+from kanoa.model import Pos, ProblemError
+from kanoa.pareto import Point
 from runner.files import read_input
 
 COLUMNS = ("failure_probability", "idle", "travel")

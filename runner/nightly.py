@@ -62,7 +62,7 @@ from rich.table import Table
 from rich.text import Text
 from scipy.stats import median_abs_deviation
 
-from kanoa.problem import ProblemError
+from kanoa.model import ProblemError
 from runner.arguments import EXIT_BAD_INPUT, OneLineArgumentParser
 from runner.files import OutputFolder, OutputKind, check_output, replacing
 

@@ -32,16 +32,10 @@ from pathlib import Path
 from rich.console import Console
 from rich.table import Table
 
-from kanoa.allocate import Allocation
-from kanoa.check import CheckResult
-from kanoa.cluster import cluster_robots
-from kanoa.evaluate import BUILDERS, Limits, job_key, run_check
-from kanoa.instances import Mission, expand_mission
 from kanoa.language import parse_file
-from kanoa.orders import Orders
-from kanoa.problem import Problem
-from kanoa.semantics import KANOA_2022, make_job
-from kanoa.world import Distances, distances, needed_pairs
+from kanoa.mdp import BUILDERS, CheckResult, Limits, job_key, run_check
+from kanoa.model import Distances, Mission, Problem, distances, expand_mission, needed_pairs
+from kanoa.schedule import KANOA_2022, Allocation, Orders, cluster_robots, make_job
 
 REFERENCE = Path(__file__).resolve().parents[2] / "shared" / "reference" / "kanoa" / "hospital"
 FAIL_TOLERANCE = 1e-8

@@ -23,7 +23,7 @@ import re
 import time
 from pathlib import Path
 
-from kanoa.problem import ProblemError
+from kanoa.model import ProblemError
 from runner.files import OutputKind, check_output, write_text
 from runner.record import unique_path
 

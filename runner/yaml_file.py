@@ -13,7 +13,7 @@ from typing import Any
 
 import yaml
 
-from kanoa.problem import Pos, ProblemError
+from kanoa.model import Pos, ProblemError
 from runner.files import read_input
 
 # Values that aliases may stand for in one file, beyond the file's own nodes (an alias of a

@@ -7,7 +7,7 @@ search: {strategy: direct, population: 40, generations: 100, semantics: kanoa}
 seeds: [1, 2, 3]
 limits: {time: 600, memory: 4096}
 # Front quality: against the exact front of each variant, enumerated before its search
-# (kanoa/exhaustive.py: measured 0.0-0.2 s for v1-v4, 2.0-2.2 s for v5 and the whole hospital,
+# (kanoa/exact/exhaustive.py: measured 0.0-0.2 s for v1-v4, 2.0-2.2 s for v5 and the whole hospital,
 # whose 531,441 allocations the bound leaves one or two to examine).
 reference: exact
 variants:

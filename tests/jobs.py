@@ -4,13 +4,19 @@ from __future__ import annotations
 
 from hypothesis import strategies as st
 
-from kanoa.allocate import allocations
-from kanoa.cluster import cluster_robots
-from kanoa.instances import expand_mission
-from kanoa.orders import random_orders
-from kanoa.problem import Problem
-from kanoa.semantics import KANOA, KANOA_2022, Job, RobotSteps, Semantics, Step, make_job
-from kanoa.world import distances, needed_pairs
+from kanoa.model import Problem, distances, expand_mission, needed_pairs
+from kanoa.schedule import (
+    KANOA,
+    KANOA_2022,
+    Job,
+    RobotSteps,
+    Semantics,
+    Step,
+    allocations,
+    cluster_robots,
+    make_job,
+    random_orders,
+)
 
 
 def jobs_of(problem: Problem, seed: int, semantics: Semantics = KANOA) -> list[Job]:

@@ -3,10 +3,8 @@ tests of rounding: distances with many decimals, and minimum successes near what
 
 from __future__ import annotations
 
-from kanoa.instances import Mission, expand_mission
 from kanoa.language import parse
-from kanoa.problem import Problem
-from kanoa.world import Distances, distances, needed_pairs
+from kanoa.model import Distances, Mission, Problem, distances, expand_mission, needed_pairs
 
 LONE = """ProblemSpecification {
 WorldModel:

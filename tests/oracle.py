@@ -30,8 +30,8 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from kanoa.problem import Problem
-from kanoa.semantics import Job
+from kanoa.model import Problem
+from kanoa.schedule import Job
 
 # (instance, depart, arrive, start, end)
 Timing = tuple[str, int, int, int, int]
@@ -200,12 +200,15 @@ def feasible_plans(problem: Problem, limit: int) -> list[tuple[Any, Any, tuple]]
     travel)). None when there are more than `limit` plans to try."""
     import itertools
 
-    from kanoa.allocate import all_allocations
-    from kanoa.cluster import cluster_robots
-    from kanoa.instances import expand_mission
-    from kanoa.orders import Orders, check_orders
-    from kanoa.semantics import KANOA, make_job
-    from kanoa.world import distances, needed_pairs
+    from kanoa.model import distances, expand_mission, needed_pairs
+    from kanoa.schedule import (
+        KANOA,
+        Orders,
+        all_allocations,
+        check_orders,
+        cluster_robots,
+        make_job,
+    )
 
     mission = expand_mission(problem)
     table = distances(problem, needed_pairs(problem, mission.sites))

@@ -2,7 +2,7 @@
 
 Only the plan and the problem are trusted: the allocation is read off the plan (which robots
 list each instance), the mission is expanded from the problem, distances come from
-kanoa.world.distances. Each violation is one string "<rule>: <what is wrong>".
+kanoa.model.world.distances. Each violation is one string "<rule>: <what is wrong>".
 
 The rules on time limits ("time available", "max idle") are what make a schedule feasible, so
 they are reported only for a plan that claims `"feasible": true`; a plan that claims false
@@ -15,10 +15,8 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
-from kanoa.instances import Mission, expand_mission
-from kanoa.problem import Problem
-from kanoa.world import Distances, needed_pairs
-from kanoa.world import distances as world_distances
+from kanoa.model import Distances, Mission, Problem, expand_mission, needed_pairs
+from kanoa.model import distances as world_distances
 
 FIELDS = ("instance", "type", "location", "depart", "arrive", "start", "end")
 TIMES = ("depart", "arrive", "start", "end")

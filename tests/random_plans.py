@@ -7,13 +7,26 @@ import dataclasses
 
 from hypothesis import HealthCheck, assume, settings
 
-from kanoa.allocate import Allocation, Rules, allocations, is_valid_allocation
-from kanoa.evaluate import evaluate
-from kanoa.instances import Mission, expand_mission
-from kanoa.orders import Orders, check_orders, random_orders
-from kanoa.problem import Problem, ProblemError
-from kanoa.semantics import KANOA
-from kanoa.world import Distances, distances, needed_pairs
+from kanoa.mdp import evaluate
+from kanoa.model import (
+    Distances,
+    Mission,
+    Problem,
+    ProblemError,
+    distances,
+    expand_mission,
+    needed_pairs,
+)
+from kanoa.schedule import (
+    KANOA,
+    Allocation,
+    Orders,
+    Rules,
+    allocations,
+    check_orders,
+    is_valid_allocation,
+    random_orders,
+)
 
 SLOW = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 

@@ -32,7 +32,7 @@ import random
 from collections.abc import Mapping
 from dataclasses import dataclass
 
-from kanoa.semantics import Job
+from kanoa.schedule import Job
 
 NEVER = 0  # an instance none of whose attempts succeeds
 

@@ -7,11 +7,9 @@ import csv
 
 from conftest import reference
 
-from kanoa.allocate import Allocation
-from kanoa.instances import Mission, expand_mission
 from kanoa.language import parse_file
-from kanoa.orders import Orders
-from kanoa.problem import Problem
+from kanoa.model import Mission, Problem, expand_mission
+from kanoa.schedule import Allocation, Orders
 from runner.reference import read_allocations, read_permutations
 
 

@@ -6,10 +6,10 @@ import subprocess
 import sys
 from pathlib import Path
 
-# kanoa.check turns Storm's log off when imported: import it first, then turn warnings on.
+# kanoa.mdp.check turns Storm's log off when imported: import it first, then turn warnings on.
 _SCRIPT = (
     "import sys, stormpy\n"
-    "from kanoa.check import PROPERTIES\n"
+    "from kanoa.mdp.check import PROPERTIES\n"
     "from stormpy import developer\n"
     "developer.set_log_level(developer.LogLevel.WARN)\n"
     "for path in sys.argv[1:]:\n"

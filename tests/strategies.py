@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from hypothesis import strategies as st
 
-from kanoa.problem import (
+from kanoa.language import validate
+from kanoa.model import (
     Area,
     Assignment,
     AtomicTask,
@@ -18,7 +19,6 @@ from kanoa.problem import (
     Robot,
     TaskLimit,
 )
-from kanoa.validate import validate
 
 
 @st.composite

@@ -12,17 +12,16 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from strategies import small_problems
 
-from kanoa.allocate import (
+from kanoa.language import parse, parse_file
+from kanoa.model import AtomicTask, Capability, Problem, ProblemError, expand_mission
+from kanoa.schedule import (
     Allocation,
     allocation_rules,
     allocations,
     count_allocations,
     is_valid_allocation,
+    sub_problem,
 )
-from kanoa.instances import expand_mission
-from kanoa.language import parse, parse_file
-from kanoa.parts import sub_problem
-from kanoa.problem import AtomicTask, Capability, Problem, ProblemError
 
 
 def hospital(hospital_file) -> Problem:

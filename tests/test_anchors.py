@@ -1,4 +1,4 @@
-"""The constraint model's plans inside the search (kanoa/anchors.py): the anchor's size from
+"""The constraint model's plans inside the search (kanoa/search/anchors.py): the anchor's size from
 the mission, the boxes' plans (inside their bounds, shorter than what they started from, and
 what Storm says of them), the repeat of a replay, and a solve in a thread that stop() ends.
 That the default search finds floor6's exact front with them: tests/test_search.py."""
@@ -8,14 +8,12 @@ from __future__ import annotations
 import pytest
 from conftest import PROBLEMS
 
-from kanoa.anchors import ANCHOR_ORDER, Beside, anchor_seconds, box_solutions, model_plans
-from kanoa.certified import lexicographic_minimum
-from kanoa.constraint_model import ConstraintModel
-from kanoa.evaluate import evaluate
-from kanoa.instances import expand_mission
+from kanoa.exact import ConstraintModel, lexicographic_minimum
 from kanoa.language import parse_file
-from kanoa.semantics import KANOA
-from kanoa.world import distances, needed_pairs
+from kanoa.mdp import evaluate
+from kanoa.model import distances, expand_mission, needed_pairs
+from kanoa.schedule import KANOA
+from kanoa.search import ANCHOR_ORDER, Beside, anchor_seconds, box_solutions, model_plans
 
 LARGE = PROBLEMS.parent / "large"
 

@@ -9,8 +9,8 @@ from pathlib import Path
 import pytest
 from rich.console import Console
 
-from kanoa.problem import ProblemError
-from kanoa.quality import dominates, non_dominated
+from kanoa.model import ProblemError
+from kanoa.pareto import dominates, non_dominated
 from runner.best_known import SIGNATURE, front_path, merge_front, read_best_known
 from runner.execute import run_sweep
 from runner.record import read_run

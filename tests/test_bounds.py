@@ -1,7 +1,7 @@
-"""Proven lower bounds of the objectives (kanoa/bounds.py) against exact fronts: the
+"""Proven lower bounds of the objectives (kanoa/exact/bounds.py) against exact fronts: the
 combinatorial bounds and the ideal point are never above an objective's least value over every
-plan (the enumeration's front, kanoa/exhaustive.py), and a bound said to be optimal is reached;
-no spanning-tree bound where the given paths break the triangle inequality; the hospital's
+plan (the enumeration's front, kanoa/exact/exhaustive.py), and a bound said to be optimal is
+reached; no spanning-tree bound where the given paths break the triangle inequality; the hospital's
 ideal point and its front's gaps; how a gap reads. At the end, faults found on the way."""
 
 from __future__ import annotations
@@ -17,16 +17,22 @@ from lone_robot import lone
 from strategies import small_problems, trade_off_problems
 from test_windows import in_time
 
-from kanoa.bounds import Bound, Gap, IdealPoint, failure_bound, ideal_point, shortcuts, travel_bound
-from kanoa.candidacy import reachable_rules
-from kanoa.constraint_model import OBJECTIVES
-from kanoa.exhaustive import TooManyCandidates, exact_front
-from kanoa.instances import Mission, expand_mission
+from kanoa.exact import (
+    OBJECTIVES,
+    Bound,
+    Gap,
+    IdealPoint,
+    TooManyCandidates,
+    exact_front,
+    failure_bound,
+    ideal_point,
+    route_bound,
+    shortcuts,
+    travel_bound,
+)
 from kanoa.language import parse, parse_file
-from kanoa.problem import Problem
-from kanoa.route_bound import route_bound
-from kanoa.semantics import KANOA
-from kanoa.world import Distances, distances, needed_pairs
+from kanoa.model import Distances, Mission, Problem, distances, expand_mission, needed_pairs
+from kanoa.schedule import KANOA, reachable_rules
 
 TOLERANCE = 1e-9
 HOSPITAL_FAILURE = 0.4184428856670477  # 1 - 0.9^4 * 0.99^12: the movers and r3, r4 cleaning
@@ -249,9 +255,8 @@ def test_a_searched_fronts_gaps_are_proven_with_its_best_plans_as_hints(hospital
     """front_gaps, as `kanoa solve --bound` and a sweep's bound stage call it: the default
     search's hospital front reaches the least failure and travel (proven optimal), and no
     objective's best lies below its bound."""
-    from kanoa.bounds import front_gaps
-    from kanoa.search import search
-    from kanoa.settings import Settings
+    from kanoa.exact import front_gaps
+    from kanoa.search import Settings, search
 
     p, mission, table = hospital
     result = search(p, mission, table, KANOA, Settings(seed=1))
@@ -264,7 +269,7 @@ def test_a_searched_fronts_gaps_are_proven_with_its_best_plans_as_hints(hospital
         assert gaps[name].optimal and gaps[name].absolute <= TOLERANCE, (name, gaps[name])
     assert (gaps["failure"].best, gaps["travel"].best) == (HOSPITAL_FAILURE, 56.0)
     # a problem the constraint model does not take (the original semantics' travel) has none
-    from kanoa.semantics import KANOA_2022
+    from kanoa.schedule import KANOA_2022
 
     assert front_gaps(p, mission, table, KANOA_2022, result.front, 9) is None
 
@@ -320,7 +325,7 @@ def test_a_gap_from_its_bound() -> None:
     }
 
 
-# ---- faults of kanoa/bounds.py found on the way
+# ---- faults of kanoa/exact/bounds.py found on the way
 
 
 # the model rounds each hop to 1e-6 travel units: its travel bound less half a unit per

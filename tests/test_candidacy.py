@@ -1,4 +1,4 @@
-"""Candidacy (kanoa/candidacy.py): robots that cannot finish an instance in time are not
+"""Candidacy (kanoa/schedule/candidacy.py): robots that cannot finish an instance in time are not
 offered it, and no feasible plan ever needs one of them."""
 
 from __future__ import annotations
@@ -11,16 +11,29 @@ from hypothesis import strategies as st
 from oracle import feasible_plans
 from strategies import small_problems
 
-from kanoa.allocate import allocation_rules, allocations, is_valid_allocation
-from kanoa.candidacy import earliest_arrivals, reachable_rules
-from kanoa.cluster import cluster_robots
-from kanoa.instances import Mission, expand_mission
-from kanoa.language import parse_file
-from kanoa.orders import random_orders
-from kanoa.problem import Capability, Problem, ProblemError
-from kanoa.semantics import KANOA, earliest_schedule, make_job
-from kanoa.validate import validate
-from kanoa.world import Distances, distances, needed_pairs
+from kanoa.language import parse_file, validate
+from kanoa.model import (
+    Capability,
+    Distances,
+    Mission,
+    Problem,
+    ProblemError,
+    distances,
+    expand_mission,
+    needed_pairs,
+)
+from kanoa.schedule import (
+    KANOA,
+    allocation_rules,
+    allocations,
+    cluster_robots,
+    earliest_arrivals,
+    earliest_schedule,
+    is_valid_allocation,
+    make_job,
+    random_orders,
+    reachable_rules,
+)
 
 
 def test_the_hospital_with_little_time(hospital_file) -> None:
@@ -247,8 +260,8 @@ def test_a_time_limit_no_plan_can_meet_is_an_error_at_its_line(hospital_file) ->
     import re
     from pathlib import Path
 
-    from kanoa.candidacy import unmeetable
     from kanoa.language import parse
+    from kanoa.schedule import unmeetable
 
     text = Path(hospital_file).read_text()
 

@@ -1,9 +1,9 @@
-"""The exact front by constraint programming (kanoa/certified.py, kanoa/constraint_model.py)
-against the enumeration (kanoa/exhaustive.py) and a plain brute force (tests/test_exhaustive.py):
-the same objective vectors, proven complete, every point a valid plan checked by Storm; what the
-model refuses, and what a time limit leaves proven. At the end, three faults found on the way:
-distances of more than six decimals, a minimum success just above what a plan reaches, and a
-presolve bug of OR-Tools 9.15.6755."""
+"""The exact front by constraint programming (kanoa/exact/certified.py,
+kanoa/exact/constraint_model.py) against the enumeration (kanoa/exact/exhaustive.py) and a plain
+brute force (tests/test_exhaustive.py): the same objective vectors, proven complete, every point a
+valid plan checked by Storm; what the model refuses, and what a time limit leaves proven. At the
+end, three faults found on the way: distances of more than six decimals, a minimum success just
+above what a plan reaches, and a presolve bug of OR-Tools 9.15.6755."""
 
 from __future__ import annotations
 
@@ -21,17 +21,20 @@ from strategies import small_problems, trade_off_problems
 from test_exhaustive import _same, brute_force
 from test_windows import in_time, windowed_problems
 
-from kanoa.allocate import all_allocations, count_allocations
-from kanoa.certified import CertifiedFront, certified_front
-from kanoa.constraint_model import OBJECTIVES, ConstraintModel, NotModelled, Outcome
-from kanoa.evaluate import evaluate
-from kanoa.exhaustive import TooManyCandidates, exact_front
-from kanoa.instances import Mission, expand_mission
+from kanoa.exact import (
+    OBJECTIVES,
+    CertifiedFront,
+    ConstraintModel,
+    NotModelled,
+    Outcome,
+    TooManyCandidates,
+    certified_front,
+    exact_front,
+)
 from kanoa.language import parse, parse_file
-from kanoa.orders import check_orders
-from kanoa.problem import Problem
-from kanoa.semantics import KANOA, KANOA_2022
-from kanoa.world import Distances, distances, needed_pairs
+from kanoa.mdp import evaluate
+from kanoa.model import Distances, Mission, Problem, distances, expand_mission, needed_pairs
+from kanoa.schedule import KANOA, KANOA_2022, all_allocations, check_orders, count_allocations
 
 
 def _setup(problem: Problem) -> tuple[Mission, Distances]:
@@ -59,7 +62,7 @@ def _order_sets(problem: Problem) -> int:
 def _check_points(
     problem: Problem, mission: Mission, table: Distances, front: CertifiedFront
 ) -> None:
-    """Every point: valid orders (kanoa.orders), a plan that breaks no rule of spec §4-§5
+    """Every point: valid orders (kanoa.schedule.orders), a plan that breaks no rule of spec §4-§5
     (tests/plan_rules.py), and Storm's objectives as the point says."""
     for pt in front.points:
         verdict = check_orders(mission, pt.allocation, pt.orders)
@@ -372,7 +375,7 @@ def test_the_movers_run_ends_in_a_proof(hospital_file) -> None:
     _proven_as_solved(model, front, MOVERS_FRONT)
 
 
-# ---- faults of kanoa/certified.py and kanoa/constraint_model.py found on the way
+# ---- faults of kanoa/exact/certified.py and kanoa/exact/constraint_model.py found on the way
 
 
 def _stop_at_a_repeat(front: list):

@@ -11,16 +11,16 @@ import time
 
 import pytest
 
-from kanoa import check
-from kanoa.check import check_cluster
+from kanoa.mdp import check as check
+from kanoa.mdp import check_cluster
 
 # A process like the kanoa command's (runner imported first: one thread), checking models in a
 # loop until interrupted.
 LOOP = """
 import runner
 import sys, time
-from kanoa.check import check_cluster
-from kanoa.mdp import build_mdp
+from kanoa.mdp.check import check_cluster
+from kanoa.mdp.prism import build_mdp
 from runner.bench import synthetic_cluster
 model = build_mdp(synthetic_cluster(4, 16))
 check_cluster(model.text, state_bound=model.state_bound)

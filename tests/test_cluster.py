@@ -10,11 +10,9 @@ from hypothesis import event, given, settings
 from hypothesis import strategies as st
 from strategies import small_problems
 
-from kanoa.allocate import Allocation, allocations
-from kanoa.cluster import cluster_robots, constrained_subtrees
-from kanoa.instances import expand_mission
 from kanoa.language import parse, parse_file
-from kanoa.problem import AtomicTask, Capability, MissionTask, Problem
+from kanoa.model import AtomicTask, Capability, MissionTask, Problem, expand_mission
+from kanoa.schedule import Allocation, allocations, cluster_robots, constrained_subtrees
 
 
 def test_reference_clusters_are_reproduced() -> None:

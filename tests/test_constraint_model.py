@@ -1,6 +1,6 @@
-"""The constraint model (kanoa/constraint_model.py) plan by plan: with a plan's allocation and
-orders fixed, the model is feasible exactly when the plan is valid (kanoa.orders) and feasible
-for Storm, and its objectives, idle minimised, are Storm's."""
+"""The constraint model (kanoa/exact/constraint_model.py) plan by plan: with a plan's allocation and
+orders fixed, the model is feasible exactly when the plan is valid (kanoa.schedule.orders) and
+feasible for Storm, and its objectives, idle minimised, are Storm's."""
 
 from __future__ import annotations
 
@@ -13,14 +13,10 @@ from hypothesis import strategies as st
 from strategies import small_problems
 from test_windows import in_time, windowed_problems
 
-from kanoa.allocate import Allocation, all_allocations
-from kanoa.constraint_model import ConstraintModel, failure_of_cost, success_cost
-from kanoa.evaluate import Cache, evaluate
-from kanoa.instances import expand_mission
-from kanoa.orders import Orders, check_orders
-from kanoa.problem import Problem
-from kanoa.semantics import KANOA
-from kanoa.world import distances, needed_pairs
+from kanoa.exact import ConstraintModel, failure_of_cost, success_cost
+from kanoa.mdp import Cache, evaluate
+from kanoa.model import Problem, distances, expand_mission, needed_pairs
+from kanoa.schedule import KANOA, Allocation, Orders, all_allocations, check_orders
 
 
 def _fixed(model: ConstraintModel, allocation: Allocation, orders: Orders):

@@ -1,5 +1,5 @@
-"""Disjoint copies of a problem (kanoa/copies.py): each copy is the problem again, far away, so
-the front of the copies is known from the problem's own."""
+"""Disjoint copies of a problem (kanoa/model/copies.py): each copy is the problem again, far away,
+so the front of the copies is known from the problem's own."""
 
 from __future__ import annotations
 
@@ -8,14 +8,10 @@ import math
 
 import pytest
 
-from kanoa.copies import disjoint_copies
-from kanoa.instances import expand_mission
-from kanoa.language import parse, parse_file
-from kanoa.search import search
-from kanoa.semantics import KANOA
-from kanoa.settings import Settings
-from kanoa.validate import validate
-from kanoa.world import distances, needed_pairs
+from kanoa.language import parse, parse_file, validate
+from kanoa.model import disjoint_copies, distances, expand_mission, needed_pairs
+from kanoa.schedule import KANOA
+from kanoa.search import Settings, search
 
 HOSPITAL_FRONT = [(0.418442886, 1, 57), (0.418442886, 2, 56)]
 

@@ -1,5 +1,5 @@
-"""Earlier dialects of the KANOA language (kanoa/dialects.py): the original tool's example of
-each dialect read into the same problem model, what each construct means, the notes, and the
+"""Earlier dialects of the KANOA language (kanoa/language/dialects.py): the original tool's example
+of each dialect read into the same problem model, what each construct means, the notes, and the
 one-line errors of what is really wrong."""
 
 from __future__ import annotations
@@ -10,9 +10,8 @@ import sys
 import pytest
 from conftest import PROBLEMS, reference
 
-from kanoa.instances import expand_mission
 from kanoa.language import parse, parse_file, parse_tree
-from kanoa.problem import AtomicTask, CompoundTask, ProblemError
+from kanoa.model import AtomicTask, CompoundTask, ProblemError, expand_mission
 
 # Per example of ../shared/reference/kanoa/dialects/examples: its summary (locations, robots,
 # task types, instances), and what `kanoa check` then says (None: ok; else the error's start).

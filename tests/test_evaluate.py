@@ -11,7 +11,7 @@ from conftest import PROBLEMS
 from plan_rules import plan_violations
 
 from kanoa.language import parse_file
-from kanoa.plan import Plan
+from kanoa.schedule import Plan
 
 ORDERS = PROBLEMS.parent / "orders"
 BEST = ORDERS / "hospital-best.yaml"

@@ -271,7 +271,7 @@ MEMORY_PROBE = """
 import json, sys
 from dataclasses import replace
 from pathlib import Path
-import kanoa.check, kanoa.evaluate, kanoa.exhaustive, kanoa.search
+import kanoa.mdp.check, kanoa.mdp.evaluation, kanoa.exact.exhaustive, kanoa.search.nsga
 from runner.execute import run_isolated
 from runner.sweep import expand, load_sweep, process_address_space_mb
 paper = expand(load_sweep(Path(sys.argv[1])))
@@ -344,7 +344,7 @@ variants:
 def test_a_sweep_with_the_exact_strategy_or_a_certified_reference(
     tmp_path, strategy, reference
 ) -> None:
-    """`strategy: exact` runs kanoa.search.exact_search as `kanoa solve --strategy exact`
+    """`strategy: exact` runs kanoa.search.nsga.exact_search as `kanoa solve --strategy exact`
     does, and records its certificate in /front; `reference: certified` scores a front
     against the exact strategy's (the hospital's two points, proven complete)."""
     problem = ROOT / "sweeps" / "problems" / "hospital.mydsl"

@@ -1,4 +1,4 @@
-"""The exact front by enumeration (kanoa/exhaustive.py) against a plain brute force: every
+"""The exact front by enumeration (kanoa/exact/exhaustive.py) against a plain brute force: every
 allocation with every order set, each evaluated by Storm as a whole plan."""
 
 from __future__ import annotations
@@ -16,27 +16,37 @@ from oracle import Schedule as OracleSchedule
 from oracle import earliest_schedule as oracle_schedule
 from strategies import small_problems, trade_off_problems
 
-from kanoa.allocate import all_allocations, allocation_rules, allocations, count_allocations
-from kanoa.cluster import cluster_robots
-from kanoa.combine import combine
-from kanoa.copies import disjoint_copies
-from kanoa.evaluate import Cache, Limits, evaluate
-from kanoa.exhaustive import ExactFront, TooManyCandidates, exact_front
-from kanoa.instances import expand_mission
-from kanoa.language import parse_file
-from kanoa.orders import Orders, check_orders, random_orders, robot_sequences
-from kanoa.parts import independent_parts
-from kanoa.problem import (
+from kanoa.exact import ExactFront, TooManyCandidates, exact_front
+from kanoa.language import parse_file, validate
+from kanoa.mdp import Cache, Limits, evaluate
+from kanoa.model import (
     AtomicTask,
     Capability,
     CompoundTask,
     MissionTask,
     Problem,
     TaskLimit,
+    disjoint_copies,
+    distances,
+    expand_mission,
+    needed_pairs,
 )
-from kanoa.semantics import KANOA, KANOA_2022, make_job
-from kanoa.validate import validate
-from kanoa.world import distances, needed_pairs
+from kanoa.pareto import combine
+from kanoa.schedule import (
+    KANOA,
+    KANOA_2022,
+    Orders,
+    all_allocations,
+    allocation_rules,
+    allocations,
+    check_orders,
+    cluster_robots,
+    count_allocations,
+    independent_parts,
+    make_job,
+    random_orders,
+    robot_sequences,
+)
 
 
 def brute_force(problem: Problem, semantics) -> list[tuple[float, float, float]]:
@@ -376,7 +386,7 @@ def ruled_problems(draw: st.DrawFn) -> Problem:
 def test_both_ways_of_bounding_the_allocations_agree(problem) -> None:
     """The product of the choices filtered by the global rules, and the valid allocations one
     by one: the same allocations with the same bounds."""
-    from kanoa.exhaustive import CandidateBudget, PartEnumeration
+    from kanoa.exact import CandidateBudget, PartEnumeration
 
     mission = expand_mission(problem)
     table = distances(problem, needed_pairs(problem, mission.sites))
@@ -443,7 +453,7 @@ def ordered_problems(draw: st.DrawFn) -> Problem:
 def test_a_robots_sequences_are_its_valid_permutations(problem, seed, consecutive) -> None:
     """Every permutation of the robot's own instances that breaks no ordered or consecutive
     rule among them, each once."""
-    from kanoa.allocate import allocations
+    from kanoa.schedule import allocations
 
     mission = expand_mission(problem)
     a = allocations(problem, 1, seed=seed)[0]

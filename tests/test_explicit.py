@@ -1,4 +1,4 @@
-"""The explicit builder (kanoa/explicit.py) against Storm's own build of the PRISM text: the
+"""The explicit builder (kanoa/mdp/explicit.py) against Storm's own build of the PRISM text: the
 same states, transitions and choices, the same four values and the same plan, on random jobs of
 both semantics; the earliest schedule behind a diagnosis against the independent oracle."""
 
@@ -14,12 +14,22 @@ from jobs import jobs_of, ordered_jobs
 from oracle import earliest_schedule as oracle_schedule
 from test_oracle import job_windows, near_limits, waiting_problems
 
-from kanoa.check import CheckResult, check_cluster, check_explicit
-from kanoa.evaluate import Cache, Limits, check_job, diagnosis, run_check
-from kanoa.explicit import ModelLimit, explicit_model
-from kanoa.mdp import build_mdp, robot_ids
-from kanoa.plan import objectives_of, steps_from_path
-from kanoa.semantics import KANOA, KANOA_2022, Job, earliest_schedule
+from kanoa.mdp import (
+    Cache,
+    CheckResult,
+    Limits,
+    ModelLimit,
+    build_mdp,
+    check_cluster,
+    check_explicit,
+    check_job,
+    diagnosis,
+    explicit_model,
+    robot_ids,
+    run_check,
+    steps_from_path,
+)
+from kanoa.schedule import KANOA, KANOA_2022, Job, earliest_schedule, objectives_of
 
 
 def by_prism(job: Job, plan: bool = True) -> CheckResult:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from kanoa.problem import ProblemError
+from kanoa.model import ProblemError
 from runner.front_file import read_front
 
 

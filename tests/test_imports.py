@@ -103,7 +103,7 @@ def reachable(graph: dict[str, set[str]], start: str) -> set[str]:
 
 def test_the_reader_sees_every_module() -> None:
     graph = project_imports()
-    assert {"kanoa.mdp", "kanoa.search", "runner.execute", "runner.record"} <= set(graph)
+    assert {"kanoa.mdp.prism", "kanoa.search.nsga", "runner.execute", "runner.record"} <= set(graph)
     assert "runner.commands.check" in graph["runner.cli"]  # imported inside a function: still seen
     assert {f"{COMMANDS}.check", f"{COMMANDS}.solve"} <= set(graph)  # renamed: update this test
 
@@ -124,7 +124,7 @@ def is_private(name: str) -> bool:
 
 
 def module_of(node: ast.expr, modules: dict[str, str]) -> str | None:
-    """The module an expression such as `kanoa.exhaustive` or `ex` names, if any."""
+    """The module an expression such as `kanoa.exact.exhaustive` or `ex` names, if any."""
     if isinstance(node, ast.Name):
         return modules.get(node.id)
     if isinstance(node, ast.Attribute) and (outer := module_of(node.value, modules)):
@@ -227,4 +227,104 @@ def test_the_private_name_check_catches_what_it_looks_for() -> None:
         "p: _shared (from p.a)",
         "q: _own (from p.a)",
         "q: _x (from p.a)",
+    ]
+
+
+# kanoa's packages and the packages each may import (its own modules aside): the layers,
+# lowest first. The package faces (kanoa/*/__init__.py) name what the others may take.
+LAYERS: dict[str, set[str]] = {
+    "kanoa.model": set(),
+    "kanoa.language": {"kanoa.model"},
+    "kanoa.schedule": {"kanoa.model"},
+    "kanoa.mdp": {"kanoa.model", "kanoa.schedule"},
+    "kanoa.pareto": {"kanoa.model", "kanoa.schedule", "kanoa.mdp"},
+    "kanoa.exact": {"kanoa.model", "kanoa.schedule", "kanoa.mdp", "kanoa.pareto"},
+    "kanoa.search": {
+        "kanoa.model",
+        "kanoa.schedule",
+        "kanoa.mdp",
+        "kanoa.pareto",
+        "kanoa.exact",
+        "kanoa.search.local",
+    },
+    "kanoa.search.local": {"kanoa.model", "kanoa.schedule", "kanoa.mdp", "kanoa.pareto"},
+    "kanoa.pipeline": {
+        "kanoa.model",
+        "kanoa.language",
+        "kanoa.schedule",
+        "kanoa.mdp",
+        "kanoa.pareto",
+        "kanoa.exact",
+        "kanoa.search",
+        "kanoa.search.local",
+    },
+}
+
+
+def layer_of(module: str) -> str | None:
+    """The package of LAYERS a module of kanoa belongs to (the innermost); None for kanoa's
+    own face."""
+    found = [p for p in LAYERS if module == p or module.startswith(p + ".")]
+    return max(found, key=len) if found else None
+
+
+def layer_violations(graph: dict[str, set[str]]) -> list[str]:
+    """'module -> imported' for every import of kanoa's modules that crosses the layers: into
+    a package the module's package may not use, or past a package face into its modules."""
+    wrong = []
+    for module, deps in sorted(graph.items()):
+        if not module.startswith("kanoa.") or layer_of(module) is None:
+            continue
+        own = layer_of(module)
+        for dep in sorted(deps):
+            theirs = layer_of(dep)
+            if theirs is None or theirs == own:
+                continue
+            if theirs not in LAYERS[own] or dep != theirs:
+                wrong.append(f"{module} -> {dep}")
+    return wrong
+
+
+def test_kanoa_has_only_its_face_at_the_top_and_every_module_in_a_layer() -> None:
+    top = sorted(p.name for p in (ROOT / "kanoa").glob("*.py"))
+    assert top == ["__init__.py"]
+    unplaced = [m for m in project_paths() if m.startswith("kanoa.") and layer_of(m) is None]
+    assert unplaced == []
+    assert set(LAYERS) == {
+        module_name(p.parent / "__init__.py")
+        for p in (ROOT / "kanoa").rglob("__init__.py")
+        if p.parent != ROOT / "kanoa"
+    }
+
+
+def test_the_packages_import_only_the_layers_below_through_their_faces() -> None:
+    assert layer_violations(project_imports()) == []
+
+
+def test_runner_takes_only_public_names_from_kanoa_faces() -> None:
+    """runner/ imports kanoa's packages (their faces), never one of their modules."""
+    graph = project_imports()
+    wrong = sorted(
+        f"{m} -> {d}"
+        for m, deps in graph.items()
+        if m.startswith("runner")
+        for d in deps
+        if d.startswith("kanoa.") and d not in LAYERS
+    )
+    assert wrong == []
+
+
+def test_the_layer_check_catches_what_it_looks_for() -> None:
+    """A package reaching up, one reaching past a face, and an allowed import, on made-up
+    imports of the real layers."""
+    graph = {
+        "kanoa.model.world": {"kanoa.search"},  # up
+        "kanoa.mdp.check": {"kanoa.schedule.plan"},  # allowed package, past its face
+        "kanoa.mdp.evaluation": {"kanoa.schedule", "kanoa.mdp.check"},  # fine
+        "kanoa.search.local.improve": {"kanoa.search"},  # the package around it: up too
+    }
+    assert layer_violations(graph) == [
+        "kanoa.mdp.check -> kanoa.schedule.plan",
+        "kanoa.model.world -> kanoa.search",
+        "kanoa.search.local.improve -> kanoa.search",
     ]

@@ -1,7 +1,8 @@
-"""kanoa/improve.py: the search's local step over robot orders, with the allocation fixed.
+"""kanoa/search/local/improve.py: the search's local step over robot orders, with the allocation
+fixed.
 
-Oracles: real Storm evaluations (kanoa.evaluate) of the orders before and after, and every
-valid order of a lone robot listed by kanoa.orders.robot_sequences."""
+Oracles: real Storm evaluations (kanoa.mdp.evaluation) of the orders before and after, and every
+valid order of a lone robot listed by kanoa.schedule.orders.robot_sequences."""
 
 from __future__ import annotations
 
@@ -14,26 +15,23 @@ from hypothesis import strategies as st
 from random_plans import SLOW, random_plan
 from test_orders import larger_problems
 
-from kanoa.allocate import (
-    Allocation,
-    allocation_rules,
-)
-from kanoa.cluster import cluster_robots
-from kanoa.evaluate import evaluate
-from kanoa.improve import OrderImprover, order_priorities, score
-from kanoa.instances import Mission, expand_mission
 from kanoa.language import parse_file
-from kanoa.orders import (
+from kanoa.mdp import evaluate
+from kanoa.model import Distances, Mission, Problem, distances, expand_mission, needed_pairs
+from kanoa.schedule import (
+    KANOA,
+    KANOA_2022,
+    Allocation,
     Orders,
+    allocation_rules,
     canonical_orders,
     check_orders,
+    cluster_robots,
+    make_job,
     orders_by_priority,
     robot_sequences,
 )
-from kanoa.problem import Problem
-from kanoa.reassign import PlanImprover
-from kanoa.semantics import KANOA, KANOA_2022, make_job
-from kanoa.world import Distances, distances, needed_pairs
+from kanoa.search.local import OrderImprover, PlanImprover, order_priorities, score
 
 PROBLEMS = Path(__file__).parent.parent / "sweeps" / "problems"
 
@@ -227,9 +225,9 @@ def test_a_long_way_round_too_large_for_the_exact_programme_is_shortened_by_bloc
     """As above with the exact programme capped at 10 states (a lone robot with hundreds of
     instances overflows it): 2-opt and or-opt over the blocks of one mission task's instances
     find the same cheapest way round, and the order of each block's instances stays."""
-    import kanoa.improve
+    import kanoa.search.local.improve
 
-    monkeypatch.setattr(kanoa.improve, "EXACT_STATES", 10)
+    monkeypatch.setattr(kanoa.search.local.improve, "EXACT_STATES", 10)
     problem, mission, table, allocation, orders = long_way_round(hospital_file)
     # no schedule for the moves after the blocks: the blocks alone shorten the way
     better = OrderImprover(problem, mission, table, KANOA, budget=0).improve(allocation, orders)

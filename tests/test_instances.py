@@ -5,8 +5,8 @@ from __future__ import annotations
 from conftest import reference
 from test_language import ALL_CONSTRUCTS
 
-from kanoa.instances import expand_mission
 from kanoa.language import parse, parse_file
+from kanoa.model import expand_mission
 
 
 def test_hospital_instances(hospital_file) -> None:

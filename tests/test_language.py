@@ -8,7 +8,7 @@ import pytest
 from conftest import reference
 
 from kanoa.language import parse, parse_file
-from kanoa.problem import AtomicTask, CompoundTask, ProblemError
+from kanoa.model import AtomicTask, CompoundTask, ProblemError
 
 ALL_CONSTRUCTS = """\
 /* A block comment

@@ -19,9 +19,8 @@ from conftest import PROBLEMS, REFERENCE, ROOT
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from kanoa.instances import expand_mission
 from kanoa.language import parse, read_tree
-from kanoa.problem import Problem, ProblemError
+from kanoa.model import Problem, ProblemError, expand_mission
 
 FILE = "base.mydsl"
 

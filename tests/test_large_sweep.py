@@ -10,13 +10,9 @@ import sys
 import pytest
 from conftest import ROOT
 
-from kanoa.allocate import allocation_rules
-from kanoa.candidacy import earliest_arrivals
-from kanoa.instances import expand_mission
 from kanoa.language import parse_file
-from kanoa.parts import independent_parts
-from kanoa.semantics import KANOA
-from kanoa.world import distances, needed_pairs
+from kanoa.model import distances, expand_mission, needed_pairs
+from kanoa.schedule import KANOA, allocation_rules, earliest_arrivals, independent_parts
 from runner.front_file import read_front
 from runner.sweep import expand, load_sweep
 

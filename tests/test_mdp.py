@@ -25,19 +25,34 @@ from test_oracle import (
     waiting_problems,
 )
 
-from kanoa.allocate import Allocation, allocations
-from kanoa.check import PROPERTIES, check_cluster
-from kanoa.cluster import cluster_robots
-from kanoa.evaluate import check_job, cluster_jobs, evaluate
-from kanoa.instances import expand_mission
 from kanoa.language import parse, parse_file
-from kanoa.mdp import NAMING, VARIANTS, build_mdp, robot_ids
-from kanoa.mdp_2022 import NAMING_2022
-from kanoa.orders import Orders, random_orders
-from kanoa.prism_names import identifiers, prism_ids
-from kanoa.problem import Problem, ProblemError
-from kanoa.semantics import KANOA, KANOA_2022, Job, RobotSteps, make_job
-from kanoa.world import distances, needed_pairs
+from kanoa.mdp import (
+    NAMING,
+    NAMING_2022,
+    PROPERTIES,
+    VARIANTS,
+    build_mdp,
+    check_cluster,
+    check_job,
+    cluster_jobs,
+    evaluate,
+    identifiers,
+    prism_ids,
+    robot_ids,
+)
+from kanoa.model import Problem, ProblemError, distances, expand_mission, needed_pairs
+from kanoa.schedule import (
+    KANOA,
+    KANOA_2022,
+    Allocation,
+    Job,
+    Orders,
+    RobotSteps,
+    allocations,
+    cluster_robots,
+    make_job,
+    random_orders,
+)
 
 R3 = ("m3/0", "m3/1/0", "m3/1/1", "m4/0", "m4/1/0", "m4/1/1")
 R4 = ("m6/0", "m6/1/0", "m6/1/1", "m5/0", "m5/1/0", "m5/1/1")
@@ -226,7 +241,7 @@ def test_plan_follows_the_min_idle_policy(hospital_file) -> None:
     jobs = hospital_jobs(
         hospital_file, {"r1": ("m1", "m2"), "r2": ("m1", "m2"), "r3": R3, "r4": R4}
     )
-    from kanoa.plan import steps_from_path
+    from kanoa.mdp import steps_from_path
 
     movers = check_job(jobs[0], plan=True)
     steps = steps_from_path(jobs[0], movers.result.path)

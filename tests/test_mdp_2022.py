@@ -19,12 +19,9 @@ from jobs import jobs_of, ordered_jobs
 from storm_warnings import assert_storm_reads_cleanly
 from test_oracle import near_limits, waiting_problems
 
-from kanoa.check import check_cluster
-from kanoa.cluster import cluster_robots
-from kanoa.mdp import build_mdp
-from kanoa.mdp_2022 import build_mdp_2022
-from kanoa.semantics import KANOA_2022, Job, RobotSteps, make_job
-from kanoa.world import distances, needed_pairs
+from kanoa.mdp import build_mdp, build_mdp_2022, check_cluster
+from kanoa.model import distances, needed_pairs
+from kanoa.schedule import KANOA_2022, Job, RobotSteps, cluster_robots, make_job
 
 Values = tuple[float, float, float | None, float | None]
 

@@ -1,5 +1,5 @@
-"""Meetings aligned (kanoa/meetings.py): robots of a joint task that wait for a partner take
-work on their way there. Each plan it proposes keeps the rules and has Storm's objectives; on
+"""Meetings aligned (kanoa/search/local/meetings.py): robots of a joint task that wait for a partner
+take work on their way there. Each plan it proposes keeps the rules and has Storm's objectives; on
 a mission built for it, it finds the plan without idle that the exact front holds, and the
 Pareto local search reaches it."""
 
@@ -10,15 +10,11 @@ from hypothesis import event, given, settings
 from hypothesis import strategies as st
 from random_plans import random_plan, storm_agrees
 
-from kanoa.allocate import Allocation, allocation_rules
-from kanoa.exhaustive import exact_front
-from kanoa.instances import expand_mission
+from kanoa.exact import exact_front
 from kanoa.language import parse
-from kanoa.orders import Orders
-from kanoa.pareto_local import FrontImprover, pareto_local_search
-from kanoa.problem import Problem
-from kanoa.semantics import KANOA
-from kanoa.world import distances, needed_pairs
+from kanoa.model import Problem, distances, expand_mission, needed_pairs
+from kanoa.schedule import KANOA, Allocation, Orders, allocation_rules
+from kanoa.search.local import FrontImprover, pareto_local_search
 
 # r0 is 2 from the lift, r1 is 6 from it: r0 waits 4 for r1 unless it notes at c on its way
 # (2 there, 1 to note, 3 on to the lift: ceil(sqrt 8)); r2 starts at c.

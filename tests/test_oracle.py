@@ -53,25 +53,34 @@ from oracle import earliest_schedule, oracle_objectives, plan_from_schedule
 from plan_rules import plan_violations
 from strategies import small_problems
 
-from kanoa.allocate import Allocation, allocations
-from kanoa.cluster import Cluster, cluster_robots
-from kanoa.instances import Mission, expand_mission
-from kanoa.language import parse_file
-from kanoa.orders import Orders, random_orders
-from kanoa.problem import (
+from kanoa.language import parse_file, validate
+from kanoa.model import (
     Area,
     Assignment,
     AtomicTask,
     Capability,
     CompoundTask,
+    Distances,
+    Mission,
     MissionTask,
     Problem,
     ProblemError,
     TaskLimit,
+    distances,
+    expand_mission,
+    needed_pairs,
 )
-from kanoa.semantics import KANOA, Job, make_job
-from kanoa.validate import validate
-from kanoa.world import Distances, distances, needed_pairs
+from kanoa.schedule import (
+    KANOA,
+    Allocation,
+    Cluster,
+    Job,
+    Orders,
+    allocations,
+    cluster_robots,
+    make_job,
+    random_orders,
+)
 
 HOSPITAL = Path(__file__).resolve().parent.parent / "sweeps" / "problems" / "hospital.mydsl"
 

@@ -16,26 +16,27 @@ from hypothesis import event, given, settings
 from hypothesis import strategies as st
 from strategies import small_problems
 
-from kanoa.allocate import Allocation, allocations
-from kanoa.instances import Mission, expand_mission
-from kanoa.language import parse, parse_file
-from kanoa.orders import (
+from kanoa.language import parse, parse_file, validate
+from kanoa.model import (
+    AtomicTask,
+    Capability,
+    CompoundTask,
+    Mission,
+    MissionTask,
+    Problem,
+    ProblemError,
+    expand_mission,
+)
+from kanoa.schedule import (
+    Allocation,
     Orders,
+    allocations,
     canonical_orders,
     check_orders,
     orders_by_priority,
     random_orders,
     robot_sequences,
 )
-from kanoa.problem import (
-    AtomicTask,
-    Capability,
-    CompoundTask,
-    MissionTask,
-    Problem,
-    ProblemError,
-)
-from kanoa.validate import validate
 
 
 @st.composite
@@ -316,7 +317,8 @@ def test_decoding_by_priority_takes_the_least_placeable_instance(
     """The heap that decodes priorities picks what a scan of every placeable instance picks
     (least priority, the earliest placeable among equals), and gives valid orders (on
     missions of three tasks at least: with fewer there is seldom a choice to make)."""
-    from kanoa.orders import _place, order_rules, orders_by_priority
+    from kanoa.schedule import order_rules, orders_by_priority
+    from kanoa.schedule.orders import _place
 
     mission = expand_mission(problem)
     allocation = allocations(problem, 1, seed=seed)[0]
@@ -349,9 +351,8 @@ def test_decoding_by_priority_takes_the_least_placeable_instance(
 def test_route_costs_list_a_robots_orders_cheapest_first(problem, seed, consecutive) -> None:
     """Every order `robot_sequences` lists, once, in order of route cost, the first the least
     (on missions spread over the locations: a robot's instances at one place cost alike)."""
-    from kanoa.allocate import allocations
-    from kanoa.orders import RouteCosts
-    from kanoa.world import distances, needed_pairs
+    from kanoa.model import distances, needed_pairs
+    from kanoa.schedule import RouteCosts, allocations
 
     mission = expand_mission(problem)
     table = distances(problem, needed_pairs(problem, mission.sites))

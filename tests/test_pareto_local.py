@@ -1,6 +1,6 @@
-"""The Pareto local search that polishes a front (kanoa/pareto_local.py): what it returns keeps
-every rule, its objectives are Storm's, it is non-dominated, it is never worse than where it
-started, and no plan of it beats the exact front of the exhaustive strategy."""
+"""The Pareto local search that polishes a front (kanoa/search/local/pareto_local.py): what it
+returns keeps every rule, its objectives are Storm's, it is non-dominated, it is never worse than
+where it started, and no plan of it beats the exact front of the exhaustive strategy."""
 
 from __future__ import annotations
 
@@ -13,16 +13,13 @@ from random_plans import SLOW, random_plan, storm_agrees
 from test_orders import larger_problems
 from test_routing import lone_problems
 
-from kanoa.allocate import Allocation, allocation_rules
-from kanoa.evaluate import evaluate
-from kanoa.exhaustive import TooManyCandidates, exact_front
-from kanoa.instances import expand_mission
+from kanoa.exact import TooManyCandidates, exact_front
 from kanoa.language import parse
-from kanoa.orders import Orders
-from kanoa.pareto_local import FrontImprover, pareto_local_search, rounded
-from kanoa.problem import Problem
-from kanoa.semantics import KANOA
-from kanoa.world import distances, needed_pairs
+from kanoa.mdp import evaluate
+from kanoa.model import Problem, distances, expand_mission, needed_pairs
+from kanoa.pareto import rounded
+from kanoa.schedule import KANOA, Allocation, Orders, allocation_rules
+from kanoa.search.local import FrontImprover, pareto_local_search
 
 
 def _fractional(windows: bool) -> st.SearchStrategy[Problem]:
@@ -138,8 +135,8 @@ def test_neighbours_keep_the_rules_and_their_objectives_are_storms(
     st.sampled_from([40, 1000]),
 )
 def test_rerouted_plans_travel_less_and_keep_everything_else(problem, seed, time) -> None:
-    """The lone robots' routes rerouted (kanoa/routing.py): the plan keeps the rules, Storm
-    finds it feasible with the objectives the earliest schedule gives, the same failure
+    """The lone robots' routes rerouted (kanoa/search/local/routing.py): the plan keeps the rules,
+    Storm finds it feasible with the objectives the earliest schedule gives, the same failure
     probability and idle, and strictly less travel. Mostly robots that work alone whatever
     the allocation (`lone_problems`), else missions of four tasks at places of their own and
     no joint task: with `small_problems` most robots were linked to others, or had one unit,

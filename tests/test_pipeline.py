@@ -1,4 +1,4 @@
-"""kanoa.pipeline: one solve for `kanoa solve` and the sweeps' variants, so a setting means
+"""kanoa.pipeline.solving: one solve for `kanoa solve` and the sweeps' variants, so a setting means
 the same from the command line and from a sweep file."""
 
 from __future__ import annotations
@@ -10,9 +10,9 @@ import pytest
 from cli_run import kanoa
 
 from kanoa.language import parse
-from kanoa.pipeline import SettingError, solve
-from kanoa.problem import ProblemError
-from kanoa.settings import Settings, SolveSettings
+from kanoa.model import ProblemError
+from kanoa.pipeline import SettingError, SolveSettings, solve
+from kanoa.search import Settings
 from runner.record import read_recording
 from runner.sweep import expand, load_sweep
 
@@ -89,7 +89,7 @@ def test_the_roadmap_seed_is_one_setting_of_the_command_the_sweep_and_the_solve(
     tmp_path: Path,
 ) -> None:
     """`search: roadmap_seed` in a sweep, --roadmap-seed on the command line: OMPL's seed,
-    refused out of its range by both, and what kanoa.pipeline.solve hands the roadmap."""
+    refused out of its range by both, and what kanoa.pipeline.solving.solve hands the roadmap."""
     problem = parse(two_patients(), "patients")
     with pytest.raises(ValueError, match=r"seed must be in 1\.\.2\*\*32-1, got 0"):
         solve(problem, SolveSettings(roadmap_seed=0))

@@ -1,4 +1,4 @@
-"""Front quality (kanoa/quality.py, spec §9) against definitions written out here: the
+"""Front quality (kanoa/pareto/indicators.py, spec §9) against definitions written out here: the
 hypervolume by inclusion-exclusion over the boxes, IGD+ and epsilon by their formulas."""
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from branches import reached
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from kanoa.quality import Point, Quality, dominates, non_dominated, quality, same_point, scaling
+from kanoa.pareto import Point, Quality, dominates, non_dominated, quality, same_point, scaling
 
 # The exact front of four hospital copies (issue 13): failure 0.885614891 throughout.
 F4 = 0.885614891

@@ -1,7 +1,7 @@
-"""kanoa/reassign.py: moves of work between robots (relocation, 2-opt*, the Pareto local
-search's neighbours).
+"""kanoa/search/local/reassign.py: moves of work between robots (relocation, 2-opt*, the Pareto
+local search's neighbours).
 
-Oracles: real Storm evaluations (kanoa.evaluate) of the plans before and after."""
+Oracles: real Storm evaluations (kanoa.mdp.evaluation) of the plans before and after."""
 
 from __future__ import annotations
 
@@ -12,25 +12,36 @@ from random_plans import SLOW, random_plan
 from test_orders import larger_problems
 from test_routing import lone_problems
 
-from kanoa.allocate import Allocation, Rules, allocation_rules, is_valid_allocation
-from kanoa.cluster import cluster_robots
-from kanoa.evaluate import evaluate
-from kanoa.instances import Mission, expand_mission
 from kanoa.language import parse_file
-from kanoa.orders import Orders, check_orders
-from kanoa.plan import Objectives
-from kanoa.problem import (
+from kanoa.mdp import evaluate
+from kanoa.model import (
     AtomicTask,
     Capability,
     Constraints,
+    Distances,
     Location,
+    Mission,
     MissionTask,
     Problem,
     Robot,
+    distances,
+    expand_mission,
+    needed_pairs,
 )
-from kanoa.reassign import PlanImprover
-from kanoa.semantics import KANOA, earliest_schedule, make_job
-from kanoa.world import Distances, distances, needed_pairs
+from kanoa.schedule import (
+    KANOA,
+    Allocation,
+    Objectives,
+    Orders,
+    Rules,
+    allocation_rules,
+    check_orders,
+    cluster_robots,
+    earliest_schedule,
+    is_valid_allocation,
+    make_job,
+)
+from kanoa.search.local import PlanImprover
 
 
 def _tight_plan(

@@ -74,14 +74,11 @@ def run_message(variant: str = "hospital-s1") -> dict[str, Any]:
 @functools.cache
 def real_messages() -> Messages:
     """One message stream as the sweep executor would write it, from a real small search."""
-    from kanoa.cluster import cluster_robots
-    from kanoa.evaluate import evaluate
-    from kanoa.instances import expand_mission
     from kanoa.language import parse_file
-    from kanoa.search import search
-    from kanoa.semantics import semantics_named
-    from kanoa.settings import Settings
-    from kanoa.world import distances, needed_pairs
+    from kanoa.mdp import evaluate
+    from kanoa.model import distances, expand_mission, needed_pairs
+    from kanoa.schedule import cluster_robots, semantics_named
+    from kanoa.search import Settings, search
 
     problem = parse_file(HOSPITAL)
     mission = expand_mission(problem)
@@ -247,8 +244,7 @@ def written(tmp_path_factory: pytest.TempPathFactory) -> Written:
 
 
 def test_schemas_are_valid_json_schemas() -> None:
-    from kanoa.problem import MISSION_FORMS
-    from kanoa.world import SOURCES
+    from kanoa.model import MISSION_FORMS, SOURCES
 
     assert set(TOPICS) == {
         "/run",

@@ -24,19 +24,19 @@ from strategies import small_problems
 from test_exhaustive import _same, brute_force
 from test_oracle import job_windows, near_limits, waiting_problems
 
-from kanoa.allocate import all_allocations, count_allocations
-from kanoa.check import check_cluster, done_by
-from kanoa.evaluate import evaluate
-from kanoa.instances import expand_mission
 from kanoa.language import parse
-from kanoa.mdp import build_mdp, robot_ids
-from kanoa.mdp_kanoa import build_kanoa_mdp
-from kanoa.problem import Problem, ProblemError, Recovery
-from kanoa.quality import dominates, quality
-from kanoa.search import search
-from kanoa.semantics import KANOA, KANOA_2022, Job, check_supported
-from kanoa.settings import Settings
-from kanoa.world import distances, needed_pairs
+from kanoa.mdp import build_kanoa_mdp, build_mdp, check_cluster, done_by, evaluate, robot_ids
+from kanoa.model import Problem, ProblemError, Recovery, distances, expand_mission, needed_pairs
+from kanoa.pareto import dominates, quality
+from kanoa.schedule import (
+    KANOA,
+    KANOA_2022,
+    Job,
+    all_allocations,
+    check_supported,
+    count_allocations,
+)
+from kanoa.search import Settings, search
 
 ONE = """ProblemSpecification {
 WorldModel:
@@ -500,8 +500,7 @@ def test_the_search_comes_near_the_brute_forces_front_of_tiny_recovering_problem
 @settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(recovering_jobs())
 def test_the_explicit_builder_makes_storms_model_of_the_prism_text(job: Job) -> None:
-    from kanoa.check import check_explicit
-    from kanoa.explicit import ModelLimit, explicit_model
+    from kanoa.mdp import ModelLimit, check_explicit, explicit_model
 
     # robots whose clocks drift apart multiply the states: a drawn job can reach millions,
     # which Python explores for minutes (the bench measures those)
@@ -529,7 +528,7 @@ def test_the_explicit_builder_makes_storms_model_of_the_prism_text(job: Job) -> 
 
 def test_large_recovery_models_go_to_storms_builder_with_the_same_values() -> None:
     """Past EXPLICIT_RECOVERY_STATES the explicit builder hands the model to Storm's."""
-    from kanoa.evaluate import EXPLICIT_RECOVERY_STATES, Limits, run_check
+    from kanoa.mdp import EXPLICIT_RECOVERY_STATES, Limits, run_check
     from runner.bench.models import synthetic_cluster
     from runner.bench.recovery import with_recovery
 

@@ -18,7 +18,7 @@ import pytest
 import reference_data as ref
 from conftest import REFERENCE
 
-from kanoa.world import distances, needed_pairs
+from kanoa.model import distances, needed_pairs
 from runner.reference import (
     DIGITS,
     FAIL_TOLERANCE,

@@ -1,4 +1,4 @@
-"""The search region (kanoa/region.py) against its definition on a small grid: its boxes hold
+"""The search region (kanoa/pareto/region.py) against its definition on a small grid: its boxes hold
 exactly the vectors that no point weakly dominates, whatever the points and their order; with
 boxes proven empty on the way, the open boxes still hold every vector that may hold a plan, and
 only vectors that no point weakly dominates."""
@@ -11,7 +11,7 @@ from branches import reached
 from hypothesis import given
 from hypothesis import strategies as st
 
-from kanoa.region import Box, Region, add_point, add_points, mark_empty, whole_region
+from kanoa.pareto import Box, Region, add_point, add_points, mark_empty, whole_region
 
 SIDE = 5  # the grid 0..4 in each objective, inside the whole region's box below 5
 GRID = list(itertools.product(range(SIDE), repeat=3))

@@ -1,5 +1,5 @@
-"""Graceful degradation (kanoa/relax.py, `kanoa solve --relax`): the least relaxation, found
-independently by a brute force over every plan, the criticality order of dropped tasks, and
+"""Graceful degradation (kanoa/pipeline/relaxation.py, `kanoa solve --relax`): the least relaxation,
+found independently by a brute force over every plan, the criticality order of dropped tasks, and
 plans that keep the rules of the relaxed problem."""
 
 from __future__ import annotations
@@ -20,17 +20,13 @@ from plan_rules import plan_violations
 from strategies import small_problems
 from test_exhaustive import brute_force
 
-from kanoa.allocate import all_allocations, count_allocations
-from kanoa.evaluate import evaluate
-from kanoa.exhaustive import exact_front
-from kanoa.instances import expand_mission
+from kanoa.exact import exact_front
 from kanoa.language import parse
-from kanoa.problem import Problem
-from kanoa.relax import CannotRelax, Change, drop_order, relax
-from kanoa.search import front_finder
-from kanoa.semantics import KANOA
-from kanoa.settings import Settings
-from kanoa.world import distances, needed_pairs
+from kanoa.mdp import evaluate
+from kanoa.model import Problem, distances, expand_mission, needed_pairs
+from kanoa.pipeline import CannotRelax, Change, drop_order, front_finder, relax
+from kanoa.schedule import KANOA, all_allocations, count_allocations
+from kanoa.search import Settings
 
 
 def finder(problem: Problem):

@@ -1,5 +1,5 @@
-"""Replanning after events (spec §10, kanoa/replan.py, `kanoa replan`): what was done stays,
-a broken robot does nothing after it broke, and the whole plan, past and new, keeps §4."""
+"""Replanning after events (spec §10, kanoa/pipeline/replanning.py, `kanoa replan`): what was done
+stays, a broken robot does nothing after it broke, and the whole plan, past and new, keeps §4."""
 
 from __future__ import annotations
 
@@ -17,15 +17,20 @@ from hypothesis import strategies as st
 from plan_rules import plan_violations
 from strategies import small_problems
 
-from kanoa.allocate import allocations, count_allocations
-from kanoa.evaluate import evaluate
-from kanoa.instances import expand_mission
 from kanoa.language import parse_file
-from kanoa.orders import random_orders
-from kanoa.problem import AtomicTask, Capability, Problem, ProblemError, Recovery
-from kanoa.replan import Event, ReplanError, check_plan, underway
-from kanoa.semantics import KANOA
-from kanoa.world import distances, needed_pairs
+from kanoa.mdp import evaluate
+from kanoa.model import (
+    AtomicTask,
+    Capability,
+    Problem,
+    ProblemError,
+    Recovery,
+    distances,
+    expand_mission,
+    needed_pairs,
+)
+from kanoa.pipeline import Event, ReplanError, check_plan, underway
+from kanoa.schedule import KANOA, allocations, count_allocations, random_orders
 
 HOSPITAL = PROBLEMS / "hospital.mydsl"
 
@@ -274,9 +279,8 @@ BRANCH = "a replanned plan checked"
 @settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(plans_and_events())
 def test_replanned_plans_keep_the_past_and_the_rules(case) -> None:
-    from kanoa.replan import merged
-    from kanoa.search import search
-    from kanoa.settings import Settings
+    from kanoa.pipeline import merged
+    from kanoa.search import Settings, search
 
     problem, plan, events = case
     if sum(e.kind == "broken" for e in events) > len(

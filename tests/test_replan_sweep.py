@@ -14,7 +14,7 @@ from conftest import PROBLEMS, ROOT, replay, rewrite
 from plan_rules import plan_violations
 
 from kanoa.language import parse_file
-from kanoa.problem import ProblemError
+from kanoa.model import ProblemError
 from runner.cli import main
 from runner.record import read_recording
 from runner.sweep import expand, load_sweep
@@ -269,8 +269,8 @@ def test_the_variants_pipeline_replans_in_this_process_as_in_a_worker(
 
 def test_events_against_an_empty_front_are_a_reason_saying_so() -> None:
     """A front with no plan (every plan broke the constraints): nothing to replan, said so."""
-    from kanoa.instances import expand_mission
-    from kanoa.settings import Settings
+    from kanoa.model import expand_mission
+    from kanoa.search import Settings
     from runner.execute.replanning import replan_message
 
     problem = parse_file(HOSPITAL)

@@ -1,4 +1,4 @@
-"""The routes relaxation's travel bound (kanoa/route_bound.py) on the floors of sweeps/large:
+"""The routes relaxation's travel bound (kanoa/exact/route_bounds.py) on the floors of sweeps/large:
 what it keeps, and its bound against the exact front (floor6) and the committed best-known
 fronts, which it must never exceed. Its validity on random problems against the enumeration
 is in tests/test_bounds.py."""
@@ -11,14 +11,18 @@ from pathlib import Path
 import pytest
 from plan_rules import plan_violations
 
-from kanoa.bounds import travel_bound
-from kanoa.candidacy import reachable_rules
-from kanoa.evaluate import evaluate
-from kanoa.instances import expand_mission
+from kanoa.exact import (
+    RouteBound,
+    relaxed_parts,
+    route_bound,
+    routes_plan,
+    solve_relaxation,
+    travel_bound,
+)
 from kanoa.language import parse_file
-from kanoa.route_bound import RouteBound, relaxed_parts, route_bound, routes_plan, solve_relaxation
-from kanoa.semantics import KANOA
-from kanoa.world import distances, needed_pairs
+from kanoa.mdp import evaluate
+from kanoa.model import distances, expand_mission, needed_pairs
+from kanoa.schedule import KANOA, reachable_rules
 
 LARGE = Path(__file__).resolve().parent.parent / "sweeps" / "large"
 

@@ -1,6 +1,6 @@
-"""Shorter routes for lone robots (kanoa/routing.py): what SISR returns is a set of routes that
-does every unit once, each by a robot that may take it, within the time available, and travels
-strictly less than where it started; on a tiny fleet it finds the shortest routes that brute
+"""Shorter routes for lone robots (kanoa/search/local/routing.py): what SISR returns is a set of
+routes that does every unit once, each by a robot that may take it, within the time available, and
+travels strictly less than where it started; on a tiny fleet it finds the shortest routes that brute
 force finds."""
 
 from __future__ import annotations
@@ -14,7 +14,8 @@ from branches import reached
 from hypothesis import event, given, settings
 from hypothesis import strategies as st
 
-from kanoa.problem import (
+from kanoa.language import validate
+from kanoa.model import (
     AtomicTask,
     Capability,
     CompoundTask,
@@ -24,8 +25,7 @@ from kanoa.problem import (
     Problem,
     Robot,
 )
-from kanoa.routing import Fleet, shorter_routes
-from kanoa.validate import validate
+from kanoa.search.local import Fleet, shorter_routes
 
 
 @st.composite
@@ -164,7 +164,7 @@ def _shortest(fleet: Fleet, units: int, robots: int) -> float:
 
 # the same examples on every run (as CI's profile has them): a ruin and recreate is a
 # heuristic, and on about 1 in 500 random tiny fleets it misses the optimum in 2000 ruins
-# (kanoa/routing.py's _ruin)
+# (kanoa/search/local/routing.py's _ruin)
 @settings(max_examples=30, deadline=None, derandomize=True)
 @given(fleets(max_units=5, max_robots=2))
 def test_shorter_routes_find_the_shortest_on_tiny_fleets(drawn) -> None:

@@ -14,29 +14,41 @@ from conftest import PROBLEMS, reference
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from kanoa.allocate import (
+from kanoa.language import parse_file
+from kanoa.mdp import Cache, Limits, evaluate
+from kanoa.model import Location, disjoint_copies, distances, expand_mission, needed_pairs
+from kanoa.pareto import (
+    Candidate,
+    hypervolume,
+    non_dominated_indices,
+    pareto_front,
+    reference_point,
+)
+from kanoa.schedule import (
+    KANOA,
+    KANOA_2022,
     Allocation,
+    Objectives,
+    Orders,
     Rules,
     allocation_rules,
     allocations,
+    canonical_orders,
+    check_orders,
     count_allocations,
     is_valid_allocation,
+    reachable_rules,
 )
-from kanoa.candidacy import reachable_rules
-from kanoa.copies import disjoint_copies
-from kanoa.encoding import DirectEncoding, PlanSearch
-from kanoa.evaluate import Cache, Limits, evaluate
-from kanoa.front import Candidate, hypervolume, non_dominated, pareto_front, reference_point
-from kanoa.instances import expand_mission
-from kanoa.language import parse_file
-from kanoa.operators import AllocationRepair, InstanceCrossover, InstanceMutation, repair_choice
-from kanoa.orders import Orders, canonical_orders, check_orders
-from kanoa.plan import Objectives
-from kanoa.problem import Location
-from kanoa.search import search
-from kanoa.semantics import KANOA, KANOA_2022
-from kanoa.settings import Settings
-from kanoa.world import distances, needed_pairs
+from kanoa.search import (
+    AllocationRepair,
+    DirectEncoding,
+    InstanceCrossover,
+    InstanceMutation,
+    PlanSearch,
+    Settings,
+    repair_choice,
+    search,
+)
 
 FRONT = [(0.418442886, 1.0, 57.0), (0.418442886, 2.0, 56.0)]
 
@@ -66,7 +78,7 @@ def test_with_no_greedy_seeds_the_search_finds_the_exact_front(name: str, seed: 
     on a front point by itself): the default search still ends at the exact front, which the
     exhaustive strategy enumerates independently (2 points for the hospital, 4 for the
     warehouse, whose distances go around racks)."""
-    from kanoa.exhaustive import exact_front
+    from kanoa.exact import exact_front
 
     p, m, d = setup(PROBLEMS / f"{name}.mydsl")
     exact = sorted(
@@ -110,14 +122,14 @@ def test_front_is_the_exact_non_dominated_subset_of_the_archive(hospital_file) -
     result = search(p, m, d, KANOA, Settings(population=12, generations=3, stall=0, jobs=1))
     feasible = [c for c in result.archive if c.feasible]
     vectors = sorted({(round(c.vector[0], 9), c.vector[1], c.vector[2]) for c in feasible})
-    expected = [vectors[i] for i in non_dominated(vectors)]
+    expected = [vectors[i] for i in non_dominated_indices(vectors)]
     assert sorted(rounded(result.front)) == sorted(expected)
     assert len(result.generations) == 3
     assert [g.generation for g in result.generations] == [1, 2, 3]
 
 
 def test_pool_strategy_front_and_direct_dominates_it(hospital_file) -> None:
-    import kanoa.mdp_2022  # noqa: F401  (an import error is a failure, not a skip)
+    import kanoa.mdp.prism_2022  # noqa: F401  (an import error is a failure, not a skip)
 
     p, m, d = setup(hospital_file)
     pool = search(
@@ -130,7 +142,7 @@ def test_pool_strategy_front_and_direct_dominates_it(hospital_file) -> None:
     assert len(pool.archive) <= 300
     feasible = [c for c in pool.archive if c.feasible]
     vectors = sorted({(round(c.vector[0], 9), c.vector[1], c.vector[2]) for c in feasible})
-    assert sorted(rounded(pool.front)) == sorted(vectors[i] for i in non_dominated(vectors))
+    assert sorted(rounded(pool.front)) == sorted(vectors[i] for i in non_dominated_indices(vectors))
     direct = search(p, m, d, KANOA_2022, Settings(seed=1, population=20, generations=15, stall=5))
     for q in pool.front:
         assert any(
@@ -146,7 +158,7 @@ POINTS = st.tuples(st.integers(0, 5), st.integers(0, 5), st.integers(0, 5))
 @settings(max_examples=100, deadline=None)
 @given(st.lists(POINTS, min_size=1, max_size=12) | st.lists(POINTS, min_size=4, max_size=12))
 def test_non_dominated_filter(points) -> None:
-    keep = set(non_dominated(points))
+    keep = set(non_dominated_indices(points))
     reached(len(keep) < len(points), "a point filtered out")  # keeping all checks little
     for i, p in enumerate(points):
         dominated = any(all(a <= b for a, b in zip(q, p, strict=True)) and q != p for q in points)
@@ -186,16 +198,16 @@ RESTRICTED = (
 def storm_calls(monkeypatch):
     """Every model sent to Storm, as (its job's key, plan wanted); the real check still runs
     (with either builder: every check goes through run_check)."""
-    import kanoa.evaluate
+    import kanoa.mdp.evaluation
 
     calls = []
-    real = kanoa.evaluate.run_check
+    real = kanoa.mdp.evaluation.run_check
 
     def counted(job, limits, plan=False, **kwargs):
-        calls.append((kanoa.evaluate.job_key(job, kwargs.get("reduced", True)), plan))
+        calls.append((kanoa.mdp.evaluation.job_key(job, kwargs.get("reduced", True)), plan))
         return real(job, limits, plan, **kwargs)
 
-    monkeypatch.setattr(kanoa.evaluate, "run_check", counted)
+    monkeypatch.setattr(kanoa.mdp.evaluation, "run_check", counted)
     return calls
 
 
@@ -377,7 +389,7 @@ def test_broken_allocations_rank_after_infeasible_plans(tmp_path, hospital_file)
     assert out["G"][1, 0] < 1
 
 
-# ---- minimum success probability: every caller of kanoa.evaluate gets it
+# ---- minimum success probability: every caller of kanoa.mdp.evaluation gets it
 
 
 def test_minimum_success_makes_evaluate_infeasible(tmp_path, hospital_file) -> None:
@@ -498,7 +510,7 @@ def test_the_stall_rule_waits_while_the_feasible_share_rises() -> None:
     """_Progress: generations in a row with the same front and no new best feasible share."""
     from types import SimpleNamespace
 
-    from kanoa.search import _Progress
+    from kanoa.search.nsga import _Progress
 
     def pop(feasible: int, n: int = 4) -> list[SimpleNamespace]:
         return [SimpleNamespace(CV=np.array([0.0 if k < feasible else 0.5])) for k in range(n)]
@@ -515,7 +527,7 @@ def test_the_stall_rule_waits_while_the_feasible_share_rises() -> None:
 def test_default_settings_grow_with_the_largest_part(hospital_file) -> None:
     from conftest import ROOT
 
-    from kanoa.settings import sized_settings
+    from kanoa.search import sized_settings
 
     hospital = parse_file(hospital_file)
     for p, expected in (
@@ -533,8 +545,8 @@ def test_the_local_search_gives_the_same_candidates_again() -> None:
     state (a replay depends on it)."""
     from conftest import ROOT
 
-    from kanoa.copies import disjoint_copies
     from kanoa.language import parse_file
+    from kanoa.model import disjoint_copies
 
     p = disjoint_copies(parse_file(ROOT / "sweeps" / "problems" / "lab.mydsl"), 2)
     m = expand_mission(p)
@@ -552,12 +564,11 @@ FLOOR6 = PROBLEMS.parent / "large" / "floor6.mydsl"
 
 def test_the_default_search_finds_the_exact_front_of_a_connected_floor() -> None:
     """The default search on floor6 never went below idle 5 (4 of the 7 exact points, every
-    seed); with the constraint model's anchor and boxes (kanoa/anchors.py) it finds all 7
+    seed); with the constraint model's anchor and boxes (kanoa/search/anchors.py) it finds all 7
     (sweeps/large/floor6-front.csv, proven complete), and they repeat exactly: CP-SAT runs on
     one worker within deterministic time."""
-    from kanoa.anchors import ANCHOR_ORDER
-    from kanoa.certified import lexicographic_minimum
-    from kanoa.constraint_model import ConstraintModel
+    from kanoa.exact import ConstraintModel, lexicographic_minimum
+    from kanoa.search import ANCHOR_ORDER
     from runner.front_file import read_front
 
     problem = parse_file(FLOOR6)
@@ -575,12 +586,12 @@ def test_the_default_search_finds_the_exact_front_of_a_connected_floor() -> None
 
 
 def test_the_anchor_keeps_to_the_time_it_is_given() -> None:
-    """floor6's anchor (kanoa/anchors.py) takes about 3 s to solve unbounded; given 0.01 s of
+    """floor6's anchor (kanoa/search/anchors.py) takes about 3 s to solve unbounded; given 0.01 s of
     deterministic time it finds nothing, and the search gets no plans from it, at once."""
     from types import SimpleNamespace
 
-    from kanoa.constraint_model import ConstraintModel
-    from kanoa.search import _model_plans
+    from kanoa.exact import ConstraintModel
+    from kanoa.search.nsga import _model_plans
 
     model = ConstraintModel(*setup(FLOOR6), KANOA)
     no_front = SimpleNamespace(archive=[])  # what _model_plans reads of the search

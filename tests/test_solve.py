@@ -22,11 +22,9 @@ from cli_run import kanoa_process
 from conftest import ROOT
 from plan_rules import plan_violations
 
-from kanoa.allocate import Allocation
-from kanoa.front import Candidate
 from kanoa.language import parse_file
-from kanoa.orders import Orders
-from kanoa.quality import quality
+from kanoa.pareto import Candidate, quality
+from kanoa.schedule import Allocation, Orders
 from kanoa.search import SearchResult
 from runner.commands.solve import tightest
 from runner.front_file import read_front

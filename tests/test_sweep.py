@@ -14,11 +14,9 @@ import pytest
 from conftest import PROBLEMS, ROOT
 from rich.console import Console
 
-from kanoa.instances import expand_mission
-from kanoa.problem import ProblemError
-from kanoa.settings import Settings
-from kanoa.validate import validate
-from kanoa.world import distances, needed_pairs
+from kanoa.language import validate
+from kanoa.model import ProblemError, distances, expand_mission, needed_pairs
+from kanoa.search import Settings
 from runner.sweep import (
     MAX_REPEATS,
     MAX_SEED,

@@ -1,4 +1,5 @@
-"""Problem transformations (kanoa/transform.py), on the project's hospital, without a sweep file."""
+"""Problem transformations (kanoa/model/transform.py), on the project's hospital, without a sweep
+file."""
 
 from __future__ import annotations
 
@@ -10,23 +11,25 @@ from conftest import PROBLEMS
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
-from kanoa.instances import expand_mission
-from kanoa.language import parse_file
-from kanoa.parts import sub_problem
-from kanoa.problem import CONTINUE, AtomicTask, Problem, Recovery
-from kanoa.transform import (
+from kanoa.language import parse_file, validate
+from kanoa.model import (
+    CONTINUE,
+    AtomicTask,
     Edit,
     Layout,
+    Problem,
+    Recovery,
     TransformError,
     chain,
     clone,
+    distances,
+    expand_mission,
     replicate,
     set_constraints,
     set_retries,
     set_robots_needed,
 )
-from kanoa.validate import validate
-from kanoa.world import distances
+from kanoa.schedule import sub_problem
 
 HOSPITAL = parse_file(PROBLEMS / "hospital.mydsl")
 

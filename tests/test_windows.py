@@ -21,20 +21,30 @@ from plan_rules import plan_violations
 from strategies import small_problems
 from test_exhaustive import _same, allocatable, brute_force, random_plan_schedule, times_of
 
-from kanoa.allocate import all_allocations, count_allocations
-from kanoa.check import check_cluster, check_explicit
-from kanoa.evaluate import Limits, diagnosis, evaluate
-from kanoa.exhaustive import TooManyCandidates, exact_front
-from kanoa.explicit import explicit_model
-from kanoa.instances import expand_mission
+from kanoa.exact import TooManyCandidates, exact_front
 from kanoa.language import parse
-from kanoa.mdp import build_mdp, robot_ids
-from kanoa.plan import steps_from_path
-from kanoa.problem import Problem, ProblemError
-from kanoa.search import search
-from kanoa.semantics import KANOA, KANOA_2022, Job, check_supported, earliest_schedule
-from kanoa.settings import Settings
-from kanoa.world import distances, needed_pairs
+from kanoa.mdp import (
+    Limits,
+    build_mdp,
+    check_cluster,
+    check_explicit,
+    diagnosis,
+    evaluate,
+    explicit_model,
+    robot_ids,
+    steps_from_path,
+)
+from kanoa.model import Problem, ProblemError, distances, expand_mission, needed_pairs
+from kanoa.schedule import (
+    KANOA,
+    KANOA_2022,
+    Job,
+    all_allocations,
+    check_supported,
+    count_allocations,
+    earliest_schedule,
+)
+from kanoa.search import Settings, search
 
 PROBLEM = """ProblemSpecification {
 WorldModel:
@@ -102,8 +112,7 @@ def test_kanoa_2022_has_no_windows() -> None:
 
 
 def _one_plan(problem: Problem, orders: dict[str, tuple[str, ...]]):
-    from kanoa.allocate import Allocation
-    from kanoa.orders import Orders
+    from kanoa.schedule import Allocation, Orders
 
     mission = expand_mission(problem)
     table = distances(problem, needed_pairs(problem, mission.sites))

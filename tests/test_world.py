@@ -12,11 +12,22 @@ from pathlib import Path as FilePath
 import pytest
 from conftest import PROBLEMS, reference
 
-from kanoa import world
-from kanoa.instances import expand_mission
 from kanoa.language import parse_file
-from kanoa.problem import Location, Obstacle, Path, Pos, Problem, ProblemError, Robot
-from kanoa.world import Distances, distances, needed_pairs, travel_time
+from kanoa.model import (
+    Distances,
+    Location,
+    Obstacle,
+    Path,
+    Pos,
+    Problem,
+    ProblemError,
+    Robot,
+    distances,
+    expand_mission,
+    needed_pairs,
+    travel_time,
+)
+from kanoa.model import world as world
 
 
 def make(locations, paths=(), obstacles=None, robots=None) -> Problem:
@@ -258,7 +269,7 @@ def test_same_roadmap_and_table_in_a_fresh_process() -> None:
     code = (
         f"import sys; sys.path.insert(0, {str(here)!r})\n"
         "from test_world import all_pairs, roadmap_fingerprint, three_problem\n"
-        "from kanoa.world import distances\n"
+        "from kanoa.model.world import distances\n"
         "p = three_problem()\n"
         "print(sorted(distances(p, all_pairs(p)).table.items()))\n"
         "print(roadmap_fingerprint(p, 1))\n"
@@ -332,9 +343,9 @@ def test_warehouse_example() -> None:
 
 def test_warehouse_table_is_the_same_in_a_fresh_process() -> None:
     code = (
-        "from kanoa.language import parse_file\n"
-        "from kanoa.instances import expand_mission\n"
-        "from kanoa.world import distances, needed_pairs\n"
+        "from kanoa.language.parser import parse_file\n"
+        "from kanoa.model.instances import expand_mission\n"
+        "from kanoa.model.world import distances, needed_pairs\n"
         f"p = parse_file({str(PROBLEMS / 'warehouse.mydsl')!r})\n"
         "print(sorted(distances(p, needed_pairs(p, expand_mission(p).sites)).table.items()))\n"
     )

@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 from conftest import PROBLEMS, ROOT
 
-from kanoa.problem import ProblemError
+from kanoa.model import ProblemError
 from runner.sweep import expand, load_sweep
 from runner.yaml_file import MAX_ALIAS_VALUES, MAX_DEPTH, read_yaml
 
@@ -36,7 +36,7 @@ import json, resource, sys
 limit = int(sys.argv[1])
 resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
 import runner.cli, runner.commands.evaluate, runner.commands.sweep
-from kanoa.problem import ProblemError
+from kanoa.model.problem import ProblemError
 from runner.sweep import load_sweep
 report, mode, *args = sys.argv[2:]
 def cpu():

@@ -1,7 +1,7 @@
-"""The bench's table of certified fronts: the exact strategy (kanoa/certified.py) on the
+"""The bench's table of certified fronts: the exact strategy (kanoa/exact/certified.py) on the
 hospital and floor6, against the exhaustive strategy's and the committed exact front, and the
-search's anchor and boxes (kanoa/anchors.py) on floor6, with and without them in the same run;
-travel's routes relaxation on the larger floors."""
+search's anchor and boxes (kanoa/search/anchors.py) on floor6, with and without them in the same
+run; travel's routes relaxation on the larger floors."""
 
 from __future__ import annotations
 
@@ -9,19 +9,13 @@ import time
 
 from rich.table import Table
 
-from kanoa.bounds import travel_bound
-from kanoa.candidacy import reachable_rules
-from kanoa.certified import certified_front
-from kanoa.evaluate import evaluate
-from kanoa.exhaustive import exact_front
-from kanoa.instances import expand_mission
+from kanoa.exact import certified_front, exact_front, routes_plan, solve_relaxation, travel_bound
 from kanoa.language import parse_file
-from kanoa.quality import quality, same_point
-from kanoa.route_bound import routes_plan, solve_relaxation
-from kanoa.search import search
-from kanoa.semantics import KANOA
-from kanoa.settings import Settings
-from kanoa.world import distances, needed_pairs
+from kanoa.mdp import evaluate
+from kanoa.model import distances, expand_mission, needed_pairs
+from kanoa.pareto import quality, same_point
+from kanoa.schedule import KANOA, reachable_rules
+from kanoa.search import Settings, search
 from runner.bench.targets import PROBLEMS, Targets
 from runner.front_file import read_front
 
@@ -97,7 +91,7 @@ def certified_fronts(targets: Targets) -> Table:
 
 
 def _routes_row(name: str, targets: Targets) -> tuple[str, str, str, str]:
-    """Travel's routes relaxation (kanoa/route_bound.py) against the spanning trees, and its
+    """Travel's routes relaxation (kanoa/exact/route_bounds.py) against the spanning trees, and its
     plan checked by Storm: the least travel proven where the plan travels the bound."""
     path = PROBLEMS.parent / "large" / f"{name}.mydsl"
     problem = parse_file(path)

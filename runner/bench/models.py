@@ -4,12 +4,8 @@ from __future__ import annotations
 
 from rich.table import Table
 
-from kanoa.allocate import Allocation
-from kanoa.cluster import Cluster
-from kanoa.evaluate import Limits, run_check
-from kanoa.instances import expand_mission
-from kanoa.orders import canonical_orders
-from kanoa.problem import (
+from kanoa.mdp import Limits, run_check
+from kanoa.model import (
     AtomicTask,
     Capability,
     CompoundTask,
@@ -18,9 +14,11 @@ from kanoa.problem import (
     MissionTask,
     Problem,
     Robot,
+    distances,
+    expand_mission,
+    needed_pairs,
 )
-from kanoa.semantics import KANOA, Job, make_job
-from kanoa.world import distances, needed_pairs
+from kanoa.schedule import KANOA, Allocation, Cluster, Job, canonical_orders, make_job
 from runner.bench.targets import Targets
 
 

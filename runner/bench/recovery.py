@@ -8,13 +8,11 @@ import time
 
 from rich.table import Table
 
-from kanoa.evaluate import Limits, run_check
-from kanoa.instances import expand_mission
 from kanoa.language import parse_file
-from kanoa.search import search
-from kanoa.semantics import KANOA, Job
-from kanoa.settings import Settings
-from kanoa.world import distances, needed_pairs
+from kanoa.mdp import Limits, run_check
+from kanoa.model import distances, expand_mission, needed_pairs
+from kanoa.schedule import KANOA, Job
+from kanoa.search import Settings, search
 from runner.bench.models import synthetic_cluster
 from runner.bench.targets import PROBLEMS
 

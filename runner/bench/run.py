@@ -13,14 +13,18 @@ from pathlib import Path
 from rich.console import Console
 from rich.table import Table
 
-from kanoa.allocate import allocation_rules, allocations, count_allocations
-from kanoa.cluster import cluster_robots
-from kanoa.evaluate import BUILDERS, Limits, run_check
-from kanoa.instances import expand_mission
 from kanoa.language import parse_file
-from kanoa.orders import random_orders
-from kanoa.semantics import KANOA, make_job
-from kanoa.world import distances, needed_pairs
+from kanoa.mdp import BUILDERS, Limits, run_check
+from kanoa.model import distances, expand_mission, needed_pairs
+from kanoa.schedule import (
+    KANOA,
+    allocation_rules,
+    allocations,
+    cluster_robots,
+    count_allocations,
+    make_job,
+    random_orders,
+)
 from runner.bench.backends import backends
 from runner.bench.certified import certified_fronts
 from runner.bench.models import cluster_scaling

@@ -1,13 +1,13 @@
 """`make bench`, search as missions grow: the direct search at its default settings (sized from
-the mission, kanoa.settings.sized_settings) against fronts that are known.
+the mission, kanoa.search.settings.sized_settings) against fronts that are known.
 
-- hospital copies (kanoa/copies.py): exact front K + 1 points by formula;
+- hospital copies (kanoa/model/copies.py): exact front K + 1 points by formula;
 - copies of the lab mission (sweeps/problems/lab.mydsl, a 10-point front): exact front from the
   exhaustive strategy, which combines the copies' fronts;
 The floors of sweeps/large.yaml, against the best-known fronts committed beside them, are
 measured by running that sweep (`kanoa sweep sweeps/large.yaml`, then `kanoa report`).
 
-And the memetic step (kanoa/improve.py) on and off, on the same problem and seed; and
+And the memetic step (kanoa/search/local/improve.py) on and off, on the same problem and seed; and
 independent parts searched together (then recombined) or each apart.
 """
 
@@ -19,18 +19,12 @@ from typing import Any
 
 from rich.table import Table
 
-from kanoa.combine import combine, non_dominated
-from kanoa.copies import disjoint_copies
-from kanoa.exhaustive import exact_front
-from kanoa.instances import expand_mission
+from kanoa.exact import exact_front
 from kanoa.language import parse_file
-from kanoa.parts import independent_parts, part_problem
-from kanoa.problem import Problem
-from kanoa.quality import Point, quality
-from kanoa.search import search
-from kanoa.semantics import KANOA
-from kanoa.settings import Settings, sized_settings
-from kanoa.world import distances, needed_pairs
+from kanoa.model import Problem, disjoint_copies, distances, expand_mission, needed_pairs
+from kanoa.pareto import Point, combine, part_front, quality
+from kanoa.schedule import KANOA, independent_parts, part_problem
+from kanoa.search import Settings, search, sized_settings
 from runner.bench.targets import PROBLEMS, ROOT
 
 LARGE = ROOT / "sweeps" / "large"
@@ -103,7 +97,8 @@ def growing_missions() -> Table:
 def memetic_step() -> Table:
     """The same search with and without the memetic step, against the same reference."""
     t = Table(
-        title="The memetic step (kanoa/improve.py): default settings, seed 1, with and without",
+        title="The memetic step (kanoa/search/local/improve.py): default settings, seed 1, "
+        "with and without",
         title_justify="left",
     )
     for col in ("problem", "reference", "with: ratio, points, time", "without", "ratio of ratios"):
@@ -130,7 +125,7 @@ def memetic_step() -> Table:
 
 def parts_together() -> Table:
     """Independent parts searched together (one search over the whole mission, whose plans
-    are then recombined part by part: kanoa.search.recombine_parts) against each part searched
+    are then recombined part by part: kanoa.search.nsga.recombine_parts) against each part searched
     apart at its own sized settings, on hospital x16 (32 parts), seed 1."""
     t = Table(
         title="Independent parts: searched together and recombined, or each apart "
@@ -149,9 +144,9 @@ def parts_together() -> Table:
             sp = part_problem(p, part)
             sm, sd = _setup(sp)
             r, _ = _default_search(sp, sm, sd, 1)
-            # kanoa.combine's points: (success, idle, travel, sources)
+            # kanoa.pareto.combination's points: (success, idle, travel, sources)
             fronts.append([(1 - v[0], v[1], v[2], ()) for v in _vectors(r.front)])
-    combined = combine([non_dominated(f) for f in fronts])
+    combined = combine([part_front(f) for f in fronts])
     apart = time.perf_counter() - start
     t.add_row("together, recombined", str(len(together.front)), f"{seconds:.1f} s", "1.00x")
     t.add_row("apart, combined", str(len(combined)), f"{apart:.1f} s", f"{apart / seconds:.2f}x")

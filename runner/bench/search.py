@@ -11,20 +11,13 @@ from typing import Any
 
 from rich.table import Table
 
-from kanoa.copies import disjoint_copies
-from kanoa.evaluate import BUILDERS, Cache, Limits
-from kanoa.exhaustive import CandidateBudget, PartEnumeration, exact_front
-from kanoa.instances import expand_mission
+from kanoa.exact import CandidateBudget, PartEnumeration, exact_front
 from kanoa.language import parse_file
-from kanoa.parts import sub_problem
-from kanoa.problem import (
-    Problem,
-)
-from kanoa.quality import quality
-from kanoa.search import search
-from kanoa.semantics import KANOA
-from kanoa.settings import Settings
-from kanoa.world import distances, needed_pairs
+from kanoa.mdp import BUILDERS, Cache, Limits
+from kanoa.model import Problem, disjoint_copies, distances, expand_mission, needed_pairs
+from kanoa.pareto import quality
+from kanoa.schedule import KANOA, sub_problem
+from kanoa.search import Settings, search
 from runner.bench.targets import PROBLEMS, Targets
 
 

@@ -1,5 +1,6 @@
 """`kanoa bound PROBLEM [--front FRONT.csv]`: the proven ideal point (each objective's lower
-bound, kanoa/bounds.py) and, for a front, the proven gap of its best value in each objective."""
+bound, kanoa/exact/bounds.py) and, for a front, the proven gap of its best value in each
+objective."""
 
 from __future__ import annotations
 
@@ -10,14 +11,17 @@ from pathlib import Path
 from rich.console import Console
 from rich.table import Table
 
-from kanoa.allocate import Allocation
-from kanoa.bounds import Gap, IdealPoint, ideal_point
-from kanoa.constraint_model import OBJECTIVES, ConstraintModel, NotModelled, Solution
-from kanoa.instances import expand_mission
-from kanoa.orders import Orders
-from kanoa.problem import ProblemError
-from kanoa.semantics import check_supported, semantics_named
-from kanoa.world import distances, needed_pairs
+from kanoa.exact import (
+    OBJECTIVES,
+    ConstraintModel,
+    Gap,
+    IdealPoint,
+    NotModelled,
+    Solution,
+    ideal_point,
+)
+from kanoa.model import ProblemError, distances, expand_mission, needed_pairs
+from kanoa.schedule import Allocation, Orders, check_supported, semantics_named
 from runner.commands.problem_file import read_problem
 from runner.files import read_input, write_text
 from runner.front_file import read_front

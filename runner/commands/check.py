@@ -7,12 +7,22 @@ import math
 from rich.console import Console
 from rich.table import Table
 
-from kanoa.allocate import allocation_rules, allocations, count_allocations
-from kanoa.candidacy import unmeetable
-from kanoa.cluster import cluster_robots
-from kanoa.instances import Mission, expand_mission
-from kanoa.problem import AtomicTask, Problem
-from kanoa.world import Distances, distances, needed_pairs
+from kanoa.model import (
+    AtomicTask,
+    Distances,
+    Mission,
+    Problem,
+    distances,
+    expand_mission,
+    needed_pairs,
+)
+from kanoa.schedule import (
+    allocation_rules,
+    allocations,
+    cluster_robots,
+    count_allocations,
+    unmeetable,
+)
 from runner.commands.problem_file import read_problem
 
 # One letter per distance source, explained under the table.

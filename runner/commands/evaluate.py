@@ -8,12 +8,10 @@ from pathlib import Path
 from rich.console import Console
 from rich.table import Table
 
-from kanoa.check import PROPERTIES_TEXT
-from kanoa.evaluate import Evaluation, evaluate
-from kanoa.instances import Mission, expand_mission
-from kanoa.plots import plan_figures
-from kanoa.semantics import check_supported, semantics_named
-from kanoa.world import distances, needed_pairs
+from kanoa.mdp import PROPERTIES_TEXT, Evaluation, evaluate
+from kanoa.model import Mission, distances, expand_mission, needed_pairs
+from kanoa.pipeline import plan_figures
+from kanoa.schedule import check_supported, semantics_named
 from runner.commands.orders_file import read_orders
 from runner.commands.problem_file import read_problem
 from runner.files import OutputFolder, OutputKind

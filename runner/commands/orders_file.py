@@ -11,11 +11,15 @@ from pathlib import Path
 
 import yaml
 
-from kanoa.allocate import Allocation, allocation_rules, is_valid_allocation
-from kanoa.instances import Mission
-from kanoa.orders import Orders, check_orders
-from kanoa.problem import Pos, Problem, ProblemError
-from kanoa.semantics import Semantics
+from kanoa.model import Mission, Pos, Problem, ProblemError
+from kanoa.schedule import (
+    Allocation,
+    Orders,
+    Semantics,
+    allocation_rules,
+    check_orders,
+    is_valid_allocation,
+)
 from runner.yaml_file import read_yaml
 
 

@@ -1,12 +1,12 @@
 """Reading a problem file for a command: the notes of an earlier dialect of the language
-(kanoa/dialects.py) go to stderr, before any error the file has."""
+(kanoa/language/dialects.py) go to stderr, before any error the file has."""
 
 from __future__ import annotations
 
 from rich.console import Console
 
 from kanoa.language import parse_file
-from kanoa.problem import Problem
+from kanoa.model import Problem
 
 
 def read_problem(path: str, errors: Console) -> Problem:

@@ -1,5 +1,5 @@
 """`kanoa replan PROBLEM PLAN.json EVENTS.yaml`: plan the rest of a mission after events
-(kanoa/replan.py), keeping what was done, and write the new plans."""
+(kanoa/pipeline/replanning.py), keeping what was done, and write the new plans."""
 
 from __future__ import annotations
 
@@ -10,14 +10,17 @@ from typing import Any
 from rich.console import Console
 from rich.table import Table
 
-from kanoa.instances import expand_mission
-from kanoa.plan import Plan
-from kanoa.problem import Problem, ProblemError
-from kanoa.relax import CannotRelax
-from kanoa.replan import ReplanError, check_plan, failed_attempts, replan, replanned_steps
-from kanoa.semantics import KANOA, check_supported
-from kanoa.settings import Settings, sized_settings
-from kanoa.world import distances, needed_pairs
+from kanoa.model import Problem, ProblemError, distances, expand_mission, needed_pairs
+from kanoa.pipeline import (
+    CannotRelax,
+    ReplanError,
+    check_plan,
+    failed_attempts,
+    replan,
+    replanned_steps,
+)
+from kanoa.schedule import KANOA, Plan, check_supported
+from kanoa.search import Settings, sized_settings
 from runner.commands.problem_file import read_problem
 from runner.events_file import event_node, read_events
 from runner.files import OutputFolder, OutputKind, read_input
@@ -109,7 +112,7 @@ def replan_command(
 
 def _gantt(plan: dict[str, Any], mission: Any, path: Path, since: int) -> None:
     """The first replanned plan as a Gantt chart (a failed attempt drawn as the step it was)."""
-    from kanoa.plots import gantt_figure
+    from kanoa.pipeline import gantt_figure
 
     o = plan["objectives"]
     drawn = replanned_steps(plan)

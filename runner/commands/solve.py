@@ -15,16 +15,20 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from kanoa.certified import CertifiedPoint
-from kanoa.copies import disjoint_copies
-from kanoa.front import Candidate
-from kanoa.instances import expand_mission
-from kanoa.pipeline import Hooks, SettingError, Solution, SolveSettings, solve
-from kanoa.plan import Plan
-from kanoa.plots import pareto_figure, plan_figures
-from kanoa.problem import Problem, ProblemError
-from kanoa.search import GenerationStats, SearchResult
-from kanoa.settings import DEFAULT_MAX_CANDIDATES, Settings, sized_settings
+from kanoa.exact import DEFAULT_MAX_CANDIDATES, CertifiedPoint
+from kanoa.model import Problem, ProblemError, disjoint_copies, expand_mission
+from kanoa.pareto import Candidate
+from kanoa.pipeline import (
+    Hooks,
+    SettingError,
+    Solution,
+    SolveSettings,
+    pareto_figure,
+    plan_figures,
+    solve,
+)
+from kanoa.schedule import Plan
+from kanoa.search import GenerationStats, SearchResult, Settings, sized_settings
 from runner.commands.problem_file import read_problem
 from runner.files import OutputFolder, OutputKind
 from runner.front_file import read_front

@@ -14,7 +14,7 @@ from pathlib import Path
 from rich.console import Console
 from rich.table import Table
 
-from kanoa.problem import ProblemError
+from kanoa.model import ProblemError
 from runner.execute import Outcome, SweepSummary, run_sweep
 from runner.sweep import (
     dry_run_table,

@@ -1,6 +1,6 @@
 """A variant's `events:` (spec §10): once its front is found, the events happen to the plan of
-one front point and the rest of the mission is planned again (kanoa/replan.py); the outcome is
-the variant's /replan message."""
+one front point and the rest of the mission is planned again (kanoa/pipeline/replanning.py); the
+outcome is the variant's /replan message."""
 
 from __future__ import annotations
 
@@ -8,9 +8,8 @@ import time
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from kanoa.instances import Mission
-from kanoa.plan import Plan
-from kanoa.problem import Problem
+from kanoa.model import Mission, Problem
+from kanoa.schedule import Plan
 
 
 def replan_message(
@@ -25,8 +24,7 @@ def replan_message(
     """/replan for the params' `events` ({point, events}) against the front's `plans`, searched
     with `settings` (and relaxed as the variant's `search.relax` says, should the rest have no
     plan); a `reason` instead when nothing could be replanned."""
-    from kanoa.relax import CannotRelax
-    from kanoa.replan import Event, ReplanError, replan
+    from kanoa.pipeline import CannotRelax, Event, ReplanError, replan
 
     point = int(spec["point"])
     events = [Event.from_json(e) for e in spec["events"]]

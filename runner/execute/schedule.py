@@ -318,7 +318,7 @@ def connect_dask(scheduler: str | None, jobs: int) -> Any:
     (closed with the client)."""
     from dask.distributed import Client
 
-    from kanoa.problem import ProblemError
+    from kanoa.model import ProblemError
 
     if not scheduler:
         with _local_workers_environment():

@@ -164,7 +164,7 @@ def variant_process(variant: Variant, conn: Any, reader: Any) -> None:
 
     try:
         pipeline(variant, emit)
-        from kanoa.check import stop_model_checker
+        from kanoa.mdp import stop_model_checker
 
         stop_model_checker()  # reaped, so its CPU time and memory count in the usage
         usage = usage_message()

@@ -9,7 +9,7 @@ from dataclasses import fields, is_dataclass
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from kanoa.problem import Problem
+    from kanoa.model import Problem
 
 
 # ---- message builders from kanoa objects (duck-typed: importing them would pull in pymoo)
@@ -31,7 +31,7 @@ def _plain(value: Any) -> Any:
 
 
 def problem_to_json(problem: Any) -> dict[str, Any]:
-    """A `kanoa.problem.Problem` as plain JSON (the /problem `problem` field)."""
+    """A `kanoa.model.problem.Problem` as plain JSON (the /problem `problem` field)."""
     tasks = []
     for t in problem.tasks:
         kind = "compound" if hasattr(t, "subtasks") else "atomic"
@@ -67,10 +67,10 @@ def problem_to_json(problem: Any) -> dict[str, Any]:
 
 
 def problem_from_json(data: Mapping[str, Any], file: str = "<recorded>") -> Problem:
-    """The `kanoa.problem.Problem` of a /problem `problem` field: the inverse of
+    """The `kanoa.model.problem.Problem` of a /problem `problem` field: the inverse of
     `problem_to_json` (source positions are not recorded, so they stay empty)."""
-    # Imported here: kanoa.problem is light, but recording never needs it.
-    from kanoa import problem as kp
+    # Imported here: the problem model is light, but recording never needs it.
+    import kanoa.model as kp
 
     def bound(value: float | None, unbounded: float) -> float:
         return unbounded if value is None else float(value)  # null stands for an infinity
@@ -175,7 +175,7 @@ def problem_message(problem: Any, text: bytes | None = None) -> dict[str, Any]:
 
 
 def relaxation_message(relaxation: Any) -> dict[str, Any]:
-    """A `kanoa.relax.Relaxation` as /relaxation."""
+    """A `kanoa.pipeline.relaxation.Relaxation` as /relaxation."""
     return {
         "changes": [c.to_json() for c in relaxation.changes],
         "problem": problem_to_json(relaxation.problem),
@@ -183,7 +183,7 @@ def relaxation_message(relaxation: Any) -> dict[str, Any]:
 
 
 def distances_message(distances: Any) -> dict[str, Any]:
-    """A `kanoa.world.Distances` table as the /distances message."""
+    """A `kanoa.model.world.Distances` table as the /distances message."""
     return {
         "distances": [
             {"from": a, "to": b, "distance": d, "source": distances.source.get((a, b), "given")}
@@ -217,7 +217,7 @@ def _objectives(o: Any) -> dict[str, float] | None:
 
 
 def allocation_message(index: int, allocation: Any, clusters: Iterable[Any]) -> dict[str, Any]:
-    """`clusters`: kanoa.cluster.Cluster objects (or robot-name sequences)."""
+    """`clusters`: kanoa.schedule.cluster.Cluster objects (or robot-name sequences)."""
     return {
         "index": index,
         "allocation": _lists(allocation),
@@ -226,7 +226,7 @@ def allocation_message(index: int, allocation: Any, clusters: Iterable[Any]) -> 
 
 
 def model_message(cluster_result: Any) -> dict[str, Any]:
-    """A `kanoa.evaluate.ClusterResult` (a model that was built and checked) as /model."""
+    """A `kanoa.mdp.evaluation.ClusterResult` (a model that was built and checked) as /model."""
     r = cluster_result.result
     return {
         "hash": cluster_result.model_hash,
@@ -249,7 +249,7 @@ def model_message(cluster_result: Any) -> dict[str, Any]:
 
 
 def evaluation_message(candidate: Any) -> dict[str, Any]:
-    """A `kanoa.front.Candidate` as /evaluation."""
+    """A `kanoa.pareto.front.Candidate` as /evaluation."""
     ev = candidate.evaluation
     return {
         "index": candidate.index,
@@ -267,7 +267,7 @@ def evaluation_message(candidate: Any) -> dict[str, Any]:
 
 
 def generation_message(stats: Any, quality: Mapping[str, Any] | None = None) -> dict[str, Any]:
-    """A `kanoa.search.GenerationStats` as /generation (with its front's quality, if known)."""
+    """A `kanoa.search.nsga.GenerationStats` as /generation (with its front's quality, if known)."""
     extra = {} if quality is None else {"quality": dict(quality)}
     return {
         **extra,
@@ -290,7 +290,8 @@ def front_message(
     reference_point: Sequence[float],
     **extra: Any,
 ) -> dict[str, Any]:
-    """The front's candidates with their plans (`kanoa.plan.Plan` or plan dicts or None)."""
+    """The front's candidates with their plans (`kanoa.schedule.plan.Plan` or plan dicts or
+    None)."""
     points = []
     for cand, plan in zip(front, plans, strict=True):
         points.append(

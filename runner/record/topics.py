@@ -52,7 +52,7 @@ def _map_of(values: dict[str, Any]) -> dict[str, Any]:
 
 
 # Kept literal (not imported) so that recording does not pull in OMPL or pymoo; a test checks
-# they equal kanoa.world.SOURCES and kanoa.problem.MISSION_FORMS.
+# they equal kanoa.model.world.SOURCES and kanoa.model.problem.MISSION_FORMS.
 DISTANCE_SOURCES = ("given", "reverse", "roadmap", "euclidean", "same")
 MISSION_FORMS = (
     "atomic",
@@ -95,8 +95,8 @@ PLAN = _object(
     },
     optional=("recovery",),
 )
-# a plan after events (kanoa/replan.py): the steps that stand (a failed attempt marked, a
-# delay noted) and the new ones; the failure probability is of the steps still to come
+# a plan after events (kanoa/pipeline/replanning.py): the steps that stand (a failed attempt marked,
+# a delay noted) and the new ones; the failure probability is of the steps still to come
 REPLANNED_PLAN = _object(
     {
         "format": {"const": "kanoa-plan/1"},
@@ -263,7 +263,7 @@ PROBLEM = _object(
     }
 )
 
-# A front scored against the variant's reference front (spec §9, kanoa/quality.py).
+# A front scored against the variant's reference front (spec §9, kanoa/pareto/indicators.py).
 QUALITY = _object(
     {
         "hypervolume_ratio": {"type": "number", "minimum": 0},
@@ -278,7 +278,7 @@ QUALITY = _object(
     optional=("reference", "beyond_reference"),
 )
 
-# A front's best value in one objective against its proven lower bound (kanoa/bounds.py Gap).
+# A front's best value in one objective against its proven lower bound (kanoa/exact/bounds.py Gap).
 GAP = _object(
     {
         "best": _NUM,
@@ -435,13 +435,13 @@ _TOPIC_SCHEMAS: dict[str, tuple[str, dict[str, Any]]] = {
                 "evaluations": _COUNT,
                 "interrupted": _BOOL,
                 "quality": _nullable(QUALITY),
-                # the independent parts searched together (kanoa.parts), when several
+                # the independent parts searched together (kanoa.schedule.parts), when several
                 "parts": {
                     "type": "array",
                     "items": _object({"robots": _COUNT, "instances": _COUNT}),
                 },
                 "recombined": _COUNT,
-                # the exact strategy's (kanoa.search.exact_search): what it proved
+                # the exact strategy's (kanoa.search.nsga.exact_search): what it proved
                 "certificate": _object(
                     {
                         "complete": _BOOL,
@@ -466,8 +466,8 @@ _TOPIC_SCHEMAS: dict[str, tuple[str, dict[str, Any]]] = {
             ),
         ),
     ),
-    # search.relax: no plan met the constraints; what was relaxed (kanoa/relax.py) and the
-    # relaxed problem, which the candidates after it and the front are of
+    # search.relax: no plan met the constraints; what was relaxed (kanoa/pipeline/relaxation.py) and
+    # the relaxed problem, which the candidates after it and the front are of
     "/relaxation": (
         "kanoa.Relaxation",
         _object(
@@ -478,8 +478,9 @@ _TOPIC_SCHEMAS: dict[str, tuple[str, dict[str, Any]]] = {
         ),
     ),
     # a variant's `events:` (spec §10): what happened to the plan of front point `point`, and
-    # the front of plans for the rest of the mission (kanoa/replan.py); `reason` instead of
-    # the replanning when there was none (no such point, or events that do not fit its plan)
+    # the front of plans for the rest of the mission (kanoa/pipeline/replanning.py); `reason`
+    # instead of the replanning when there was none (no such point, or events that do not fit its
+    # plan)
     "/replan": (
         "kanoa.Replan",
         _object(

@@ -13,8 +13,7 @@ from typing import Any
 from rich.table import Table
 from rich.text import Text
 
-from kanoa.check import check_cluster
-from kanoa.evaluate import Limits, model_hash
+from kanoa.mdp import Limits, check_cluster, model_hash
 from runner.record import Run, problem_from_json
 from runner.sweep import Variant, settings_of
 

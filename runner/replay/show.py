@@ -11,9 +11,9 @@ from typing import Any
 from rich.table import Table
 from rich.text import Text
 
-from kanoa.check import PROPERTIES_TEXT
-from kanoa.plan import Plan
-from kanoa.replan import failed_attempts, replanned_steps
+from kanoa.mdp import PROPERTIES_TEXT
+from kanoa.pipeline import failed_attempts, replanned_steps
+from kanoa.schedule import Plan
 from runner.files import replacing
 from runner.record import Run, making_folders
 from runner.replay.compare import ReplayError, add_text_row
@@ -289,7 +289,7 @@ def draw_plan(
 ) -> Path:
     """The plan as a Gantt chart PNG at `out` (once check_plan_out allows it), written beside
     it and renamed into place, marked as drawn by --plan; nothing is left when it fails."""
-    from kanoa.plots import gantt_figure  # matplotlib, only for this mode
+    from kanoa.pipeline import gantt_figure
 
     check_plan_out(out)
     with making_folders(out.parent, out):

@@ -9,7 +9,7 @@ from typing import Any
 
 import pandas as pd
 
-from kanoa.relax import Change
+from kanoa.pipeline import Change
 from runner.record import Run
 
 REPLAN_COLUMNS = (

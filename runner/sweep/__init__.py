@@ -81,11 +81,11 @@ Within a variant, edits apply in this order: mission and robots subsets, the con
 then the axes chain_depth, tasks, window_width, robots, retries, robots_needed,
 time_available, max_idle. Constraints of the problem that name a removed mission task or robot
 are dropped; copies and clones get no ``allocate`` lines. Each combination is validated
-(``kanoa.validate``); a defect of the edited problem is reported at the sweep key that made it
-(``robots``, the axis value, ...) with the problem's own message. Each combination is then
+(``kanoa.language.validation``); a defect of the edited problem is reported at the sweep key that
+made it (``robots``, the axis value, ...) with the problem's own message. Each combination is then
 repeated per seed, in order: variants, combinations (first axis or group slowest), seeds.
 
-The edits themselves are kanoa/transform.py's (usable without a sweep file).
+The edits themselves are kanoa/model/transform.py's (usable without a sweep file).
 
 Generated locations (wings): copy j lives in wing j, a translated copy of the base world on a
 grid four wings wide (wing 1 is the world itself). The twin of location L in wing j is ``L_j``,

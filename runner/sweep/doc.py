@@ -9,10 +9,7 @@ from typing import Any
 
 import yaml
 
-from kanoa.problem import (
-    Pos,
-    ProblemError,
-)
+from kanoa.model import Pos, ProblemError
 from runner.sweep.model import SAFE_NAME, YamlPath
 
 # ---- positions and typed reading

@@ -1,5 +1,5 @@
 """Expansion of a sweep into its variants: the subsets, constraint edits and axis values of
-each entry applied with kanoa/transform.py, each combination validated, then one variant per
+each entry applied with kanoa/model/transform.py, each combination validated, then one variant per
 seed."""
 
 from __future__ import annotations
@@ -11,27 +11,24 @@ from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from kanoa.instances import expand_mission
-from kanoa.parts import sub_problem
-from kanoa.problem import (
+from kanoa.language import validate
+from kanoa.model import (
     AtomicTask,
-    Problem,
-    ProblemError,
-)
-from kanoa.replan import Event
-from kanoa.semantics import check_supported, semantics_named
-from kanoa.settings import REFERENCE_KINDS, Settings, sized_settings
-from kanoa.transform import (
     Edit,
     PlaceError,
+    Problem,
+    ProblemError,
     TransformError,
     chain,
+    expand_mission,
     set_constraints,
     set_retries,
     set_robots_needed,
     set_window_widths,
 )
-from kanoa.validate import validate
+from kanoa.pipeline import REFERENCE_KINDS, Event
+from kanoa.schedule import check_supported, semantics_named, sub_problem
+from kanoa.search import Settings, sized_settings
 from runner.sweep.doc import SweepDoc, path_label
 from runner.sweep.model import (
     Axes,

@@ -11,13 +11,11 @@ from dataclasses import dataclass, field, replace
 from functools import cached_property
 from typing import Any
 
-from kanoa.check import address_space
-from kanoa.instances import expand_mission
-from kanoa.problem import (
-    Pos,
-    Problem,
-)
-from kanoa.settings import DEFAULT_MAX_CANDIDATES, Settings, SolveSettings
+from kanoa.exact import DEFAULT_MAX_CANDIDATES
+from kanoa.mdp import address_space
+from kanoa.model import Pos, Problem, expand_mission
+from kanoa.pipeline import SolveSettings
+from kanoa.search import Settings
 
 YamlPath = tuple[str | int, ...]
 
@@ -107,7 +105,7 @@ class Variant:
     description: str | None = field(default=None, compare=False)
     # the front the result is scored against: "exact" (enumerated first), "best-known" (every
     # front recorded for the problem, runner/best_known.py), "exact-or-best-known",
-    # "certified" (the exact strategy first, kanoa/certified.py) or a file
+    # "certified" (the exact strategy first, kanoa/exact/certified.py) or a file
     reference: str | None = field(default=None, compare=False)
     best_known: str | None = field(default=None, compare=False)  # its file, set by the runner
 

@@ -9,16 +9,12 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from kanoa.evaluate import BUILDERS
 from kanoa.language import parse_file
-from kanoa.problem import (
-    AtomicTask,
-    Pos,
-    Problem,
-    ProblemError,
-)
-from kanoa.semantics import SEMANTICS
-from kanoa.settings import REFERENCE_KINDS, RELAXATIONS, STRATEGIES
+from kanoa.mdp import BUILDERS
+from kanoa.model import AtomicTask, Pos, Problem, ProblemError
+from kanoa.pipeline import REFERENCE_KINDS, RELAXATIONS
+from kanoa.schedule import SEMANTICS
+from kanoa.search import STRATEGIES
 from runner.events_file import EVENT_KEYS, event_of, read_events
 from runner.front_file import read_front
 from runner.sweep.doc import SweepDoc, path_label, value_name, yaml_positions
@@ -250,11 +246,11 @@ def _subset_names(
 
 
 def _reference(doc: SweepDoc, spec: Mapping[str, Any], where: YamlPath, folder: Path) -> str | None:
-    """`reference: exact` (the front enumerated before the search, kanoa/exhaustive.py),
+    """`reference: exact` (the front enumerated before the search, kanoa/exact/exhaustive.py),
     `best-known` (every front recorded for the same problem, runner/best_known.py),
     `exact-or-best-known` (exact where the enumeration is within its limit, else best-known:
     for families whose small members can be enumerated), `certified` (the exact strategy's
-    front first, kanoa/certified.py, within the variant's search time limit or 300 s) or a
+    front first, kanoa/exact/certified.py, within the variant's search time limit or 300 s) or a
     front file relative to the sweep file (read here: its defects before any work)."""
     if "reference" not in spec:
         return None

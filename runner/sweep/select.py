@@ -7,9 +7,7 @@ from collections.abc import Sequence
 
 from rich.table import Table
 
-from kanoa.problem import (
-    ProblemError,
-)
+from kanoa.model import ProblemError
 from runner.sweep.model import Variant
 
 

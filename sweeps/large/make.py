@@ -6,12 +6,12 @@
     python sweeps/large/make.py merge NAME FRONT.csv ... # add other searches' fronts
     python sweeps/large/make.py exact NAME [SECONDS]     # the exact front, where it is proven
 
-`exact` runs the exact strategy (kanoa/certified.py: constraint programming) and writes its
+`exact` runs the exact strategy (kanoa/exact/certified.py: constraint programming) and writes its
 front as NAME-front.csv only when it proves the front complete (floor6: 7 points in 150-300 s).
 
 `fronts` builds the best-known reference fronts of the sweep: per floor, a search with twice
 the default population, a stall rule of 20 generations, up to 20 polishes of its front
-(kanoa/pareto_local.py) and at most SECONDS (default 600; such searches now end by their stall
+(kanoa/search/local/pareto_local.py) and at most SECONDS (default 600; such searches now end by their stall
 rule after 40-160 s, 2-4 times a default search), seed 101, merged with the points the file
 already holds (so a rerun only adds);
 `merge` adds the points of other searches of the same problem (a `pareto.csv` of `kanoa
@@ -151,11 +151,11 @@ def problem_text(name: str, floor: Floor) -> str:
 def long_front(name: str, seconds: float, seeds: tuple[int, ...]) -> None:
     import time
 
-    from kanoa.instances import expand_mission
-    from kanoa.language import parse_file
-    from kanoa.search import Settings, search, sized_settings
-    from kanoa.semantics import KANOA
-    from kanoa.world import distances, needed_pairs
+    from kanoa.model.instances import expand_mission
+    from kanoa.language.parser import parse_file
+    from kanoa.search.nsga import Settings, search, sized_settings
+    from kanoa.schedule.semantics import KANOA
+    from kanoa.model.world import distances, needed_pairs
 
     path = HERE / f"{name}.mydsl"
     problem = parse_file(path)
@@ -197,7 +197,7 @@ def _known(name: str) -> tuple[int, list[tuple[float, float, float]]]:
 
 
 def _write(name: str, runs: int, points: list[tuple[float, float, float]]) -> None:
-    from kanoa.quality import non_dominated
+    from kanoa.pareto.indicators import non_dominated
 
     out = HERE / f"{name}-front.csv"
     front = sorted(non_dominated(points))
@@ -213,11 +213,11 @@ def _write(name: str, runs: int, points: list[tuple[float, float, float]]) -> No
 
 def exact(name: str, seconds: float | None) -> bool:
     """The certified front of a floor, written when proven complete."""
-    from kanoa.certified import certified_front
-    from kanoa.instances import expand_mission
-    from kanoa.language import parse_file
-    from kanoa.semantics import KANOA
-    from kanoa.world import distances, needed_pairs
+    from kanoa.exact.certified import certified_front
+    from kanoa.model.instances import expand_mission
+    from kanoa.language.parser import parse_file
+    from kanoa.schedule.semantics import KANOA
+    from kanoa.model.world import distances, needed_pairs
 
     problem = parse_file(HERE / f"{name}.mydsl")
     mission = expand_mission(problem)
