@@ -434,15 +434,15 @@ def main(argv: Sequence[str] | None = None) -> int:
 
             return sweep_command(args, console, errors)
         elif args.command == "report":
-            from runner.report import report_command
+            from runner.commands.report import report_command
 
             return report_command(args, console, errors)
         elif args.command == "replay":
-            from runner.replay import replay_command
+            from runner.commands.replay import replay_command
 
             return replay_command(args, console, errors)
         elif args.command == "recover":
-            from runner.record import recover_command
+            from runner.commands.recover import recover_command
 
             return recover_command(
                 args.src, args.dst, print_line=lambda line: _line_to(line, console, errors)

@@ -1,4 +1,4 @@
-"""Best-known fronts (runner/best_known.py): merged after every run of a problem, read back as
+"""Best-known fronts (runner/files/best_known.py): merged after every run of a problem, read back as
 the reference the next run is scored against, never written over when not ours."""
 
 from __future__ import annotations
@@ -11,8 +11,8 @@ from rich.console import Console
 
 from kanoa.model import ProblemError
 from kanoa.pareto import dominates, non_dominated
-from runner.best_known import SIGNATURE, front_path, merge_front, read_best_known
 from runner.execute import run_sweep
+from runner.files.best_known import SIGNATURE, front_path, merge_front, read_best_known
 from runner.record import read_run
 from runner.sweep import expand, load_sweep
 

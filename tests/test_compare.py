@@ -190,7 +190,7 @@ def test_the_comparison_table_shows_each_configuration_with_ratios_to_the_first(
     first's medians bare, the others' with their ratios; a configuration never run is '-'."""
     from rich.console import Console
 
-    from runner.report.command import comparison_table
+    from runner.commands.report import comparison_table
     from runner.report.compare import comparison, summary
 
     summarised = summary(efficiency([two_strategies]).table)

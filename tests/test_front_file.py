@@ -1,11 +1,11 @@
-"""Reference front files (runner/front_file.py): what they hold, and one-line errors."""
+"""Reference front files (runner/files/fronts.py): what they hold, and one-line errors."""
 
 from __future__ import annotations
 
 import pytest
 
 from kanoa.model import ProblemError
-from runner.front_file import read_front
+from runner.files.fronts import read_front
 
 
 def test_a_pareto_csv_is_a_reference_front(tmp_path) -> None:

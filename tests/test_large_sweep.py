@@ -13,7 +13,7 @@ from conftest import ROOT
 from kanoa.language import parse_file
 from kanoa.model import distances, expand_mission, needed_pairs
 from kanoa.schedule import KANOA, allocation_rules, earliest_arrivals, independent_parts
-from runner.front_file import read_front
+from runner.files.fronts import read_front
 from runner.sweep import expand, load_sweep
 
 LARGE = ROOT / "sweeps" / "large"

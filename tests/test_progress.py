@@ -1,4 +1,5 @@
-"""The sweep's progress: live bars on a terminal, a plain log otherwise (runner/progress.py)."""
+"""The sweep's progress: live bars on a terminal, a plain log otherwise
+(runner/execute/progress.py)."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ from types import SimpleNamespace
 from rich.console import Console
 
 from runner.execute import Outcome
-from runner.progress import SweepProgress
+from runner.execute.progress import SweepProgress
 
 ROOT = Path(__file__).resolve().parent.parent
 LOG_LINE = re.compile(r"\[ *\d+\.\d s\] (.*)")

@@ -32,6 +32,7 @@ from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
 from runner import record
+from runner.commands.recover import recover_command
 from runner.record import (
     RECORDING,
     TOPICS,
@@ -42,7 +43,6 @@ from runner.record import (
     partial_path,
     read_run,
     recover,
-    recover_command,
     resume_info,
     salvage,
     topics,

@@ -35,7 +35,7 @@ ROOT = Path(__file__).resolve().parent.parent
 HOSPITAL = ROOT / "sweeps" / "problems" / "hospital.mydsl"
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
-# The CSV header other modules (runner/nightly.py) rely on, spelled out here on purpose.
+# The CSV header other modules (runner/nightly/) rely on, spelled out here on purpose.
 EXPECTED_COLUMNS = [
     "sweep",
     "variant",
@@ -368,7 +368,7 @@ def test_a_run_stopped_before_its_first_allocation_shows_dashes(
 ) -> None:
     """A variant that hit its limit before any allocation: its counts are 0 and the figures it
     never reached (instances, states, the times) "-" in the terminal's efficiency table."""
-    from runner.report.command import efficiency_table
+    from runner.commands.report import efficiency_table
 
     eff = efficiency([stopped_early(smoke_results, tmp_path)])
     out = Console(file=io.StringIO(), width=200)
@@ -594,9 +594,9 @@ def test_a_stale_reference_and_the_proven_gaps_are_recorded_and_reported(tmp_pat
     beyond its reference (2 points: the file is not the exact front, whatever its ratio
     says); `search.bound` proves the gaps of the front's best values, recorded in /front and
     reported beside the ratio (a plain run has none)."""
+    from runner.commands.report import efficiency_table
     from runner.execute import run_sweep
     from runner.record import read_run
-    from runner.report.command import efficiency_table
     from runner.sweep import expand, load_sweep
 
     stale = tmp_path / "stale.csv"

@@ -569,7 +569,7 @@ def test_the_default_search_finds_the_exact_front_of_a_connected_floor() -> None
     one worker within deterministic time."""
     from kanoa.exact import ConstraintModel, lexicographic_minimum
     from kanoa.search import ANCHOR_ORDER
-    from runner.front_file import read_front
+    from runner.files.fronts import read_front
 
     problem = parse_file(FLOOR6)
     mission = expand_mission(problem)

@@ -27,7 +27,7 @@ from kanoa.pareto import Candidate, quality
 from kanoa.schedule import Allocation, Orders
 from kanoa.search import SearchResult
 from runner.commands.solve import tightest
-from runner.front_file import read_front
+from runner.files.fronts import read_front
 
 
 def test_solve_hospital_writes_front_plans_and_figures(tmp_path, hospital_file) -> None:

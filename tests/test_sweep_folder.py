@@ -1,4 +1,4 @@
-"""Nothing recorded is ever lost (runner/sweep_folder.py): which folders a sweep records into,
+"""Nothing recorded is ever lost (runner/files/sweep_folder.py): which folders a sweep records into,
 what a re-run keeps, and the commands that refuse to write over files they did not write.
 
 Each data-loss sequence checks every pre-existing file byte for byte (sha256 before and after).
@@ -16,8 +16,8 @@ from pathlib import Path
 import pytest
 from cli_run import kanoa as run_kanoa
 
+from runner.files.sweep_folder import SWEEP_OUTPUT, earlier_recordings, supersede
 from runner.record import read_run
-from runner.sweep_folder import SWEEP_OUTPUT, earlier_recordings, supersede
 
 ROOT = Path(__file__).resolve().parent.parent
 HOSPITAL = ROOT / "sweeps" / "problems" / "hospital.mydsl"

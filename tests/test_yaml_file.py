@@ -17,8 +17,8 @@ import pytest
 from conftest import PROBLEMS, ROOT
 
 from kanoa.model import ProblemError
+from runner.files.yaml_file import MAX_ALIAS_VALUES, MAX_DEPTH, read_yaml
 from runner.sweep import expand, load_sweep
-from runner.yaml_file import MAX_ALIAS_VALUES, MAX_DEPTH, read_yaml
 
 HOSPITAL = PROBLEMS / "hospital.mydsl"
 # The runner's modules take about 400 MiB of address space; a bomb's expansion takes GBs.

@@ -17,7 +17,7 @@ from kanoa.pareto import quality, same_point
 from kanoa.schedule import KANOA, reachable_rules
 from kanoa.search import Settings, search
 from runner.bench.targets import PROBLEMS, Targets
-from runner.front_file import read_front
+from runner.files.fronts import read_front
 
 FLOOR6 = PROBLEMS.parent / "large" / "floor6.mydsl"
 FLOOR6_FRONT = PROBLEMS.parent / "large" / "floor6-front.csv"

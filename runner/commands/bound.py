@@ -24,7 +24,7 @@ from kanoa.model import ProblemError, distances, expand_mission, needed_pairs
 from kanoa.schedule import Allocation, Orders, check_supported, semantics_named
 from runner.commands.problem_file import read_problem
 from runner.files import read_input, write_text
-from runner.front_file import read_front
+from runner.files.fronts import read_front
 
 NAMES = {"failure": "failure probability", "idle": "idle", "travel": "travel"}
 

@@ -20,7 +20,7 @@ from kanoa.schedule import (
     check_orders,
     is_valid_allocation,
 )
-from runner.yaml_file import read_yaml
+from runner.files.yaml_file import read_yaml
 
 
 def _pos(node: yaml.Node) -> Pos:

@@ -16,6 +16,7 @@ from rich.table import Table
 
 from kanoa.model import ProblemError
 from runner.execute import Outcome, SweepSummary, run_sweep
+from runner.files.sweep_folder import check_sweep_folder, latest_sweep_folder
 from runner.sweep import (
     dry_run_table,
     expand,
@@ -23,7 +24,6 @@ from runner.sweep import (
     process_address_space_mb,
     select_variants,
 )
-from runner.sweep_folder import check_sweep_folder, latest_sweep_folder
 
 EXIT_FAILED = 1
 

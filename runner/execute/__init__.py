@@ -6,7 +6,7 @@ distances, allocations, models, evaluations, generations, front, timings) throug
 the parent process, which writes one MCAP file per variant as they arrive; a file is complete
 only once finished and renamed into place. A rerun into the same folder skips variants whose
 finished file has the same parameters and code version, salvages interrupted files, and moves
-every earlier recording it replaces into superseded/ (runner.sweep_folder): nothing recorded
+every earlier recording it replaces into superseded/ (runner.files.sweep_folder): nothing recorded
 is lost.
 """
 

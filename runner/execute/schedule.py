@@ -14,6 +14,7 @@ from typing import Any
 
 from runner.execute.provenance import code_version, run_message
 from runner.execute.variant import Outcome, run_isolated
+from runner.files.sweep_folder import check_sweep_folder, open_sweep_folder, supersede
 from runner.record import (
     MessageError,
     Recorder,
@@ -22,9 +23,8 @@ from runner.record import (
     salvage,
 )
 from runner.sweep import Variant
-from runner.sweep_folder import check_sweep_folder, open_sweep_folder, supersede
 
-BEST_KNOWN = Path("results") / "best-known"  # runner/best_known.py
+BEST_KNOWN = Path("results") / "best-known"  # runner/files/best_known.py
 
 
 class _NullRecorder:
@@ -176,10 +176,12 @@ def run_sweep(
     be absent, empty or an earlier output of this sweep (ProblemError otherwise)."""
     from joblib import Parallel, delayed, parallel_config
 
-    from runner.progress import SweepProgress
+    from runner.execute.progress import SweepProgress
 
     start = time.perf_counter()
-    if record:  # a folder of the sweep's own (see runner.sweep_folder), checked before any work
+    if (
+        record
+    ):  # a folder of the sweep's own (see runner.files.sweep_folder), checked before any work
         folder = check_sweep_folder(folder, sweep_name)
     variants = [_with_best_known(v, best_known) for v in variants]
     # Reach the cluster before anything is written: a wrong address leaves nothing behind.
@@ -282,7 +284,7 @@ def _with_best_known(variant: Variant, folder: Path) -> Variant:
     file there that is not a best-known front is bad input, before any work."""
     if variant.reference not in ("best-known", "exact-or-best-known"):
         return variant
-    from runner.best_known import front_path, read_best_known
+    from runner.files.best_known import front_path, read_best_known
 
     path = front_path(variant.problem, variant.semantics, folder)
     read_best_known(path)
@@ -291,7 +293,7 @@ def _with_best_known(variant: Variant, folder: Path) -> Variant:
 
 def _merge_best_known(variant: Variant, front: list[tuple[float, float, float]]) -> None:
     if variant.best_known and front:
-        from runner.best_known import merge_front
+        from runner.files.best_known import merge_front
 
         merge_front(Path(variant.best_known), front, variant.problem.name, variant.semantics)
 

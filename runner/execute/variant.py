@@ -115,12 +115,12 @@ def _given_reference(variant: Variant) -> Any:
     `best-known`, and `exact-or-best-known` where the enumeration does not apply), or a
     front file's."""
     if variant.reference in ("best-known", "exact-or-best-known"):
-        from runner.best_known import read_best_known
+        from runner.files.best_known import read_best_known
 
         known = read_best_known(Path(variant.best_known or ""))
         return known[0] if known else None
     if variant.reference not in (None, "exact", "certified"):
-        from runner.front_file import read_front
+        from runner.files.fronts import read_front
 
         return read_front(variant.reference)
     return None

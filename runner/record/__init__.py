@@ -54,7 +54,7 @@ from runner.record.reader import (
     resume_info,
     validate_run,
 )
-from runner.record.recover import RecoveryReport, making_folders, recover, recover_command, salvage
+from runner.record.recover import RecoveryReport, making_folders, recover, salvage
 from runner.record.topics import FLUSH_TOPICS, RECORDING, TOPICS
 from runner.record.writer import Recorder
 
@@ -84,7 +84,6 @@ __all__ = [
     "read_recording",
     "read_run",
     "recover",
-    "recover_command",
     "recovered_path",
     "relaxation_message",
     "resume_info",

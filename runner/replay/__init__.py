@@ -21,7 +21,6 @@ over a chart only when an earlier --plan drew it (marked in the PNG's text metad
 
 from __future__ import annotations
 
-from runner.replay.command import replay_command
 from runner.replay.compare import (
     Difference,
     ReplayError,
@@ -71,7 +70,6 @@ __all__ = [
     "recheck_model",
     "recheck_models",
     "replay",
-    "replay_command",
     "replayable",
     "rerun",
     "variant_of",

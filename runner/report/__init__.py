@@ -3,16 +3,15 @@ written as ``efficiency.csv``, ``efficiency.md`` and a self-contained ``report.h
 
 The figures follow the KANOA paper's efficiency evaluation: time per feasible solution per
 variant, scaling of wall time and model size with instances and robots, and the Pareto fronts.
-``runner/nightly.py`` reads the CSV's columns (``COLUMNS``): keep their names stable.
+``runner/nightly/`` reads the CSV's columns (``COLUMNS``): keep their names stable.
 
 The parts: `table` (rows from recordings), `compare` (summaries per variant and comparisons
 of configurations), `figures`, `html` (the page's tables, sortable and filterable), `write`
-(the files) and `command` (the terminal's tables and `kanoa report` itself).
+(the files); `kanoa report` itself, with the terminal's tables, is runner/commands/report.py.
 """
 
 from __future__ import annotations
 
-from runner.report.command import report_command
 from runner.report.table import COLUMNS, Efficiency, efficiency, efficiency_row, status_label
 from runner.report.write import write_report
 
@@ -21,7 +20,6 @@ __all__ = [
     "Efficiency",
     "efficiency",
     "efficiency_row",
-    "report_command",
     "status_label",
     "write_report",
 ]

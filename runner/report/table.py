@@ -1,5 +1,5 @@
 """The efficiency table: one row per recorded variant, read from its MCAP file (the columns
-are `COLUMNS`; runner/nightly.py reads them, keep their names stable)."""
+are `COLUMNS`; runner/nightly/ reads them, keep their names stable)."""
 
 from __future__ import annotations
 
@@ -12,13 +12,13 @@ from typing import Any
 import pandas as pd
 
 from runner.files import OutputKind
+from runner.files.sweep_folder import SUPERSEDED
 from runner.record import RecordError, Run, read_recording
 from runner.report.compare import (
     configuration_labels,
     problem_key,
     search_text,
 )
-from runner.sweep_folder import SUPERSEDED
 
 DEFAULT_OUT = Path("results") / "report"
 FILES = ("efficiency.csv", "efficiency.md", "report.html")

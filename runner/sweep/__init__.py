@@ -104,7 +104,7 @@ description of everything that determines a run (base problem file and its SHA-2
 values, search settings, seed, limits); ``Variant.key`` hashes it, so the same parameters give
 the same key across runs (for resuming). YAML anchors and ``<<`` merges work as usual; a key
 given twice in one mapping is an error, and so are aliases standing for more than
-``runner.yaml_file.MAX_ALIAS_VALUES`` values (a YAML bomb).
+``runner.files.yaml_file.MAX_ALIAS_VALUES`` values (a YAML bomb).
 """
 
 from __future__ import annotations

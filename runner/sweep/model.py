@@ -104,7 +104,7 @@ class Variant:
     problem_file: str  # the base problem file as opened
     description: str | None = field(default=None, compare=False)
     # the front the result is scored against: "exact" (enumerated first), "best-known" (every
-    # front recorded for the problem, runner/best_known.py), "exact-or-best-known",
+    # front recorded for the problem, runner/files/best_known.py), "exact-or-best-known",
     # "certified" (the exact strategy first, kanoa/exact/certified.py) or a file
     reference: str | None = field(default=None, compare=False)
     best_known: str | None = field(default=None, compare=False)  # its file, set by the runner

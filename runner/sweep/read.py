@@ -15,8 +15,9 @@ from kanoa.model import AtomicTask, Pos, Problem, ProblemError
 from kanoa.pipeline import REFERENCE_KINDS, RELAXATIONS
 from kanoa.schedule import SEMANTICS
 from kanoa.search import STRATEGIES
-from runner.events_file import EVENT_KEYS, event_of, read_events
-from runner.front_file import read_front
+from runner.files.events import EVENT_KEYS, event_of, read_events
+from runner.files.fronts import read_front
+from runner.files.yaml_file import read_yaml
 from runner.sweep.doc import SweepDoc, path_label, value_name, yaml_positions
 from runner.sweep.expand import expand
 from runner.sweep.model import (
@@ -35,7 +36,6 @@ from runner.sweep.model import (
     VariantSpec,
     YamlPath,
 )
-from runner.yaml_file import read_yaml
 
 
 def load_sweep(path: str | Path, *, memory_floor_mb: int | None = None) -> Sweep:
@@ -247,7 +247,7 @@ def _subset_names(
 
 def _reference(doc: SweepDoc, spec: Mapping[str, Any], where: YamlPath, folder: Path) -> str | None:
     """`reference: exact` (the front enumerated before the search, kanoa/exact/exhaustive.py),
-    `best-known` (every front recorded for the same problem, runner/best_known.py),
+    `best-known` (every front recorded for the same problem, runner/files/best_known.py),
     `exact-or-best-known` (exact where the enumeration is within its limit, else best-known:
     for families whose small members can be enumerated), `certified` (the exact strategy's
     front first, kanoa/exact/certified.py, within the variant's search time limit or 300 s) or a

@@ -16,6 +16,7 @@ from rich.text import Text
 
 from runner.arguments import EXIT_BAD_INPUT
 from runner.files import check_output
+from runner.files.sweep_folder import REPORT
 from runner.report.compare import (
     COMPARED,
     FIGURES,
@@ -27,7 +28,6 @@ from runner.report.compare import (
 from runner.report.figures import row_labels
 from runner.report.table import DEFAULT_OUT, REPORT_OUTPUT, Efficiency, efficiency
 from runner.report.write import OPTIONAL_COLUMNS, SHOWN_COLUMNS, write_report
-from runner.sweep_folder import REPORT
 
 # ---- the command
 

@@ -12,7 +12,7 @@ import yaml
 
 from kanoa.model import Pos, ProblemError
 from kanoa.pipeline import EVENTS, Event
-from runner.yaml_file import read_yaml
+from runner.files.yaml_file import read_yaml
 
 EVENT_KEYS = ("at", "robot", "instance", "event", "by")
 

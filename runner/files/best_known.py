@@ -3,7 +3,7 @@ recorded for it, kept under `results/best-known/` and updated after each run.
 
 A problem is known by its content (the problem as recorded, so names and numbers, not the file
 it came from) and its semantics; search settings and seeds do not matter. One CSV per problem,
-`<problem>-<semantics>-<hash>.csv`, readable as a reference front (runner/front_file.py): a first
+`<problem>-<semantics>-<hash>.csv`, readable as a reference front (runner/files/fronts.py): a first
 comment line names the problem and how many runs it merges, then `failure_probability, idle,
 travel`. A file there that lacks that comment line is not ours and is never written over.
 """
@@ -19,7 +19,7 @@ from pathlib import Path
 from kanoa.model import Problem, ProblemError
 from kanoa.pareto import Point, non_dominated
 from runner.files import write_text
-from runner.front_file import read_front
+from runner.files.fronts import read_front
 from runner.record import problem_to_json
 
 FOLDER = Path("results") / "best-known"

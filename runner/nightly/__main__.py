@@ -1,0 +1,7 @@
+"""`python -m runner.nightly` (`make nightly`)."""
+
+import sys
+
+from runner.nightly.command import main
+
+sys.exit(main())
