@@ -328,3 +328,21 @@ def test_the_layer_check_catches_what_it_looks_for() -> None:
         "kanoa.model.world -> kanoa.search",
         "kanoa.search.local.improve -> kanoa.search",
     ]
+
+
+def test_every_face_name_is_its_modules_own_and_no_module_shadows_one() -> None:
+    """Each public name of a package face resolves (its module has it), and none is also the
+    name of a module of the package: a loaded submodule would take the lazy name's place as
+    the package's attribute."""
+    import importlib
+
+    for package in ["kanoa", *LAYERS]:
+        face = importlib.import_module(package)
+        folder = ROOT / package.replace(".", "/")
+        modules = {p.stem for p in folder.glob("*.py")} | {
+            p.parent.name for p in folder.glob("*/__init__.py")
+        }
+        assert not set(face.__all__) & modules, package
+        for name in face.__all__:
+            value = getattr(face, name)
+            assert value is not None or name.isupper(), (package, name)
