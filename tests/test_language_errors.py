@@ -543,7 +543,9 @@ _HOSPITAL = PROBLEMS / "hospital.mydsl"
 _REFERENCE_HOSPITAL = REFERENCE / "hospital" / "hospital.mydsl"
 SOURCES = [BASE, _HOSPITAL.read_text(encoding="utf-8")]
 
-KEYWORDS = set(re.findall(r'"([^"\s]+)"', (ROOT / "kanoa" / "problem.lark").read_text()))
+KEYWORDS = set(
+    re.findall(r'"([^"\s]+)"', (ROOT / "kanoa" / "language" / "problem.lark").read_text())
+)
 WORDS = sorted(
     {
         *KEYWORDS,

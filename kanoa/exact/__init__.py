@@ -1,8 +1,5 @@
 """Exact and proven: the front by enumeration, the constraint model (CP-SAT) and the exact
-strategy's certified front, lower bounds of each objective and a front's proven gaps.
-
-The names below are the package's public face; each is loaded from its module when first
-used, so that importing one part does not load the libraries of another."""
+strategy's certified front, lower bounds of each objective and a front's proven gaps."""
 
 from kanoa import lazy_face
 

@@ -1,8 +1,5 @@
 """One MDP per cluster: its PRISM encodings, the explicit model for Storm's sparse engine, the
-check by Storm, and the evaluation of robot orders into the three objectives.
-
-The names below are the package's public face; each is loaded from its module when first
-used, so that importing one part does not load the libraries of another."""
+check by Storm, and the evaluation of robot orders into the three objectives."""
 
 from kanoa import lazy_face
 

@@ -1,9 +1,6 @@
 """The problem model: what a mission says (frozen dataclasses), its task instances, the
 distances of its world (given, or OMPL roadmaps around obstacles), and edits of problems for
-scaling experiments.
-
-The names below are the package's public face; each is loaded from its module when first
-used, so that importing one part does not load the libraries of another."""
+scaling experiments."""
 
 from kanoa import lazy_face
 

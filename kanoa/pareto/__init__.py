@@ -1,8 +1,5 @@
 """Pareto fronts: candidates and their non-dominated set, hypervolume, fronts of independent
-parts combined, quality indicators against a reference (spec §9), search regions.
-
-The names below are the package's public face; each is loaded from its module when first
-used, so that importing one part does not load the libraries of another."""
+parts combined, quality indicators against a reference (spec §9), search regions."""
 
 from kanoa import lazy_face
 

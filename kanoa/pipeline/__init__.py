@@ -1,8 +1,5 @@
 """The pipeline on top: `solve` (one for `kanoa solve` and every sweep variant), its settings,
-the least relaxation when nothing is feasible, replanning after events, and figures.
-
-The names below are the package's public face; each is loaded from its module when first
-used, so that importing one part does not load the libraries of another."""
+the least relaxation when nothing is feasible, replanning after events, and figures."""
 
 from kanoa import lazy_face
 

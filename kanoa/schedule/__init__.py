@@ -1,8 +1,5 @@
 """Allocations, robot orders, clusters of robots that share constraints, the scheduling
-semantics (earliest schedules, lateness), candidacy, independent parts and plan files.
-
-The names below are the package's public face; each is loaded from its module when first
-used, so that importing one part does not load the libraries of another."""
+semantics (earliest schedules, lateness), candidacy, independent parts and plan files."""
 
 from kanoa import lazy_face
 

@@ -1,8 +1,5 @@
 """The search over allocations and orders: NSGA-II (pymoo) with its encodings, operators and
-the constraint model's anchors; the local searches are kanoa.search.local.
-
-The names below are the package's public face; each is loaded from its module when first
-used, so that importing one part does not load the libraries of another."""
+the constraint model's anchors; the local searches are kanoa.search.local."""
 
 from kanoa import lazy_face
 

@@ -1,8 +1,5 @@
 """The search's local steps: better orders for a fixed allocation, moves of work between
-robots, aligned meetings, shorter routes, and the Pareto local search of a front.
-
-The names below are the package's public face; each is loaded from its module when first
-used, so that importing one part does not load the libraries of another."""
+robots, aligned meetings, shorter routes, and the Pareto local search of a front."""
 
 from kanoa import lazy_face
 
