@@ -139,9 +139,10 @@ def build_parser() -> argparse.ArgumentParser:
     _builder_option(sv)
     sv.add_argument(
         "--reference",
-        metavar="FRONT.csv",
+        metavar="FRONT.csv|exact|certified",
         help="a reference front (failure_probability, idle, travel columns; a pareto.csv is "
-        "one): print and write the front's quality against it",
+        "one), or exact (enumerated first) or certified (the exact strategy first), as a "
+        "sweep's reference: print and write the front's quality against it",
     )
     sv.add_argument(
         "--relax",

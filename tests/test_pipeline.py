@@ -4,6 +4,7 @@ the same from the command line and from a sweep file."""
 from __future__ import annotations
 
 import csv
+import json
 from pathlib import Path
 
 import pytest
@@ -128,3 +129,27 @@ def test_a_setting_error_names_the_setting_as_its_reader_spells_it() -> None:
     message, token = e.worded(lambda name: "--" + name.replace("_", "-"))
     assert token == "--strategy exhaustive"
     assert message.endswith("; raise --max-candidates or use another strategy")
+
+
+def test_a_computed_reference_scores_the_command_and_the_sweep_alike(tmp_path: Path) -> None:
+    """`--reference exact` and a sweep's `reference: exact`: the front enumerated first, the
+    search's front scored against it, the same indicators in summary.json and in /front."""
+    problem = tmp_path / "patients.mydsl"
+    problem.write_text(two_patients())
+    small = ["--population", "8", "--generations", "3"]
+    done = kanoa(
+        "solve", str(problem), *small, "--reference", "exact", "--out", str(tmp_path / "o")
+    )
+    assert done.returncode == 0, done.stderr
+    assert "quality against exact: " in done.stdout
+    summary = json.loads((tmp_path / "o" / "summary.json").read_text())
+    (tmp_path / "s.yaml").write_text(
+        f"name: s\nproblem: {problem}\nseeds: [1]\nreference: exact\n"
+        "search: {population: 8, generations: 3}\nvariants:\n  - name: patients\n"
+    )
+    swept = kanoa("sweep", str(tmp_path / "s.yaml"), "--out", str(tmp_path / "swept"))
+    assert swept.returncode == 0, swept.stderr
+    recorded = read_recording(tmp_path / "swept" / "patients-s1.mcap")["/front"][0]["quality"]
+    assert summary["quality"]["reference"] == recorded["reference"] == "exact"
+    assert summary["quality"] == recorded
+    assert summary["quality"]["reference_points"] >= 1

@@ -85,7 +85,10 @@ def solve_command(
             problem = disjoint_copies(problem, copies)
         except ValueError as e:
             raise ProblemError(f"{e}", "--copies") from None
-    front_file = read_front(reference) if reference else None  # a bad file before the search
+    # a front file is read before the search (a bad one fails first); `exact` and `certified`
+    # are computed by the solve, as a sweep's `reference:` is
+    computed = reference in ("exact", "certified")
+    front_file = read_front(reference) if reference and not computed else None
     mission = expand_mission(problem)
     c = problem.constraints
     sized_population, sized_generations = sized_settings(problem, mission)
@@ -147,7 +150,9 @@ def solve_command(
         console.print("interrupted: wrote the best front found so far", markup=False)
     if solution.quality is not None:
         console.print(
-            f"quality against {reference}: {solution.quality}", markup=False, soft_wrap=True
+            f"quality against {solution.reference}: {solution.quality}",
+            markup=False,
+            soft_wrap=True,
         )
     if solution.gaps is not None:
         console.print(
