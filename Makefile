@@ -1,5 +1,6 @@
-# kanoa: `make sweep` runs the bundled example sweep, `make test` the test suite.
-# Both create .venv and install the pinned dependencies when they are missing.
+# kanoa: `make sweep` runs the bundled example sweep, `make test` the test suite, `make docs`
+# builds the documentation site (docs/, mkdocs.yml) into site/. Each creates .venv and
+# installs the pinned dependencies when they are missing.
 
 PYTHON ?= python3
 VENV := .venv
@@ -7,7 +8,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-stamp
 SWEEP ?= scaling.yaml
 
-.PHONY: install test test-slow test-all mutants sweep report replay nightly bench reference lint clean
+.PHONY: install test test-slow test-all mutants sweep report replay nightly bench reference docs lint clean
 
 $(STAMP): pyproject.toml constraints.txt
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -75,6 +76,11 @@ bench: $(STAMP)
 reference: $(STAMP)
 	$(BIN)/python -m runner.reference
 
+# The documentation site (mkdocs-material): README.md's pages in docs/, every command and
+# example they show run by tests/test_docs.py.
+docs: $(STAMP)
+	$(BIN)/mkdocs build --strict --site-dir site
+
 clean:
-	rm -rf $(VENV) results mutants .pytest_cache .ruff_cache .hypothesis *.egg-info
+	rm -rf $(VENV) results mutants site .pytest_cache .ruff_cache .hypothesis *.egg-info
 	find . -name __pycache__ -type d -prune -exec rm -rf {} +
