@@ -6,7 +6,7 @@ Conventions of the pages (docs/index.md, "How the examples are tested", says the
 - A ```console block holds commands, each on a line starting with `$ `, each followed by the
   output it prints (standard output, then standard error). `kanoa ...` (or `.venv/bin/kanoa
   ...`) runs in this process (tests/cli_run.py) in a fresh copy of sweeps/, the block's
-  commands one after the other in the same folder, with COLUMNS=150. Its exit status must be
+  commands one after the other in the same folder, with COLUMNS=200. Its exit status must be
   0, or N when the line ends with `# exit N`. Every shown output line must match the real
   output's lines in order and one to one, except that a line `...` stands for any number of
   lines and `...` inside a line for any text; run-dependent figures (seconds `1.2 s`,
@@ -49,7 +49,7 @@ from runner.sweep import load_sweep
 
 ROOT = Path(__file__).resolve().parent.parent
 PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
-COLUMNS = 150
+COLUMNS = 200  # wide enough that no line of theirs wraps (a sweep prints its absolute folder)
 LANGUAGES = {"console", "mydsl", "yaml", "json", "text", "mermaid"}
 FENCE = re.compile(r"^```(\S*)\s*$")
 MARKER = re.compile(r"^<!--\s*test:\s*(.*?)\s*-->$")
