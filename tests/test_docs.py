@@ -48,7 +48,8 @@ from runner.events_file import read_events
 from runner.sweep import load_sweep
 
 ROOT = Path(__file__).resolve().parent.parent
-PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+# mutmut's copy of the project (mutants/) has tests/ and sweeps/ only: no page to test there
+PAGES = [p for p in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))] if p.is_file()]
 COLUMNS = 200  # wide enough that no line of theirs wraps (a sweep prints its absolute folder)
 LANGUAGES = {"console", "mydsl", "yaml", "json", "text", "mermaid"}
 FENCE = re.compile(r"^```(\S*)\s*$")
@@ -120,6 +121,8 @@ def cases(*languages: str) -> list:
 
 
 def test_site_builds(tmp_path: Path) -> None:
+    if not (ROOT / "mkdocs.yml").is_file():
+        pytest.skip("no mkdocs.yml here (a copy of the project without its documentation)")
     if importlib.util.find_spec("mkdocs") is None:
         pytest.skip("mkdocs is not installed (pip install -e '.[dev]')")
     run = subprocess.run(
@@ -134,8 +137,12 @@ def test_site_builds(tmp_path: Path) -> None:
 
 
 def test_every_page_in_the_nav() -> None:
+    if not (ROOT / "mkdocs.yml").is_file():
+        pytest.skip("no mkdocs.yml here (a copy of the project without its documentation)")
     config = (ROOT / "mkdocs.yml").read_text()
-    for page in PAGES[1:]:
+    for page in PAGES:
+        if page.name == "README.md":
+            continue
         assert page.name in config, f"{page.name} is not in mkdocs.yml's nav"
 
 
