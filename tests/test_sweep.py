@@ -156,6 +156,10 @@ variants:
     width = len(header[headings.index("time available")])
     assert a["time available"] == "100".rjust(width - 1) + " "  # right-aligned
     assert a["strategy"] == " " + "pool".ljust(len(a["strategy"]) - 1)
+    for h in ("instances", "robots", "max idle", "population", "generations", "seed"):
+        assert a[h] == a[h].strip().rjust(len(a[h]) - 1) + " ", h  # numbers right-aligned
+    for h in ("variant", "strategy", "semantics"):
+        assert a[h] == " " + a[h].strip().ljust(len(a[h]) - 1), h  # words left-aligned
 
 
 def test_only_selects_by_glob_with_the_seed_or_without_in_the_sweeps_order() -> None:
@@ -284,6 +288,21 @@ variants:
     assert v.problem.constraints.max_idle == 50 and v.problem.constraints.min_success == 0.1
     assert v.params["axes"]["robots_needed"] == {"tasks": ["move"], "value": 4}
     assert v.params["edits"]["constraints"]["max_idle"] == 20
+
+
+def test_a_robots_needed_axis_sets_the_types_it_names(tmp_path: Path) -> None:
+    """Named types: those get the value (notify, one robot each by default), and the mission's
+    joint type (move) keeps its own."""
+    [v] = sweep_of(
+        tmp_path,
+        f"""
+problem: {HOSPITAL}
+axes: {{robots_needed: {{tasks: [notify], values: [3]}}}}
+""",
+    )
+    assert v.problem.task["notify"].robots_needed == 3
+    assert v.problem.task["move"].robots_needed == 2
+    assert v.params["axes"]["robots_needed"] == {"tasks": ["notify"], "value": 3}
 
 
 def test_chain_depth_nests_ordered_copies(tmp_path: Path) -> None:
@@ -484,6 +503,10 @@ BAD = [
     ),
     (f"problem: {H}\nseeds: «3»\n", "wrong type for 'seeds': expected a list of integers"),
     (
+        f"problem: {H}\nlimits: {{time: «{{s: 5}}»}}\n",
+        "wrong type for 'time' in limits: expected a number, got a mapping",
+    ),
+    (
         f"problem: {H}\nvariants:\n  - name: a\n    constraints: {{all_deployed: «yes please»}}\n",
         "wrong type for 'all_deployed' in variants[0].constraints: expected true or false",
     ),
@@ -548,6 +571,11 @@ BAD = [
         f"problem: {H}\nvariants:\n  - name: a\n"
         "    constraints: {robots_needed: «{move: 3}»}\n",
         "variant 'a': 'move' needs 3 robots but only 2 can do it (r1, r2)",
+    ),
+    (
+        f"problem: {H}\nvariants:\n  - name: a\n"
+        "    constraints: {robots_needed: {move: «0»}}\n",
+        "'move' in variants[0].constraints.robots_needed must be at least 1, not 0",
     ),
     (
         f"problem: {H}\nvariants:\n  - name: a\n    mission: [m1, m3]\n    robots: «[r3, r4]»\n",
