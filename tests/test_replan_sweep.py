@@ -282,3 +282,24 @@ def test_events_against_an_empty_front_are_a_reason_saying_so() -> None:
         "events": [event],
         "reason": "no plan to replan: front point 0 (the front has no points)",
     }
+
+
+def test_the_report_shows_a_replans_relaxation_as_kanoa_solve_prints_it() -> None:
+    """The relaxed column: each recorded change (Change.to_json, as replan_message records it)
+    with its old and new value, as `kanoa solve --relax` prints it."""
+    from kanoa.relax import Change
+    from runner.report.replanning import replan_summary
+
+    changes = (Change("time available", 30, 37), Change("mission task", "m2", None))
+    message = {
+        "point": 0,
+        "events": [{"at": 5, "robot": "r1", "event": "broken"}],
+        "time": 5,
+        "done": [],
+        "left": ["m2"],
+        "plans": [],
+        "relaxation": [c.to_json() for c in changes],
+    }
+    summary = replan_summary(message)
+    assert summary["relaxed"] == "time available 30 -> 37; mission task m2 dropped"
+    assert summary["events"] == "r1 broken at 5" and summary["replanned"] == "no plan for the rest"

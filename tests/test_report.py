@@ -379,6 +379,12 @@ def test_a_run_stopped_before_its_first_allocation_shows_dashes(
         *("wall", "s", "states", "hv/ref"),
     ]
     assert lines[2].split() == ["movers-s1", "limit", "-", "2", "0", "0", "0", *["-"] * 5]
+    # on a terminal the headings are bold and underlined (SGR 1;4), the cells plain
+    tty = Console(file=io.StringIO(), width=200, force_terminal=True, color_system="standard")
+    tty.print(efficiency_table(eff))
+    heading, row = tty.file.getvalue().splitlines()[1:3]
+    assert heading.startswith("\x1b[1;4mvariant") and "\x1b[1;4mstatus" in heading
+    assert "\x1b[1;4m" not in row
 
 
 def test_status_label() -> None:
