@@ -282,3 +282,37 @@ def test_events_against_an_empty_front_are_a_reason_saying_so() -> None:
         "events": [event],
         "reason": "no plan to replan: front point 0 (the front has no points)",
     }
+
+
+def test_replanning_a_recorded_front_point_says_why_not_and_what_was_relaxed(
+    recorded: Path, tmp_path: Path
+) -> None:
+    """replan_message on a recorded front plan: an event defect of no one event is the bare
+    reason (no "event N:"), and a broken mover relaxed (`search.relax`) records the dropped
+    tasks under "relaxation"."""
+    from kanoa.instances import expand_mission
+    from kanoa.plan import Plan
+    from kanoa.world import distances, needed_pairs
+    from runner.execute.replanning import replan_message
+
+    (tmp_path / "s.yaml").write_text(sweep_text("[{at: 5, robot: r1, event: broken}]"))
+    (variant,) = expand(load_sweep(tmp_path / "s.yaml"))
+    problem = variant.problem
+    mission = expand_mission(problem)
+    table = distances(problem, needed_pairs(problem, mission.sites))
+    points = read_recording(recorded / "cleaner-s1.mcap")["/front"][0]["points"]
+    plans = [Plan.from_json(p["plan"]) for p in points]
+    twice = [
+        {"at": 5, "robot": "r3", "event": "broken"},
+        {"at": 6, "robot": "r3", "event": "broken"},
+    ]
+    spec = {"point": 0, "events": twice}
+    message = replan_message(spec, problem, mission, table, plans, variant.settings)
+    assert message == {"point": 0, "events": twice, "reason": "robot 'r3' breaks twice"}
+    spec = {"point": 0, "events": [{"at": 5, "robot": "r1", "event": "broken"}]}
+    message = replan_message(spec, problem, mission, table, plans, variant.settings, True)
+    assert message["broken"] == ["r1"] and message["plans"]
+    assert message["relaxation"] == [
+        {"constraint": "mission task", "from": "m2", "to": None},
+        {"constraint": "mission task", "from": "m1", "to": None},
+    ]
