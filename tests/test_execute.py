@@ -414,7 +414,10 @@ def test_a_message_the_recording_refuses_fails_its_variant_and_the_sweep_goes_on
 
 
 def _child_sends(
-    monkeypatch: pytest.MonkeyPatch, pipeline: Any, clock: list[float]
+    monkeypatch: pytest.MonkeyPatch,
+    pipeline: Any,
+    clock: list[float],
+    memory_limit_mb: int | None = None,
 ) -> list[tuple[str, Any]]:
     """What a variant's process sends the sweep, `variant_process` called here (mutmut sees no test
     reach it in a forked process) with `pipeline` for the variant's work: its sends in order.
@@ -427,7 +430,7 @@ def _child_sends(
 
     monkeypatch.setattr(variant_module, "pipeline", pipeline)
     monkeypatch.setattr(variant_module, "time", SimpleNamespace(monotonic=lambda: clock[0]))
-    variant = dataclasses.replace(expand(load_sweep(SMOKE))[0], memory_limit_mb=None)
+    variant = dataclasses.replace(expand(load_sweep(SMOKE))[0], memory_limit_mb=memory_limit_mb)
     reader, writer = multiprocessing.Pipe(duplex=False)
     spare, _ = multiprocessing.Pipe(duplex=False)  # stands for the reading end a fork inherits
     try:
@@ -478,6 +481,52 @@ def test_a_variant_that_fails_sends_its_messages_and_a_one_line_reason(
         ("messages", [("/distances", {"n": 1})]),
         ("failed", "ValueError: no plan for 'm9'"),
     ]
+
+
+def test_a_variants_pipeline_runs_under_its_memory_limit(monkeypatch: pytest.MonkeyPatch) -> None:
+    """limits.memory is the process's RLIMIT_AS, soft and hard, while the pipeline runs. Called
+    here, so the limit is one this process never reaches (64 TiB, or the hard limit it already
+    has), and the old one put back after (the hard limit only as root: harmless otherwise)."""
+    import resource
+
+    old = resource.getrlimit(resource.RLIMIT_AS)
+    limit_mb = 1 << 26 if old[1] == resource.RLIM_INFINITY else old[1] >> 20
+
+    def pipeline(variant: Any, emit: Any) -> None:
+        emit("/limit", {"as": resource.getrlimit(resource.RLIMIT_AS)})
+
+    try:
+        sent = _child_sends(monkeypatch, pipeline, [10.0], memory_limit_mb=limit_mb)
+    finally:
+        with contextlib.suppress(ValueError, OSError):
+            resource.setrlimit(resource.RLIMIT_AS, old)
+    assert sent[0][1][0] == ("/limit", {"as": (limit_mb << 20, limit_mb << 20)})
+    assert sent[-1][0] == "done"
+
+
+def test_a_variant_starts_from_a_daemonic_process_which_stays_daemonic(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A dask worker is a daemonic process, and multiprocessing refuses children of daemons:
+    run_isolated lifts that guard for the start only, so the variant runs and the worker is
+    still daemonic after."""
+    import multiprocessing
+
+    from runner.execute import run_isolated
+    from runner.execute import variant as variant_module
+    from runner.sweep import expand, load_sweep
+
+    def pipeline(variant: Any, emit: Any) -> None:
+        emit("/front", {"n": 1})
+
+    monkeypatch.setattr(variant_module, "pipeline", pipeline)
+    current = multiprocessing.current_process()
+    monkeypatch.setitem(current._config, "daemon", True)  # type: ignore[attr-defined]
+    variant = dataclasses.replace(expand(load_sweep(SMOKE))[0], memory_limit_mb=None)
+    outcome = run_isolated(variant)
+    assert (outcome.status, outcome.reason) == ("ok", None)
+    assert outcome.messages[0] == ("/front", {"n": 1})
+    assert current.daemon is True
 
 
 def test_a_local_dask_cluster_runs_as_many_variants_at_once_as_jobs() -> None:
