@@ -675,6 +675,60 @@ def test_magic_followed_by_garbage_recovers_to_an_empty_file(tmp_path: Path) -> 
     assert read_run(tmp_path / "g.recovered.mcap").messages == {}
 
 
+def test_a_cut_in_a_record_header_stops_recovery_at_that_record(
+    written: Written, tmp_path: Path
+) -> None:
+    """A file cut within the 9 bytes that open a record (the header record's, or the one after
+    a chunk): recovery stops at that record's first byte and says why."""
+    end = written.chunk_ends[2][0]
+    for cut, at in ((len(topics.MAGIC) + 4, len(topics.MAGIC)), (end + 4, end)):
+        src = tmp_path / f"cut-{cut}.mcap"
+        src.write_bytes(written.data[:cut])
+        report = recover(src, tmp_path / f"cut-{cut}.recovered.mcap")
+        assert (report.stopped_at, report.reason) == (at, "truncated in a record header")
+        assert str(report).endswith(f"; stopped at byte {at}: truncated in a record header")
+
+
+def test_a_recovered_file_keeps_its_sources_profile_and_library(
+    written: Written, tmp_path: Path
+) -> None:
+    src, dst = tmp_path / "v.mcap.partial", tmp_path / "v.recovered.mcap"
+    src.write_bytes(written.snapshots[0][0])
+    recover(src, dst)
+    headers = []
+    for path in (written.path, dst):
+        with open(path, "rb") as f:
+            header = make_reader(f).get_header()
+        headers.append((header.profile, header.library))
+    assert headers == [(topics.PROFILE, topics.LIBRARY)] * 2
+
+
+def test_a_recovery_writes_a_hidden_temporary_file_until_it_is_done(
+    written: Written, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """While the records are copied the destination's folder has only a hidden
+    .NAME.*.tmp (what a crash then leaves is plainly a temporary, never a NAME.mcap)."""
+    import importlib
+
+    recover_module = importlib.import_module("runner.record.recover")
+    src = tmp_path / "in" / "v.mcap.partial"
+    src.parent.mkdir()
+    src.write_bytes(written.snapshots[0][0])
+    dst = tmp_path / "v.recovered.mcap"
+    copy_records = recover_module._copy_records
+    seen: list[list[str]] = []
+
+    def spying(*args: Any) -> Any:
+        seen.append(sorted(p.name for p in tmp_path.iterdir() if p.is_file()))
+        return copy_records(*args)
+
+    monkeypatch.setattr(recover_module, "_copy_records", spying)
+    recover(src, dst)
+    ((name,),) = seen
+    assert re.fullmatch(r"\.v\.recovered\.mcap\.[^.]+\.tmp", name), name
+    assert sorted(p.name for p in tmp_path.iterdir() if p.is_file()) == [dst.name]
+
+
 # ---- life cycle
 
 
