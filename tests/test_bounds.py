@@ -7,6 +7,7 @@ ideal point and its front's gaps; how a gap reads. At the end, faults found on t
 from __future__ import annotations
 
 import dataclasses
+from typing import Any
 
 import pytest
 from branches import reached
@@ -245,17 +246,31 @@ def test_the_hospitals_ideal_point_and_its_fronts_gaps(hospital) -> None:
     assert ideal.gaps([]) == {}
 
 
-def test_a_searched_fronts_gaps_are_proven_with_its_best_plans_as_hints(hospital) -> None:
+def test_a_searched_fronts_gaps_are_proven_with_its_best_plans_as_hints(
+    hospital, monkeypatch: pytest.MonkeyPatch
+) -> None:
     """front_gaps, as `kanoa solve --bound` and a sweep's bound stage call it: the default
     search's hospital front reaches the least failure and travel (proven optimal), and no
-    objective's best lies below its bound."""
+    objective's best lies below its bound. The constraint model is built once, the hints' and
+    the bounds' (not again within the bound's time)."""
+    import kanoa.bounds
     from kanoa.bounds import front_gaps
+    from kanoa.constraint_model import ConstraintModel
     from kanoa.search import search
     from kanoa.settings import Settings
 
+    built: list[ConstraintModel] = []
+
+    class Counted(ConstraintModel):
+        def __init__(self, *args: Any, **kwargs: Any) -> None:
+            super().__init__(*args, **kwargs)
+            built.append(self)
+
     p, mission, table = hospital
     result = search(p, mission, table, KANOA, Settings(seed=1))
+    monkeypatch.setattr(kanoa.bounds, "ConstraintModel", Counted)
     gaps = front_gaps(p, mission, table, KANOA, result.front, 9)
+    assert len(built) == 1
     assert gaps is not None and set(gaps) == set(OBJECTIVES)
     vectors = [c.vector for c in result.front if c.vector is not None]
     for k, name in enumerate(OBJECTIVES):
@@ -336,6 +351,11 @@ def test_seven_decimal_distances_keep_the_travel_bound_proven(distance: str) -> 
     b = ideal_point(p, mission, table, KANOA, time_limit=3, workers=1).bounds["travel"]
     assert b.lower <= least["travel"] + TOLERANCE, b
     assert not b.optimal or abs(b.lower - least["travel"]) <= TOLERANCE, b
+    # the model's optimum (two hops of round(distance * 1e6) units) less 1/2 unit for each of
+    # its (2 + 1) rounded terms: 0.2000005 and 0.1999985
+    hop = round(float(distance) * 10**6)
+    assert b.source == "constraint model"
+    assert b.lower == pytest.approx((2 * hop - 1.5) / 10**6, abs=1e-12), b
 
 
 # the model's failure bound admits a success just below the minimum (each term rounded): such
