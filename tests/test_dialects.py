@@ -189,8 +189,16 @@ def test_capabilities_sections_are_checked_against_what_robots_do() -> None:
     assert str(e.value) == (
         "caps.mydsl:15:14: robot r1 can do 'lift', which none of its capabilities includes"
     )
-    fixed = parse(CAPABILITIES.replace("with capabilities c1 can", "with capabilities c1, c2 can"))
+    notes: list[str] = []
+    fixed = parse(
+        CAPABILITIES.replace("with capabilities c1 can", "with capabilities c1, c2 can"),
+        notes=notes,
+    )
     assert [c.task for c in fixed.robots[0].capabilities] == ["wipe", "lift"]
+    assert notes == [
+        "read in an earlier dialect of the KANOA language (capabilities sections, "
+        "with capabilities)"
+    ]
     with pytest.raises(ProblemError) as e:
         parse(CAPABILITIES.replace("capabilities c1 can", "capabilities c9 can"), "caps.mydsl")
     assert str(e.value) == "caps.mydsl:13:31: unknown capability 'c9'"
