@@ -291,6 +291,27 @@ def test_edge_cases_no_idle_limit_a_robot_without_steps_and_name_clashes() -> No
     assert "I0_m_1" in build_mdp_2022(clash).text and "I1_m_1" in build_mdp_2022(clash).text
     (red, _), (unred, _) = both(clash)
     assert same(red, unred, (1.0, 0.81, 0.0, 3.0))
+    # a job of no robots: one state, done, never failed, in both encodings
+    (red, states), (unred, unred_states) = both(_job({}, {}))
+    assert same(red, unred, (1.0, 1.0, 0.0, 0.0)) and states == unred_states == 1
+    assert 'label "success" = !(false);' in build_mdp_2022(_job({}, {}), reduced=False).text
+
+
+def test_safe_steps_first_reads_in_the_guards() -> None:
+    """Reduction 2 as the model says it: a's step fires when safe (or when nothing is safe);
+    b's also needs that no robot before it (a) goes, and says so; a has none before it."""
+    job = _job({"a": [("p", 1, 1), ("q", 0, 50)], "b": [("x", 10, 1), ("u", 0, 1)]}, {"u": {"p"}})
+    guards = [
+        line.split(" -> ")[0].strip()
+        for line in build_mdp_2022(job).text.splitlines()
+        if line.startswith("  [") and "_order=" in line
+    ]
+    assert guards == [
+        "[a_p] a_order=0 & p_en & (!a_read | !some_safe)",
+        "[a_q] a_order=1 & q_en & (!a_read | !some_safe)",
+        "[b_x] b_order=0 & x_en & (!b_read & !((a_go)) | !some_safe)",
+        "[b_u] b_order=1 & u_en & (!b_read & !((a_go)) | !some_safe)",
+    ]
 
 
 def test_models_parse_without_storm_warnings(tmp_path: Path) -> None:
