@@ -585,3 +585,21 @@ def test_the_anchor_keeps_to_the_time_it_is_given() -> None:
     model = ConstraintModel(*setup(FLOOR6), KANOA)
     no_front = SimpleNamespace(archive=[])  # what _model_plans reads of the search
     assert _model_plans(no_front, model, 0.01).result() == []  # type: ignore[arg-type]
+
+
+def test_the_exact_strategys_candidates_are_numbered_as_found() -> None:
+    """exact_search numbers each certified point as it is found (0, 1, ...), as the
+    candidates it passes on and records; the lone robot's front is its one plan a -> b -> c
+    (tests/lone_robot.py)."""
+    from lone_robot import lone, lone_setup
+
+    from kanoa.search import exact_search
+
+    p = lone()
+    m, d = lone_setup(p)
+    seen: list[Candidate] = []
+    result = exact_search(p, m, d, KANOA, Settings(time_limit=30, jobs=2), on_candidate=seen.append)
+    assert [c.index for c in seen] == list(range(len(seen))) and seen
+    assert list(result.archive) == seen
+    assert [c.vector for c in result.front] == [(pytest.approx(1 - 0.9**2), 0.0, 6.0)]
+    assert result.certificate is not None and result.certificate["complete"]
