@@ -609,7 +609,9 @@ def test_the_exact_strategys_candidates_are_numbered_as_found() -> None:
     p = lone()
     m, d = lone_setup(p)
     seen: list[Candidate] = []
-    result = exact_search(p, m, d, KANOA, Settings(search_seconds=30, jobs=2), on_candidate=seen.append)
+    result = exact_search(
+        p, m, d, KANOA, Settings(search_seconds=30, jobs=2), on_candidate=seen.append
+    )
     assert [c.index for c in seen] == list(range(len(seen))) and seen
     assert list(result.archive) == seen
     assert [c.vector for c in result.front] == [(pytest.approx(1 - 0.9**2), 0.0, 6.0)]
