@@ -11,7 +11,7 @@ ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = ("kanoa", "runner")
 # The subcommands behind `kanoa check`, `evaluate`, `solve` and `sweep`: only the command line
 # (and they themselves) may import them, never the batch runner.
-COMMANDS = "runner.commands"  # the package: check, evaluate, solve, sweep and the files they read
+COMMANDS = "runner.commands"  # the package: one module per subcommand
 FRONT_DOOR = "runner.cli"
 
 

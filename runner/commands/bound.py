@@ -22,9 +22,9 @@ from kanoa.exact import (
 )
 from kanoa.model import ProblemError, distances, expand_mission, needed_pairs
 from kanoa.schedule import Allocation, Orders, check_supported, semantics_named
-from runner.commands.problem_file import read_problem
 from runner.files import read_input, write_text
 from runner.files.fronts import read_front
+from runner.files.problem_file import read_problem
 
 NAMES = {"failure": "failure probability", "idle": "idle", "travel": "travel"}
 

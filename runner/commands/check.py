@@ -23,7 +23,7 @@ from kanoa.schedule import (
     count_allocations,
     unmeetable,
 )
-from runner.commands.problem_file import read_problem
+from runner.files.problem_file import read_problem
 
 # One letter per distance source, explained under the table.
 _SOURCE_MARK = {"given": "", "reverse": "r", "roadmap": "*", "euclidean": "e", "same": ""}

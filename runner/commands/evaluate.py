@@ -12,9 +12,9 @@ from kanoa.mdp import PROPERTIES_TEXT, Evaluation, evaluate
 from kanoa.model import Mission, distances, expand_mission, needed_pairs
 from kanoa.pipeline import plan_figures
 from kanoa.schedule import check_supported, semantics_named
-from runner.commands.orders_file import read_orders
-from runner.commands.problem_file import read_problem
 from runner.files import OutputFolder, OutputKind
+from runner.files.orders_file import read_orders
+from runner.files.problem_file import read_problem
 
 EXIT_INFEASIBLE = 3
 # evaluation.json marks a folder as an earlier result, which a new run may replace whole.

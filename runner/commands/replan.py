@@ -21,9 +21,9 @@ from kanoa.pipeline import (
 )
 from kanoa.schedule import KANOA, Plan, check_supported
 from kanoa.search import Settings, sized_settings
-from runner.commands.problem_file import read_problem
 from runner.files import OutputFolder, OutputKind, read_input
 from runner.files.events import event_node, read_events
+from runner.files.problem_file import read_problem
 
 EXIT_NO_PLAN = 3
 REPLAN_OUTPUT = OutputKind(

@@ -29,9 +29,9 @@ from kanoa.pipeline import (
 )
 from kanoa.schedule import Plan
 from kanoa.search import GenerationStats, SearchResult, Settings, sized_settings
-from runner.commands.problem_file import read_problem
 from runner.files import OutputFolder, OutputKind
 from runner.files.fronts import read_front
+from runner.files.problem_file import read_problem
 
 EXIT_NO_PLAN = 3
 EXIT_INTERRUPTED = 130  # as the shell reports a process ended by Ctrl-C
