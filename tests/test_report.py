@@ -23,6 +23,7 @@ import matplotlib.image as mpimg
 import pandas as pd
 import pytest
 from cli_run import kanoa
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from mcap.reader import make_reader
 from rich.console import Console
@@ -311,6 +312,12 @@ def test_bad_files_are_skipped_beside_a_real_one(smoke_results: Path, tmp_path: 
     write_report(eff, tmp_path / "report")
     page = (tmp_path / "report" / "report.html").read_text()
     assert "foreign.mcap" in page and "truncated.mcap" in page
+    marker = json.loads((tmp_path / "report" / "report.json").read_text())
+    assert marker["runs"] == [str(real)]
+    assert sorted(marker["skipped"], key=lambda s: s["path"]) == [
+        {"path": str(foreign), "reason": reasons[str(foreign)]},
+        {"path": str(truncated), "reason": reasons[str(truncated)]},
+    ]
 
 
 def test_missing_path_and_partial_files(smoke_results: Path, tmp_path: Path) -> None:
@@ -721,3 +728,59 @@ def test_scaling_draws_a_line_per_sweep_and_family_below_one_second_too(
     assert [t.get_text() for t in walls.get_legend().get_texts()] == ["a/wings"]
     assert [line.get_label() for line in states.get_lines()] == ["a/wings", "b/movers"]
     assert walls.get_yscale() == "log"
+
+
+def test_scaling_is_saved_eleven_by_eight_inches(monkeypatch: pytest.MonkeyPatch) -> None:
+    from runner.report.figures import scaling_figure
+
+    table = pd.DataFrame(
+        {"sweep": ["a"], "variant": ["movers-s1"], "config": ["all runs"], "instances": [2]}
+        | {"robots": [2], "wall_s": [0.5], "states_mean": [10.0]}
+    )
+    _, pixels = drawn(monkeypatch, lambda: scaling_figure(table))
+    assert pixels.shape[:2] == (800, 1100)  # 8 x 11 inches at 100 dpi
+
+
+def test_pareto_fronts_have_a_marker_each_and_the_legend_right_of_the_plots(
+    smoke_results: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from runner.record import read_run
+    from runner.report.figures import pareto_figure
+
+    names = ["movers-s1", "cleaner-s1"]
+    runs = [read_run(smoke_results / f"{n}.mcap") for n in names]
+    fig, _ = drawn(monkeypatch, lambda: pareto_figure(names, runs))
+    for ax in fig.axes:
+        shapes = [c.get_paths()[0].vertices.tolist() for c in ax.collections]
+        assert len(shapes) == 2 and shapes[0] != shapes[1]  # told apart without colour
+    renderer = FigureCanvasAgg(fig).get_renderer()  # the saved one's, closed with it
+    legend = fig.axes[1].get_legend()
+    assert [t.get_text() for t in legend.get_texts()] == names
+    box = legend.get_window_extent(renderer)
+    plot = fig.axes[1].get_window_extent(renderer)
+    assert box.x0 > plot.x1  # beside the plot, hiding no point
+    assert box.y0 < (plot.y0 + plot.y1) / 2 < box.y1  # centred on its height
+
+
+def test_time_per_feasible_keeps_long_variant_names_inside_the_picture(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from runner.report.figures import time_per_feasible_figure
+
+    table = pd.DataFrame(
+        {
+            "sweep": ["a", "a"],
+            "variant": ["wings-tasks12-robots8-deadline40-s1", "movers-tasks12-robots8-s2"],
+            "config": ["all runs"] * 2,
+            "status": ["ok", "ok"],
+            "per_feasible_s": [0.5, 2.0],
+        }
+    )
+    fig, _ = drawn(monkeypatch, lambda: time_per_feasible_figure(table))
+    renderer = FigureCanvasAgg(fig).get_renderer()  # the saved one's, closed with it
+    picture = fig.bbox
+    (ax,) = fig.axes
+    for label in [*ax.get_xticklabels(), ax.yaxis.label, ax.title]:
+        box = label.get_window_extent(renderer)
+        assert picture.x0 <= box.x0 and box.x1 <= picture.x1, label.get_text()
+        assert picture.y0 <= box.y0 and box.y1 <= picture.y1, label.get_text()
