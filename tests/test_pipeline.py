@@ -47,6 +47,7 @@ def recorded_front(path: Path) -> list[tuple[float, float, float]]:
     ]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("options", "search", "time_available"),
     [
@@ -131,6 +132,7 @@ def test_a_setting_error_names_the_setting_as_its_reader_spells_it() -> None:
     assert message.endswith("; raise --max-candidates or use another strategy")
 
 
+@pytest.mark.slow
 def test_a_computed_reference_scores_the_command_and_the_sweep_alike(tmp_path: Path) -> None:
     """`--reference exact` and a sweep's `reference: exact`: the front enumerated first, the
     search's front scored against it, the same indicators in summary.json and in /front."""
