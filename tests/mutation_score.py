@@ -60,8 +60,8 @@ def results() -> dict[str, list[tuple[str, str]]]:
     for meta in sorted(MUTANTS.rglob("*.py.meta")):
         source = meta.relative_to(MUTANTS).as_posix().removesuffix(".meta")
         area = next((a for a, ps in AREAS.items() if source.startswith(ps)), None)
-        if area is None:
-            continue
+        if area is None or not (MUTANTS.parent / source).exists():
+            continue  # a module moved or removed since: its mutants are no longer the code's
         codes = json.loads(meta.read_text())["exit_code_by_key"]
         for name, code in codes.items():
             out[area].append((name, "not run" if code is None else status_by_exit_code[code]))

@@ -25,6 +25,7 @@ def test_the_score_counts_killed_and_justified_over_what_ran(
         "kanoa.a.x_h__mutmut_2": None,
     }
     (mutants / "kanoa" / "a.py.meta").write_text(json.dumps({"exit_code_by_key": codes}))
+    sources(tmp_path, "kanoa/a.py", "runner/commands/b.py")
     # outside every area: not counted
     (mutants / "runner" / "commands" / "b.py.meta").write_text(
         json.dumps({"exit_code_by_key": {"runner.commands.b.x_f__mutmut_1": 0}})
@@ -51,8 +52,17 @@ def test_no_results_yet_is_one_line(
     assert capsys.readouterr().err.count("\n") == 1
 
 
+def sources(root: Path, *paths: str) -> None:
+    """The project's modules that mutmut's result files are of (a file's results count only
+    while its module exists)."""
+    for path in paths:
+        (root / path).parent.mkdir(parents=True, exist_ok=True)
+        (root / path).write_text("x = 1\n")
+
+
 def meta_files(mutants: Path, codes: dict[str, int | None]) -> None:
     """mutmut's result file of one kanoa module and one runner module."""
+    sources(mutants.parent, "kanoa/a.py", "runner/record/b.py")
     for area, path in (("kanoa", "kanoa/a.py.meta"), ("runner", "runner/record/b.py.meta")):
         (mutants / path).parent.mkdir(parents=True, exist_ok=True)
         mine = {n: c for n, c in codes.items() if n.startswith(area)}
@@ -118,3 +128,19 @@ def test_a_sample_of_no_mutants_is_refused(
     monkeypatch.setattr(mutation_score, "MUTANTS", tmp_path / "mutants")
     assert mutation_score.main(["--sample", "0"]) == 2
     assert "at least one mutant" in capsys.readouterr().err
+
+
+def test_the_results_of_a_module_moved_away_do_not_count(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """After a module moves (kanoa/a.py to kanoa/part/a.py), mutmut keeps the old file's
+    results beside the new one's: only those of modules that exist are the code's."""
+    mutants = tmp_path / "mutants"
+    meta_files(mutants, {"kanoa.a.x_f__mutmut_1": 0, "runner.record.b.x_g__mutmut_1": 1})
+    monkeypatch.setattr(mutation_score, "MUTANTS", mutants)
+    assert mutation_score.results()["kanoa"] == [("kanoa.a.x_f__mutmut_1", "survived")]
+    (tmp_path / "kanoa" / "a.py").unlink()
+    assert mutation_score.results() == {
+        "kanoa": [],
+        "runner": [("runner.record.b.x_g__mutmut_1", "killed")],
+    }
