@@ -267,6 +267,8 @@ def build_parser() -> argparse.ArgumentParser:
 def _builder_option(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--builder",
+        # kanoa.mdp's DEFAULT_BUILDER and BUILDERS, spelled out: the command line starts
+        # without loading Storm (tests/test_cli.py holds them equal)
         default="explicit",
         choices=["explicit", "prism"],
         help="how cluster models reach Storm: generated directly (explicit, default) or built "

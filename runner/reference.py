@@ -33,7 +33,7 @@ from rich.console import Console
 from rich.table import Table
 
 from kanoa.language import parse_file
-from kanoa.mdp import BUILDERS, CheckResult, Limits, job_key, run_check
+from kanoa.mdp import BUILDERS, DEFAULT_BUILDER, CheckResult, Limits, job_key, run_check
 from kanoa.model import Distances, Mission, Problem, distances, expand_mission, needed_pairs
 from kanoa.schedule import KANOA_2022, Allocation, Orders, cluster_robots, make_job
 
@@ -142,7 +142,7 @@ def evaluate_pair(
     cache: Cache | None = None,
     max_states: int = 20_000_000,
     time_limit: float = 600.0,
-    builder: str = "explicit",
+    builder: str = DEFAULT_BUILDER,
 ) -> PairResult:
     """One (allocation, permutation) pair under kanoa-2022: one model per cluster."""
     start = time.perf_counter()

@@ -12,6 +12,8 @@ from cli_run import kanoa as run
 from cli_run import kanoa_process
 from conftest import PROBLEMS
 
+from runner.cli import build_parser
+
 
 def test_check_hospital_summary() -> None:
     # its speed (the target: under 2 s with start-up) is measured by `make bench`
@@ -112,3 +114,17 @@ def test_solve_in_the_papers_configuration(tmp_path) -> None:
     # objectives rounded as in pareto.csv (this run once wrote travel 111.99999999999999)
     assert [v[1:] for v in summary["front"]] == [list(v[1:]) for v in front]
     assert all(x == round(x) for v in summary["front"] for x in v[1:])
+
+
+def test_the_builder_option_offers_kanoa_mdps_builders() -> None:
+    """--builder's choices and default, spelled out in runner/cli.py, are kanoa.mdp's."""
+    from kanoa.mdp import BUILDERS, DEFAULT_BUILDER
+
+    for command in ("evaluate", "solve"):
+        files = ["p.mydsl", "o.yaml"] if command == "evaluate" else ["p.mydsl"]
+        assert build_parser().parse_args([command, *files]).builder == DEFAULT_BUILDER
+        for builder in BUILDERS:
+            assert build_parser().parse_args([command, *files, "--builder", builder])
+        refused = run(command, *files, "--builder", "nope")
+        assert refused.returncode == 2
+        assert ", ".join(repr(b) for b in BUILDERS) in refused.stderr, refused.stderr

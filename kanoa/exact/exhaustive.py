@@ -37,7 +37,7 @@ from functools import cached_property, lru_cache
 
 import numpy as np
 
-from kanoa.mdp import Cache, Evaluation, Limits, check_job, evaluate
+from kanoa.mdp import DEFAULT_BUILDER, Cache, Evaluation, Limits, check_job, evaluate
 from kanoa.model import Distances, Mission, Problem, expand_mission
 from kanoa.pareto import PartPoint, combine, key
 from kanoa.schedule import (
@@ -141,7 +141,7 @@ def exact_front(
     *,
     max_candidates: int = DEFAULT_MAX_CANDIDATES,
     limits: Limits = DEFAULT_LIMITS,
-    builder: str = "explicit",
+    builder: str = DEFAULT_BUILDER,
 ) -> ExactFront:
     start = time.perf_counter()
     if any(

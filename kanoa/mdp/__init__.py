@@ -18,6 +18,7 @@ __getattr__, __all__ = lazy_face(
         ),
         "evaluation": (
             "BUILDERS",
+            "DEFAULT_BUILDER",
             "Cache",
             "cache_key",
             "check_job",

@@ -58,6 +58,7 @@ from kanoa.schedule import (
 )
 
 BUILDERS = ("explicit", "prism")
+DEFAULT_BUILDER = BUILDERS[0]  # every signature's default: the models generated directly
 
 
 EXPLICIT_RECOVERY_STATES = 10_000  # recovery models beyond: Storm builds them from PRISM text
@@ -228,7 +229,7 @@ def run_check(
     plan: bool = False,
     *,
     reduced: bool = True,
-    builder: str = "explicit",
+    builder: str = DEFAULT_BUILDER,
     model: ClusterModel | None = None,
 ) -> CheckResult:
     """The one way a cluster model reaches Storm (a module-level function: pool workers get
@@ -275,7 +276,7 @@ def evaluate(
     plan: bool = False,
     limits: Limits = Limits(),
     cache: Cache | None = None,
-    builder: str = "explicit",
+    builder: str = DEFAULT_BUILDER,
 ) -> Evaluation:
     """Check every cluster of the orders; with `plan`, also follow the min-idle policy."""
     how = _How(reduced, limits, cache, builder)
@@ -293,7 +294,7 @@ class _How:
     reduced: bool = True
     limits: Limits = Limits()
     cache: Cache | None = None
-    builder: str = "explicit"
+    builder: str = DEFAULT_BUILDER
 
     def check(self, job: Job, plan: bool = False) -> ClusterResult:
         return check_job(
@@ -313,7 +314,7 @@ def check_job(
     plan: bool = False,
     limits: Limits = Limits(),
     cache: Cache | None = None,
-    builder: str = "explicit",
+    builder: str = DEFAULT_BUILDER,
 ) -> ClusterResult:
     jk = job_key(job, reduced)
     model = cache.model(job, reduced, jk) if cache is not None else ClusterModel(job, reduced)
@@ -422,7 +423,7 @@ def diagnose(
     reduced: bool = True,
     limits: Limits = Limits(),
     cache: Cache | None = None,
-    builder: str = "explicit",
+    builder: str = DEFAULT_BUILDER,
 ) -> str:
     """Which constraint makes a cluster infeasible."""
     return diagnosis(job, reduced=reduced, limits=limits, cache=cache, builder=builder).reason
@@ -434,7 +435,7 @@ def diagnosis(
     reduced: bool = True,
     limits: Limits = Limits(),
     cache: Cache | None = None,
-    builder: str = "explicit",
+    builder: str = DEFAULT_BUILDER,
 ) -> Diagnosis:
     """Which constraint makes a cluster infeasible and by how much; with a cache, each
     infeasible job is diagnosed once."""

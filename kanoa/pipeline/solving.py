@@ -21,7 +21,7 @@ from kanoa.exact import (
     exact_front,
     front_gaps,
 )
-from kanoa.mdp import Evaluation, evaluate
+from kanoa.mdp import DEFAULT_BUILDER, Evaluation, evaluate
 from kanoa.model import (
     Distances,
     Mission,
@@ -297,7 +297,7 @@ def exhaustive_search(
     table: Distances,
     semantics: Semantics,
     max_candidates: int = DEFAULT_MAX_CANDIDATES,
-    builder: str = "explicit",
+    builder: str = DEFAULT_BUILDER,
 ) -> SearchResult:
     """The exact front by enumeration (kanoa/exact/exhaustive.py) as a search result: its points,
     each checked by Storm, are the front and the candidates."""

@@ -12,6 +12,7 @@ import numpy as np
 from pymoo.core.problem import Problem as PymooProblem
 
 from kanoa.mdp import (
+    DEFAULT_BUILDER,
     Cache,
     CheckResult,
     Evaluation,
@@ -112,7 +113,7 @@ class PlanSearch(PymooProblem):
         rules: Rules,
         limits: Limits,
         on_candidate: Callable[[Candidate], None] | None = None,
-        builder: str = "explicit",
+        builder: str = DEFAULT_BUILDER,
     ) -> None:
         self.kanoa = problem
         self.mission = mission

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from kanoa.mdp import Limits
+from kanoa.mdp import DEFAULT_BUILDER, Limits
 from kanoa.model import Mission, Problem
 from kanoa.schedule import allocation_rules, independent_parts
 
@@ -38,7 +38,7 @@ class Settings:
     # direct: most polishes of the front (polish_front) when the search would stop; after
     # one that moved the front the generations go on (besides the early polish, see _run)
     polishes: int = 1
-    builder: str = "explicit"  # how cluster models reach Storm (kanoa.mdp.evaluation.BUILDERS)
+    builder: str = DEFAULT_BUILDER  # how cluster models reach Storm (kanoa.mdp.evaluation.BUILDERS)
     # direct: the greedy constructions and the routes seed (kanoa/search/anchors.py) in the first
     # population (off: all of it random, to see what the search does on its own)
     greedy_seeds: bool = True

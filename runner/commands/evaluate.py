@@ -8,7 +8,7 @@ from pathlib import Path
 from rich.console import Console
 from rich.table import Table
 
-from kanoa.mdp import PROPERTIES_TEXT, Evaluation, evaluate
+from kanoa.mdp import DEFAULT_BUILDER, PROPERTIES_TEXT, Evaluation, evaluate
 from kanoa.model import Mission, distances, expand_mission, needed_pairs
 from kanoa.pipeline import plan_figures
 from kanoa.schedule import check_supported, semantics_named
@@ -32,7 +32,7 @@ def evaluate_command(
     semantics: str,
     out: str | None,
     reduced: bool,
-    builder: str = "explicit",
+    builder: str = DEFAULT_BUILDER,
     roadmap_seed: int = 1,
     console: Console,
     errors: Console,

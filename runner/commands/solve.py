@@ -16,6 +16,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from kanoa.exact import DEFAULT_MAX_CANDIDATES, CertifiedPoint
+from kanoa.mdp import DEFAULT_BUILDER
 from kanoa.model import Problem, ProblemError, disjoint_copies, expand_mission
 from kanoa.pareto import Candidate
 from kanoa.pipeline import (
@@ -69,7 +70,7 @@ def solve_command(
     allocations: int | None,
     orders: int,
     jobs: int,
-    builder: str = "explicit",
+    builder: str = DEFAULT_BUILDER,
     reference: str | None = None,
     max_candidates: int | None = None,
     copies: int = 1,

@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from kanoa.language import validate
+from kanoa.mdp import DEFAULT_BUILDER
 from kanoa.model import (
     AtomicTask,
     Edit,
@@ -236,7 +237,7 @@ def _resolved_search(base: Problem, search: Mapping[str, Any], problem: Problem)
         "local_search": search.get("local_search", Settings().local_search),
         "time_limit": search.get("time_limit"),
         "jobs": search.get("jobs", 1),  # sweeps run variants side by side
-        "builder": search.get("builder", "explicit"),
+        "builder": search.get("builder", DEFAULT_BUILDER),
         # only when asked: the parameters (and resume keys) of every other variant stay
         **({"relax": search["relax"]} if search.get("relax") else {}),
         **({"bound": search["bound"]} if search.get("bound") else {}),
