@@ -187,3 +187,32 @@ def test_byte_order_mark_is_tolerated(tmp_path, hospital_file) -> None:
     path = tmp_path / "bom.mydsl"
     path.write_bytes(b"\xef\xbb\xbf" + hospital_file.read_bytes())
     assert parse_file(path).constraints.time_available == 100
+
+
+def test_only_a_regular_file_of_bounded_size_is_read(tmp_path) -> None:
+    """A FIFO would block its reader and a device never end: both are refused before they are
+    opened, as is a file over the size cap, each in one line naming the file."""
+    import os
+
+    from cli_run import kanoa_process
+
+    from kanoa.language import MAX_INPUT_BYTES, read_source
+
+    fifo = tmp_path / "pipe.mydsl"
+    os.mkfifo(fifo)
+    for path, what in ((fifo, "problem file"), ("/dev/zero", "problem file")):
+        with pytest.raises(ProblemError) as caught:
+            parse_file(path)
+        assert str(caught.value) == f"{path}: cannot read {what}: not a regular file"
+    big = tmp_path / "big.yaml"
+    big.write_text("x" * 11)
+    with pytest.raises(ProblemError, match="larger than the 10 bytes an input file may have"):
+        read_source(big, "sweep file", limit=10)
+    assert read_source(big, "sweep file", limit=11) == "x" * 11
+    assert MAX_INPUT_BYTES == 64 * 2**20
+    # as a user meets them: one line, exit 2, at once (a process of its own, so that a reader
+    # that blocked would fail the test at its timeout rather than hang the suite)
+    for args in (("check", str(fifo)), ("sweep", "/dev/zero", "--dry-run")):
+        done = kanoa_process(*args, timeout=120)
+        assert done.returncode == 2 and done.stdout == "", done.stderr
+        assert done.stderr.count("\n") == 1 and "not a regular file" in done.stderr

@@ -6,7 +6,14 @@ from kanoa import lazy_face
 __getattr__, __all__ = lazy_face(
     __name__,
     {
-        "parser": ("parse", "parse_file", "parse_tree", "read_tree"),
+        "parser": (
+            "MAX_INPUT_BYTES",
+            "parse",
+            "parse_file",
+            "parse_tree",
+            "read_source",
+            "read_tree",
+        ),
         "validation": ("validate",),
     },
 )

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import re
+import stat
 from dataclasses import replace
 from functools import cache
 from pathlib import Path as FilePath
@@ -47,16 +48,37 @@ def _parser() -> Lark:
     return Lark(grammar, parser="lalr", lexer="contextual", propagate_positions=True)
 
 
+MAX_INPUT_BYTES = 64 * 2**20  # an input file larger than this is refused before it is read
+
+
+def read_source(path: str | FilePath, what: str, limit: int = MAX_INPUT_BYTES) -> str:
+    """The text of an input file (a byte-order mark dropped), or a one-line ProblemError naming
+    the file and its kind (`what`: "problem file"). Only a regular file of at most `limit`
+    bytes is read: a FIFO would block its reader, a device (/dev/zero) never end."""
+    path = FilePath(path)
+
+    def refused(reason: str) -> ProblemError:
+        return ProblemError(f"cannot read {what}: {reason}", str(path))
+
+    try:
+        info = path.stat()
+        if not stat.S_ISREG(info.st_mode):
+            raise refused("not a regular file")
+        with path.open("rb") as f:
+            data = f.read(limit + 1)  # a file that grew since its stat stops here too
+        if max(info.st_size, len(data)) > limit:
+            raise refused(f"larger than the {limit:,} bytes an input file may have")
+        return data.decode("utf-8-sig")
+    except (OSError, UnicodeDecodeError) as e:
+        raise refused(e.strerror if isinstance(e, OSError) and e.strerror else str(e)) from None
+
+
 def parse_file(
     path: str | FilePath, *, notes: list[str] | None = None, check: bool = True
 ) -> Problem:
     """Read, parse and validate a problem file (see `parse`)."""
     path = FilePath(path)
-    try:
-        text = path.read_text(encoding="utf-8-sig")  # tolerate a byte-order mark
-    except (OSError, UnicodeDecodeError) as e:
-        reason = e.strerror if isinstance(e, OSError) and e.strerror else str(e)
-        raise ProblemError(f"cannot read problem file: {reason}", str(path)) from None
+    text = read_source(path, "problem file")
     return parse(text, str(path), name=path.stem, notes=notes, check=check)
 
 

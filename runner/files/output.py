@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
 
+from kanoa.language import read_source
 from kanoa.model import ProblemError
 
 
@@ -42,12 +43,9 @@ def replacing(target: Path) -> Iterator[Path]:
 
 def read_input(path: str | Path, what: str) -> str:
     """The text of an input file (a BOM dropped); one-line ProblemError naming the file and
-    its kind (`what`: "sweep file") when it cannot be read."""
-    try:
-        return Path(path).read_text(encoding="utf-8-sig")
-    except (OSError, UnicodeDecodeError) as e:
-        reason = e.strerror if isinstance(e, OSError) and e.strerror else str(e)
-        raise ProblemError(f"cannot read {what}: {reason}", str(path)) from None
+    its kind (`what`: "sweep file") when it cannot be read, is no regular file or is too large
+    (kanoa.language.read_source)."""
+    return read_source(path, what)
 
 
 def write_text(target: Path, text: str) -> None:
