@@ -419,3 +419,28 @@ def test_a_replanned_plan_with_recovery_has_its_expected_objectives(tmp_path: Pa
     assert 0 < written["objectives"]["failure_probability"] < 0.1
     rules = [v for v in plan_violations(parse_file(problem), written) if "objectives" not in v]
     assert rules == [], rules
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        (None, "not a kanoa plan file (format 'kanoa-plan/9', expected 'kanoa-plan/1')"),
+        ("[" * 100_000 + "]" * 100_000, "not a kanoa plan file (nested too deeply to read)"),
+        ('{"problem": "hospital", "objectives": []}', "not a kanoa plan file ("),
+    ],
+    ids=["format", "nesting", "shape"],
+)
+def test_a_file_that_is_no_kanoa_plan_is_one_line(
+    front: Path, tmp_path: Path, text: str | None, message: str
+) -> None:
+    if text is None:  # a real plan of another format version
+        plan = json.loads((front / "plan-1.json").read_text())
+        text = json.dumps({**plan, "format": "kanoa-plan/9"})
+    path = tmp_path / "plan.json"
+    path.write_text(text)
+    events = tmp_path / "events.yaml"
+    events.write_text("- {at: 15, robot: r1, event: broken}\n")
+    code, _, err = replan(str(HOSPITAL), str(path), str(events), "--out", str(tmp_path / "out"))
+    assert code == 2 and err.count("\n") == 1, err
+    assert err.startswith(f"error: {path}: {message}"), err
+    assert not (tmp_path / "out").exists()

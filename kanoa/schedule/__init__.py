@@ -31,7 +31,7 @@ __getattr__, __all__ = lazy_face(
             "RouteCosts",
         ),
         "parts": ("independent_parts", "Part", "part_problem", "sub_problem"),
-        "plan": ("Objectives", "objectives_of", "Plan", "PlanStep"),
+        "plan": ("Objectives", "objectives_of", "Plan", "PLAN_FORMAT", "PlanStep"),
         "semantics": (
             "check_supported",
             "earliest_schedule",

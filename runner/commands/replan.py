@@ -19,7 +19,7 @@ from kanoa.pipeline import (
     replan,
     replanned_steps,
 )
-from kanoa.schedule import KANOA, Plan, check_supported
+from kanoa.schedule import KANOA, PLAN_FORMAT, Plan, check_supported
 from kanoa.search import Settings, sized_settings
 from runner.files import OutputFolder, OutputKind, read_input
 from runner.files.events import event_node, read_events
@@ -36,8 +36,15 @@ def read_plan(path: str, problem: Problem) -> Plan:
     try:
         data = json.loads(text)
         plan = Plan.from_json(data)
-    except (ValueError, KeyError, TypeError) as e:
+    except (ValueError, KeyError, TypeError, AttributeError) as e:
         raise ProblemError(f"not a kanoa plan file ({e})", path) from None
+    except RecursionError:  # JSON nested thousands deep: no plan is
+        raise ProblemError("not a kanoa plan file (nested too deeply to read)", path) from None
+    if data.get("format") != PLAN_FORMAT:
+        raise ProblemError(
+            f"not a kanoa plan file (format {data.get('format')!r}, expected {PLAN_FORMAT!r})",
+            path,
+        )
     if data.get("problem") != problem.name:
         raise ProblemError(
             f"the plan is of problem {data.get('problem')!r}, not {problem.name!r}", path
