@@ -757,3 +757,22 @@ def test_resume_keys_change_with_the_problem_file_a_setting_and_the_code(
     (code / "kanoa" / "engines").mkdir()
     (code / "kanoa" / "engines" / "new.py").write_text("x = 1\n")
     assert provenance.code_version() != version
+
+
+def test_a_variant_name_too_long_for_its_file_is_refused_at_its_key(tmp_path: Path) -> None:
+    """A recording is NAME.mcap(.partial): a name past 200 characters would fail when its
+    file is opened, after the work; it is refused when the sweep is read, at its key (axis
+    tags and the seed count)."""
+    path = tmp_path / "long.yaml"
+    path.write_text(
+        f"problem: {H}\nvariants:\n  - name: {'v' * 195}\n    axes: {{tasks: {{replicate: [2]}}}}\n"
+    )
+    with pytest.raises(ProblemError) as caught:
+        expand(load_sweep(path))
+    assert str(caught.value) == (
+        f"{path}:3:11: variant name {('v' * 40)!r}... is 205 characters long: at most 200 fit "
+        "in its recording's file name"
+    )
+    path.write_text(f"problem: {H}\nvariants:\n  - name: {'v' * 197}\n")
+    (variant,) = expand(load_sweep(path))  # and its seed tag: 200 characters
+    assert variant.name == "v" * 197 + "-s1"

@@ -66,6 +66,9 @@ _TAG = {
 _DEFAULT_ALLOCATIONS = 30  # pool: allocations drawn when neither sweep nor problem says
 
 
+MAX_NAME = 200  # characters of a variant's name, with its axis tags and seed
+
+
 def expand(sweep: Sweep) -> list[Variant]:
     """Every run of the sweep, in order: variants, axis combinations, seeds."""
     doc = SweepDoc(sweep.file, sweep.positions)
@@ -73,6 +76,12 @@ def expand(sweep: Sweep) -> list[Variant]:
     seen: dict[str, YamlPath] = {}
     for spec in sweep.specs:
         for v in _expand_spec(doc, sweep, spec):
+            if len(v.name) > MAX_NAME:  # NAME-sN.mcap.partial must fit a file name (255 bytes)
+                raise doc.error(
+                    f"variant name {v.name[:40]!r}... is {len(v.name)} characters long: at most "
+                    f"{MAX_NAME} fit in its recording's file name",
+                    (*spec.path, "name"),
+                )
             if v.name in seen:
                 raise doc.error(
                     f"variant name {v.name!r} is not unique "
