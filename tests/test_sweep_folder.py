@@ -203,6 +203,10 @@ def test_resume_and_scheduler_misuse_are_errors(tmp_path: Path) -> None:
     one_line_error(done, "no earlier run of sweep 'tiny'", "--resume")
     done = kanoa("sweep", str(sweep), "--out", str(tmp_path / "new"), "--resume")
     one_line_error(done, "is no earlier output to resume")
+    for out in ((), ("--out", str(tmp_path / "new"))):  # a dry run says so too, not exit 0
+        done = kanoa("sweep", str(sweep), "--resume", "--dry-run", *out, cwd=tmp_path)
+        one_line_error(done, "resume")
+        assert done.stdout == ""
     done = kanoa("sweep", str(sweep), "--scheduler", "tcp://127.0.0.1:8786")
     one_line_error(done, "--scheduler", "applies to --backend dask only")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["tiny.yaml"]

@@ -39,11 +39,8 @@ def sweep_command(args: argparse.Namespace, console: Console, errors: Console) -
     # exceeds could never be met.
     sweep = load_sweep(args.sweep, memory_floor_mb=process_address_space_mb())
     variants = select_variants(expand(sweep), args.only or ())
-    if args.dry_run:
-        console.print(dry_run_table(variants))
-        console.print(f"{len(variants)} variants", markup=False)
-        return 0
     base = Path("results") / sweep.name
+    # the folder first: a --resume with nothing to resume is an error of a dry run too
     if args.out:
         folder = Path(args.out)
         if args.resume and not (folder.is_dir() and any(folder.iterdir())):
@@ -52,6 +49,10 @@ def sweep_command(args: argparse.Namespace, console: Console, errors: Console) -
         folder = latest_sweep_folder(base, sweep.name)
     else:
         folder = base / time.strftime("%Y%m%d-%H%M%S")
+    if args.dry_run:
+        console.print(dry_run_table(variants))
+        console.print(f"{len(variants)} variants", markup=False)
+        return 0
     if not args.no_record:
         folder = check_sweep_folder(folder, sweep.name)
     summary = run_sweep(
