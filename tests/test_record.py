@@ -798,6 +798,10 @@ def test_recover_command_prints_one_line(written: Written, tmp_path: Path) -> No
     assert recover_command(str(src), print_line=lines.append) == 0
     assert len(lines) == 1 and "kept" in lines[0] and "stopped at byte" in lines[0]
     assert (tmp_path / "v.recovered.mcap").exists()
+    # as readable as any file written under the umask (mkstemp's 0600 would hide it)
+    mask = os.umask(0o022)
+    os.umask(mask)
+    assert (tmp_path / "v.recovered.mcap").stat().st_mode & 0o777 == 0o666 & ~mask
     assert recover_command(str(src), print_line=lines.append) == 0  # never clobbers the first
     assert (tmp_path / "v-2.recovered.mcap").exists()
     dst = str(tmp_path / "v.recovered.mcap")

@@ -11,7 +11,16 @@ from runner.files.output import (
     check_output,
     read_input,
     replacing,
+    umask,
     write_text,
 )
 
-__all__ = ["OutputFolder", "OutputKind", "check_output", "read_input", "replacing", "write_text"]
+__all__ = [
+    "OutputFolder",
+    "OutputKind",
+    "check_output",
+    "read_input",
+    "replacing",
+    "umask",
+    "write_text",
+]

@@ -18,7 +18,9 @@ from kanoa.language import read_source
 from kanoa.model import ProblemError
 
 
-def _umask() -> int:
+def umask() -> int:
+    """The process's umask (a temporary file or folder from mkstemp or mkdtemp is 0600 or
+    0700 until given what open() or mkdir() would have made)."""
     # The only portable way to read the umask is to set it and put it back.
     mask = os.umask(0o022)
     os.umask(mask)
@@ -32,7 +34,7 @@ def replacing(target: Path) -> Iterator[Path]:
     fd, name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=target.suffix, dir=target.parent)
     os.close(fd)
     tmp = Path(name)
-    os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes it 0600; a written file follows the umask
+    os.chmod(tmp, 0o666 & ~umask())  # mkstemp makes it 0600; a written file follows the umask
     try:
         yield tmp
         os.replace(tmp, target)
@@ -161,7 +163,7 @@ class OutputFolder:
             self._remove_created()
             where = self.folder.parent
             raise _error(target, f"cannot write in {where}: {e.strerror or e}", option) from None
-        os.chmod(self.tmp, 0o777 & ~_umask())  # mkdtemp makes it 0700
+        os.chmod(self.tmp, 0o777 & ~umask())  # mkdtemp makes it 0700
 
     def __enter__(self) -> Path:
         return self.tmp

@@ -21,6 +21,7 @@ from mcap.records import (
 from mcap.stream_reader import breakup_chunk
 from mcap.writer import CompressionType, Writer
 
+from runner.files import umask
 from runner.record.paths import (
     RecordError,
     fsync_dir,
@@ -115,6 +116,7 @@ def recover(src: Path | str, dst: Path | str, *, overwrite: bool = False) -> Rec
     with making_folders(dst.parent, dst):
         try:
             fd, tmp_name = tempfile.mkstemp(prefix=f".{dst.name}.", suffix=".tmp", dir=dst.parent)
+            os.fchmod(fd, 0o666 & ~umask())  # a recovered file is as readable as a written one
         except OSError as e:
             raise RecordError(dst, f"cannot write in {dst.parent}: {e.strerror or e}") from None
         tmp = Path(tmp_name)
