@@ -7,8 +7,10 @@ from __future__ import annotations
 
 import pytest
 from conftest import PROBLEMS
+from ortools.sat.python import cp_model
 
 from kanoa.exact import ConstraintModel, lexicographic_minimum
+from kanoa.exact.constraint_model import solve_interruptibly
 from kanoa.language import parse_file
 from kanoa.mdp import evaluate
 from kanoa.model import distances, expand_mission, needed_pairs
@@ -100,6 +102,21 @@ def test_stop_ends_a_solve_in_a_thread_and_refuses_the_next() -> None:
     assert not outcome.proven, outcome
     later = model.solve("idle", work_limit=600.0, workers=1)
     assert later.status == "unknown" and later.solution is None and later.seconds == 0.0
+
+
+def test_a_stop_asked_for_before_the_search_began_still_ends_it() -> None:
+    """CP-SAT forgets a stop_search() that comes before its solve has started (the model's
+    stop() can fall just there, between its last check and the solve): the waiting loop
+    repeats it while the stop holds. A proof of minutes, stopped from the first wait."""
+    model = _model("floor12")
+    m = model.model.clone()
+    m.minimize(model.objective("travel"))
+    solver = cp_model.CpSolver()
+    solver.parameters.num_workers = 1
+    solver.parameters.max_deterministic_time = 600.0
+    status = solve_interruptibly(solver, m, lambda: True)
+    assert solver.status_name(status) != "OPTIMAL"
+    assert solver.deterministic_time < 60.0  # stopped, not run out (a measure of work)
 
 
 def test_a_failure_in_the_thread_is_raised_in_the_caller(floor6: ConstraintModel) -> None:

@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import math
 import threading
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from itertools import pairwise
 from typing import Any
@@ -83,11 +83,17 @@ class Outcome:
         return self.status in ("optimal", "infeasible")
 
 
-def solve_interruptibly(solver: cp_model.CpSolver, model: cp_model.CpModel) -> Any:
+def solve_interruptibly(
+    solver: cp_model.CpSolver,
+    model: cp_model.CpModel,
+    stopped: Callable[[], bool] = lambda: False,
+) -> Any:
     """`solver.solve(model)` that Ctrl-C stops: CP-SAT would otherwise take the signal itself
     and end its search quietly (the caller never hears of it), or, told not to, keep Python
     from seeing it until the solve ends. So the solve runs in a thread, the main thread waits,
-    and on KeyboardInterrupt the search is stopped and the interrupt goes on."""
+    and on KeyboardInterrupt the search is stopped and the interrupt goes on. While `stopped()`
+    holds the search is told to stop at every wait: a stop asked for just before the solve
+    began (which CP-SAT forgets) still ends it."""
     solver.parameters.catch_sigint_signal = False
     done: list[Any] = []
     worker = threading.Thread(target=lambda: done.append(solver.solve(model)), daemon=True)
@@ -95,6 +101,8 @@ def solve_interruptibly(solver: cp_model.CpSolver, model: cp_model.CpModel) -> A
     try:
         while worker.is_alive():
             worker.join(0.05)
+            if stopped():
+                solver.stop_search()
     except KeyboardInterrupt:
         solver.stop_search()
         worker.join()
@@ -425,7 +433,7 @@ class ConstraintModel:
             setattr(solver.parameters, key, value)
         if self.stopped:  # stopped while this solve was being set up
             return Outcome("unknown", None, None, 0.0)
-        status = solve_interruptibly(solver, model)
+        status = solve_interruptibly(solver, model, lambda: self.stopped)
         name = solver.status_name(status)
         seconds = solver.wall_time
         if name in ("OPTIMAL", "FEASIBLE"):
